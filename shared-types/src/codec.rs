@@ -1,0 +1,39 @@
+//! postcard encoding for everything that leaves shared memory (episode logs,
+//! snapshots, a hardware bridge's wire). The same types round-trip through
+//! both, so a log replays exactly what crossed the bus.
+
+use serde::{Serialize, de::DeserializeOwned};
+use thiserror::Error;
+
+/// Encoding or decoding failed.
+#[derive(Debug, Error)]
+pub enum CodecError {
+    /// postcard refused the bytes or the buffer was too small.
+    #[error("postcard: {0}")]
+    Postcard(#[from] postcard::Error),
+}
+
+/// Encodes into a fixed-capacity buffer: no heap, usable in control loops.
+pub fn encode_fixed<T: Serialize, const N: usize>(
+    value: &T,
+) -> Result<heapless::Vec<u8, N>, CodecError> {
+    Ok(postcard::to_vec::<T, N>(value)?)
+}
+
+/// Encodes into a caller-provided buffer, returning the used prefix.
+pub fn encode_into<'a, T: Serialize>(
+    value: &T,
+    buf: &'a mut [u8],
+) -> Result<&'a mut [u8], CodecError> {
+    Ok(postcard::to_slice(value, buf)?)
+}
+
+/// Encodes onto the heap (logs, files).
+pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, CodecError> {
+    Ok(postcard::to_allocvec(value)?)
+}
+
+/// Decodes one value; trailing bytes are an error.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CodecError> {
+    Ok(postcard::from_bytes(bytes)?)
+}

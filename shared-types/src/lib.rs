@@ -1,0 +1,52 @@
+//! Everything that crosses a process boundary in ELHPlan-rs, defined once:
+//! ids, the fixed-size wire messages, the Action grammar, Action Chains,
+//! task specs, and the typed iceoryx2 bus that carries them.
+//!
+//! Dependency rule: every other crate depends on this one; this one depends
+//! on none of them. That is what lets a hardware bridge replace `sim`.
+
+pub mod action;
+pub mod bus;
+pub mod catalog;
+pub mod chain;
+pub mod codec;
+pub mod header;
+pub mod ids;
+pub mod messages;
+pub mod physical;
+pub mod task;
+pub mod validate;
+
+pub use action::{Action, ActionKind, NameTable, ParseError, parse_action};
+pub use chain::{ActionChain, SubGoal};
+pub use header::{Header, SCHEMA_VERSION, monotonic_ns};
+pub use ids::{ClassId, ObjectId, RobotId, RoomId};
+pub use messages::*;
+pub use validate::{Limits, Validate, WireError};
+
+/// Most robots in one run.
+pub const MAX_ROBOTS: usize = 8;
+/// Most rooms in one floor plan.
+pub const MAX_ROOMS: usize = 12;
+/// Object ids of one house are `0..MAX_OBJECTS`.
+pub const MAX_OBJECTS: usize = 512;
+/// Most objects one frame or report lists.
+pub const MAX_SEEN: usize = 48;
+/// Most objects a held carry-container holds.
+pub const MAX_CARRIED: usize = 3;
+/// Most door gaps in one plan.
+pub const MAX_DOORS: usize = 24;
+/// Most static furniture pieces and closed containers in one house.
+pub const MAX_FURNITURE: usize = 96;
+/// Most goal predicates in one task.
+pub const MAX_GOALS: usize = 12;
+
+/// Largest message on the bus; shared-memory segments are sized from it.
+pub const MAX_MESSAGE_BYTES: usize = 8192;
+
+const _: () = assert!(core::mem::size_of::<SensorFrame>() <= 2048);
+const _: () = assert!(core::mem::size_of::<AgentReport>() <= 2048);
+const _: () = assert!(core::mem::size_of::<MotorCommand>() <= 64);
+const _: () = assert!(core::mem::size_of::<ActionCommand>() <= 64);
+const _: () = assert!(core::mem::size_of::<EpisodeStatus>() <= 128);
+const _: () = assert!(core::mem::size_of::<TaskBrief>() <= MAX_MESSAGE_BYTES);
