@@ -1,0 +1,116 @@
+//! ŝ_t: what the team believes about the house, merged from every robot's
+//! reports. Built from the `TaskBrief` (map, goal) and updated by reports;
+//! never from ground truth.
+
+use serde::{Deserialize, Serialize};
+use shared_types::catalog::RoomKind;
+use shared_types::{ClassId, ObjectId, Pose, RobotId, RoomId};
+use std::collections::BTreeMap;
+
+/// One room of the plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoomBelief {
+    /// Room id.
+    pub id: RoomId,
+    /// Kind (its name in actions).
+    pub kind: RoomKind,
+    /// Bounds `[min_x, min_y, max_x, max_y]`.
+    pub bounds: [f32; 4],
+    /// Some robot covered it with its sensors.
+    pub explored: bool,
+}
+
+/// A static piece of furniture or closed container from the building map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FixtureBelief {
+    /// Object id.
+    pub id: ObjectId,
+    /// Class.
+    pub class: ClassId,
+    /// Room.
+    pub room: RoomId,
+    /// Footprint `[min_x, min_y, max_x, max_y]`.
+    pub bounds: [f32; 4],
+    /// Closed container (fridge, cabinet...) rather than furniture.
+    pub is_container: bool,
+    /// Last seen open.
+    pub open: bool,
+    /// A robot opened it and looked inside.
+    pub checked: bool,
+}
+
+/// A movable object (target or carry-container) some robot has seen.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectBelief {
+    /// Object id.
+    pub id: ObjectId,
+    /// Class.
+    pub class: ClassId,
+    /// Room last seen in (`None` while held).
+    pub room: Option<RoomId>,
+    /// Last seen position `[x, y, z]`.
+    pub pos: [f32; 3],
+    /// Container it was seen inside.
+    pub inside: Option<ObjectId>,
+    /// Furniture it was seen on.
+    pub on: Option<ObjectId>,
+    /// Robot holding it (in hand or in a held container).
+    pub held_by: Option<RobotId>,
+    /// It satisfies a goal where it lies.
+    pub at_goal: bool,
+    /// Tick of the last sighting.
+    pub last_seen: u64,
+}
+
+/// One robot as the coordinator knows it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotBelief {
+    /// Robot id.
+    pub id: RobotId,
+    /// Latest pose.
+    pub pose: Pose,
+    /// Room, if inside one.
+    pub room: Option<RoomId>,
+    /// Objects in the hands.
+    pub held: [Option<ObjectId>; 2],
+    /// Contents of a held carry-container.
+    pub carried: Vec<ObjectId>,
+    /// Metres moved.
+    pub distance_m: f32,
+}
+
+/// One goal predicate and the team's estimate of its progress.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GoalBelief {
+    /// `inside` rather than `on`.
+    pub inside: bool,
+    /// Class to place.
+    pub class: ClassId,
+    /// How many.
+    pub count: u16,
+    /// Location object id.
+    pub location: ObjectId,
+    /// Objects believed to satisfy it already.
+    pub done: Vec<ObjectId>,
+}
+
+/// ŝ_t.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateEstimate {
+    /// Latest tick merged.
+    pub tick: u64,
+    /// Horizon in frames.
+    pub horizon: u32,
+    /// Transport (true) or household suite.
+    pub transport: bool,
+    /// Rooms of the plan.
+    pub rooms: Vec<RoomBelief>,
+    /// Furniture and closed containers.
+    pub fixtures: BTreeMap<ObjectId, FixtureBelief>,
+    /// Movable objects seen so far.
+    pub objects: BTreeMap<ObjectId, ObjectBelief>,
+    /// Robots, index = id.
+    pub robots: Vec<RobotBelief>,
+    /// Goal predicates.
+    pub goals: Vec<GoalBelief>,
+}

@@ -1,0 +1,226 @@
+//! The reasoner seam: one trait, four ELHPlan requests (construct, refine,
+//! insert, resolve) plus `NextAction` for the stepwise baseline. The
+//! heuristic and the LLM implement it; the planner never knows which.
+//!
+//! Answers carry actions as *text*, exactly as an LLM would write them, so
+//! both reasoners go through the same parser and validator: nothing a
+//! reasoner says reaches a robot unchecked.
+
+use crate::memory::StateEstimate;
+use serde::{Deserialize, Serialize};
+use shared_types::{Action, ActionChain, RobotId};
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::Duration;
+use thiserror::Error;
+
+/// Which ELHPlan stage a call serves; calls and tokens are counted per stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stage {
+    /// Template 1: assign chains to robots.
+    Construction,
+    /// Template 2: realign a chain whose next action is infeasible.
+    Refinement,
+    /// Template 3: replace a `replan` placeholder with a new chain.
+    Insertion,
+    /// Template 4: rebuild two conflicting chains.
+    Conflict,
+    /// The stepwise baseline: one call per action.
+    Stepwise,
+}
+
+impl Stage {
+    /// Every stage, in report order.
+    pub const ALL: [Stage; 5] = [
+        Stage::Construction,
+        Stage::Refinement,
+        Stage::Insertion,
+        Stage::Conflict,
+        Stage::Stepwise,
+    ];
+
+    /// Lower-case name for reports.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Construction => "construction",
+            Stage::Refinement => "refinement",
+            Stage::Insertion => "insertion",
+            Stage::Conflict => "conflict",
+            Stage::Stepwise => "stepwise",
+        }
+    }
+}
+
+/// What is asked.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RequestKind {
+    /// Assign a chain to each of these robots (all idle ones, or one whose chain is exhausted).
+    Construct {
+        /// Robots that need a chain.
+        robots: Vec<RobotId>,
+    },
+    /// The next action of `robot`'s chain is infeasible: realign the chain to its intention.
+    Refine {
+        /// Robot whose chain is refined.
+        robot: RobotId,
+        /// Its chain, cursor at the infeasible action.
+        chain: ActionChain,
+        /// The infeasible action.
+        failed: Action,
+        /// Why it is infeasible (validator or robot report), quoted in the prompt.
+        reason: String,
+    },
+    /// The next action of `robot`'s chain is `replan`: plan that part now.
+    Insert {
+        /// Robot whose chain gets the insertion.
+        robot: RobotId,
+        /// Its chain, cursor at the `replan`.
+        chain: ActionChain,
+    },
+    /// Two robots' chains target the same thing: rebuild both.
+    Resolve {
+        /// The two robots.
+        robots: [RobotId; 2],
+        /// Their chains.
+        chains: [ActionChain; 2],
+        /// What they both target, quoted in the prompt.
+        conflict: String,
+    },
+    /// Stepwise baseline: the single next action of `robot`.
+    NextAction {
+        /// Robot asking.
+        robot: RobotId,
+    },
+}
+
+impl RequestKind {
+    /// The stage this request is counted under.
+    pub fn stage(&self) -> Stage {
+        match self {
+            RequestKind::Construct { .. } => Stage::Construction,
+            RequestKind::Refine { .. } => Stage::Refinement,
+            RequestKind::Insert { .. } => Stage::Insertion,
+            RequestKind::Resolve { .. } => Stage::Conflict,
+            RequestKind::NextAction { .. } => Stage::Stepwise,
+        }
+    }
+}
+
+/// A request with the state it must be answered against. The state is a
+/// snapshot: the planner keeps going while the call is in flight.
+#[derive(Clone, Debug)]
+pub struct ReasonerRequest {
+    /// Ticket; the answer event carries it back.
+    pub id: u64,
+    /// What is asked.
+    pub kind: RequestKind,
+    /// ŝ_t at the time of asking.
+    pub state: Arc<StateEstimate>,
+    /// Every robot's current chain (index = robot id), for context.
+    pub chains: Vec<Option<ActionChain>>,
+    /// Whether chains carry intentions (false in the `no-intention` ablation).
+    pub with_intention: bool,
+}
+
+/// One robot's proposed chain, actions still as text.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChainProposal {
+    /// Robot the chain is for.
+    pub robot: RobotId,
+    /// Intention text (empty in the `no-intention` ablation).
+    pub intention: String,
+    /// Actions in the grammar's text form.
+    pub actions: Vec<String>,
+}
+
+/// Token usage of one call. Real numbers from the server's `usage` when it
+/// gives them; otherwise estimated with a tokenizer, and flagged so.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Usage {
+    /// Prompt tokens.
+    pub prompt_tokens: u64,
+    /// Completion tokens.
+    pub completion_tokens: u64,
+    /// Prompt tokens the server served from its cache.
+    pub cached_prompt_tokens: u64,
+    /// True when counted by us rather than reported by a server.
+    pub estimated: bool,
+}
+
+impl Usage {
+    /// Sum of prompt and completion tokens.
+    pub fn total(&self) -> u64 {
+        self.prompt_tokens + self.completion_tokens
+    }
+
+    /// Adds another call's usage (estimated if either is).
+    pub fn add(&mut self, other: &Usage) {
+        self.prompt_tokens += other.prompt_tokens;
+        self.completion_tokens += other.completion_tokens;
+        self.cached_prompt_tokens += other.cached_prompt_tokens;
+        self.estimated |= other.estimated;
+    }
+}
+
+/// What happened on the way to an answer (LLM path), counted per stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AnswerNotes {
+    /// HTTP calls made (1 unless retried or repaired).
+    pub calls: u32,
+    /// The first answer was valid JSON of the right shape.
+    pub json_valid: bool,
+    /// A repair call was needed.
+    pub repaired: bool,
+    /// The LLM failed and the heuristic answered instead.
+    pub fell_back: bool,
+    /// Transport retries (timeouts, 429, 5xx, dropped connections).
+    pub retries: u32,
+}
+
+/// A reasoner's answer to one request.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReasonerAnswer {
+    /// Proposed chains, one per robot asked about.
+    pub proposals: Vec<ChainProposal>,
+    /// Free-text reasoning the reasoner gave (kept for logs, not parsed).
+    pub reason: String,
+    /// Tokens spent.
+    pub usage: Usage,
+    /// Time the call took.
+    pub latency: Duration,
+    /// Repair / fallback bookkeeping.
+    pub notes: AnswerNotes,
+}
+
+/// Why a reasoner gave no answer.
+#[derive(Debug, Error)]
+pub enum ReasonerError {
+    /// Transport failure after all retries.
+    #[error("transport: {0}")]
+    Transport(String),
+    /// The server answered, but not with anything usable, even after repair.
+    #[error("unusable answer: {0}")]
+    Unusable(String),
+    /// The request was cancelled because it is no longer needed.
+    #[error("cancelled")]
+    Cancelled,
+    /// Misconfiguration (no base URL, bad model name...).
+    #[error("configuration: {0}")]
+    Config(String),
+}
+
+/// A boxed future, so reasoners can be chosen at run time.
+pub type BoxFuture<T> = Pin<Box<dyn Future<Output = T> + Send + 'static>>;
+
+/// Anything that can answer planning requests. Implementations must be
+/// cheap to call: heavy work happens inside the returned future, which the
+/// coordinator runs as a tokio task.
+pub trait Reasoner: Send + Sync {
+    /// Short name for reports (`heuristic`, `llm:<model>`).
+    fn name(&self) -> String;
+
+    /// Starts answering `req`.
+    fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>>;
+}
