@@ -1,1 +1,88 @@
-//! placeholder
+//! Helpers for end-to-end tests: fresh run ids, child processes that are
+//! always reaped, and cleanup of a run's shared memory.
+
+use shared_types::bus::{self, RunId};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A child process killed and reaped on drop, so a failing test leaves no orphans.
+pub struct Proc {
+    /// The child.
+    pub child: Child,
+    /// Label for messages.
+    pub name: String,
+}
+
+impl Proc {
+    /// Spawns `cmd` with piped stdout.
+    pub fn spawn(name: &str, mut cmd: Command) -> anyhow::Result<Proc> {
+        let child = cmd.stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn()?;
+        Ok(Proc {
+            child,
+            name: name.to_string(),
+        })
+    }
+
+    /// Waits for exit up to `timeout`; kills on timeout.
+    pub fn wait_timeout(&mut self, timeout: Duration) -> anyhow::Result<std::process::ExitStatus> {
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                return Ok(status);
+            }
+            if start.elapsed() > timeout {
+                let _ = self.child.kill();
+                anyhow::bail!("{} did not exit within {timeout:?}", self.name);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+}
+
+/// A run id unique to this test, with its files removed when dropped.
+pub struct TestRun {
+    /// The id.
+    pub id: RunId,
+}
+
+impl TestRun {
+    /// A fresh run for test `tag`.
+    pub fn new(tag: &str) -> TestRun {
+        TestRun {
+            id: RunId::fresh(tag),
+        }
+    }
+}
+
+impl Drop for TestRun {
+    fn drop(&mut self) {
+        bus::remove_run_files(&self.id);
+    }
+}
+
+/// Reads lines from a child's stdout until one starts with `prefix`.
+pub fn wait_for_line(child: &mut Child, prefix: &str, timeout: Duration) -> anyhow::Result<String> {
+    use std::io::{BufRead, BufReader};
+    let out = child.stdout.take().ok_or_else(|| anyhow::anyhow!("no stdout"))?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let prefix = prefix.to_string();
+    std::thread::spawn(move || {
+        let reader = BufReader::new(out);
+        for line in reader.lines().map_while(Result::ok) {
+            if line.starts_with(&prefix) {
+                let _ = tx.send(line);
+                return;
+            }
+        }
+    });
+    Ok(rx.recv_timeout(timeout)?)
+}
