@@ -1,1 +1,25 @@
-//! placeholder
+//! ELHPlan agent runtime: one process per robot, between the HAL (the
+//! simulator or a hardware bridge, seen only through `shared_types` messages)
+//! and the coordinator. The control loop keeps its rate whatever the
+//! coordinator and the LLM are doing.
+//!
+//! Layers, innermost first: [`grid`]/[`nav`] (map, A*, follower),
+//! [`executor`] (pure per-action state machine), [`agent::Agent`] (bus-free
+//! core an in-process driver calls per tick), [`runtime::AgentRuntime`] (the
+//! loop over the iceoryx2 bus, lockstep or realtime).
+
+pub mod agent;
+pub mod executor;
+pub mod explore;
+pub mod grid;
+pub mod map;
+pub mod nav;
+pub mod runtime;
+pub mod sightings;
+pub mod stats;
+pub mod testkit;
+
+pub use agent::{Agent, AgentConfig, Counters};
+pub use executor::{ExecConfig, Verdict};
+pub use runtime::{AgentRuntime, ClockMode, RuntimeConfig, RuntimeError, StepOutcome};
+pub use stats::{PeriodStats, Summary};

@@ -1,1 +1,74 @@
-fn main() {}
+//! `elhplan-agent`: the runtime of one robot of a run, between the HAL
+//! (simulator or hardware bridge) and the coordinator.
+
+use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
+use anyhow::Context;
+use clap::{Parser, ValueEnum};
+use shared_types::RobotId;
+use shared_types::bus::{Bus, RunId};
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Clock {
+    Lockstep,
+    Realtime,
+}
+
+/// One robot's control loop: navigation and skill execution on the bus of a run.
+#[derive(Debug, Parser)]
+#[command(name = "elhplan-agent", version)]
+struct Args {
+    /// Run id (`[a-z0-9-]{1,24}`): selects the bus of the run.
+    #[arg(long)]
+    run_id: String,
+    /// Robot index, `0..robots`.
+    #[arg(long, default_value_t = 0)]
+    robot: u8,
+    /// Clock mode; must match the sim's.
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    clock: Clock,
+    /// Loop rate in realtime mode.
+    #[arg(long, default_value_t = 100.0)]
+    rate_hz: f64,
+    /// Seconds to wait for the task brief.
+    #[arg(long, default_value_t = 30.0)]
+    brief_timeout_s: f64,
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    // Register SIGINT/SIGTERM before anything can block.
+    let _ = shared_types::bus::shutdown_flag();
+    let run = RunId::new(&args.run_id)?;
+    let robot = RobotId(args.robot);
+    let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &format!("agent{}", args.robot))
+        .context("joining the run's bus")?;
+    let config = RuntimeConfig {
+        clock: match args.clock {
+            Clock::Lockstep => ClockMode::Lockstep,
+            Clock::Realtime => ClockMode::Realtime,
+        },
+        rate_hz: args.rate_hz,
+        brief_timeout: Duration::from_secs_f64(args.brief_timeout_s.max(0.0)),
+        ..RuntimeConfig::default()
+    };
+    let mut rt = AgentRuntime::new(bus, robot, config).context("starting the agent runtime")?;
+    tracing::info!(run = %run, robot = args.robot, clock = ?args.clock, "agent running");
+    rt.run().context("agent loop")?;
+    let c = rt.agent().counters();
+    tracing::info!(
+        frames = c.frames,
+        frames_invalid = c.frames_invalid,
+        commands = c.commands_accepted,
+        stale = c.commands_stale,
+        loop_counters = ?rt.counters(),
+        "agent stopped cleanly"
+    );
+    Ok(())
+}

@@ -1,0 +1,450 @@
+//! Navigation: grid A* to a goal *region* (within reach of a point or a
+//! footprint), line-of-sight smoothing, and an allocation-free path follower.
+//!
+//! A* and smoothing allocate and run only when a goal is set or a replan is
+//! needed; that is outside the steady-state tick. Following a path (one call
+//! per tick) never allocates: waypoints live in a presized buffer.
+
+use crate::grid::{BLOCKED, Cell, Grid, HARD};
+use pathfinding::directed::astar::astar;
+use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS};
+use thiserror::Error;
+
+/// Most waypoints a smoothed path keeps; longer paths are cut and replanned.
+pub const MAX_WAYPOINTS: usize = 256;
+
+/// Why a path could not be planned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum NavError {
+    /// The robot stands outside the grid or walled in.
+    #[error("start is outside the free space")]
+    BadStart,
+    /// No free cell of the goal region is connected to the start.
+    #[error("no path to the goal region")]
+    Unreachable,
+}
+
+/// Where the robot should end up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GoalRegion {
+    /// Within `tol` metres of a point.
+    Point {
+        /// Target x.
+        x: f32,
+        /// Target y.
+        y: f32,
+        /// Acceptance radius.
+        tol: f32,
+    },
+    /// Within `tol` metres of the nearest point of a rectangle.
+    Rect {
+        /// Min x.
+        min_x: f32,
+        /// Min y.
+        min_y: f32,
+        /// Max x.
+        max_x: f32,
+        /// Max y.
+        max_y: f32,
+        /// Acceptance distance.
+        tol: f32,
+    },
+}
+
+impl GoalRegion {
+    /// Planar distance from a point to the region's target (0 inside a rect).
+    pub fn distance(&self, px: f32, py: f32) -> f32 {
+        match *self {
+            GoalRegion::Point { x, y, .. } => (px - x).hypot(py - y),
+            GoalRegion::Rect {
+                min_x,
+                min_y,
+                max_x,
+                max_y,
+                ..
+            } => {
+                let dx = (min_x - px).max(0.0).max(px - max_x);
+                let dy = (min_y - py).max(0.0).max(py - max_y);
+                dx.hypot(dy)
+            }
+        }
+    }
+
+    /// Acceptance distance.
+    pub fn tol(&self) -> f32 {
+        match *self {
+            GoalRegion::Point { tol, .. } | GoalRegion::Rect { tol, .. } => tol,
+        }
+    }
+
+    /// Whether a point is inside the region (with `slack` extra metres).
+    pub fn contains(&self, px: f32, py: f32, slack: f32) -> bool {
+        self.distance(px, py) <= self.tol() + slack
+    }
+}
+
+const STRAIGHT: u32 = 10;
+const DIAGONAL: u32 = 14;
+/// Extra cost per step inside an inflated cell (only allowed while escaping one).
+const ESCAPE_PENALTY: u32 = 30;
+
+/// Plans a path of cell centres from `start` into `goal`. A start on an
+/// inflated cell (pushed against a wall) may move through inflated cells,
+/// never through hard obstacles, at a penalty, so the robot can back out.
+pub fn plan(
+    grid: &Grid,
+    start: (f32, f32),
+    goal: &GoalRegion,
+) -> Result<Vec<(f32, f32)>, NavError> {
+    let s = grid.cell_of(start.0, start.1).ok_or(NavError::BadStart)?;
+    if grid.flags(s) & HARD != 0 && grid.nearest_free(s, 4).is_none() {
+        return Err(NavError::BadStart);
+    }
+    let res = grid.resolution();
+    let succ = |c: &Cell| {
+        let here_free = grid.is_free(*c);
+        let mut out: heapless::Vec<(Cell, u32), 8> = heapless::Vec::new();
+        for (dx, dy) in [
+            (-1i32, -1i32),
+            (0, -1),
+            (1, -1),
+            (-1, 0),
+            (1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ] {
+            let (x, y) = (c.0 as i32 + dx, c.1 as i32 + dy);
+            if x < 0 || y < 0 || x > u16::MAX as i32 || y > u16::MAX as i32 {
+                continue;
+            }
+            let n = (x as u16, y as u16);
+            let nf = grid.flags(n);
+            let diag = dx != 0 && dy != 0;
+            // No corner cutting: both orthogonal neighbours must be passable.
+            let passable = |cell: Cell| {
+                let f = grid.flags(cell);
+                if here_free {
+                    f & BLOCKED == 0
+                } else {
+                    f & HARD == 0
+                }
+            };
+            if !passable(n) {
+                continue;
+            }
+            if diag && !(passable((n.0, c.1)) && passable((c.0, n.1))) {
+                continue;
+            }
+            let mut cost = if diag { DIAGONAL } else { STRAIGHT };
+            if nf & BLOCKED != 0 {
+                cost += ESCAPE_PENALTY;
+            }
+            // Once free, stay free: never step back into an inflated cell.
+            if here_free && nf & BLOCKED != 0 {
+                continue;
+            }
+            let _ = out.push((n, cost));
+        }
+        out
+    };
+    let heur = |c: &Cell| {
+        let (x, y) = grid.centre(*c);
+        let d = (goal.distance(x, y) - goal.tol()).max(0.0);
+        (d / res * STRAIGHT as f32) as u32
+    };
+    let success = |c: &Cell| {
+        let (x, y) = grid.centre(*c);
+        grid.is_free(*c) && goal.contains(x, y, 0.0)
+    };
+    let (cells, _) = astar(&s, succ, heur, success).ok_or(NavError::Unreachable)?;
+    Ok(cells.into_iter().map(|c| grid.centre(c)).collect())
+}
+
+/// Line-of-sight shortcutting: keeps a point only where the straight line
+/// from the previous kept point would cross a blocked cell. Points in an
+/// inflated start zone are kept as they are.
+pub fn smooth(grid: &Grid, path: &[(f32, f32)], out: &mut Vec<(f32, f32)>) {
+    out.clear();
+    let Some(&first) = path.first() else {
+        return;
+    };
+    let push = |out: &mut Vec<(f32, f32)>, p| {
+        if out.len() < MAX_WAYPOINTS {
+            out.push(p);
+        }
+    };
+    push(out, first);
+    let mut i = 0;
+    // Escape part: keep every point until the path reaches free space.
+    while i + 1 < path.len() && grid.flags_at(path[i].0, path[i].1) & BLOCKED != 0 {
+        i += 1;
+        push(out, path[i]);
+    }
+    while i + 1 < path.len() {
+        let mut j = path.len() - 1;
+        while j > i + 1 && !grid.segment_clear(path[i], path[j], BLOCKED) {
+            j -= 1;
+        }
+        push(out, path[j]);
+        i = j;
+    }
+}
+
+/// One tick of motion: a world-frame velocity and yaw rate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Velocity {
+    /// m/s along x.
+    pub vx: f32,
+    /// m/s along y.
+    pub vy: f32,
+    /// rad/s.
+    pub wz: f32,
+}
+
+/// Follows a smoothed path; presized, so `step` never allocates.
+#[derive(Debug, Clone)]
+pub struct Follower {
+    waypoints: Vec<(f32, f32)>,
+    next: usize,
+}
+
+impl Default for Follower {
+    fn default() -> Self {
+        Follower::new()
+    }
+}
+
+/// Distance at which an intermediate waypoint counts as passed.
+const PASS_RADIUS_M: f32 = 0.25;
+/// Distance at which the final waypoint counts as reached.
+const ARRIVE_RADIUS_M: f32 = 0.06;
+/// Largest yaw rate commanded while turning to face the motion.
+const MAX_YAW_RATE: f32 = 2.0;
+
+impl Follower {
+    /// An empty follower with room for [`MAX_WAYPOINTS`].
+    pub fn new() -> Follower {
+        Follower {
+            waypoints: Vec::with_capacity(MAX_WAYPOINTS),
+            next: 0,
+        }
+    }
+
+    /// Plans and smooths a path to `goal` and starts following it.
+    /// Allocates (A*): call only when a goal is set or on a replan.
+    pub fn set_goal(
+        &mut self,
+        grid: &Grid,
+        from: (f32, f32),
+        goal: &GoalRegion,
+    ) -> Result<(), NavError> {
+        let raw = plan(grid, from, goal)?;
+        smooth(grid, &raw, &mut self.waypoints);
+        self.next = usize::from(self.waypoints.len() > 1);
+        Ok(())
+    }
+
+    /// Drops the path.
+    pub fn clear(&mut self) {
+        self.waypoints.clear();
+        self.next = 0;
+    }
+
+    /// The smoothed waypoints.
+    pub fn waypoints(&self) -> &[(f32, f32)] {
+        &self.waypoints
+    }
+
+    /// Whether the last waypoint has been reached (or there is none).
+    pub fn done(&self) -> bool {
+        self.next >= self.waypoints.len()
+    }
+
+    /// Velocity towards the next waypoint from `pose`; `None` once done.
+    /// Slows down so the final waypoint is not overshot in one frame.
+    pub fn step(&mut self, x: f32, y: f32, yaw: f32) -> Option<Velocity> {
+        loop {
+            let &(tx, ty) = self.waypoints.get(self.next)?;
+            let last = self.next + 1 == self.waypoints.len();
+            let d = (tx - x).hypot(ty - y);
+            let radius = if last { ARRIVE_RADIUS_M } else { PASS_RADIUS_M };
+            if d <= radius {
+                self.next += 1;
+                continue;
+            }
+            let speed = if last {
+                ROBOT_SPEED_MPS.min(d / FRAME_DT_S)
+            } else {
+                ROBOT_SPEED_MPS
+            };
+            let (vx, vy) = ((tx - x) / d * speed, (ty - y) / d * speed);
+            let heading = (ty - y).atan2(tx - x);
+            let err = wrap_angle(heading - yaw);
+            let wz = (err / FRAME_DT_S).clamp(-MAX_YAW_RATE, MAX_YAW_RATE);
+            return Some(Velocity { vx, vy, wz });
+        }
+    }
+}
+
+/// Wraps an angle to `(-pi, pi]`.
+pub fn wrap_angle(a: f32) -> f32 {
+    let mut a = a % core::f32::consts::TAU;
+    if a > core::f32::consts::PI {
+        a -= core::f32::consts::TAU;
+    } else if a <= -core::f32::consts::PI {
+        a += core::f32::consts::TAU;
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testkit::{closed_wall_brief, two_room_brief};
+
+    fn grid() -> Grid {
+        Grid::from_brief(&two_room_brief(), 0.1, 0.02).unwrap()
+    }
+
+    #[test]
+    fn astar_goes_through_the_door() {
+        let g = grid();
+        let goal = GoalRegion::Point {
+            x: 8.0,
+            y: 1.0,
+            tol: 0.1,
+        };
+        let path = plan(&g, (1.0, 1.0), &goal).unwrap();
+        assert!(path.iter().all(|&(x, y)| g.flags_at(x, y) & BLOCKED == 0));
+        // It must cross x = 5 near the door (y in 1.4..2.6).
+        let crossing = path
+            .windows(2)
+            .find(|w| w[0].0 < 5.0 && w[1].0 >= 5.0)
+            .unwrap();
+        assert!((crossing[0].1 - 2.0).abs() < 0.6, "crossed at {crossing:?}");
+        let last = path.last().unwrap();
+        assert!(goal.contains(last.0, last.1, 0.0));
+    }
+
+    #[test]
+    fn smoothing_keeps_line_of_sight() {
+        let g = grid();
+        let goal = GoalRegion::Point {
+            x: 8.0,
+            y: 1.0,
+            tol: 0.1,
+        };
+        let path = plan(&g, (1.0, 1.0), &goal).unwrap();
+        let mut out = Vec::with_capacity(MAX_WAYPOINTS);
+        smooth(&g, &path, &mut out);
+        assert!(
+            out.len() >= 3 && out.len() < path.len() / 4,
+            "{} of {}",
+            out.len(),
+            path.len()
+        );
+        for w in out.windows(2) {
+            assert!(
+                g.segment_clear(w[0], w[1], BLOCKED),
+                "segment {w:?} blocked"
+            );
+        }
+        assert_eq!(out.first(), path.first());
+        assert_eq!(out.last(), path.last());
+    }
+
+    #[test]
+    fn same_room_is_one_segment() {
+        let g = grid();
+        let mut f = Follower::new();
+        f.set_goal(
+            &g,
+            (1.0, 1.0),
+            &GoalRegion::Point {
+                x: 3.5,
+                y: 3.0,
+                tol: 0.05,
+            },
+        )
+        .unwrap();
+        assert_eq!(f.waypoints().len(), 2);
+    }
+
+    #[test]
+    fn unreachable_without_door() {
+        let g = Grid::from_brief(&closed_wall_brief(), 0.1, 0.02).unwrap();
+        let goal = GoalRegion::Point {
+            x: 8.0,
+            y: 1.0,
+            tol: 0.3,
+        };
+        assert_eq!(plan(&g, (1.0, 1.0), &goal), Err(NavError::Unreachable));
+        assert_eq!(plan(&g, (-20.0, 1.0), &goal), Err(NavError::BadStart));
+    }
+
+    #[test]
+    fn rect_goal_within_reach() {
+        let g = grid();
+        let goal = GoalRegion::Rect {
+            min_x: 7.0,
+            min_y: 3.0,
+            max_x: 8.0,
+            max_y: 3.5,
+            tol: 1.0,
+        };
+        let path = plan(&g, (1.0, 1.0), &goal).unwrap();
+        let (x, y) = *path.last().unwrap();
+        assert!(goal.distance(x, y) <= 1.0);
+    }
+
+    #[test]
+    fn escape_from_inflated_start() {
+        let g = grid();
+        // 0.15 m from the west wall: inflated, not hard.
+        assert!(!g.is_free(g.cell_of(0.15, 2.0).unwrap()));
+        let path = plan(
+            &g,
+            (0.15, 2.0),
+            &GoalRegion::Point {
+                x: 2.0,
+                y: 2.0,
+                tol: 0.1,
+            },
+        )
+        .unwrap();
+        assert!(path.len() > 2);
+    }
+
+    #[test]
+    fn follower_reaches_the_goal() {
+        let g = grid();
+        let mut f = Follower::new();
+        let goal = GoalRegion::Point {
+            x: 8.0,
+            y: 1.0,
+            tol: 0.1,
+        };
+        f.set_goal(&g, (1.0, 1.0), &goal).unwrap();
+        let (mut x, mut y, mut yaw) = (1.0f32, 1.0f32, 0.0f32);
+        for _ in 0..400 {
+            match f.step(x, y, yaw) {
+                Some(v) => {
+                    x += v.vx * FRAME_DT_S;
+                    y += v.vy * FRAME_DT_S;
+                    yaw += v.wz * FRAME_DT_S;
+                    assert!(g.flags_at(x, y) & HARD == 0, "hit an obstacle at {x},{y}");
+                }
+                None => break,
+            }
+        }
+        assert!(f.done());
+        assert!(goal.contains(x, y, 0.1), "ended at {x},{y}");
+    }
+
+    #[test]
+    fn wrap() {
+        assert!((wrap_angle(3.0 * core::f32::consts::PI) - core::f32::consts::PI).abs() < 1e-5);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-6);
+    }
+}

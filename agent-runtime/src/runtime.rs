@@ -1,0 +1,514 @@
+//! The control loop over the bus, generic over the iceoryx2 service type so
+//! an in-process driver can use `local::Service` and processes `ipc::Service`.
+//!
+//! * lockstep: one iteration per sim tick, following ARCHITECTURE.md (wait
+//!   for the frame; report every tick; with nothing to run, wait for a newer
+//!   command before sending the motor command of that tick).
+//! * realtime: a fixed-rate loop (sleep, then spin to the deadline) on the
+//!   latest frame; never waits on the coordinator; reports on change plus a
+//!   heartbeat; holds still when frames stop.
+//!
+//! Steady-state iterations do not allocate and make no blocking call: the
+//! report publisher discards instead of waiting when the coordinator lags.
+
+use crate::agent::{Agent, AgentConfig};
+use crate::map::MapError;
+use crate::stats::{PeriodStats, Summary};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use shared_types::bus::{Bus, BusError, Rx, Topic, Tx, WaitPoint, Waker};
+use shared_types::{ActionCommand, AgentReport, MotorCommand, RobotId, SensorFrame, TaskBrief};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Which clock drives the loop (the sim's choice; the agent follows).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClockMode {
+    /// One iteration per sim tick, deterministic.
+    Lockstep,
+    /// Fixed-rate loop on the wall clock.
+    Realtime,
+}
+
+/// Tunables of the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuntimeConfig {
+    /// Lockstep or realtime.
+    pub clock: ClockMode,
+    /// Loop rate in realtime mode.
+    pub rate_hz: f64,
+    /// Report rate when nothing changes (realtime).
+    pub heartbeat_hz: f64,
+    /// Frames older than this make the robot hold still (realtime).
+    pub frame_timeout: Duration,
+    /// How long `new` waits for the latched task brief.
+    pub brief_timeout: Duration,
+    /// Granularity of blocking waits (checks the shutdown flag in between).
+    pub poll: Duration,
+    /// Lockstep: longest wait for a command before sending Stop for the tick.
+    pub command_wait_timeout: Duration,
+    /// Realtime: the last part of each period is spun, not slept.
+    pub spin_margin: Duration,
+    /// Realtime: also wake the sim after each motor command.
+    pub wake_sim_realtime: bool,
+    /// Agent core tunables.
+    pub agent: AgentConfig,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            clock: ClockMode::Realtime,
+            rate_hz: 100.0,
+            heartbeat_hz: 5.0,
+            frame_timeout: Duration::from_millis(500),
+            brief_timeout: Duration::from_secs(30),
+            poll: Duration::from_millis(50),
+            command_wait_timeout: Duration::from_secs(30),
+            spin_margin: Duration::from_micros(1500),
+            wake_sim_realtime: true,
+            agent: AgentConfig::default(),
+        }
+    }
+}
+
+/// Why the runtime cannot start or go on.
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// Opening a service or port failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The brief does not make a map.
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// No task brief arrived in time.
+    #[error("no task brief within {0:?}")]
+    NoBrief(Duration),
+    /// The rate is not a positive number.
+    #[error("invalid loop rate {0} Hz")]
+    BadRate(f64),
+}
+
+/// What one lockstep step did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepOutcome {
+    /// Handled the frame of this tick.
+    Stepped {
+        /// The tick.
+        tick: u64,
+    },
+    /// The frame of this tick failed `validate()`: dropped, Stop sent.
+    Dropped {
+        /// The tick.
+        tick: u64,
+    },
+    /// No frame within one poll interval.
+    NoFrame,
+    /// Shutdown was requested; a Stop was sent.
+    Shutdown,
+}
+
+/// Send-side counters of the loop.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoopCounters {
+    /// Motor commands sent.
+    pub motor_sent: u64,
+    /// Reports sent.
+    pub reports_sent: u64,
+    /// Sends or wake-ups that failed (never fatal).
+    pub send_errors: u64,
+    /// Receives that failed (never fatal).
+    pub receive_errors: u64,
+    /// Iterations that held still because frames stopped (realtime).
+    pub stale_frame_stops: u64,
+    /// Lockstep waits for a command that ran out.
+    pub command_wait_timeouts: u64,
+}
+
+/// A report publisher that discards rather than blocks when a subscriber's
+/// buffer is full (the bus's default for reports is retry-until-delivered).
+struct ReportTx<S: Service> {
+    publisher: Publisher<S, AgentReport, ()>,
+    seq: u64,
+}
+
+impl<S: Service> ReportTx<S> {
+    fn open(bus: &Bus<S>, robot: RobotId) -> Result<ReportTx<S>, BusError> {
+        let topic = Topic::Report(robot);
+        let qos = topic.qos();
+        let name = topic.service_name(bus.run());
+        let svc_err = |reason: String| BusError::Service {
+            service: name.clone(),
+            reason,
+        };
+        let sname = ServiceName::new(&name).map_err(|e| svc_err(format!("{e:?}")))?;
+        let factory = bus
+            .node()
+            .service_builder(&sname)
+            .publish_subscribe::<AgentReport>()
+            .subscriber_max_buffer_size(qos.buffer)
+            .history_size(qos.history)
+            .enable_safe_overflow(qos.safe_overflow)
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .open_or_create()
+            .map_err(|e| svc_err(format!("{e:?}")))?;
+        let publisher = factory
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| BusError::Port {
+                port: "publisher",
+                service: name.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(ReportTx { publisher, seq: 0 })
+    }
+
+    fn publish(&mut self, fill: impl FnOnce(&mut AgentReport, u64)) -> bool {
+        let Ok(mut sample) = self.publisher.loan() else {
+            return false;
+        };
+        self.seq += 1;
+        fill(sample.payload_mut(), self.seq);
+        sample.send().is_ok()
+    }
+}
+
+/// One robot's runtime on the bus.
+pub struct AgentRuntime<S: Service> {
+    bus: Bus<S>,
+    robot: RobotId,
+    config: RuntimeConfig,
+    agent: Agent,
+    sensor: Rx<S, SensorFrame>,
+    actions: Rx<S, ActionCommand>,
+    motor: Tx<S, MotorCommand>,
+    report: ReportTx<S>,
+    wake_sim: Waker<S>,
+    wake_coordinator: Waker<S>,
+    wake_me: WaitPoint<S>,
+    frame: SensorFrame,
+    last_tick: Option<u64>,
+    stats: PeriodStats,
+    counters: LoopCounters,
+    shutdown: Arc<AtomicBool>,
+}
+
+impl<S: Service> std::fmt::Debug for AgentRuntime<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AgentRuntime")
+            .field("robot", &self.robot)
+            .field("clock", &self.config.clock)
+            .field("last_tick", &self.last_tick)
+            .finish()
+    }
+}
+
+impl<S: Service> AgentRuntime<S> {
+    /// Opens the robot's ports, waits for the latched task brief and builds
+    /// the map (allocation is fine here). Uses the process-wide shutdown
+    /// flag (SIGINT/SIGTERM).
+    pub fn new(
+        bus: Bus<S>,
+        robot: RobotId,
+        config: RuntimeConfig,
+    ) -> Result<AgentRuntime<S>, RuntimeError> {
+        Self::with_shutdown(bus, robot, config, shared_types::bus::shutdown_flag())
+    }
+
+    /// Like [`AgentRuntime::new`] with an explicit stop flag (tests, benches).
+    pub fn with_shutdown(
+        bus: Bus<S>,
+        robot: RobotId,
+        config: RuntimeConfig,
+        shutdown: Arc<AtomicBool>,
+    ) -> Result<AgentRuntime<S>, RuntimeError> {
+        if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
+            return Err(RuntimeError::BadRate(config.rate_hz));
+        }
+        let sensor = bus.subscriber::<SensorFrame>(Topic::Sensor(robot))?;
+        let actions = bus.subscriber::<ActionCommand>(Topic::Action(robot))?;
+        let motor = bus.publisher::<MotorCommand>(Topic::Motor(robot))?;
+        let report = ReportTx::open(&bus, robot)?;
+        let wake_sim = bus.waker(Topic::WakeSim)?;
+        let wake_coordinator = bus.waker(Topic::WakeCoordinator)?;
+        let wake_me = bus.wait_point(Topic::WakeRobot(robot))?;
+        let brief_rx = bus.subscriber::<TaskBrief>(Topic::Brief)?;
+        let t0 = Instant::now();
+        let brief = loop {
+            if let Some(b) = brief_rx.latest()? {
+                break b;
+            }
+            if t0.elapsed() > config.brief_timeout || shutdown.load(Ordering::Relaxed) {
+                return Err(RuntimeError::NoBrief(config.brief_timeout));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let agent = Agent::new(robot, &brief, config.agent)?;
+        tracing::info!(
+            robot = robot.0,
+            rooms = agent.map().rooms().len(),
+            "task brief received, map built"
+        );
+        Ok(AgentRuntime {
+            bus,
+            robot,
+            config,
+            agent,
+            sensor,
+            actions,
+            motor,
+            report,
+            wake_sim,
+            wake_coordinator,
+            wake_me,
+            frame: SensorFrame::default(),
+            last_tick: None,
+            stats: PeriodStats::new(),
+            counters: LoopCounters::default(),
+            shutdown,
+        })
+    }
+
+    /// The agent core (status, counters, map).
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    /// Send-side counters.
+    pub fn counters(&self) -> LoopCounters {
+        self.counters
+    }
+
+    /// Period statistics of the realtime loop so far.
+    pub fn period_stats(&self) -> Summary {
+        self.stats.summary()
+    }
+
+    /// Forgets period statistics (after warm-up).
+    pub fn reset_stats(&mut self) {
+        self.stats.reset();
+    }
+
+    /// The bus this runtime is on.
+    pub fn bus(&self) -> &Bus<S> {
+        &self.bus
+    }
+
+    fn stopping(&self) -> bool {
+        self.shutdown.load(Ordering::Relaxed)
+    }
+
+    /// Copies the newest frame with a tick above the last one; `true` if one came.
+    fn poll_frame(&mut self) -> bool {
+        let last = self.last_tick;
+        let frame = &mut self.frame;
+        let mut fresh = false;
+        let r = self.sensor.drain(|f| {
+            if last.is_none_or(|t| f.header.tick > t) {
+                frame.clone_from(f);
+                fresh = true;
+            }
+        });
+        if r.is_err() {
+            self.counters.receive_errors += 1;
+        }
+        fresh
+    }
+
+    /// Offers every waiting command to the agent in order; `true` if one pre-empted.
+    fn poll_actions(&mut self) -> bool {
+        let agent = &mut self.agent;
+        let mut accepted = false;
+        let r = self.actions.drain(|c| {
+            accepted |= agent.offer_command(c) == crate::executor::Verdict::Accepted;
+        });
+        if r.is_err() {
+            self.counters.receive_errors += 1;
+        }
+        accepted
+    }
+
+    fn send_motor(&mut self, cmd: &MotorCommand, wake: bool) {
+        let ok = self
+            .motor
+            .publish(|slot, seq| {
+                *slot = *cmd;
+                slot.header.seq = seq;
+            })
+            .is_ok();
+        if ok {
+            self.counters.motor_sent += 1;
+        } else {
+            self.counters.send_errors += 1;
+        }
+        if wake && self.wake_sim.wake().is_err() {
+            self.counters.send_errors += 1;
+        }
+    }
+
+    fn send_report(&mut self, tick: u64) {
+        let agent = &mut self.agent;
+        let ok = self.report.publish(|slot, seq| {
+            agent.fill_report(tick, slot);
+            slot.header.seq = seq;
+        });
+        if ok {
+            self.counters.reports_sent += 1;
+        } else {
+            self.counters.send_errors += 1;
+        }
+        if self.wake_coordinator.wake().is_err() {
+            self.counters.send_errors += 1;
+        }
+    }
+
+    /// Sends a hold-still command for the last tick and a final report.
+    pub fn stop_robot(&mut self) {
+        let tick = self.last_tick.unwrap_or(0);
+        let stop = self.agent.stop_command(tick);
+        self.send_motor(&stop, true);
+        self.send_report(tick);
+    }
+
+    /// One lockstep iteration: waits (one poll interval at most) for the next
+    /// frame, steps, reports, waits for a command if idle, sends the motor
+    /// command for that tick and wakes the sim.
+    pub fn step_lockstep(&mut self) -> Result<StepOutcome, RuntimeError> {
+        if self.stopping() {
+            self.stop_robot();
+            return Ok(StepOutcome::Shutdown);
+        }
+        if !self.poll_frame() {
+            if self.wake_me.wait(self.config.poll).is_err() {
+                self.counters.receive_errors += 1;
+            }
+            if !self.poll_frame() {
+                return Ok(StepOutcome::NoFrame);
+            }
+        }
+        let tick = self.frame.header.tick;
+        self.last_tick = Some(tick);
+        self.poll_actions();
+        if self.agent.ingest(&self.frame).is_err() {
+            // Dropped: keep the sim from stalling on us, hold still.
+            let stop = self.agent.stop_command(tick);
+            self.send_report(tick);
+            self.send_motor(&stop, true);
+            return Ok(StepOutcome::Dropped { tick });
+        }
+        let mut motor = self.agent.step();
+        self.send_report(tick);
+        if self.agent.needs_command() {
+            let t0 = Instant::now();
+            loop {
+                if self.stopping() {
+                    self.stop_robot();
+                    return Ok(StepOutcome::Shutdown);
+                }
+                if self.poll_actions() && !self.agent.needs_command() {
+                    motor = self.agent.step();
+                    break;
+                }
+                if t0.elapsed() > self.config.command_wait_timeout {
+                    self.counters.command_wait_timeouts += 1;
+                    break;
+                }
+                if self.wake_me.wait(self.config.poll).is_err() {
+                    self.counters.receive_errors += 1;
+                }
+            }
+        }
+        self.send_motor(&motor, true);
+        Ok(StepOutcome::Stepped { tick })
+    }
+
+    /// One realtime iteration at `now`: newest frame in, one motor command
+    /// out (Stop when frames are stale), a report when something changed or
+    /// the heartbeat is due. Never blocks.
+    pub fn tick_realtime(
+        &mut self,
+        now: Instant,
+        last_frame_at: &mut Option<Instant>,
+        last_report_at: &mut Instant,
+    ) {
+        if self.poll_frame() {
+            self.last_tick = Some(self.frame.header.tick);
+            if self.agent.ingest(&self.frame).is_ok() {
+                *last_frame_at = Some(now);
+            }
+        }
+        self.poll_actions();
+        let fresh =
+            last_frame_at.is_some_and(|t| now.duration_since(t) <= self.config.frame_timeout);
+        let tick = self.last_tick.unwrap_or(0);
+        let motor = if fresh {
+            self.agent.step()
+        } else {
+            self.counters.stale_frame_stops += 1;
+            self.agent.stop_command(tick)
+        };
+        self.send_motor(&motor, self.config.wake_sim_realtime);
+        let heartbeat = Duration::from_secs_f64(1.0 / self.config.heartbeat_hz.max(0.01));
+        if self.agent.report_due() || now.duration_since(*last_report_at) >= heartbeat {
+            self.send_report(tick);
+            *last_report_at = now;
+        }
+    }
+
+    /// The realtime loop until shutdown or until `stop()` says so; records
+    /// period statistics (start error against the schedule, overruns).
+    pub fn run_realtime_until(&mut self, mut stop: impl FnMut() -> bool) {
+        let period = Duration::from_secs_f64(1.0 / self.config.rate_hz);
+        let mut next = Instant::now() + period;
+        let mut last_frame_at = None;
+        let mut last_report_at = Instant::now();
+        while !self.stopping() && !stop() {
+            wait_until(next, self.config.spin_margin);
+            let now = Instant::now();
+            let late = now.saturating_duration_since(next);
+            self.stats.record(late.as_nanos() as u64);
+            if late >= period {
+                self.stats.overrun();
+                next = now + period;
+            } else {
+                next += period;
+            }
+            self.tick_realtime(now, &mut last_frame_at, &mut last_report_at);
+        }
+        self.stop_robot();
+    }
+
+    /// Runs in the configured clock mode until shutdown.
+    pub fn run(&mut self) -> Result<(), RuntimeError> {
+        match self.config.clock {
+            ClockMode::Realtime => {
+                self.run_realtime_until(|| false);
+                tracing::info!(robot = self.robot.0, stats = %self.stats.summary(), "realtime loop stopped");
+                Ok(())
+            }
+            ClockMode::Lockstep => loop {
+                if self.step_lockstep()? == StepOutcome::Shutdown {
+                    return Ok(());
+                }
+            },
+        }
+    }
+}
+
+/// Sleeps until `spin_margin` before `deadline`, then spins to it: sleep
+/// wake-up latency on a shared VM is far above the 200 µs jitter goal.
+pub fn wait_until(deadline: Instant, spin_margin: Duration) {
+    let now = Instant::now();
+    if deadline > now + spin_margin {
+        std::thread::sleep(deadline - now - spin_margin);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
