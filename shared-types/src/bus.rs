@@ -91,8 +91,11 @@ impl RunId {
         }
     }
 
-    /// A fresh id from the pid and the clock, unique on this host.
+    /// A fresh id from the pid, a process-wide counter and the clock,
+    /// unique on this host even for runs started in the same nanosecond.
     pub fn fresh(tag: &str) -> RunId {
+        static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let t = crate::header::monotonic_ns();
         let tag: String = tag
             .bytes()
