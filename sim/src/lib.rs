@@ -1,1 +1,26 @@
-//! placeholder
+//! The ELHPlan household simulator: a rapier3d world (rooms, walls with door
+//! gaps, furniture, containers, objects, kinematic robots), the procedural
+//! house and task-suite generator, perception, skills, goal checks, SVG
+//! pictures, and the server that offers all of it as the robot HAL over
+//! iceoryx2 (lockstep or realtime).
+
+pub mod error;
+pub mod goals;
+pub mod grid;
+pub mod house;
+pub mod perception;
+pub mod skills;
+pub mod world;
+
+pub use error::{SimError, TaskError};
+pub use house::House;
+pub use world::{World, WorldConfig};
+pub mod metrics;
+pub mod server;
+pub mod suite;
+pub mod svg;
+
+pub use metrics::EpisodeMetrics;
+pub use server::{ClockMode, ServerConfig, SimServer};
+pub use suite::{load_task, suite_tasks};
+pub mod scripted;

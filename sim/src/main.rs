@@ -1,1 +1,175 @@
-fn main() {}
+//! `elhplan-sim`: serves the robot HAL of one run over iceoryx2 (lockstep
+//! or realtime), writes metrics and an SVG at the end; also regenerates and
+//! lists the task suites.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, ValueEnum};
+use iceoryx2::prelude::ipc;
+use shared_types::bus::{RunId, shutdown_flag};
+use shared_types::task::{Suite, TaskSpec};
+use sim::server::{ClockMode, ServerConfig, SimServer};
+use sim::{World, WorldConfig, house, suite};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum SuiteArg {
+    Transport,
+    Household,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ClockArg {
+    Lockstep,
+    Realtime,
+}
+
+/// rapier3d household simulator serving the ELHPlan robot HAL.
+#[derive(Debug, Parser)]
+#[command(name = "elhplan-sim", version)]
+struct Args {
+    /// Run id: every service lives under elhplan/<run-id>/.
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Task file (JSON).
+    #[arg(long, conflicts_with = "suite")]
+    task: Option<PathBuf>,
+    /// Built-in suite to take the task from.
+    #[arg(long, value_enum)]
+    suite: Option<SuiteArg>,
+    /// Index into the suite.
+    #[arg(long, default_value_t = 0)]
+    index: usize,
+    /// Team size (overrides the task).
+    #[arg(long)]
+    robots: Option<u8>,
+    /// House seed (overrides the task).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Horizon in frames (overrides the task).
+    #[arg(long)]
+    horizon: Option<u32>,
+    /// Clock mode.
+    #[arg(long, value_enum, default_value = "lockstep")]
+    clock: ClockArg,
+    /// Realtime speed-up factor.
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f32,
+    /// Seconds a silent robot is waited for in lockstep.
+    #[arg(long, default_value_t = 10.0)]
+    stall_timeout_s: f64,
+    /// Milliseconds to stay up after the final status.
+    #[arg(long, default_value_t = 500)]
+    grace_ms: u64,
+    /// Run perception every N ticks.
+    #[arg(long, default_value_t = 1)]
+    perception_every: u32,
+    /// Write a top-down SVG with trajectories at the end.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// Write episode metrics (JSON) at the end.
+    #[arg(long)]
+    metrics: Option<PathBuf>,
+    /// Regenerate the suite files under DIR (e.g. sim/suites) and exit.
+    #[arg(long, value_name = "DIR")]
+    write_suites: Option<PathBuf>,
+    /// List the tasks of the suites and exit.
+    #[arg(long)]
+    list: bool,
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if let Some(dir) = &args.write_suites {
+        let paths = suite::write_suites(dir)?;
+        println!("wrote {} task files under {}", paths.len(), dir.display());
+        return Ok(());
+    }
+    if args.list {
+        for s in [Suite::Transport, Suite::Household] {
+            for (i, t) in suite::suite_tasks(s).iter().enumerate() {
+                println!(
+                    "{:<10} {:>2}  {:<44} robots {} horizon {} goal units {}",
+                    s.name(),
+                    i,
+                    t.name,
+                    t.robots,
+                    t.horizon,
+                    t.goal_units()
+                );
+            }
+        }
+        return Ok(());
+    }
+    let mut spec: TaskSpec = match (&args.task, args.suite) {
+        (Some(path), _) => suite::load_task(path)?,
+        (None, Some(s)) => {
+            let s = match s {
+                SuiteArg::Transport => Suite::Transport,
+                SuiteArg::Household => Suite::Household,
+            };
+            let tasks = suite::suite_tasks(s);
+            let n = tasks.len();
+            tasks
+                .into_iter()
+                .nth(args.index)
+                .with_context(|| format!("suite {} has {n} tasks", s.name()))?
+        }
+        (None, None) => bail!("give --task FILE or --suite NAME --index N"),
+    };
+    if let Some(r) = args.robots {
+        spec.robots = r;
+    }
+    if let Some(s) = args.seed {
+        spec.house.seed = s;
+    }
+    if let Some(h) = args.horizon {
+        spec.horizon = h;
+    }
+    let house = house::build(&spec).context("building the task")?;
+    let world = World::new(
+        house,
+        WorldConfig {
+            perception_every: args.perception_every,
+            ..Default::default()
+        },
+    );
+    let run = match &args.run_id {
+        Some(id) => RunId::new(id)?,
+        None => RunId::fresh("sim"),
+    };
+    let cfg = ServerConfig {
+        clock: match args.clock {
+            ClockArg::Lockstep => ClockMode::Lockstep,
+            ClockArg::Realtime => ClockMode::Realtime,
+        },
+        speedup: args.speedup,
+        stall_timeout: Duration::from_secs_f64(args.stall_timeout_s.max(0.001)),
+        grace: Duration::from_millis(args.grace_ms),
+    };
+    let shutdown = shutdown_flag();
+    tracing::info!(run = %run, task = %spec.name, robots = spec.robots, "serving the HAL");
+    let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
+    let metrics = server.run(&shutdown)?;
+    tracing::info!(
+        satisfied = metrics.satisfied,
+        total = metrics.total,
+        frames = metrics.frames,
+        "episode over"
+    );
+    if let Some(path) = &args.metrics {
+        let text = serde_json::to_string_pretty(&metrics)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &args.svg {
+        sim::svg::write_svg(server.world(), path)?;
+    }
+    Ok(())
+}

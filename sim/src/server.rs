@@ -1,0 +1,383 @@
+//! Serving the robot HAL over iceoryx2: the task brief (latched), a sensor
+//! frame per robot per tick, motor commands back, the episode status.
+//! Follows the lockstep protocol of ARCHITECTURE.md exactly, or ticks on
+//! the wall clock in realtime mode.
+
+use crate::error::SimError;
+use crate::metrics::EpisodeMetrics;
+use crate::world::World;
+use iceoryx2::prelude::Service;
+use shared_types::bus::{Bus, RunId, Rx, Topic, Tx, WaitPoint, Waker};
+use shared_types::physical::FRAME_DT_S;
+use shared_types::validate::Validate;
+use shared_types::{EpisodeStatus, MotorCommand, RobotId, SensorFrame, TaskBrief, monotonic_ns};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How simulated time advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClockMode {
+    /// Tick `t+1` starts when every robot sent its command for `t`.
+    Lockstep,
+    /// Ticks follow the wall clock (`FRAME_DT_S / speedup`), using each
+    /// robot's latest command.
+    Realtime,
+}
+
+/// Server knobs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ServerConfig {
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Realtime speed-up factor.
+    pub speedup: f32,
+    /// A robot silent this long (wall) in lockstep is held still and counted.
+    pub stall_timeout: Duration,
+    /// Time the server stays up after the final status, so subscribers read it.
+    pub grace: Duration,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            clock: ClockMode::Lockstep,
+            speedup: 1.0,
+            stall_timeout: Duration::from_secs(10),
+            grace: Duration::from_millis(500),
+        }
+    }
+}
+
+/// Counters of the bus side.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ServerStats {
+    /// Ticks on which at least one robot stalled past the timeout.
+    pub stalls: u64,
+    /// Commands dropped for naming an older tick.
+    pub stale_commands: u64,
+    /// Commands dropped for naming a future tick or failing validation on receipt.
+    pub rejected_commands: u64,
+    /// Publish or wake failures (logged, never fatal).
+    pub send_errors: u64,
+}
+
+/// The simulator as a HAL server on one run's bus.
+pub struct SimServer<S: Service> {
+    world: World,
+    bus: Bus<S>,
+    cfg: ServerConfig,
+    sensors: Vec<Tx<S, SensorFrame>>,
+    motors: Vec<Rx<S, MotorCommand>>,
+    wake_robots: Vec<Waker<S>>,
+    wake_sim: WaitPoint<S>,
+    status_tx: Tx<S, EpisodeStatus>,
+    wake_coordinator: Waker<S>,
+    _brief_tx: Tx<S, TaskBrief>,
+    commands: Vec<MotorCommand>,
+    have: Vec<bool>,
+    absent: Vec<bool>,
+    frames_out_at: Option<Instant>,
+    stats: ServerStats,
+    started: Instant,
+}
+
+impl<S: Service> std::fmt::Debug for SimServer<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimServer")
+            .field("run", self.bus.run())
+            .field("tick", &self.world.tick())
+            .finish()
+    }
+}
+
+/// What one [`SimServer::try_finish_tick`] call found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TickOutcome {
+    /// Still waiting for commands of the current tick.
+    Waiting,
+    /// The tick was simulated; `done` says whether the episode is over.
+    Stepped {
+        /// Episode over (all goals or horizon).
+        done: bool,
+    },
+}
+
+impl<S: Service> SimServer<S> {
+    /// Joins the run's bus as node `sim`, opens every port and publishes the
+    /// task brief (latched, so late subscribers get it).
+    pub fn new(run: &RunId, world: World, cfg: ServerConfig) -> Result<SimServer<S>, SimError> {
+        let bus = Bus::<S>::join(run, "sim")?;
+        let n = world.robot_count();
+        let mut sensors = Vec::with_capacity(n);
+        let mut motors = Vec::with_capacity(n);
+        let mut wake_robots = Vec::with_capacity(n);
+        for r in 0..n {
+            let id = RobotId(r as u8);
+            sensors.push(bus.publisher::<SensorFrame>(Topic::Sensor(id))?);
+            motors.push(bus.subscriber::<MotorCommand>(Topic::Motor(id))?);
+            wake_robots.push(bus.waker(Topic::WakeRobot(id))?);
+        }
+        let wake_sim = bus.wait_point(Topic::WakeSim)?;
+        let status_tx = bus.publisher::<EpisodeStatus>(Topic::Status)?;
+        let wake_coordinator = bus.waker(Topic::WakeCoordinator)?;
+        let mut brief_tx = bus.publisher::<TaskBrief>(Topic::Brief)?;
+        let brief = world.house().brief();
+        brief_tx.publish(|slot, seq| {
+            *slot = brief.clone();
+            slot.header.seq = seq;
+            slot.header.stamp_ns = monotonic_ns();
+        })?;
+        Ok(SimServer {
+            commands: vec![MotorCommand::default(); n],
+            have: vec![false; n],
+            absent: vec![false; n],
+            world,
+            bus,
+            cfg,
+            sensors,
+            motors,
+            wake_robots,
+            wake_sim,
+            status_tx,
+            wake_coordinator,
+            _brief_tx: brief_tx,
+            frames_out_at: None,
+            stats: ServerStats::default(),
+            started: Instant::now(),
+        })
+    }
+
+    /// The simulated world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Bus counters.
+    pub fn stats(&self) -> ServerStats {
+        self.stats
+    }
+
+    /// The run this server belongs to.
+    pub fn run_id(&self) -> &RunId {
+        self.bus.run()
+    }
+
+    /// Lockstep phase 1: publishes `SensorFrame{tick=t}` to every robot and
+    /// wakes each. Idempotent within a tick.
+    pub fn begin_tick(&mut self) {
+        if self.frames_out_at.is_some() {
+            return;
+        }
+        for r in 0..self.sensors.len() {
+            let frame = &self.world.frames()[r];
+            let sent = self.sensors[r].publish(|slot, seq| {
+                slot.clone_from(frame);
+                slot.header.seq = seq;
+                slot.header.stamp_ns = monotonic_ns();
+            });
+            if let Err(e) = sent.map(|_| ()).and_then(|()| self.wake_robots[r].wake()) {
+                self.send_error(&e);
+            }
+        }
+        self.have.iter_mut().for_each(|h| *h = false);
+        self.frames_out_at = Some(Instant::now());
+    }
+
+    fn send_error(&mut self, e: &shared_types::bus::BusError) {
+        self.stats.send_errors += 1;
+        if self.stats.send_errors <= 10 {
+            tracing::warn!("{e}");
+        }
+    }
+
+    /// Reads waiting motor commands: keeps those for the current tick (or,
+    /// in realtime, the newest), drops older ticks and invalid ones.
+    fn drain_commands(&mut self, realtime: bool) {
+        let t = self.world.tick();
+        let limits = self.world.limits();
+        for r in 0..self.motors.len() {
+            let mut stale = 0;
+            let mut rejected = 0;
+            let mut got: Option<MotorCommand> = None;
+            let res = self.motors[r].drain(|c| {
+                if c.header.tick < t && !realtime {
+                    stale += 1;
+                } else if c.header.tick > t && !realtime {
+                    rejected += 1;
+                } else {
+                    // Invalid content is passed on: the world counts it,
+                    // holds the robot still and answers InvalidRequest.
+                    got = Some(*c);
+                }
+            });
+            if let Err(e) = res {
+                self.send_error(&e);
+            }
+            self.stats.stale_commands += stale;
+            self.stats.rejected_commands += rejected;
+            if let Some(c) = got {
+                if c.validate(&limits).is_err() {
+                    tracing::debug!(robot = r, "received an invalid motor command");
+                }
+                self.commands[r] = c;
+                self.have[r] = true;
+                self.absent[r] = false;
+            }
+        }
+    }
+
+    /// Lockstep phase 2, non-blocking: collects commands; once every robot
+    /// answered (or the stall timeout passed) applies them, steps, checks
+    /// goals, publishes `EpisodeStatus{tick=t}` and wakes the coordinator.
+    pub fn try_finish_tick(&mut self) -> TickOutcome {
+        self.begin_tick();
+        self.drain_commands(false);
+        let all = self.have.iter().zip(&self.absent).all(|(h, a)| *h || *a);
+        let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
+        if !all && waited < self.cfg.stall_timeout {
+            return TickOutcome::Waiting;
+        }
+        if !all {
+            self.stats.stalls += 1;
+            for r in 0..self.have.len() {
+                if !self.have[r] && !self.absent[r] {
+                    tracing::warn!(
+                        robot = r,
+                        tick = self.world.tick(),
+                        "robot silent for {:?}: held still until it speaks again",
+                        self.cfg.stall_timeout
+                    );
+                    self.absent[r] = true;
+                }
+            }
+        }
+        self.finish_tick()
+    }
+
+    fn finish_tick(&mut self) -> TickOutcome {
+        for r in 0..self.commands.len() {
+            if !self.have[r] {
+                // hold still: an unknown-robot command would count as invalid,
+                // so send an explicit stop for this robot.
+                self.commands[r] = hold_still(r as u8, self.world.tick());
+            }
+        }
+        self.world.step(&self.commands);
+        let status = *self.world.status();
+        if let Err(e) = self
+            .status_tx
+            .publish(|slot, seq| {
+                *slot = status;
+                slot.header.seq = seq;
+                slot.header.stamp_ns = monotonic_ns();
+            })
+            .map(|_| ())
+            .and_then(|()| self.wake_coordinator.wake())
+        {
+            self.send_error(&e);
+        }
+        self.frames_out_at = None;
+        TickOutcome::Stepped {
+            done: status.done == 1,
+        }
+    }
+
+    /// One whole lockstep tick, blocking on `WakeSim` until every robot's
+    /// command for this tick arrived (or stalls). `Ok(None)` on shutdown.
+    pub fn tick_once(&mut self, shutdown: &AtomicBool) -> Result<Option<bool>, SimError> {
+        self.begin_tick();
+        loop {
+            if let TickOutcome::Stepped { done } = self.try_finish_tick() {
+                return Ok(Some(done));
+            }
+            if shutdown.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
+            let left = self.cfg.stall_timeout.saturating_sub(waited);
+            self.wake_sim.wait(
+                left.min(Duration::from_millis(50))
+                    .max(Duration::from_micros(100)),
+            )?;
+        }
+    }
+
+    /// One realtime tick: newest command of each robot (robots that sent
+    /// none keep their previous one, skills run once per seq), step,
+    /// publish status and the new frames.
+    pub fn tick_realtime(&mut self) -> bool {
+        self.have.iter_mut().for_each(|h| *h = false);
+        self.drain_commands(true);
+        for r in 0..self.commands.len() {
+            self.commands[r].header.tick = self.world.tick();
+            self.have[r] = true;
+        }
+        let done = matches!(self.finish_tick(), TickOutcome::Stepped { done: true });
+        self.begin_tick();
+        self.frames_out_at = None;
+        done
+    }
+
+    /// Runs the episode to the end (or shutdown), then publishes the final
+    /// status once more and waits the grace period.
+    pub fn run(&mut self, shutdown: &AtomicBool) -> Result<EpisodeMetrics, SimError> {
+        self.started = Instant::now();
+        match self.cfg.clock {
+            ClockMode::Lockstep => {
+                while let Some(done) = self.tick_once(shutdown)? {
+                    if done {
+                        break;
+                    }
+                }
+            }
+            ClockMode::Realtime => {
+                let period =
+                    Duration::from_secs_f64(FRAME_DT_S as f64 / self.cfg.speedup.max(1e-3) as f64);
+                self.begin_tick();
+                self.frames_out_at = None;
+                let mut next = Instant::now() + period;
+                while !shutdown.load(Ordering::Relaxed) {
+                    let now = Instant::now();
+                    if now < next {
+                        std::thread::sleep((next - now).min(Duration::from_millis(20)));
+                        continue;
+                    }
+                    next += period;
+                    if self.tick_realtime() {
+                        break;
+                    }
+                }
+            }
+        }
+        if self.world.done() {
+            let status = *self.world.status();
+            let _ = self.status_tx.publish(|slot, seq| {
+                *slot = status;
+                slot.header.seq = seq;
+            });
+            let _ = self.wake_coordinator.wake();
+            let end = Instant::now() + self.cfg.grace;
+            while Instant::now() < end && !shutdown.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+        Ok(self.metrics())
+    }
+
+    /// Metrics so far, with the bus counters.
+    pub fn metrics(&self) -> EpisodeMetrics {
+        let mut m = EpisodeMetrics::from_world(&self.world, self.started.elapsed().as_secs_f64());
+        m.stalls = self.stats.stalls;
+        m.stale_commands = self.stats.stale_commands;
+        m
+    }
+}
+
+/// A valid "hold still" command for robot `r` at tick `t`.
+pub fn hold_still(r: u8, t: u64) -> MotorCommand {
+    MotorCommand {
+        header: shared_types::Header::new(r as u32, 0, t),
+        robot: r,
+        ..Default::default()
+    }
+}

@@ -1,0 +1,309 @@
+//! The two task suites, generated deterministically from seeds and
+//! committed as JSON task files under `sim/suites/<suite>/`, plus loading
+//! and checking of (hand-written) task files.
+
+use crate::error::{SimError, TaskError};
+use crate::house;
+use shared_types::catalog::{self, RoomKind, role};
+use shared_types::task::{GoalPredicateSpec, HouseSpec, RelationSpec, Suite, TaskSpec};
+use std::path::{Path, PathBuf};
+
+/// Horizon of transport tasks, frames (300 s at `FRAME_DT_S`).
+pub const TRANSPORT_HORIZON: u32 = 3000;
+/// Horizon of household tasks, frames.
+pub const HOUSEHOLD_HORIZON: u32 = 1500;
+/// Targets per transport task.
+pub const TRANSPORT_TARGETS: u16 = 10;
+/// Default team size of the suites.
+pub const SUITE_ROBOTS: u8 = 2;
+
+/// Where a suite's committed files live in this source tree.
+pub fn suite_dir(suite: Suite) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("suites")
+        .join(suite.name())
+}
+
+fn classes_with(mask: u8) -> Vec<&'static str> {
+    catalog::CLASSES
+        .iter()
+        .filter(|c| c.has(mask))
+        .map(|c| c.name)
+        .collect()
+}
+
+fn on(class: &str, count: u16, location: &str) -> GoalPredicateSpec {
+    GoalPredicateSpec {
+        relation: RelationSpec::On,
+        class: class.into(),
+        count,
+        location: location.into(),
+    }
+}
+
+fn inside(class: &str, count: u16, location: &str) -> GoalPredicateSpec {
+    GoalPredicateSpec {
+        relation: RelationSpec::Inside,
+        ..on(class, count, location)
+    }
+}
+
+fn transport_task(index: usize) -> TaskSpec {
+    // index bits: family (2) x layout seed (3) x containers (2) x targets (2)
+    let stuff = index % 2 == 1;
+    let rare = (index / 2) % 2 == 1;
+    let layout = (index / 4) % 3;
+    let family = (index / 12) as u8;
+    let seed = 1000 + family as u64 * 100 + layout as u64;
+    let mut rng = fastrand::Rng::with_seed(seed);
+    let rooms = house::choose_rooms(&mut rng, &[RoomKind::Bedroom]);
+    let mut trng = fastrand::Rng::with_seed(seed * 7 + stuff as u64);
+    let pool = classes_with(if stuff { role::STUFF } else { role::FOOD });
+    let mut counts = vec![0u16; pool.len()];
+    for _ in 0..TRANSPORT_TARGETS {
+        counts[trng.usize(..pool.len())] += 1;
+    }
+    let goal = pool
+        .iter()
+        .zip(&counts)
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, n)| on(c, *n, "bed"))
+        .collect();
+    let mut carry = classes_with(role::CARRY);
+    trng.shuffle(&mut carry);
+    let n_carry = if rare { 2 } else { 5 };
+    TaskSpec {
+        name: format!(
+            "transport-{index:02}-f{family}-s{layout}-{}-{}",
+            if rare { "rare" } else { "enough" },
+            if stuff { "stuff" } else { "food" }
+        ),
+        suite: Suite::Transport,
+        house: HouseSpec {
+            seed,
+            rooms: Some(rooms),
+            family,
+        },
+        goal,
+        distractors: Vec::new(),
+        carry_containers: carry.into_iter().take(n_carry).map(String::from).collect(),
+        placement: None,
+        inside_closed: 0.0,
+        robots: SUITE_ROBOTS,
+        horizon: TRANSPORT_HORIZON,
+    }
+}
+
+fn household_task(index: usize) -> TaskSpec {
+    let kind = index / 2;
+    let variant = index % 2;
+    let (title, goal): (&str, Vec<GoalPredicateSpec>) = match (kind, variant) {
+        (0, 0) => (
+            "afternoon-tea",
+            vec![
+                on("cupcake", 1, "coffeetable"),
+                on("pudding", 1, "coffeetable"),
+                on("coffeepot", 1, "coffeetable"),
+                on("juice", 1, "coffeetable"),
+            ],
+        ),
+        (0, _) => (
+            "afternoon-tea",
+            vec![
+                on("cupcake", 2, "coffeetable"),
+                on("poundcake", 1, "coffeetable"),
+                on("coffeepot", 1, "coffeetable"),
+            ],
+        ),
+        (1, 0) => (
+            "wash-dishes",
+            vec![
+                inside("plate", 2, "dishwasher"),
+                inside("cutleryfork", 2, "dishwasher"),
+                inside("coffeepot", 1, "dishwasher"),
+            ],
+        ),
+        (1, _) => (
+            "wash-dishes",
+            vec![
+                inside("plate", 2, "dishwasher"),
+                inside("cutleryfork", 1, "dishwasher"),
+                inside("coffeepot", 1, "dishwasher"),
+            ],
+        ),
+        (2, 0) => (
+            "prepare-meal",
+            vec![
+                on("pancake", 1, "dinnertable"),
+                on("poundcake", 1, "dinnertable"),
+                on("apple", 1, "dinnertable"),
+                on("juice", 1, "dinnertable"),
+            ],
+        ),
+        (2, _) => (
+            "prepare-meal",
+            vec![
+                on("pancake", 2, "dinnertable"),
+                on("pudding", 1, "dinnertable"),
+                on("wine", 1, "dinnertable"),
+            ],
+        ),
+        (3, 0) => (
+            "put-groceries",
+            vec![
+                inside("apple", 2, "fridge"),
+                inside("juice", 1, "fridge"),
+                inside("wine", 1, "fridge"),
+                inside("pudding", 1, "fridge"),
+            ],
+        ),
+        (3, _) => (
+            "put-groceries",
+            vec![
+                inside("apple", 1, "fridge"),
+                inside("juice", 1, "fridge"),
+                inside("pudding", 1, "fridge"),
+                inside("cupcake", 1, "fridge"),
+            ],
+        ),
+        (_, 0) => (
+            "setup-dinner-table",
+            vec![
+                on("plate", 2, "dinnertable"),
+                on("cutleryfork", 2, "dinnertable"),
+                on("wine", 1, "dinnertable"),
+            ],
+        ),
+        _ => (
+            "setup-dinner-table",
+            vec![
+                on("plate", 1, "dinnertable"),
+                on("cutleryfork", 2, "dinnertable"),
+                on("juice", 1, "dinnertable"),
+                on("wine", 1, "dinnertable"),
+            ],
+        ),
+    };
+    let seed = 2000 + kind as u64 * 10 + variant as u64;
+    let mut rng = fastrand::Rng::with_seed(seed);
+    let needed: Vec<RoomKind> = goal
+        .iter()
+        .filter_map(|g| house::room_holding(&g.location))
+        .chain([RoomKind::Kitchen, RoomKind::Diningroom])
+        .collect();
+    let rooms = house::choose_rooms(&mut rng, &needed);
+    let mut pool: Vec<&str> = classes_with(role::HOUSEHOLD)
+        .into_iter()
+        .filter(|c| !goal.iter().any(|g| g.class == *c))
+        .collect();
+    rng.shuffle(&mut pool);
+    TaskSpec {
+        name: format!("household-{index:02}-{title}"),
+        suite: Suite::Household,
+        house: HouseSpec {
+            seed,
+            rooms: Some(rooms),
+            family: variant as u8,
+        },
+        goal,
+        distractors: pool.into_iter().take(3).map(String::from).collect(),
+        carry_containers: vec!["wicker_basket".into(), "tea_tray".into()],
+        placement: None,
+        inside_closed: 0.4,
+        robots: SUITE_ROBOTS,
+        horizon: HOUSEHOLD_HORIZON,
+    }
+}
+
+/// Every task of a suite, generated from fixed seeds: the committed files
+/// under [`suite_dir`] are exactly this (a test checks it).
+pub fn suite_tasks(suite: Suite) -> Vec<TaskSpec> {
+    match suite {
+        Suite::Transport => (0..24).map(transport_task).collect(),
+        Suite::Household => (0..10).map(household_task).collect(),
+    }
+}
+
+/// The canonical JSON text of a task file.
+pub fn task_json(spec: &TaskSpec) -> String {
+    // Serialising a plain struct of strings and numbers cannot fail.
+    serde_json::to_string_pretty(spec).unwrap_or_default() + "\n"
+}
+
+/// File name of a task inside its suite directory.
+pub fn task_file_name(spec: &TaskSpec) -> String {
+    format!("{}.json", spec.name)
+}
+
+/// Writes every suite's task files under `dir/<suite>/`, returning the paths.
+pub fn write_suites(dir: &Path) -> Result<Vec<PathBuf>, SimError> {
+    let mut out = Vec::new();
+    for suite in [Suite::Transport, Suite::Household] {
+        let sdir = dir.join(suite.name());
+        std::fs::create_dir_all(&sdir).map_err(|source| SimError::Io {
+            path: sdir.display().to_string(),
+            source,
+        })?;
+        for spec in suite_tasks(suite) {
+            let path = sdir.join(task_file_name(&spec));
+            std::fs::write(&path, task_json(&spec)).map_err(|source| SimError::Io {
+                path: path.display().to_string(),
+                source,
+            })?;
+            out.push(path);
+        }
+    }
+    Ok(out)
+}
+
+/// Parses and checks a task from JSON text; `origin` names it in errors.
+/// Unknown room types and classes are reported with the field path.
+pub fn parse_task(text: &str, origin: &str) -> Result<TaskSpec, TaskError> {
+    let json_err = |source| TaskError::Json {
+        path: origin.to_string(),
+        source,
+    };
+    let value: serde_json::Value = serde_json::from_str(text).map_err(json_err)?;
+    check_room_names(&value)?;
+    let spec: TaskSpec = serde_json::from_value(value).map_err(json_err)?;
+    // Building the house checks every class, role, count and capacity.
+    house::build(&spec)?;
+    Ok(spec)
+}
+
+fn check_room_names(value: &serde_json::Value) -> Result<(), TaskError> {
+    let unknown = |field: String, v: &serde_json::Value| -> Result<(), TaskError> {
+        match v.as_str() {
+            Some(s) if serde_json::from_value::<RoomKind>(v.clone()).is_ok() => {
+                let _ = s;
+                Ok(())
+            }
+            _ => Err(TaskError::UnknownRoom {
+                field,
+                name: v.as_str().map_or_else(|| v.to_string(), String::from),
+            }),
+        }
+    };
+    if let Some(rooms) = value.pointer("/house/rooms").and_then(|r| r.as_array()) {
+        for (i, r) in rooms.iter().enumerate() {
+            unknown(format!("house.rooms[{i}]"), r)?;
+        }
+    }
+    if let Some(places) = value.get("placement").and_then(|p| p.as_array()) {
+        for (i, p) in places.iter().enumerate() {
+            if let Some(r) = p.get("room") {
+                unknown(format!("placement[{i}].room"), r)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads and checks a task file.
+pub fn load_task(path: &Path) -> Result<TaskSpec, TaskError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TaskError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_task(&text, &path.display().to_string())
+}
