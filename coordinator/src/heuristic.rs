@@ -1,1 +1,526 @@
-//! (being written)
+//! The built-in reasoner: answers every request by rule from the request's
+//! state snapshot, in the same text form an LLM would write, so it goes
+//! through the same parser and validator. It is the baseline, the fallback
+//! when an LLM answer is unusable, and the test double for the whole cycle.
+//!
+//! Rules, in order: put a held target into a held carry-container; grab the
+//! nearest unclaimed target still needed (fetching a carry-container first
+//! when a transport trip pays for it); deliver when hands are full or
+//! nothing more is known; otherwise explore the nearest unexplored room or
+//! check the nearest unchecked closed container, followed by `replan`.
+
+use crate::memory::{CaseLibrary, StateEstimate};
+use crate::prompt;
+use crate::reasoner::{
+    AnswerNotes, BoxFuture, ChainProposal, Reasoner, ReasonerAnswer, ReasonerError,
+    ReasonerRequest, RequestKind, Usage,
+};
+use crate::space::{self, feasible};
+use crate::tokens;
+use shared_types::catalog::{self, role};
+use shared_types::physical::CONTAINER_CAPACITY;
+use shared_types::{Action, ClassId, ObjectId, RobotId, RoomId};
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Default longest chain the rules write.
+pub const DEFAULT_CHAIN_LEN: usize = 10;
+
+/// A carry-container is fetched only if it is at most this much farther
+/// than the nearest target (metres).
+const CONTAINER_DETOUR_M: f32 = 6.0;
+
+/// What other robots' chains already claim (their remaining actions and the
+/// action they are executing).
+#[derive(Clone, Debug, Default)]
+struct Claims {
+    objects: BTreeSet<ObjectId>,
+    rooms: BTreeSet<RoomId>,
+    units: BTreeMap<ClassId, usize>,
+}
+
+impl Claims {
+    fn add_actions<'a>(
+        &mut self,
+        state: &StateEstimate,
+        actions: impl Iterator<Item = &'a Action>,
+    ) {
+        for a in actions {
+            match *a {
+                Action::Grab { object, class } => {
+                    self.objects.insert(object);
+                    let held = state
+                        .objects
+                        .get(&object)
+                        .is_some_and(|o| o.held_by.is_some());
+                    if !held {
+                        *self.units.entry(class).or_default() += 1;
+                    }
+                }
+                Action::Check { object, .. } => {
+                    self.objects.insert(object);
+                }
+                Action::Explore { room, .. } => {
+                    self.rooms.insert(room);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn of_others(req: &ReasonerRequest, exclude: &[RobotId]) -> Claims {
+        let mut c = Claims::default();
+        for (i, ch) in req.chains.iter().enumerate() {
+            let r = RobotId(i as u8);
+            if exclude.contains(&r) {
+                continue;
+            }
+            if let Some(ch) = ch {
+                c.add_actions(&req.state, ch.remaining().iter());
+            }
+            if let Some(d) = req.state.robots.get(i).and_then(|rb| rb.doing) {
+                c.add_actions(&req.state, std::iter::once(&d));
+            }
+        }
+        c
+    }
+}
+
+fn dist(a: (f32, f32), b: (f32, f32)) -> f32 {
+    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+}
+
+fn has_role(class: ClassId, r: u8) -> bool {
+    catalog::class(class).is_some_and(|c| c.has(r))
+}
+
+/// Objects of each class still needed: open goal units minus what is held or claimed.
+fn need(s: &StateEstimate, claims: &Claims) -> BTreeMap<ClassId, usize> {
+    let mut need: BTreeMap<ClassId, usize> = BTreeMap::new();
+    for g in &s.goals {
+        *need.entry(g.class).or_default() += (g.count as usize).saturating_sub(g.done.len());
+    }
+    for o in s.objects.values().filter(|o| o.held_by.is_some()) {
+        if let Some(n) = need.get_mut(&o.class) {
+            *n = n.saturating_sub(1);
+        }
+    }
+    for (c, u) in &claims.units {
+        if let Some(n) = need.get_mut(c) {
+            *n = n.saturating_sub(*u);
+        }
+    }
+    need
+}
+
+/// Goal location for an object class (first goal of that class with room left).
+fn location_for(s: &StateEstimate, class: ClassId) -> Option<ObjectId> {
+    s.goals
+        .iter()
+        .find(|g| g.class == class && g.done.len() < g.count as usize)
+        .or_else(|| s.goals.iter().find(|g| g.class == class))
+        .map(|g| g.location)
+}
+
+/// One robot's chain, planned on a private copy of ŝ_t.
+fn plan_robot(
+    state: &StateEstimate,
+    robot: RobotId,
+    claims: &Claims,
+    max_len: usize,
+) -> (String, Vec<Action>) {
+    let mut s = state.clone();
+    if let Some(d) = s.robots.get(robot.index()).and_then(|rb| rb.doing) {
+        space::predict(&mut s, robot, &d);
+    }
+    let mut actions: Vec<Action> = Vec::new();
+    let mut intention: Vec<String> = Vec::new();
+    let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
+    let max_len = max_len.max(2);
+    while actions.len() + 2 <= max_len {
+        let Some(rb) = s.robots.get(robot.index()).cloned() else {
+            break;
+        };
+        let here = (rb.pose.x, rb.pose.y);
+        let hands: Vec<ObjectId> = rb.held.iter().flatten().copied().collect();
+        let container = hands.iter().copied().find(|h| {
+            s.objects
+                .get(h)
+                .is_some_and(|o| has_role(o.class, role::CARRY))
+                && !is_target(&s, *h)
+        });
+        let targets_held: Vec<ObjectId> = hands
+            .iter()
+            .copied()
+            .filter(|h| Some(*h) != container)
+            .chain(rb.carried.iter().copied())
+            .collect();
+        // 1. Load the held container.
+        if let Some(c) = container {
+            let loose = hands.iter().any(|h| *h != c);
+            if loose && rb.carried.len() < CONTAINER_CAPACITY {
+                let a = Action::PutIn {
+                    object: c,
+                    class: s.objects.get(&c).map_or(ClassId(0), |o| o.class),
+                };
+                if feasible(&s, robot, &a).is_ok() {
+                    push(&mut s, robot, &mut actions, a);
+                    continue;
+                }
+            }
+        }
+        let dest = targets_held
+            .first()
+            .and_then(|t| s.objects.get(t))
+            .and_then(|o| location_for(&s, o.class));
+        let can_take = hands.len() < 2;
+        // 2. Grab the nearest needed target.
+        let n = need(&s, claims);
+        let mut avail: Vec<(f32, ObjectId, ClassId)> = s
+            .objects
+            .values()
+            .filter(|o| n.get(&o.class).copied().unwrap_or(0) > 0)
+            .filter(|o| !claims.objects.contains(&o.id))
+            .filter(|o| dest.is_none() || location_for(&s, o.class) == dest)
+            .filter(|o| {
+                feasible(
+                    &s,
+                    robot,
+                    &Action::Grab {
+                        object: o.id,
+                        class: o.class,
+                    },
+                )
+                .is_ok()
+            })
+            .filter_map(|o| {
+                let (_, x, y) = s.locate(o.id)?;
+                Some((dist(here, (x, y)), o.id, o.class))
+            })
+            .collect();
+        avail.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        if can_take {
+            if let Some(&(d0, id, class)) = avail.first() {
+                // Fetch a carry-container first when the trip pays for it.
+                if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
+                    let mut boxes: Vec<(f32, ObjectId, ClassId)> = s
+                        .objects
+                        .values()
+                        .filter(|o| has_role(o.class, role::CARRY) && !is_target(&s, o.id))
+                        .filter(|o| !claims.objects.contains(&o.id))
+                        .filter(|o| {
+                            feasible(
+                                &s,
+                                robot,
+                                &Action::Grab {
+                                    object: o.id,
+                                    class: o.class,
+                                },
+                            )
+                            .is_ok()
+                        })
+                        .filter_map(|o| {
+                            let (_, x, y) = s.locate(o.id)?;
+                            Some((dist(here, (x, y)), o.id, o.class))
+                        })
+                        .collect();
+                    boxes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    if let Some(&(db, bid, bclass)) = boxes.first() {
+                        if db <= d0 + CONTAINER_DETOUR_M {
+                            intention.push(format!(
+                                "carry several targets in {} ({bid})",
+                                catalog::class_name(bclass)
+                            ));
+                            push(
+                                &mut s,
+                                robot,
+                                &mut actions,
+                                Action::Grab {
+                                    object: bid,
+                                    class: bclass,
+                                },
+                            );
+                            continue;
+                        }
+                    }
+                }
+                let a = Action::Grab { object: id, class };
+                if feasible(&s, robot, &a).is_ok() {
+                    intention.push(format!("fetch {} ({id})", catalog::class_name(class)));
+                    push(&mut s, robot, &mut actions, a);
+                    continue;
+                }
+            }
+        }
+        // 3. Deliver what is held.
+        if !targets_held.is_empty() {
+            let Some(loc) = dest.and_then(|d| s.fixtures.get(&d).cloned()) else {
+                break;
+            };
+            if loc.is_container && !loc.open {
+                push(
+                    &mut s,
+                    robot,
+                    &mut actions,
+                    Action::Check {
+                        object: loc.id,
+                        class: loc.class,
+                    },
+                );
+            }
+            let a = if s.transport {
+                Action::Transport {
+                    object: loc.id,
+                    class: loc.class,
+                }
+            } else {
+                Action::Put {
+                    object: loc.id,
+                    class: loc.class,
+                }
+            };
+            intention.push(format!(
+                "deliver to {} ({})",
+                catalog::class_name(loc.class),
+                loc.id
+            ));
+            push(&mut s, robot, &mut actions, a);
+            continue;
+        }
+        // 4. Search: nearest unexplored room or unchecked closed container.
+        if n.values().all(|v| *v == 0) {
+            break;
+        }
+        let mut options: Vec<(f32, Action)> = Vec::new();
+        for r in s.rooms.iter().filter(|r| !r.explored) {
+            if claims.rooms.contains(&r.id) || explored_here.contains(&r.id) {
+                continue;
+            }
+            if let Some(c) = s.room_center(r.id) {
+                options.push((
+                    dist(here, c),
+                    Action::Explore {
+                        room: r.id,
+                        kind: r.kind,
+                    },
+                ));
+            }
+        }
+        let rooms_left = !options.is_empty();
+        for f in s
+            .fixtures
+            .values()
+            .filter(|f| f.is_container && !f.open && !f.checked)
+        {
+            if claims.objects.contains(&f.id) {
+                continue;
+            }
+            // Transport targets mostly lie in the open: rooms first there.
+            if s.transport && rooms_left {
+                continue;
+            }
+            if let Some((_, x, y)) = s.locate(f.id) {
+                let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
+                let penalty = if room_unexplored { 4.0 } else { 0.0 };
+                options.push((
+                    dist(here, (x, y)) + penalty,
+                    Action::Check {
+                        object: f.id,
+                        class: f.class,
+                    },
+                ));
+            }
+        }
+        options.sort_by(|a, b| {
+            a.0.total_cmp(&b.0)
+                .then(a.1.to_string().cmp(&b.1.to_string()))
+        });
+        if let Some((_, a)) = options.first().copied() {
+            if let Action::Explore { room, .. } = a {
+                explored_here.insert(room);
+            }
+            intention.push(match a {
+                Action::Explore { room, kind } => {
+                    format!("explore {kind} ({room}) to find targets")
+                }
+                other => format!(
+                    "look inside {} ({})",
+                    catalog::class_name(class_of(&other)),
+                    other.object().map_or(0, |o| o.0)
+                ),
+            });
+            actions.push(a);
+            actions.push(Action::Replan);
+        }
+        break;
+    }
+    if actions.is_empty() {
+        actions.push(Action::Wait);
+        intention.push("nothing useful is known; wait for teammates' observations".into());
+    }
+    (intention.join(", then "), actions)
+}
+
+fn class_of(a: &Action) -> ClassId {
+    ClassId(a.to_wire().2)
+}
+
+fn is_target(s: &StateEstimate, id: ObjectId) -> bool {
+    s.objects
+        .get(&id)
+        .is_some_and(|o| s.goals.iter().any(|g| g.class == o.class))
+}
+
+fn push(s: &mut StateEstimate, robot: RobotId, actions: &mut Vec<Action>, a: Action) {
+    space::predict(s, robot, &a);
+    actions.push(a);
+}
+
+fn proposal(
+    robot: RobotId,
+    intention: String,
+    actions: &[Action],
+    with_intention: bool,
+) -> ChainProposal {
+    ChainProposal {
+        robot,
+        intention: if with_intention {
+            intention
+        } else {
+            String::new()
+        },
+        actions: actions.iter().map(|a| a.to_string()).collect(),
+    }
+}
+
+/// Answers `req` by rule: one proposal per robot asked about, and a short reason.
+pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal>, String) {
+    let s = &req.state;
+    match &req.kind {
+        RequestKind::Construct { robots } => {
+            let mut claims = Claims::of_others(req, robots);
+            let mut out = Vec::new();
+            for &r in robots {
+                let (i, a) = plan_robot(s, r, &claims, max_len);
+                claims.add_actions(s, a.iter());
+                out.push(proposal(r, i, &a, req.with_intention));
+            }
+            (
+                out,
+                "nearest needed targets first; unexplored rooms split between robots".into(),
+            )
+        }
+        RequestKind::Refine { robot, .. } | RequestKind::Insert { robot, .. } => {
+            let claims = Claims::of_others(req, &[*robot]);
+            let (i, a) = plan_robot(s, *robot, &claims, max_len);
+            (
+                vec![proposal(*robot, i, &a, req.with_intention)],
+                "replanned from what is known now".into(),
+            )
+        }
+        RequestKind::Resolve { robots, .. } => {
+            let mut claims = Claims::of_others(req, robots);
+            // A robot already executing keeps its current action; plan it first.
+            let mut order = robots.to_vec();
+            order.sort_by_key(|r| s.robots.get(r.index()).is_none_or(|rb| rb.doing.is_none()));
+            let mut out = Vec::new();
+            for r in order {
+                if let Some(d) = s.robots.get(r.index()).and_then(|rb| rb.doing) {
+                    claims.add_actions(s, std::iter::once(&d));
+                }
+                let (i, a) = plan_robot(s, r, &claims, max_len);
+                claims.add_actions(s, a.iter());
+                out.push(proposal(r, i, &a, req.with_intention));
+            }
+            out.sort_by_key(|p| robots.iter().position(|r| *r == p.robot));
+            (
+                out,
+                "each object and room is claimed by one robot only".into(),
+            )
+        }
+        RequestKind::NextAction { robot } => {
+            let claims = Claims::of_others(req, &[*robot]);
+            let (i, a) = plan_robot(s, *robot, &claims, max_len);
+            (
+                vec![proposal(
+                    *robot,
+                    i,
+                    &a[..1.min(a.len())],
+                    req.with_intention,
+                )],
+                "first step of the rule-based plan".into(),
+            )
+        }
+    }
+}
+
+/// The heuristic answer with estimated token usage: the tokens the rendered
+/// prompt and an answer in the template's JSON shape would have cost.
+pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> ReasonerAnswer {
+    let (proposals, reason) = plan_request(req, max_len);
+    let p = prompt::render(req, cases);
+    let json = prompt::answer_json(req.kind.stage(), &proposals, &reason);
+    let usage = Usage {
+        prompt_tokens: tokens::count(&p.system) + tokens::count(&p.user),
+        completion_tokens: tokens::count(&json.to_string()),
+        cached_prompt_tokens: 0,
+        estimated: true,
+    };
+    ReasonerAnswer {
+        proposals,
+        reason,
+        usage,
+        latency: Duration::ZERO,
+        notes: AnswerNotes {
+            calls: 0,
+            json_valid: true,
+            ..AnswerNotes::default()
+        },
+    }
+}
+
+/// The rule-based reasoner.
+#[derive(Clone, Debug)]
+pub struct HeuristicReasoner {
+    cases: Arc<CaseLibrary>,
+    max_chain_len: usize,
+}
+
+impl Default for HeuristicReasoner {
+    fn default() -> Self {
+        HeuristicReasoner::new()
+    }
+}
+
+impl HeuristicReasoner {
+    /// A heuristic reasoner with the embedded case library (for token accounting).
+    pub fn new() -> HeuristicReasoner {
+        HeuristicReasoner {
+            cases: Arc::new(CaseLibrary::load()),
+            max_chain_len: DEFAULT_CHAIN_LEN,
+        }
+    }
+
+    /// Caps the chains it writes (at least 2: an action and `replan`).
+    pub fn with_max_chain_len(mut self, n: usize) -> HeuristicReasoner {
+        self.max_chain_len = n.max(2);
+        self
+    }
+
+    /// Answers synchronously (what `call` does inside its future).
+    pub fn answer_now(&self, req: &ReasonerRequest) -> ReasonerAnswer {
+        answer(req, &self.cases, self.max_chain_len)
+    }
+}
+
+impl Reasoner for HeuristicReasoner {
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+
+    fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
+        let me = self.clone();
+        Box::pin(async move { Ok(me.answer_now(&req)) })
+    }
+}

@@ -1,1 +1,633 @@
-//! (being written)
+//! Prompt rendering (Templates 1-4 of the paper plus the stepwise baseline)
+//! and answer parsing. Layout for prompt caching: the system message is the
+//! static part (role, world facts, grammar, rules, the stage's task and
+//! output format) and is byte-identical for every call of a stage; the user
+//! message holds what changes (selected examples, goal, state, chains,
+//! action space, the request), rendered compactly with names and ids.
+
+use crate::memory::cases::prompt_text;
+use crate::memory::{CaseLibrary, StateEstimate};
+use crate::reasoner::{ChainProposal, ReasonerRequest, RequestKind, Stage};
+use crate::space;
+use serde_json::{Value, json};
+use shared_types::catalog;
+use shared_types::{ActionChain, ObjectId, RobotId, RoomId};
+use std::fmt::Write as _;
+use std::sync::OnceLock;
+use thiserror::Error;
+
+/// A rendered prompt: chat messages plus the JSON schema of the expected answer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prompt {
+    /// Static part (cacheable prefix).
+    pub system: String,
+    /// Changing part.
+    pub user: String,
+    /// Stage it serves.
+    pub stage: Stage,
+    /// JSON schema of the answer (usable as OpenAI `response_format` `json_schema`).
+    pub schema: Value,
+}
+
+struct Templates {
+    common: String,
+    stages: [String; 5],
+}
+
+fn templates() -> &'static Templates {
+    static T: OnceLock<Templates> = OnceLock::new();
+    T.get_or_init(|| Templates {
+        common: prompt_text("common.txt", include_str!("../../prompts/common.txt")),
+        stages: [
+            prompt_text(
+                "construction.txt",
+                include_str!("../../prompts/construction.txt"),
+            ),
+            prompt_text(
+                "refinement.txt",
+                include_str!("../../prompts/refinement.txt"),
+            ),
+            prompt_text("insertion.txt", include_str!("../../prompts/insertion.txt")),
+            prompt_text("conflict.txt", include_str!("../../prompts/conflict.txt")),
+            prompt_text("stepwise.txt", include_str!("../../prompts/stepwise.txt")),
+        ],
+    })
+}
+
+fn stage_index(stage: Stage) -> usize {
+    Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0)
+}
+
+/// The static system message of a stage.
+pub fn system_text(stage: Stage) -> String {
+    let t = templates();
+    format!(
+        "{}\n{}",
+        t.common.trim_end(),
+        t.stages[stage_index(stage)].trim_end()
+    )
+}
+
+fn room_name(s: &StateEstimate, r: RoomId) -> String {
+    s.rooms
+        .get(r.index())
+        .map_or(format!("room ({r})"), |x| format!("{} ({})", x.kind, r))
+}
+
+fn obj_name(s: &StateEstimate, id: ObjectId) -> String {
+    let class = s
+        .fixtures
+        .get(&id)
+        .map(|f| f.class)
+        .or_else(|| s.objects.get(&id).map(|o| o.class));
+    match class {
+        Some(c) => format!("{} ({})", catalog::class_name(c), id),
+        None => format!("object ({id})"),
+    }
+}
+
+fn chain_text(actions: &[shared_types::Action]) -> String {
+    let v: Vec<String> = actions.iter().map(|a| a.to_string()).collect();
+    serde_json::to_string(&v).unwrap_or_default()
+}
+
+fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
+    let s = &req.state;
+    out.push_str("## Goal\n");
+    for (i, g) in s.goals.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "goal {i}: {} x {} {} {}: {} done",
+            g.count,
+            catalog::class_name(g.class),
+            if g.inside { "inside" } else { "on" },
+            obj_name(s, g.location),
+            g.done.len()
+        );
+    }
+    out.push_str("## Rooms\n");
+    let rooms: Vec<String> = s
+        .rooms
+        .iter()
+        .map(|r| {
+            format!(
+                "{} ({}) {}",
+                r.kind,
+                r.id,
+                if r.explored { "explored" } else { "unexplored" }
+            )
+        })
+        .collect();
+    let _ = writeln!(out, "{}", rooms.join("; "));
+    let containers: Vec<String> = s
+        .fixtures
+        .values()
+        .filter(|f| f.is_container)
+        .map(|f| {
+            format!(
+                "{} in {}: {}",
+                obj_name(s, f.id),
+                room_name(s, f.room),
+                if f.open {
+                    "open"
+                } else if f.checked {
+                    "closed, checked"
+                } else {
+                    "closed, unchecked"
+                }
+            )
+        })
+        .collect();
+    if !containers.is_empty() {
+        let _ = writeln!(out, "## Closed containers\n{}", containers.join("; "));
+    }
+    out.push_str("## Objects seen\n");
+    if s.objects.is_empty() {
+        out.push_str("none yet\n");
+    }
+    for o in s.objects.values() {
+        let mut line = obj_name(s, o.id);
+        if let Some(h) = o.held_by {
+            if h.is_none() {
+                line.push_str(" held by another robot");
+            } else {
+                let _ = write!(line, " held by robot {h}");
+            }
+        } else if o.lost {
+            line.push_str(" not found where last seen");
+        } else {
+            if let Some(c) = o.inside {
+                let _ = write!(line, " inside {}", obj_name(s, c));
+            } else if let Some(f) = o.on {
+                let _ = write!(line, " on {}", obj_name(s, f));
+            }
+            if let Some(r) = o.room {
+                let _ = write!(line, " in {}", room_name(s, r));
+            }
+            let _ = write!(line, " at ({:.1}, {:.1})", o.pos[0], o.pos[1]);
+        }
+        if o.at_goal {
+            line.push_str(" [at goal]");
+        }
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out.push_str("## Robots\n");
+    for rb in &s.robots {
+        let hands: Vec<String> = rb
+            .held
+            .iter()
+            .map(|h| h.map_or("empty".to_string(), |h| obj_name(s, h)))
+            .collect();
+        let _ = write!(
+            out,
+            "robot {}: in {} at ({:.1}, {:.1}); hands: {}",
+            rb.id,
+            rb.room.map_or("a doorway".to_string(), |r| room_name(s, r)),
+            rb.pose.x,
+            rb.pose.y,
+            hands.join(", ")
+        );
+        if !rb.carried.is_empty() {
+            let c: Vec<String> = rb.carried.iter().map(|c| obj_name(s, *c)).collect();
+            let _ = write!(out, "; in its container: {}", c.join(", "));
+        }
+        if let Some(d) = rb.doing {
+            let _ = write!(out, "; doing {d}");
+        }
+        out.push('\n');
+    }
+    for r in focus {
+        if let Some(h) = s.history.get(r.index()).filter(|h| !h.is_empty()) {
+            let _ = writeln!(out, "## Recent observations of robot {r}");
+            for o in h.iter().rev().take(4).rev() {
+                let mut line = format!("t={}", o.tick);
+                if let Some(room) = o.room {
+                    let _ = write!(line, " in {}", room_name(s, room));
+                }
+                if !o.seen.is_empty() {
+                    let seen: Vec<String> =
+                        o.seen.iter().take(8).map(|x| obj_name(s, *x)).collect();
+                    let _ = write!(line, "; saw {}", seen.join(", "));
+                }
+                if let Some(e) = o.explored {
+                    let _ = write!(line, "; finished exploring {}", room_name(s, e));
+                }
+                if let Some(st) = &o.status {
+                    let _ = write!(line, "; action {st}");
+                }
+                out.push_str(&line);
+                out.push('\n');
+            }
+        }
+    }
+    let chains: Vec<String> = req
+        .chains
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| c.as_ref().map(|c| (i, c)))
+        .map(|(i, c)| {
+            let mut line = format!("robot {i} (iteration {})", c.iteration);
+            if req.with_intention && !c.intention.is_empty() {
+                let _ = write!(line, " intention \"{}\"", c.intention);
+            }
+            let _ = write!(
+                line,
+                "; executed {}; remaining {}",
+                chain_text(c.executed()),
+                chain_text(c.remaining())
+            );
+            line
+        })
+        .collect();
+    if !chains.is_empty() {
+        let _ = writeln!(out, "## Action chains\n{}", chains.join("\n"));
+    }
+    for r in focus {
+        let space: Vec<String> = space::action_space(s, *r)
+            .iter()
+            .map(|a| a.to_string())
+            .collect();
+        let _ = writeln!(out, "## Action space of robot {r}\n{}", space.join(" | "));
+    }
+}
+
+fn chain_line(c: &ActionChain, with_intention: bool) -> String {
+    let mut s = String::new();
+    if with_intention && !c.intention.is_empty() {
+        let _ = write!(s, "intention \"{}\"; ", c.intention);
+    }
+    let _ = write!(
+        s,
+        "executed {}; remaining {}",
+        chain_text(c.executed()),
+        chain_text(c.remaining())
+    );
+    s
+}
+
+/// Renders the prompt of a request; examples are chosen from `cases` by situation.
+pub fn render(req: &ReasonerRequest, cases: &CaseLibrary) -> Prompt {
+    let stage = req.kind.stage();
+    let mut user = String::new();
+    let selected = cases.select(req);
+    if !selected.is_empty() {
+        user.push_str("## Examples\n");
+        for c in selected {
+            user.push_str(c.text.trim());
+            user.push_str("\n\n");
+        }
+    }
+    let focus: Vec<RobotId> = match &req.kind {
+        RequestKind::Construct { robots } => robots.clone(),
+        RequestKind::Refine { robot, .. }
+        | RequestKind::Insert { robot, .. }
+        | RequestKind::NextAction { robot } => vec![*robot],
+        RequestKind::Resolve { robots, .. } => robots.to_vec(),
+    };
+    render_state(&mut user, req, &focus);
+    user.push_str("## Request\n");
+    match &req.kind {
+        RequestKind::Construct { robots } => {
+            let ids: Vec<String> = robots.iter().map(|r| r.to_string()).collect();
+            let _ = writeln!(
+                user,
+                "Assign an action chain to robot(s) {}.",
+                ids.join(", ")
+            );
+        }
+        RequestKind::Refine {
+            robot,
+            chain,
+            failed,
+            reason,
+        } => {
+            let _ = writeln!(
+                user,
+                "Robot {robot}: action {failed} cannot be executed: {reason}.\nIts chain: {}\nGive the refined chain from that action on.",
+                chain_line(chain, req.with_intention)
+            );
+        }
+        RequestKind::Insert { robot, chain } => {
+            let _ = writeln!(
+                user,
+                "Robot {robot} reached `replan`. Its chain: {}\nGive the actions that replace the `replan` and what follows it.",
+                chain_line(chain, req.with_intention)
+            );
+        }
+        RequestKind::Resolve {
+            robots,
+            chains,
+            conflict,
+        } => {
+            let _ = writeln!(
+                user,
+                "Conflict between robot {} (agent 0) and robot {} (agent 1): {conflict}.\nAgent 0 chain: {}\nAgent 1 chain: {}\nGive both new chains.",
+                robots[0],
+                robots[1],
+                chain_line(&chains[0], req.with_intention),
+                chain_line(&chains[1], req.with_intention)
+            );
+        }
+        RequestKind::NextAction { robot } => {
+            let _ = writeln!(user, "Choose the next action of robot {robot}.");
+        }
+    }
+    Prompt {
+        system: system_text(stage),
+        user,
+        stage,
+        schema: schema(stage),
+    }
+}
+
+fn strict(props: Value, required: &[&str]) -> Value {
+    json!({
+        "type": "object",
+        "properties": props,
+        "required": required,
+        "additionalProperties": false
+    })
+}
+
+/// JSON schema of a stage's answer (strict-mode compatible).
+pub fn schema(stage: Stage) -> Value {
+    let text = json!({"type": "string"});
+    let chain = json!({"type": "array", "items": {"type": "string"}});
+    match stage {
+        Stage::Construction => strict(
+            json!({
+                "reason": text,
+                "robot_id_task_pairs": {
+                    "type": "array",
+                    "items": strict(
+                        json!({"robot_id": {"type": "integer"}, "intention": text, "action_chain": chain}),
+                        &["robot_id", "intention", "action_chain"],
+                    )
+                }
+            }),
+            &["reason", "robot_id_task_pairs"],
+        ),
+        Stage::Refinement | Stage::Insertion => strict(
+            json!({"inference_process": text, "intention": text, "action_chain": chain}),
+            &["inference_process", "intention", "action_chain"],
+        ),
+        Stage::Conflict => strict(
+            json!({
+                "reason_agent0": text, "action_chain0": chain, "intention0": text,
+                "reason_agent1": text, "action_chain1": chain, "intention1": text
+            }),
+            &[
+                "reason_agent0",
+                "action_chain0",
+                "intention0",
+                "reason_agent1",
+                "action_chain1",
+                "intention1",
+            ],
+        ),
+        Stage::Stepwise => strict(
+            json!({"reason": text, "action": text}),
+            &["reason", "action"],
+        ),
+    }
+}
+
+/// The answer a reasoner would write for these proposals, in the stage's
+/// template shape (the heuristic's completion-token estimate; test doubles).
+pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> Value {
+    let first = proposals.first();
+    let chain = |p: Option<&ChainProposal>| json!(p.map(|p| p.actions.clone()).unwrap_or_default());
+    let intention =
+        |p: Option<&ChainProposal>| json!(p.map(|p| p.intention.clone()).unwrap_or_default());
+    match stage {
+        Stage::Construction => json!({
+            "reason": reason,
+            "robot_id_task_pairs": proposals.iter().map(|p| json!({
+                "robot_id": p.robot.0, "intention": p.intention, "action_chain": p.actions
+            })).collect::<Vec<_>>()
+        }),
+        Stage::Refinement | Stage::Insertion => json!({
+            "inference_process": reason, "intention": intention(first), "action_chain": chain(first)
+        }),
+        Stage::Conflict => json!({
+            "reason_agent0": reason, "action_chain0": chain(first), "intention0": intention(first),
+            "reason_agent1": reason, "action_chain1": chain(proposals.get(1)), "intention1": intention(proposals.get(1))
+        }),
+        Stage::Stepwise => json!({
+            "reason": reason,
+            "action": first.and_then(|p| p.actions.first().cloned()).unwrap_or_default()
+        }),
+    }
+}
+
+/// Why an answer's JSON could not be mapped to proposals.
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+pub enum AnswerError {
+    /// The top level is not an object (or array of pairs for construction).
+    #[error("expected a JSON object")]
+    NotAnObject,
+    /// A required field is absent.
+    #[error("missing field `{0}`")]
+    Missing(&'static str),
+    /// A robot id that is not one of the robots asked about.
+    #[error("robot id `{0}` is not one of the robots asked about")]
+    UnknownRobot(String),
+    /// No robots were given to map the answer onto.
+    #[error("no robots to map the answer onto")]
+    NoRobots,
+}
+
+/// Reads a robot id written as `0`, `"0"`, `"robot 0"`, `"Agent0"`, `"robot_0"`.
+pub fn parse_robot_id(v: &Value) -> Option<RobotId> {
+    match v {
+        Value::Number(n) => n.as_u64().and_then(|n| u8::try_from(n).ok()).map(RobotId),
+        Value::String(s) => {
+            let digits: String = s
+                .chars()
+                .skip_while(|c| !c.is_ascii_digit())
+                .take_while(|c| c.is_ascii_digit())
+                .collect();
+            digits.parse::<u8>().ok().map(RobotId)
+        }
+        _ => None,
+    }
+}
+
+fn get<'a>(o: &'a serde_json::Map<String, Value>, keys: &[&str]) -> Option<&'a Value> {
+    keys.iter().find_map(|k| {
+        o.get(*k).or_else(|| {
+            o.iter()
+                .find(|(key, _)| {
+                    key.eq_ignore_ascii_case(k)
+                        || key
+                            .replace(['_', ' '], "")
+                            .eq_ignore_ascii_case(&k.replace('_', ""))
+                })
+                .map(|(_, v)| v)
+        })
+    })
+}
+
+fn text(v: Option<&Value>) -> String {
+    match v {
+        Some(Value::String(s)) => s.clone(),
+        Some(Value::Null) | None => String::new(),
+        Some(other) => other.to_string(),
+    }
+}
+
+/// Action texts from an array of strings, a single string, or a
+/// comma/newline separated string.
+fn actions(v: Option<&Value>) -> Option<Vec<String>> {
+    match v? {
+        Value::Array(items) => Some(
+            items
+                .iter()
+                .map(|i| match i {
+                    Value::String(s) => s.trim().to_string(),
+                    other => other.to_string(),
+                })
+                .filter(|s| !s.is_empty())
+                .collect(),
+        ),
+        Value::String(s) => Some(
+            s.split(['\n', ';'])
+                .flat_map(|l| {
+                    if l.matches('[').count() > 1 {
+                        l.split(',').map(str::to_string).collect::<Vec<_>>()
+                    } else {
+                        vec![l.to_string()]
+                    }
+                })
+                .map(|x| x.trim().to_string())
+                .filter(|x| !x.is_empty())
+                .collect(),
+        ),
+        _ => None,
+    }
+}
+
+/// Maps a stage's answer JSON onto proposals for `robots` (the robots asked
+/// about, in request order). Tolerant of id spellings, key case and chains
+/// written as one string; strict about which robots may be named.
+pub fn parse_answer(
+    stage: Stage,
+    json: &Value,
+    robots: &[RobotId],
+) -> Result<Vec<ChainProposal>, AnswerError> {
+    let first = *robots.first().ok_or(AnswerError::NoRobots)?;
+    match stage {
+        Stage::Construction => {
+            let pairs = match json {
+                Value::Array(a) => a,
+                Value::Object(o) => {
+                    match get(o, &["robot_id_task_pairs", "assignments", "tasks", "pairs"]) {
+                        Some(Value::Array(a)) => a,
+                        _ => {
+                            // A single pair at the top level.
+                            if get(o, &["action_chain"]).is_some() {
+                                return parse_answer(Stage::Refinement, json, &robots[..1]);
+                            }
+                            return Err(AnswerError::Missing("robot_id_task_pairs"));
+                        }
+                    }
+                }
+                _ => return Err(AnswerError::NotAnObject),
+            };
+            let mut out = Vec::new();
+            for (i, p) in pairs.iter().enumerate() {
+                let Value::Object(o) = p else { continue };
+                let robot = match get(o, &["robot_id", "robot", "agent", "agent_id", "id"]) {
+                    Some(v) => {
+                        parse_robot_id(v).ok_or_else(|| AnswerError::UnknownRobot(v.to_string()))?
+                    }
+                    None => *robots.get(i).ok_or(AnswerError::Missing("robot_id"))?,
+                };
+                if !robots.contains(&robot) {
+                    return Err(AnswerError::UnknownRobot(robot.to_string()));
+                }
+                let acts = actions(get(o, &["action_chain", "actions", "chain", "plan"]))
+                    .ok_or(AnswerError::Missing("action_chain"))?;
+                out.push(ChainProposal {
+                    robot,
+                    intention: text(get(o, &["intention", "intent"])),
+                    actions: acts,
+                });
+            }
+            if out.is_empty() {
+                return Err(AnswerError::Missing("robot_id_task_pairs"));
+            }
+            Ok(out)
+        }
+        Stage::Refinement | Stage::Insertion => {
+            let Value::Object(o) = json else {
+                return Err(AnswerError::NotAnObject);
+            };
+            let acts = actions(get(o, &["action_chain", "actions", "chain", "plan"]))
+                .ok_or(AnswerError::Missing("action_chain"))?;
+            Ok(vec![ChainProposal {
+                robot: first,
+                intention: text(get(o, &["intention", "intent"])),
+                actions: acts,
+            }])
+        }
+        Stage::Conflict => {
+            let Value::Object(o) = json else {
+                return Err(AnswerError::NotAnObject);
+            };
+            let second = *robots.get(1).ok_or(AnswerError::NoRobots)?;
+            let mut out = Vec::new();
+            for (k, robot) in [(0usize, first), (1, second)] {
+                let ck = [
+                    format!("action_chain{k}"),
+                    format!("action_chain_{k}"),
+                    format!("agent{k}_action_chain"),
+                ];
+                let ik = [
+                    format!("intention{k}"),
+                    format!("intention_{k}"),
+                    format!("agent{k}_intention"),
+                ];
+                let ck: Vec<&str> = ck.iter().map(String::as_str).collect();
+                let ik: Vec<&str> = ik.iter().map(String::as_str).collect();
+                let acts = actions(get(o, &ck)).ok_or(AnswerError::Missing("action_chain0/1"))?;
+                out.push(ChainProposal {
+                    robot,
+                    intention: text(get(o, &ik)),
+                    actions: acts,
+                });
+            }
+            Ok(out)
+        }
+        Stage::Stepwise => {
+            let acts = match json {
+                Value::String(s) => vec![s.clone()],
+                Value::Object(o) => actions(get(o, &["action", "next_action", "action_chain"]))
+                    .ok_or(AnswerError::Missing("action"))?,
+                _ => return Err(AnswerError::NotAnObject),
+            };
+            Ok(vec![ChainProposal {
+                robot: first,
+                intention: String::new(),
+                actions: acts.into_iter().take(1).collect(),
+            }])
+        }
+    }
+}
+
+/// The free-text reasoning field of an answer, for logs.
+pub fn answer_reason(stage: Stage, json: &Value) -> String {
+    let Value::Object(o) = json else {
+        return String::new();
+    };
+    match stage {
+        Stage::Construction | Stage::Stepwise => text(get(o, &["reason"])),
+        Stage::Refinement | Stage::Insertion => text(get(o, &["inference_process", "reason"])),
+        Stage::Conflict => format!(
+            "{} | {}",
+            text(get(o, &["reason_agent0"])),
+            text(get(o, &["reason_agent1"]))
+        ),
+    }
+}

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 use shared_types::catalog::RoomKind;
-use shared_types::{ClassId, ObjectId, Pose, RobotId, RoomId};
+use shared_types::{Action, ClassId, ObjectId, Pose, RobotId, RoomId};
 use std::collections::BTreeMap;
 
 /// One room of the plan.
@@ -60,6 +60,10 @@ pub struct ObjectBelief {
     pub at_goal: bool,
     /// Tick of the last sighting.
     pub last_seen: u64,
+    /// A robot went there and it was not found (or could not be reached):
+    /// its position is unknown until it is seen again.
+    #[serde(default)]
+    pub lost: bool,
 }
 
 /// One robot as the coordinator knows it.
@@ -77,6 +81,12 @@ pub struct RobotBelief {
     pub carried: Vec<ObjectId>,
     /// Metres moved.
     pub distance_m: f32,
+    /// The action the coordinator dispatched and the robot is executing.
+    #[serde(default)]
+    pub doing: Option<Action>,
+    /// A report from this robot has been merged.
+    #[serde(default)]
+    pub reported: bool,
 }
 
 /// One goal predicate and the team's estimate of its progress.
@@ -113,4 +123,22 @@ pub struct StateEstimate {
     pub robots: Vec<RobotBelief>,
     /// Goal predicates.
     pub goals: Vec<GoalBelief>,
+    /// Per-robot bounded observation history (index = robot id), oldest first.
+    #[serde(default)]
+    pub history: Vec<Vec<Observation>>,
+}
+
+/// One noteworthy report of one robot, kept for prompts ("recent observations").
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Tick of the report.
+    pub tick: u64,
+    /// Room the robot was in.
+    pub room: Option<RoomId>,
+    /// Objects newly seen or changed.
+    pub seen: Vec<ObjectId>,
+    /// Room the robot finished exploring.
+    pub explored: Option<RoomId>,
+    /// Status change, as text (`succeeded`, `failed: not-found`).
+    pub status: Option<String>,
 }
