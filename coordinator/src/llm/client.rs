@@ -1,0 +1,470 @@
+//! The OpenAI-compatible chat client: one POST to `{base_url}/chat/completions`
+//! per attempt, with a per-call timeout, bounded retries (exponential backoff
+//! with jitter; `Retry-After` honoured on 429), a concurrency limit, and an
+//! automatic downgrade of `response_format` when a server rejects it.
+//!
+//! Cancellation: every method returns a future that owns its HTTP request;
+//! dropping the future aborts the request and closes its connection.
+
+use super::config::{LlmConfig, StructuredOutput};
+use crate::reasoner::Usage;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::time::Duration;
+use thiserror::Error;
+use tokio::sync::Semaphore;
+
+/// Header that carries the reasoner request id, so a test server can tie a
+/// chat call back to the planning request it serves. Harmless to real servers.
+pub const REQUEST_ID_HEADER: &str = "x-elhplan-request-id";
+
+/// One chat message of the OpenAI wire format.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChatMessage {
+    /// `system`, `user` or `assistant`.
+    pub role: String,
+    /// The text.
+    pub content: String,
+}
+
+impl ChatMessage {
+    /// A system message.
+    pub fn system(content: impl Into<String>) -> Self {
+        ChatMessage {
+            role: "system".into(),
+            content: content.into(),
+        }
+    }
+
+    /// A user message.
+    pub fn user(content: impl Into<String>) -> Self {
+        ChatMessage {
+            role: "user".into(),
+            content: content.into(),
+        }
+    }
+
+    /// An assistant message (a previous answer, quoted back in a repair call).
+    pub fn assistant(content: impl Into<String>) -> Self {
+        ChatMessage {
+            role: "assistant".into(),
+            content: content.into(),
+        }
+    }
+}
+
+/// The JSON schema the answer must follow, for `json_schema` mode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ResponseSchema {
+    /// Schema name (`[a-zA-Z0-9_-]`, as OpenAI requires).
+    pub name: String,
+    /// The JSON schema itself.
+    pub schema: Value,
+}
+
+/// A successful chat completion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChatResponse {
+    /// `choices[0].message.content` (empty when the server sent none).
+    pub content: String,
+    /// `choices[0].finish_reason`; `length` means the answer was cut off.
+    pub finish_reason: Option<String>,
+    /// Tokens as the server reported them (zero and `estimated` if it did not).
+    pub usage: Usage,
+}
+
+impl ChatResponse {
+    /// Whether the server stopped because it hit `max_tokens`.
+    pub fn truncated(&self) -> bool {
+        self.finish_reason.as_deref() == Some("length")
+    }
+}
+
+/// Attempt bookkeeping across one or more calls, so notes survive errors.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CallStats {
+    /// HTTP attempts made.
+    pub calls: u32,
+    /// Attempts that were retries after a transport failure.
+    pub retries: u32,
+    /// Usage summed over the attempts that returned a completion.
+    pub usage: Usage,
+}
+
+/// Why a chat call failed for good.
+#[derive(Debug, Error)]
+pub enum ChatError {
+    /// Timed out on every attempt.
+    #[error("timed out after {attempts} attempts")]
+    Timeout {
+        /// Attempts made.
+        attempts: u32,
+    },
+    /// Could not connect, or the connection dropped, on every attempt.
+    #[error("connection failed after {attempts} attempts: {message}")]
+    Connection {
+        /// Attempts made.
+        attempts: u32,
+        /// Last error.
+        message: String,
+    },
+    /// The server answered with an error status (after retries for 429/5xx).
+    #[error("HTTP {status}: {body}")]
+    Status {
+        /// Status code.
+        status: u16,
+        /// Start of the body.
+        body: String,
+    },
+    /// 200, but the body is not a chat completion.
+    #[error("bad response body: {0}")]
+    BadBody(String),
+    /// The request could not be built (bad URL...).
+    #[error("request: {0}")]
+    Request(String),
+}
+
+impl ChatError {
+    /// Errors that mean "this configuration cannot work" (bad key, wrong URL or model).
+    pub fn is_config(&self) -> bool {
+        matches!(self, ChatError::Status { status, .. } if matches!(status, 401 | 403 | 404))
+            || matches!(self, ChatError::Request(_))
+    }
+}
+
+#[derive(Deserialize)]
+struct WireResponse {
+    #[serde(default)]
+    choices: Vec<WireChoice>,
+    #[serde(default)]
+    usage: Option<WireUsage>,
+}
+
+#[derive(Deserialize)]
+struct WireChoice {
+    #[serde(default)]
+    message: Option<WireMessage>,
+    #[serde(default)]
+    finish_reason: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct WireMessage {
+    #[serde(default)]
+    content: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct WireUsage {
+    #[serde(default)]
+    prompt_tokens: u64,
+    #[serde(default)]
+    completion_tokens: u64,
+    #[serde(default)]
+    prompt_tokens_details: Option<WireDetails>,
+}
+
+#[derive(Deserialize)]
+struct WireDetails {
+    #[serde(default)]
+    cached_tokens: Option<u64>,
+}
+
+/// Parses a chat-completion body; never panics on foreign input.
+pub fn parse_completion(body: &str) -> Result<ChatResponse, ChatError> {
+    let wire: WireResponse =
+        serde_json::from_str(body).map_err(|e| ChatError::BadBody(format!("{e}")))?;
+    let choice = wire
+        .choices
+        .into_iter()
+        .next()
+        .ok_or_else(|| ChatError::BadBody("no choices".into()))?;
+    let usage = match wire.usage {
+        Some(u) => Usage {
+            prompt_tokens: u.prompt_tokens,
+            completion_tokens: u.completion_tokens,
+            cached_prompt_tokens: u
+                .prompt_tokens_details
+                .and_then(|d| d.cached_tokens)
+                .unwrap_or(0),
+            estimated: false,
+        },
+        None => Usage {
+            estimated: true,
+            ..Usage::default()
+        },
+    };
+    Ok(ChatResponse {
+        content: choice.message.and_then(|m| m.content).unwrap_or_default(),
+        finish_reason: choice.finish_reason,
+        usage,
+    })
+}
+
+/// The async client. Cheap to share behind an `Arc`; all state is internal.
+pub struct ChatClient {
+    cfg: LlmConfig,
+    http: reqwest::Client,
+    permits: Semaphore,
+    mode: AtomicU8,
+}
+
+enum Attempt {
+    Done(ChatResponse),
+    /// Retry after this long (or the backoff when `None`).
+    Retry(Option<Duration>, ChatError),
+    /// The server rejected `response_format`: try the weaker mode now.
+    Downgrade,
+    Fail(ChatError),
+}
+
+impl ChatClient {
+    /// Builds a client; fails only if the TLS backend cannot start.
+    pub fn new(cfg: LlmConfig) -> Result<Self, ChatError> {
+        let http = reqwest::Client::builder()
+            .build()
+            .map_err(|e| ChatError::Request(e.to_string()))?;
+        let permits = Semaphore::new(cfg.max_concurrency.max(1));
+        let mode = AtomicU8::new(cfg.structured_output.to_u8());
+        Ok(ChatClient {
+            cfg,
+            http,
+            permits,
+            mode,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &LlmConfig {
+        &self.cfg
+    }
+
+    /// The structured-output mode now in use (after any downgrade).
+    pub fn structured_output(&self) -> StructuredOutput {
+        StructuredOutput::from_u8(self.mode.load(Ordering::Relaxed))
+    }
+
+    /// The request body for `messages` under the current mode.
+    pub fn body(&self, messages: &[ChatMessage], schema: Option<&ResponseSchema>) -> Value {
+        let mut body = json!({
+            "model": self.cfg.model,
+            "messages": messages,
+            "temperature": self.cfg.temperature,
+        });
+        // `body` is a JSON object literal, so `as_object_mut` always succeeds.
+        if let Some(obj) = body.as_object_mut() {
+            if let Some(seed) = self.cfg.seed {
+                obj.insert("seed".into(), json!(seed));
+            }
+            if let Some(max) = self.cfg.max_tokens {
+                obj.insert("max_tokens".into(), json!(max));
+            }
+            if let Some(cp) = self.cfg.cache_prompt {
+                obj.insert("cache_prompt".into(), json!(cp));
+            }
+            match (self.structured_output(), schema) {
+                (StructuredOutput::JsonSchema, Some(s)) => {
+                    obj.insert(
+                        "response_format".into(),
+                        json!({
+                            "type": "json_schema",
+                            "json_schema": {
+                                "name": s.name,
+                                "schema": s.schema,
+                                "strict": self.cfg.schema_strict,
+                            }
+                        }),
+                    );
+                }
+                (StructuredOutput::JsonSchema, None) | (StructuredOutput::JsonObject, _) => {
+                    obj.insert("response_format".into(), json!({"type": "json_object"}));
+                }
+                (StructuredOutput::None, _) => {}
+            }
+        }
+        body
+    }
+
+    /// One chat completion with retries. `stats` is updated even on error.
+    /// Dropping the returned future cancels the HTTP request in flight.
+    pub async fn complete(
+        &self,
+        messages: &[ChatMessage],
+        schema: Option<&ResponseSchema>,
+        request_id: Option<u64>,
+        stats: &mut CallStats,
+    ) -> Result<ChatResponse, ChatError> {
+        let mut failures = 0u32;
+        loop {
+            stats.calls += 1;
+            match self.attempt(messages, schema, request_id).await {
+                Attempt::Done(resp) => {
+                    stats.usage.add(&resp.usage);
+                    return Ok(resp);
+                }
+                Attempt::Downgrade => {
+                    let cur = self.structured_output();
+                    match cur.downgrade() {
+                        Some(next) => {
+                            tracing::warn!(
+                                from = ?cur,
+                                to = ?next,
+                                "server rejected response_format; downgrading"
+                            );
+                            let _ = self.mode.compare_exchange(
+                                cur.to_u8(),
+                                next.to_u8(),
+                                Ordering::Relaxed,
+                                Ordering::Relaxed,
+                            );
+                        }
+                        None => {
+                            return Err(ChatError::Status {
+                                status: 400,
+                                body: "response_format rejected in every mode".into(),
+                            });
+                        }
+                    }
+                }
+                Attempt::Fail(e) => return Err(e),
+                Attempt::Retry(after, e) => {
+                    if failures >= self.cfg.max_retries {
+                        return Err(e);
+                    }
+                    let delay = after.unwrap_or_else(|| self.backoff(failures));
+                    tracing::debug!(error = %e, ?delay, "retrying chat call");
+                    failures += 1;
+                    stats.retries += 1;
+                    tokio::time::sleep(delay).await;
+                }
+            }
+        }
+    }
+
+    /// Exponential backoff with equal jitter: half fixed, half random.
+    fn backoff(&self, failures: u32) -> Duration {
+        let exp = self
+            .cfg
+            .backoff_base_ms
+            .saturating_mul(1u64 << failures.min(20));
+        let capped = exp.min(self.cfg.backoff_cap_ms).max(1);
+        let half = capped / 2;
+        Duration::from_millis(half + fastrand::u64(0..=capped - half))
+    }
+
+    async fn attempt(
+        &self,
+        messages: &[ChatMessage],
+        schema: Option<&ResponseSchema>,
+        request_id: Option<u64>,
+    ) -> Attempt {
+        let Ok(_permit) = self.permits.acquire().await else {
+            return Attempt::Fail(ChatError::Request("client closed".into()));
+        };
+        let body = self.body(messages, schema);
+        let mut rb = self
+            .http
+            .post(self.cfg.chat_url())
+            .timeout(self.cfg.timeout())
+            .json(&body);
+        if let Some(key) = &self.cfg.api_key {
+            rb = rb.bearer_auth(key);
+        }
+        if let Some(id) = request_id {
+            rb = rb.header(REQUEST_ID_HEADER, id.to_string());
+        }
+        let resp = match rb.send().await {
+            Ok(r) => r,
+            Err(e) => return self.classify_transport(e),
+        };
+        let status = resp.status().as_u16();
+        let retry_after = resp
+            .headers()
+            .get(reqwest::header::RETRY_AFTER)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s >= 0.0)
+            .map(|s| {
+                Duration::from_secs_f64(s)
+                    .min(Duration::from_millis(self.cfg.backoff_cap_ms.max(1000)))
+            });
+        let text = match resp.text().await {
+            Ok(t) => t,
+            Err(e) => return self.classify_transport(e),
+        };
+        match status {
+            200..=299 => match parse_completion(&text) {
+                Ok(r) => Attempt::Done(r),
+                Err(e) => Attempt::Fail(e),
+            },
+            429 => Attempt::Retry(
+                retry_after,
+                ChatError::Status {
+                    status,
+                    body: snippet(&text),
+                },
+            ),
+            500..=599 => Attempt::Retry(
+                None,
+                ChatError::Status {
+                    status,
+                    body: snippet(&text),
+                },
+            ),
+            400 | 422
+                if mentions_response_format(&text)
+                    && self.structured_output() != StructuredOutput::None =>
+            {
+                Attempt::Downgrade
+            }
+            _ => Attempt::Fail(ChatError::Status {
+                status,
+                body: snippet(&text),
+            }),
+        }
+    }
+
+    fn classify_transport(&self, e: reqwest::Error) -> Attempt {
+        // Never include the URL's query or headers: reqwest's Display has neither the key nor the body.
+        if e.is_builder() {
+            return Attempt::Fail(ChatError::Request(e.to_string()));
+        }
+        let attempts = self.cfg.max_retries + 1;
+        if e.is_timeout() {
+            Attempt::Retry(None, ChatError::Timeout { attempts })
+        } else {
+            Attempt::Retry(
+                None,
+                ChatError::Connection {
+                    attempts,
+                    message: error_chain(&e),
+                },
+            )
+        }
+    }
+}
+
+fn mentions_response_format(body: &str) -> bool {
+    let b = body.to_ascii_lowercase();
+    b.contains("response_format") || b.contains("json_schema") || b.contains("response format")
+}
+
+fn snippet(s: &str) -> String {
+    let mut out: String = s.chars().take(300).collect();
+    if out.len() < s.len() {
+        out.push('…');
+    }
+    out
+}
+
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut msg = e.to_string();
+    let mut src = e.source();
+    while let Some(s) = src {
+        msg.push_str(": ");
+        msg.push_str(&s.to_string());
+        src = s.source();
+    }
+    msg
+}

@@ -1,0 +1,173 @@
+//! [`LlmConfig`]: where the OpenAI-compatible server is and how to talk to it.
+//! Defaults come from the environment so a run can be pointed at another
+//! server without editing a config file; the API key is never serialized
+//! nor printed.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::time::Duration;
+
+/// Default base URL when `OPENAI_BASE_URL` is unset: the local script's server.
+pub const DEFAULT_BASE_URL: &str = "http://127.0.0.1:8080/v1";
+/// Default model when `ELHPLAN_LLM_MODEL` is unset.
+pub const DEFAULT_MODEL: &str = "gpt-4o-mini";
+
+/// How the answer's JSON shape is asked for. Servers differ: OpenAI and
+/// llama.cpp take `json_schema`, older vLLM/Ollama builds only `json_object`;
+/// the client downgrades automatically when a server rejects the mode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StructuredOutput {
+    /// `response_format: {type: json_schema, json_schema: {name, schema, strict}}`.
+    #[default]
+    JsonSchema,
+    /// `response_format: {type: json_object}`.
+    JsonObject,
+    /// No `response_format`; the prompt alone asks for JSON.
+    None,
+}
+
+impl StructuredOutput {
+    /// The next weaker mode, used after the server rejected this one.
+    pub fn downgrade(self) -> Option<StructuredOutput> {
+        match self {
+            StructuredOutput::JsonSchema => Some(StructuredOutput::JsonObject),
+            StructuredOutput::JsonObject => Some(StructuredOutput::None),
+            StructuredOutput::None => None,
+        }
+    }
+
+    pub(crate) fn to_u8(self) -> u8 {
+        match self {
+            StructuredOutput::JsonSchema => 0,
+            StructuredOutput::JsonObject => 1,
+            StructuredOutput::None => 2,
+        }
+    }
+
+    pub(crate) fn from_u8(v: u8) -> StructuredOutput {
+        match v {
+            0 => StructuredOutput::JsonSchema,
+            1 => StructuredOutput::JsonObject,
+            _ => StructuredOutput::None,
+        }
+    }
+}
+
+/// Everything the LLM reasoner needs to reach a server. Kebab-case in
+/// config files; every field has a default so a partial file works.
+#[derive(Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", default)]
+pub struct LlmConfig {
+    /// Base URL up to and including `/v1` (env `OPENAI_BASE_URL`).
+    pub base_url: String,
+    /// Bearer token (env `OPENAI_API_KEY`). Never serialized, never printed.
+    #[serde(skip_serializing)]
+    pub api_key: Option<String>,
+    /// Model name sent to the server (env `ELHPLAN_LLM_MODEL`).
+    pub model: String,
+    /// Sampling temperature; 0 for reproducible plans.
+    pub temperature: f32,
+    /// Sampling seed, for servers that honour it.
+    pub seed: Option<u64>,
+    /// Cap on completion tokens per call.
+    pub max_tokens: Option<u32>,
+    /// Wall-clock limit of one HTTP call, milliseconds.
+    pub timeout_ms: u64,
+    /// Transport retries per call (timeouts, connection errors, 429, 5xx).
+    pub max_retries: u32,
+    /// First backoff delay, milliseconds; doubles each retry.
+    pub backoff_base_ms: u64,
+    /// Longest backoff delay (and longest honoured `Retry-After`), milliseconds.
+    pub backoff_cap_ms: u64,
+    /// HTTP calls in flight at once, over all requests of this reasoner.
+    pub max_concurrency: usize,
+    /// How the JSON shape is asked for (downgraded automatically on rejection).
+    pub structured_output: StructuredOutput,
+    /// `strict` flag of the `json_schema` response format.
+    pub schema_strict: bool,
+    /// llama.cpp's `cache_prompt` extra field; `None` leaves it out.
+    pub cache_prompt: Option<bool>,
+    /// Repair calls after an unusable answer (the design uses one).
+    pub max_repairs: u32,
+    /// Answer with the heuristic when the LLM fails, so the episode goes on.
+    pub fallback: bool,
+}
+
+fn env_nonempty(key: &str) -> Option<String> {
+    std::env::var(key).ok().filter(|v| !v.trim().is_empty())
+}
+
+impl Default for LlmConfig {
+    fn default() -> Self {
+        LlmConfig {
+            base_url: env_nonempty("OPENAI_BASE_URL").unwrap_or_else(|| DEFAULT_BASE_URL.into()),
+            api_key: env_nonempty("OPENAI_API_KEY"),
+            model: env_nonempty("ELHPLAN_LLM_MODEL").unwrap_or_else(|| DEFAULT_MODEL.into()),
+            temperature: 0.0,
+            seed: Some(1),
+            max_tokens: Some(1024),
+            timeout_ms: 60_000,
+            max_retries: 3,
+            backoff_base_ms: 250,
+            backoff_cap_ms: 8_000,
+            max_concurrency: 4,
+            structured_output: StructuredOutput::JsonSchema,
+            schema_strict: true,
+            cache_prompt: None,
+            max_repairs: 1,
+            fallback: true,
+        }
+    }
+}
+
+impl LlmConfig {
+    /// A config for a given server and model, other fields default (key from env).
+    pub fn for_server(base_url: impl Into<String>, model: impl Into<String>) -> Self {
+        LlmConfig {
+            base_url: base_url.into(),
+            model: model.into(),
+            ..LlmConfig::default()
+        }
+    }
+
+    /// Per-call timeout as a `Duration`.
+    pub fn timeout(&self) -> Duration {
+        Duration::from_millis(self.timeout_ms.max(1))
+    }
+
+    /// The chat endpoint: `{base_url}/chat/completions`.
+    pub fn chat_url(&self) -> String {
+        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+    }
+}
+
+impl fmt::Debug for LlmConfig {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("LlmConfig")
+            .field("base_url", &self.base_url)
+            .field(
+                "api_key",
+                &if self.api_key.is_some() {
+                    "<set>"
+                } else {
+                    "<unset>"
+                },
+            )
+            .field("model", &self.model)
+            .field("temperature", &self.temperature)
+            .field("seed", &self.seed)
+            .field("max_tokens", &self.max_tokens)
+            .field("timeout_ms", &self.timeout_ms)
+            .field("max_retries", &self.max_retries)
+            .field("backoff_base_ms", &self.backoff_base_ms)
+            .field("backoff_cap_ms", &self.backoff_cap_ms)
+            .field("max_concurrency", &self.max_concurrency)
+            .field("structured_output", &self.structured_output)
+            .field("schema_strict", &self.schema_strict)
+            .field("cache_prompt", &self.cache_prompt)
+            .field("max_repairs", &self.max_repairs)
+            .field("fallback", &self.fallback)
+            .finish()
+    }
+}

@@ -1,0 +1,88 @@
+//! The codec of real runs: the planning core's templates
+//! (`crate::prompt::render`), its shape parser (`crate::prompt::parse_answer`)
+//! and its action space (`crate::space::resolve_proposal`), so the LLM and
+//! the heuristic are judged by the same rules.
+
+use super::client::ResponseSchema;
+use super::{DecodeError, Decoded, LlmConfig, LlmReasoner, PromptCodec, RenderedPrompt};
+use crate::heuristic::HeuristicReasoner;
+use crate::memory::CaseLibrary;
+use crate::prompt;
+use crate::reasoner::{ReasonerError, ReasonerRequest, RequestKind};
+use crate::space;
+use serde_json::Value;
+use shared_types::RobotId;
+use std::sync::Arc;
+
+/// [`PromptCodec`] over the planning core's prompts and action space.
+#[derive(Clone, Debug)]
+pub struct CoreCodec {
+    cases: Arc<CaseLibrary>,
+}
+
+impl CoreCodec {
+    /// A codec drawing few-shot cases from `cases`.
+    pub fn new(cases: Arc<CaseLibrary>) -> Self {
+        CoreCodec { cases }
+    }
+}
+
+/// The robots a request asks about, in answer order.
+pub fn asked_robots(kind: &RequestKind) -> Vec<RobotId> {
+    match kind {
+        RequestKind::Construct { robots } => robots.clone(),
+        RequestKind::Refine { robot, .. }
+        | RequestKind::Insert { robot, .. }
+        | RequestKind::NextAction { robot } => vec![*robot],
+        RequestKind::Resolve { robots, .. } => robots.to_vec(),
+    }
+}
+
+impl PromptCodec for CoreCodec {
+    fn render(&self, req: &ReasonerRequest) -> RenderedPrompt {
+        let p = prompt::render(req, &self.cases);
+        RenderedPrompt {
+            system: p.system,
+            user: p.user,
+            schema: Some(ResponseSchema {
+                name: format!("elhplan_{}", p.stage.name()),
+                schema: p.schema,
+            }),
+        }
+    }
+
+    fn decode(&self, req: &ReasonerRequest, answer: &Value) -> Result<Decoded, DecodeError> {
+        let robots = asked_robots(&req.kind);
+        let mut proposals = prompt::parse_answer(req.kind.stage(), answer, &robots)
+            .map_err(|e| DecodeError::Shape(vec![e.to_string()]))?;
+        let mut errs = Vec::new();
+        for p in &mut proposals {
+            match space::resolve_proposal(&req.state, p.robot, &p.actions) {
+                // Canonical text: the planner's own parse of it cannot fail.
+                Ok(actions) => p.actions = actions.iter().map(ToString::to_string).collect(),
+                Err(es) => errs.extend(es.iter().map(|e| format!("robot {}, {e}", p.robot.0))),
+            }
+        }
+        if errs.is_empty() {
+            Ok(Decoded {
+                proposals,
+                reason: prompt::answer_reason(req.kind.stage(), answer),
+            })
+        } else {
+            Err(DecodeError::Actions(errs))
+        }
+    }
+}
+
+impl LlmReasoner {
+    /// The reasoner of real runs: the core's prompts with the embedded case
+    /// library, and the heuristic as fallback.
+    pub fn with_core(config: LlmConfig) -> Result<LlmReasoner, ReasonerError> {
+        let cases = Arc::new(CaseLibrary::load());
+        LlmReasoner::new(
+            config,
+            Arc::new(CoreCodec::new(cases)),
+            Some(Arc::new(HeuristicReasoner::new())),
+        )
+    }
+}
