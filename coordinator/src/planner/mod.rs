@@ -881,3 +881,10 @@ impl Planner {
         self.pending.get(&id).map(|p| p.req.kind.stage())
     }
 }
+
+#[cfg(test)]
+pub(crate) mod testkit;
+#[cfg(test)]
+mod tests;
+#[cfg(test)]
+mod world_tests;

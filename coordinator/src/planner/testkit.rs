@@ -1,0 +1,145 @@
+//! Test fixtures shared by the coordinator's unit tests: a small brief,
+//! report and sighting builders.
+
+use shared_types::catalog::{self, RoomKind};
+use shared_types::{
+    ActionStatus, AgentReport, ClassId, FailReason, FurnitureInfo, GoalInfo, Header, Pose,
+    RoomInfo, SeenObject, SuiteKind, TaskBrief,
+};
+
+/// Class id by name (test data only).
+pub fn cls(name: &str) -> ClassId {
+    catalog::class_id(name).expect("class in catalogue")
+}
+
+/// Three rooms in a row (livingroom 0, kitchen 1, bedroom 2, each 5x5 m);
+/// a bed (0) in the bedroom, a fridge (1) in the kitchen, a dinnertable (2)
+/// in the livingroom; goal: `apples` apples and `pens` pens on the bed.
+pub fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> TaskBrief {
+    let rooms: Vec<RoomInfo> = [RoomKind::Livingroom, RoomKind::Kitchen, RoomKind::Bedroom]
+        .iter()
+        .enumerate()
+        .map(|(i, k)| RoomInfo {
+            id: i as u8,
+            kind: *k as u8,
+            _pad: 0,
+            min_x: 5.0 * i as f32,
+            min_y: 0.0,
+            max_x: 5.0 * (i + 1) as f32,
+            max_y: 5.0,
+        })
+        .collect();
+    let furn = |id: u16, class: &str, room: u8, x: f32, y: f32| FurnitureInfo {
+        id,
+        class: cls(class).0,
+        room,
+        _pad: [0; 3],
+        min_x: x - 0.5,
+        min_y: y - 0.5,
+        max_x: x + 0.5,
+        max_y: y + 0.5,
+        top_z: 0.5,
+    };
+    let furniture = vec![
+        furn(0, "bed", 2, 12.5, 2.5),
+        furn(1, "fridge", 1, 7.5, 4.0),
+        furn(2, "dinnertable", 0, 2.5, 2.5),
+    ];
+    let mut goals = Vec::new();
+    for (c, n) in [("apple", apples), ("pen", pens)] {
+        if n > 0 {
+            goals.push(GoalInfo {
+                relation: 0,
+                _pad: 0,
+                class: cls(c).0,
+                count: n,
+                location: 0,
+            });
+        }
+    }
+    TaskBrief {
+        header: Header::default(),
+        suite: suite as u8,
+        robots,
+        _pad: 0,
+        objects: 64,
+        _pad2: 0,
+        horizon: 3000,
+        seed: 1,
+        rooms: rooms.as_slice().try_into().expect("rooms fit"),
+        doors: Default::default(),
+        furniture: furniture.as_slice().try_into().expect("furniture fits"),
+        goals: goals.as_slice().try_into().expect("goals fit"),
+    }
+}
+
+/// A sighting of `id` (class `class`) lying in `room` at `(x, y)`.
+pub fn seen(id: u16, class: &str, room: u8, x: f32, y: f32) -> SeenObject {
+    SeenObject {
+        id,
+        class: cls(class).0,
+        room,
+        x,
+        y,
+        ..SeenObject::default()
+    }
+}
+
+/// A report builder.
+#[derive(Clone, Debug)]
+pub struct Rep(pub AgentReport);
+
+impl Rep {
+    /// Robot `robot` at tick `tick`, idle at `(x, y)` in `room`.
+    pub fn new(robot: u8, tick: u64, room: u8, x: f32, y: f32) -> Rep {
+        Rep(AgentReport {
+            header: Header {
+                tick,
+                ..Header::default()
+            },
+            robot,
+            status: ActionStatus::Idle as u8,
+            reason: 0,
+            room,
+            command_seq: 0,
+            explored_room: u8::MAX,
+            flags: 0,
+            pose: Pose {
+                x,
+                y,
+                ..Pose::default()
+            },
+            held: [u16::MAX; 2],
+            carried: [u16::MAX; 3],
+            ..AgentReport::default()
+        })
+    }
+
+    /// Status of command `seq`.
+    pub fn status(mut self, seq: u32, st: ActionStatus, reason: FailReason) -> Rep {
+        self.0.command_seq = seq;
+        self.0.status = st as u8;
+        self.0.reason = reason as u8;
+        self.0.flags |= shared_types::report_flags::STATUS;
+        self
+    }
+
+    /// Held objects.
+    pub fn held(mut self, a: Option<u16>, b: Option<u16>) -> Rep {
+        self.0.held = [a.unwrap_or(u16::MAX), b.unwrap_or(u16::MAX)];
+        self
+    }
+
+    /// Adds sightings.
+    pub fn sees(mut self, s: &[SeenObject]) -> Rep {
+        self.0.sightings = s.try_into().expect("sightings fit");
+        self.0.flags |= shared_types::report_flags::SIGHTINGS;
+        self
+    }
+
+    /// Room finished exploring.
+    pub fn explored(mut self, room: u8) -> Rep {
+        self.0.explored_room = room;
+        self
+    }
+}

@@ -1,0 +1,563 @@
+//! Scripted-reasoner tests of the cycle: answers come from a script, so
+//! each test pins one path (refinement, insertion, conflict, fallback, stale).
+
+use super::testkit::{Rep, seen};
+use super::*;
+use crate::reasoner::ChainProposal;
+use shared_types::{SuiteKind, seen_flags};
+
+fn answer(props: &[(u8, &[&str])]) -> ReasonerAnswer {
+    ReasonerAnswer {
+        proposals: props
+            .iter()
+            .map(|(r, a)| ChainProposal {
+                robot: RobotId(*r),
+                intention: format!("intention of {r}"),
+                actions: a.iter().map(|s| s.to_string()).collect(),
+            })
+            .collect(),
+        ..ReasonerAnswer::default()
+    }
+}
+
+fn planner(mode: PlannerMode) -> Planner {
+    let config = PlannerConfig {
+        mode,
+        ..PlannerConfig::default()
+    };
+    Planner::new(&testkit::brief(SuiteKind::Transport, 2, 2, 1), config).expect("planner")
+}
+
+/// Both robots report idle in the livingroom; apple 10 and 11 and pen 12 are seen there.
+fn start(p: &mut Planner) {
+    let s = [
+        seen(10, "apple", 0, 1.0, 1.0),
+        seen(11, "apple", 0, 4.0, 4.0),
+        seen(12, "pen", 0, 2.0, 2.0),
+    ];
+    p.on_report(&Rep::new(0, 0, 0, 1.0, 2.0).sees(&s).0);
+    p.on_report(&Rep::new(1, 0, 0, 4.0, 2.0).0);
+}
+
+fn asks(outs: &[PlannerOutput]) -> Vec<&ReasonerRequest> {
+    outs.iter()
+        .filter_map(|o| match o {
+            PlannerOutput::Ask(r) => Some(r),
+            _ => None,
+        })
+        .collect()
+}
+
+fn dispatches(p: &Planner, outs: &[PlannerOutput]) -> Vec<(RobotId, Action, u16, u32)> {
+    outs.iter()
+        .filter_map(|o| match o {
+            PlannerOutput::Dispatch {
+                robot,
+                action,
+                chain_iteration,
+                command_seq,
+                ..
+            } => {
+                assert!(
+                    feasible(p.state(), *robot, action).is_ok(),
+                    "invalid dispatch {action}"
+                );
+                Some((*robot, *action, *chain_iteration, *command_seq))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// Asks, answers the single request with `ans`, and polls again.
+fn answer_one(p: &mut Planner, outs: &[PlannerOutput], ans: ReasonerAnswer) -> Vec<PlannerOutput> {
+    let a = asks(outs);
+    assert_eq!(a.len(), 1, "expected one request, got {outs:?}");
+    let id = a[0].id;
+    p.on_answer(id, Ok(ans));
+    p.poll(1)
+}
+
+#[test]
+fn mode_names_round_trip() {
+    for m in PlannerMode::ALL {
+        assert_eq!(m.to_string().parse::<PlannerMode>(), Ok(m));
+        assert_eq!(
+            serde_json::to_value(m).unwrap(),
+            serde_json::json!(m.name())
+        );
+    }
+    assert!("fast".parse::<PlannerMode>().is_err());
+    assert_eq!(
+        "Single_Action_Refine".parse(),
+        Ok(PlannerMode::SingleActionRefine)
+    );
+}
+
+#[test]
+fn nothing_happens_before_reports() {
+    let mut p = planner(PlannerMode::Elhplan);
+    assert!(p.poll(0).is_empty());
+    assert!(!p.needs_action(RobotId(0)));
+}
+
+#[test]
+fn one_construction_for_all_robots_then_dispatch_with_provenance() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1);
+    assert_eq!(
+        a[0].kind,
+        RequestKind::Construct {
+            robots: vec![RobotId(0), RobotId(1)]
+        }
+    );
+    assert_eq!(p.in_flight(), 1);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (10)", "[transport] <bed> (0)"]),
+            (1, &["Agent1: [gograb] <apple> (11)"]),
+        ]),
+    );
+    // Robot 1's only action does not parse: dropped, counted, heuristic fallback.
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2, "{outs:?}");
+    assert_eq!(
+        d[0],
+        (
+            RobotId(0),
+            Action::Grab {
+                object: ObjectId(10),
+                class: testkit::cls("apple")
+            },
+            1,
+            1
+        )
+    );
+    assert_eq!(p.metrics().rejected_total(), 1);
+    assert_eq!(p.metrics().fallbacks, 1);
+    assert_ne!(d[1].1, d[0].1, "fallback must not take robot 0's object");
+    assert!(!p.needs_action(RobotId(0)));
+    assert_eq!(p.chains()[0].as_ref().map(|c| c.cursor), Some(1));
+}
+
+#[test]
+fn infeasible_next_action_triggers_refinement() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    // Apple 11 is now held by another robot (as robot 1 sees it).
+    let mut held = seen(11, "apple", u8::MAX, 4.0, 4.0);
+    held.flags = seen_flags::HELD_BY_OTHER;
+    p.on_report(&Rep::new(1, 0, 0, 4.0, 2.0).sees(&[held]).0);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (11)"]),
+            (1, &["[gograb] <pen> (12)"]),
+        ]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 1);
+    assert_eq!(d[0].0, RobotId(1));
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1);
+    match &a[0].kind {
+        RequestKind::Refine {
+            robot,
+            failed,
+            reason,
+            ..
+        } => {
+            assert_eq!(*robot, RobotId(0));
+            assert_eq!(failed.object(), Some(ObjectId(11)));
+            assert!(reason.contains("held by another robot"), "{reason}");
+        }
+        k => panic!("expected refine, got {k:?}"),
+    }
+    assert_eq!(p.metrics().refinements, 1);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[(0, &["[gograb] <apple> (10)", "[transport] <bed> (0)"])]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(d[0].1.object(), Some(ObjectId(10)));
+    assert_eq!(
+        d[0].2, 2,
+        "refined chain carries the refinement's iteration"
+    );
+}
+
+#[test]
+fn replan_placeholder_triggers_insertion() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[goexplore] <kitchen> (1)", "replan"]),
+            (1, &["[goexplore] <bedroom> (2)", "replan"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    p.on_report(
+        &Rep::new(0, 50, 1, 7.5, 2.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(1)
+            .sees(&[seen(20, "pen", 1, 8.0, 1.0)])
+            .0,
+    );
+    assert!(p.needs_action(RobotId(0)));
+    let outs = p.poll(50);
+    let a = asks(&outs);
+    assert!(
+        matches!(
+            a[0].kind,
+            RequestKind::Insert {
+                robot: RobotId(0),
+                ..
+            }
+        ),
+        "{:?}",
+        a[0].kind
+    );
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[(0, &["[gograb] <pen> (20)", "[transport] <bed> (0)"])]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(
+        d,
+        vec![(
+            RobotId(0),
+            Action::Grab {
+                object: ObjectId(20),
+                class: testkit::cls("pen")
+            },
+            2,
+            2
+        )]
+    );
+    let c = p.chains()[0].as_ref().unwrap();
+    assert_eq!(
+        c.executed().len(),
+        2,
+        "executed prefix kept: explore, then the grab"
+    );
+    assert_eq!(p.metrics().insertions, 1);
+}
+
+#[test]
+fn same_object_next_actions_trigger_conflict_resolution() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (10)"]),
+            (1, &["[gograb] <apple> (10)"]),
+        ]),
+    );
+    assert!(dispatches(&p, &outs).is_empty());
+    let a = asks(&outs);
+    match &a[0].kind {
+        RequestKind::Resolve {
+            robots, conflict, ..
+        } => {
+            assert_eq!(*robots, [RobotId(0), RobotId(1)]);
+            assert!(conflict.contains("(10)"));
+        }
+        k => panic!("expected resolve, got {k:?}"),
+    }
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (10)"]),
+            (1, &["[gograb] <apple> (11)"]),
+        ]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2);
+    assert_ne!(d[0].1, d[1].1);
+    assert_eq!(p.metrics().conflicts, 1);
+}
+
+#[test]
+fn overlapping_bindings_conflict_except_without_intention() {
+    for (mode, expect_conflict) in [
+        (PlannerMode::Elhplan, true),
+        (PlannerMode::NoIntention, false),
+    ] {
+        let mut p = planner(mode);
+        start(&mut p);
+        let outs = p.poll(0);
+        let outs = answer_one(
+            &mut p,
+            &outs,
+            answer(&[
+                (0, &["[gograb] <apple> (10)", "[gograb] <pen> (12)"]),
+                (1, &["[gograb] <apple> (11)", "[gograb] <pen> (12)"]),
+            ]),
+        );
+        let conflict = asks(&outs)
+            .iter()
+            .any(|r| matches!(r.kind, RequestKind::Resolve { .. }));
+        assert_eq!(conflict, expect_conflict, "{mode}");
+        if !expect_conflict {
+            assert_eq!(dispatches(&p, &outs).len(), 2);
+            assert!(asks(&outs).iter().all(|r| !r.with_intention));
+        }
+    }
+}
+
+#[test]
+fn failure_refines_with_the_reason_and_forgets_the_object() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (10)", "[transport] <bed> (0)"]),
+            (1, &["[gograb] <apple> (11)"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    p.on_report(
+        &Rep::new(0, 20, 0, 1.0, 1.0)
+            .status(1, ActionStatus::Running, FailReason::None)
+            .0,
+    );
+    assert!(p.poll(20).is_empty());
+    let fail = Rep::new(0, 30, 0, 1.0, 1.0)
+        .status(1, ActionStatus::Failed, FailReason::NotFound)
+        .0;
+    p.on_report(&fail);
+    p.on_report(&fail); // repeated every lockstep tick: handled once
+    assert!(p.state().objects[&ObjectId(10)].lost);
+    let outs = p.poll(30);
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1);
+    match &a[0].kind {
+        RequestKind::Refine {
+            failed,
+            reason,
+            chain,
+            ..
+        } => {
+            assert_eq!(failed.object(), Some(ObjectId(10)));
+            assert!(reason.contains("not found"), "{reason}");
+            assert_eq!(chain.next(), Some(failed));
+        }
+        k => panic!("expected refine, got {k:?}"),
+    }
+    // The reasoner insists on the lost object: rejected by validation, then rules decide.
+    let mut outs = outs;
+    for _ in 0..5 {
+        let a = asks(&outs);
+        if a.is_empty() {
+            break;
+        }
+        let id = a[0].id;
+        p.on_answer(id, Ok(answer(&[(0, &["[gograb] <apple> (10)"])])));
+        outs = p.poll(31);
+    }
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 1, "the stall guard decides after max_attempts");
+    assert_ne!(d[0].1.object(), Some(ObjectId(10)));
+    assert!(p.metrics().fallbacks >= 1);
+    assert_eq!(p.metrics().action_failures, 1);
+}
+
+#[test]
+fn reasoner_error_falls_back_to_rules() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let id = asks(&outs)[0].id;
+    p.on_answer(id, Err(ReasonerError::Transport("connection reset".into())));
+    let outs = p.poll(1);
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2);
+    assert_ne!(d[0].1, d[1].1);
+    assert_eq!(p.metrics().reasoner_errors, 1);
+    assert_eq!(p.metrics().fallbacks, 2);
+}
+
+#[test]
+fn proactive_refinement_runs_while_busy_and_stale_answers_are_dropped() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (
+                0,
+                &[
+                    "[gograb] <apple> (10)",
+                    "[gograb] <apple> (11)",
+                    "[transport] <bed> (0)",
+                ],
+            ),
+            (1, &["[goexplore] <kitchen> (1)", "replan"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    // While robot 0 walks to apple 10, apple 11 is taken by someone.
+    let mut held = seen(11, "apple", u8::MAX, 4.0, 4.0);
+    held.flags = seen_flags::HELD_BY_OTHER;
+    p.on_report(
+        &Rep::new(0, 5, 0, 1.0, 1.5)
+            .status(1, ActionStatus::Running, FailReason::None)
+            .sees(&[held])
+            .0,
+    );
+    let outs = p.poll(5);
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1);
+    assert!(matches!(
+        a[0].kind,
+        RequestKind::Refine {
+            robot: RobotId(0),
+            ..
+        }
+    ));
+    assert_eq!(p.metrics().proactive_refinements, 1);
+    assert!(!p.needs_action(RobotId(0)), "the robot keeps executing");
+    let id = a[0].id;
+    // The robot fails before the answer: the background request is cancelled.
+    p.on_report(
+        &Rep::new(0, 6, 0, 1.0, 1.5)
+            .status(1, ActionStatus::Failed, FailReason::Stuck)
+            .0,
+    );
+    let outs = p.poll(6);
+    assert!(
+        outs.iter()
+            .any(|o| matches!(o, PlannerOutput::Cancel(x) if *x == id))
+    );
+    p.on_answer(id, Ok(answer(&[(0, &["[gograb] <pen> (12)"])])));
+    assert_eq!(p.metrics().stale_answers, 1);
+    assert_eq!(p.metrics().cancelled, 1);
+}
+
+#[test]
+fn proactive_fix_lands_before_the_robot_gets_there() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (
+                0,
+                &[
+                    "[gograb] <apple> (10)",
+                    "[gograb] <apple> (11)",
+                    "[transport] <bed> (0)",
+                ],
+            ),
+            (1, &["[goexplore] <kitchen> (1)", "replan"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    let mut held = seen(11, "apple", u8::MAX, 4.0, 4.0);
+    held.flags = seen_flags::HELD_BY_OTHER;
+    p.on_report(
+        &Rep::new(0, 5, 0, 1.0, 1.5)
+            .status(1, ActionStatus::Running, FailReason::None)
+            .sees(&[held])
+            .0,
+    );
+    let outs = p.poll(5);
+    p.on_answer(
+        asks(&outs)[0].id,
+        Ok(answer(&[(
+            0,
+            &["[gograb] <pen> (12)", "[transport] <bed> (0)"],
+        )])),
+    );
+    let c = p.chains()[0].as_ref().unwrap();
+    assert_eq!(c.remaining()[0].object(), Some(ObjectId(12)));
+    p.on_report(
+        &Rep::new(0, 9, 0, 1.0, 1.0)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .held(Some(10), None)
+            .0,
+    );
+    let outs = p.poll(9);
+    let d = dispatches(&p, &outs);
+    assert_eq!(
+        d[0].1.object(),
+        Some(ObjectId(12)),
+        "the fix was ready: no blocking call"
+    );
+    assert_eq!(p.in_flight(), 0);
+}
+
+#[test]
+fn single_action_refine_replaces_only_that_action() {
+    let mut p = planner(PlannerMode::SingleActionRefine);
+    start(&mut p);
+    let mut held = seen(11, "apple", u8::MAX, 4.0, 4.0);
+    held.flags = seen_flags::HELD_BY_OTHER;
+    p.on_report(&Rep::new(1, 0, 0, 4.0, 2.0).sees(&[held]).0);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (
+                0,
+                &[
+                    "[gograb] <apple> (11)",
+                    "[gograb] <pen> (12)",
+                    "[transport] <bed> (0)",
+                ],
+            ),
+            (1, &["[goexplore] <kitchen> (1)", "replan"]),
+        ]),
+    );
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[(0, &["[gograb] <apple> (10)", "[goexplore] <bedroom> (2)"])]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(d[0].1.object(), Some(ObjectId(10)));
+    let c = p.chains()[0].as_ref().unwrap();
+    assert_eq!(
+        c.actions.len(),
+        3,
+        "only the infeasible action was replaced"
+    );
+    assert_eq!(c.actions[1].object(), Some(ObjectId(12)));
+}
+
+#[test]
+fn bad_reports_are_counted_not_fatal() {
+    let mut p = planner(PlannerMode::Elhplan);
+    p.on_report(&Rep::new(7, 0, 0, 1.0, 1.0).0);
+    let mut r = Rep::new(0, 0, 0, 1.0, 1.0).0;
+    r.status = 99;
+    p.on_report(&r);
+    assert_eq!(p.metrics().bad_reports, 2);
+    p.on_answer(12345, Ok(ReasonerAnswer::default()));
+    assert_eq!(p.metrics().stale_answers, 1);
+}

@@ -1,0 +1,445 @@
+//! Whole episodes against a toy kinematic world (robots teleport after the
+//! travel time at 1 m/s; perception = everything in the robot's room that is
+//! not inside a closed container), driven in lockstep like the real shell.
+
+use super::testkit::{Rep, cls, seen};
+use super::*;
+use crate::heuristic::HeuristicReasoner;
+use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS, WAIT_FRAMES};
+use shared_types::{SeenObject, SuiteKind, seen_flags};
+
+#[derive(Clone, Debug)]
+struct WObj {
+    class: &'static str,
+    room: u8,
+    x: f32,
+    y: f32,
+    inside: Option<u16>,
+    on: Option<u16>,
+    held_by: Option<usize>,
+}
+
+#[derive(Clone, Debug)]
+struct WRobot {
+    x: f32,
+    y: f32,
+    held: [Option<u16>; 2],
+    carried: Vec<u16>,
+    seq: u32,
+    status: ActionStatus,
+    reason: FailReason,
+    job: Option<(Action, u64)>,
+    explored: Option<u8>,
+    dist: f32,
+}
+
+struct World {
+    brief: TaskBrief,
+    objs: BTreeMap<u16, WObj>,
+    open: Vec<u16>,
+    robots: Vec<WRobot>,
+}
+
+fn room_of(x: f32) -> u8 {
+    ((x / 5.0).floor() as i32).clamp(0, 2) as u8
+}
+
+impl World {
+    fn new(brief: TaskBrief, objs: Vec<(u16, WObj)>, starts: &[(f32, f32)]) -> World {
+        World {
+            brief,
+            objs: objs.into_iter().collect(),
+            open: Vec::new(),
+            robots: starts
+                .iter()
+                .map(|&(x, y)| WRobot {
+                    x,
+                    y,
+                    held: [None; 2],
+                    carried: Vec::new(),
+                    seq: 0,
+                    status: ActionStatus::Idle,
+                    reason: FailReason::None,
+                    job: None,
+                    explored: None,
+                    dist: 0.0,
+                })
+                .collect(),
+        }
+    }
+
+    fn fixture_xy(&self, id: u16) -> Option<(f32, f32, u8)> {
+        self.brief
+            .furniture
+            .iter()
+            .find(|f| f.id == id)
+            .map(|f| ((f.min_x + f.max_x) / 2.0, (f.min_y + f.max_y) / 2.0, f.room))
+    }
+
+    fn target_xy(&self, a: &Action) -> Option<(f32, f32)> {
+        match *a {
+            Action::Explore { room, .. } => Some((5.0 * room.0 as f32 + 2.5, 2.5)),
+            Action::Grab { object, .. } => self.objs.get(&object.0).map(|o| (o.x, o.y)),
+            Action::Check { object, .. }
+            | Action::Put { object, .. }
+            | Action::Transport { object, .. } => self.fixture_xy(object.0).map(|(x, y, _)| (x, y)),
+            _ => None,
+        }
+    }
+
+    fn command(&mut self, robot: usize, action: Action, seq: u32, tick: u64) {
+        let r = &self.robots[robot];
+        let d = self
+            .target_xy(&action)
+            .map_or(0.0, |(x, y)| ((x - r.x).powi(2) + (y - r.y).powi(2)).sqrt());
+        let mut frames = (d / ROBOT_SPEED_MPS / FRAME_DT_S).ceil() as u64 + 5;
+        match action {
+            Action::Explore { .. } => frames += 40,
+            Action::Wait => frames = WAIT_FRAMES as u64,
+            _ => {}
+        }
+        let r = &mut self.robots[robot];
+        r.seq = seq;
+        r.status = ActionStatus::Running;
+        r.job = Some((action, tick + frames));
+    }
+
+    fn finish(&mut self, i: usize, a: Action) -> Result<(), FailReason> {
+        if let Some((x, y)) = self.target_xy(&a) {
+            let r = &mut self.robots[i];
+            r.dist += ((x - r.x).powi(2) + (y - r.y).powi(2)).sqrt();
+            r.x = x;
+            r.y = y;
+        }
+        match a {
+            Action::Explore { room, .. } => {
+                self.robots[i].explored = Some(room.0);
+                Ok(())
+            }
+            Action::Check { object, .. } => {
+                self.open.push(object.0);
+                Ok(())
+            }
+            Action::Grab { object, .. } => {
+                let o = self.objs.get(&object.0).ok_or(FailReason::NotFound)?;
+                if o.held_by.is_some() {
+                    return Err(FailReason::HeldByOther);
+                }
+                if o.inside.is_some_and(|c| !self.open.contains(&c)) {
+                    return Err(FailReason::ContainerClosed);
+                }
+                let r = &mut self.robots[i];
+                let slot = r
+                    .held
+                    .iter_mut()
+                    .find(|h| h.is_none())
+                    .ok_or(FailReason::HandsFull)?;
+                *slot = Some(object.0);
+                if let Some(o) = self.objs.get_mut(&object.0) {
+                    o.held_by = Some(i);
+                }
+                Ok(())
+            }
+            Action::PutIn { object, .. } => {
+                let r = &mut self.robots[i];
+                let k = r
+                    .held
+                    .iter()
+                    .position(|h| h.is_some_and(|h| h != object.0))
+                    .ok_or(FailReason::NothingHeld)?;
+                if r.carried.len() >= 3 {
+                    return Err(FailReason::ContainerFull);
+                }
+                if let Some(h) = r.held[k].take() {
+                    r.carried.push(h);
+                }
+                Ok(())
+            }
+            Action::Put { object, .. } | Action::Transport { object, .. } => {
+                let (x, y, room) = self.fixture_xy(object.0).ok_or(FailReason::UnknownTarget)?;
+                let r = &mut self.robots[i];
+                let all: Vec<u16> = r
+                    .held
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .chain(r.carried.drain(..))
+                    .collect();
+                if all.is_empty() {
+                    return Err(FailReason::NothingHeld);
+                }
+                r.held = [None; 2];
+                for id in all {
+                    if let Some(o) = self.objs.get_mut(&id) {
+                        o.held_by = None;
+                        o.on = Some(object.0);
+                        o.inside = None;
+                        (o.x, o.y, o.room) = (x, y, room);
+                    }
+                }
+                Ok(())
+            }
+            Action::Wait | Action::Replan => Ok(()),
+        }
+    }
+
+    fn step(&mut self, tick: u64) {
+        for i in 0..self.robots.len() {
+            if let Some((a, due)) = self.robots[i].job {
+                if due <= tick {
+                    self.robots[i].job = None;
+                    match self.finish(i, a) {
+                        Ok(()) => self.robots[i].status = ActionStatus::Succeeded,
+                        Err(e) => {
+                            self.robots[i].status = ActionStatus::Failed;
+                            self.robots[i].reason = e;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn satisfied(&self) -> (usize, usize) {
+        let mut done = 0;
+        let mut total = 0;
+        for g in self.brief.goals.iter() {
+            total += g.count as usize;
+            let n = self
+                .objs
+                .values()
+                .filter(|o| {
+                    cls(o.class).0 == g.class && o.on == Some(g.location) && o.held_by.is_none()
+                })
+                .count();
+            done += n.min(g.count as usize);
+        }
+        (done, total)
+    }
+
+    fn report(&mut self, i: usize, tick: u64) -> AgentReport {
+        let r = self.robots[i].clone();
+        let room = room_of(r.x);
+        let mut sights: Vec<SeenObject> = Vec::new();
+        for (id, o) in &self.objs {
+            let visible = o.held_by.is_none()
+                && o.room == room
+                && o.inside.is_none_or(|c| self.open.contains(&c));
+            if visible && sights.len() < 40 {
+                let mut s = seen(*id, o.class, o.room, o.x, o.y);
+                s.inside = o.inside.unwrap_or(u16::MAX);
+                s.on = o.on.unwrap_or(u16::MAX);
+                sights.push(s);
+            } else if o.held_by.is_some_and(|h| h != i) && sights.len() < 40 {
+                let mut s = seen(*id, o.class, u8::MAX, o.x, o.y);
+                s.flags = seen_flags::HELD_BY_OTHER;
+                sights.push(s);
+            }
+        }
+        for f in self.brief.furniture.iter().filter(|f| f.room == room) {
+            let mut s = SeenObject {
+                id: f.id,
+                class: f.class,
+                room,
+                ..SeenObject::default()
+            };
+            if self.open.contains(&f.id) {
+                s.flags = seen_flags::OPEN;
+            }
+            sights.push(s);
+        }
+        let mut rep = Rep::new(i as u8, tick, room, r.x, r.y)
+            .status(r.seq, r.status, r.reason)
+            .held(r.held[0], r.held[1])
+            .sees(&sights);
+        for (k, c) in r.carried.iter().enumerate() {
+            rep.0.carried[k] = *c;
+        }
+        if let Some(e) = r.explored {
+            if r.status == ActionStatus::Succeeded {
+                rep = rep.explored(e);
+            }
+        }
+        rep.0.distance_m = r.dist;
+        rep.0
+    }
+}
+
+struct Outcome {
+    ticks: u64,
+    done: usize,
+    total: usize,
+    metrics: PlannerMetrics,
+}
+
+/// Runs one lockstep episode with the heuristic reasoner; asserts that
+/// every dispatched action was feasible and no robot is left without a command.
+fn run(mut world: World, mode: PlannerMode, horizon: u64) -> Outcome {
+    let config = PlannerConfig {
+        mode,
+        ..PlannerConfig::default()
+    };
+    let mut p = Planner::new(&world.brief, config).expect("planner");
+    let reasoner = HeuristicReasoner::new();
+    let n = world.robots.len();
+    let mut ticks = horizon;
+    for tick in 0..horizon {
+        for i in 0..n {
+            let rep = world.report(i, tick);
+            p.on_report(&rep);
+        }
+        for _round in 0..20 {
+            let outs = p.poll(tick);
+            if outs.is_empty() {
+                break;
+            }
+            let mut answers = Vec::new();
+            for o in outs {
+                match o {
+                    PlannerOutput::Dispatch {
+                        robot,
+                        action,
+                        command_seq,
+                        ..
+                    } => {
+                        assert!(
+                            feasible(p.state(), robot, &action).is_ok(),
+                            "dispatched infeasible {action} to {robot}"
+                        );
+                        world.command(robot.index(), action, command_seq, tick);
+                    }
+                    PlannerOutput::Ask(req) => answers.push((req.id, reasoner.answer_now(&req))),
+                    PlannerOutput::Cancel(_) => {}
+                }
+            }
+            for (id, a) in answers {
+                p.on_answer(id, Ok(a));
+            }
+        }
+        assert_eq!(p.in_flight(), 0);
+        for i in 0..n {
+            assert!(
+                !p.needs_action(RobotId(i as u8)),
+                "robot {i} left without a command at {tick}"
+            );
+        }
+        world.step(tick);
+        let (d, t) = world.satisfied();
+        if d == t {
+            ticks = tick;
+            break;
+        }
+    }
+    let (done, total) = world.satisfied();
+    Outcome {
+        ticks,
+        done,
+        total,
+        metrics: p.metrics().clone(),
+    }
+}
+
+fn obj(class: &'static str, room: u8, x: f32, y: f32) -> WObj {
+    WObj {
+        class,
+        room,
+        x,
+        y,
+        inside: None,
+        on: None,
+        held_by: None,
+    }
+}
+
+fn transport_world(robots: usize) -> World {
+    let objs = vec![
+        (10, obj("apple", 0, 1.0, 1.0)),
+        (11, obj("apple", 0, 4.0, 4.0)),
+        (12, obj("apple", 1, 6.0, 1.0)),
+        (13, obj("pen", 1, 9.0, 4.5)),
+        (14, obj("pen", 1, 8.0, 1.0)),
+        (15, obj("pen", 0, 2.0, 4.0)),
+        (16, obj("apple", 2, 11.0, 4.0)),
+        (17, obj("pen", 2, 14.0, 1.0)),
+        (18, obj("banana", 0, 3.0, 3.0)),
+        (20, obj("wicker_basket", 0, 1.5, 2.0)),
+    ];
+    let starts = [(1.0, 2.5), (7.5, 2.5)];
+    World::new(
+        testkit::brief(SuiteKind::Transport, robots as u8, 4, 4),
+        objs,
+        &starts[..robots],
+    )
+}
+
+#[test]
+fn heuristic_team_completes_transport_task() {
+    let out = run(transport_world(2), PlannerMode::Elhplan, 3000);
+    let tr = out.done as f32 / out.total as f32;
+    assert!(tr >= 0.7, "TR {tr} ({}/{})", out.done, out.total);
+    assert_eq!(
+        out.done, out.total,
+        "finished {} of {} by {}",
+        out.done, out.total, out.ticks
+    );
+    assert!(out.metrics.dispatched > 0);
+    assert!(out.metrics.estimated);
+    assert!(out.metrics.stages[&Stage::Construction].prompt_tokens > 0);
+}
+
+#[test]
+fn heuristic_handles_household_hidden_objects() {
+    let mut objs = vec![
+        (10, obj("apple", 1, 7.5, 4.0)),
+        (11, obj("apple", 0, 1.0, 1.0)),
+        (15, obj("pen", 2, 11.0, 1.0)),
+    ];
+    objs[0].1.inside = Some(1); // in the closed fridge
+    let world = World::new(
+        testkit::brief(SuiteKind::Household, 2, 2, 1),
+        objs,
+        &[(1.0, 2.5), (7.5, 2.5)],
+    );
+    let out = run(world, PlannerMode::Elhplan, 3000);
+    assert_eq!(
+        out.done, out.total,
+        "household: {}/{} by tick {}",
+        out.done, out.total, out.ticks
+    );
+    assert!(out.ticks < 1500, "took {} ticks", out.ticks);
+}
+
+#[test]
+fn every_mode_completes_and_stepwise_asks_once_per_action() {
+    for mode in PlannerMode::ALL {
+        let out = run(transport_world(2), mode, 4000);
+        assert_eq!(out.done, out.total, "{mode}: {}/{}", out.done, out.total);
+        if mode == PlannerMode::Stepwise {
+            // Parallel asks may pick the same target once in a while: re-asked.
+            assert!(out.metrics.next_actions >= out.metrics.dispatched);
+            assert!(
+                out.metrics.next_actions <= out.metrics.dispatched + out.metrics.dispatched / 5
+            );
+            assert_eq!(out.metrics.constructions, 0);
+        }
+    }
+}
+
+#[test]
+fn stepwise_makes_one_next_action_per_dispatch() {
+    let out = run(transport_world(1), PlannerMode::Stepwise, 4000);
+    assert_eq!(out.done, out.total);
+    assert_eq!(out.metrics.next_actions, out.metrics.dispatched);
+    assert_eq!(
+        out.metrics.stages[&Stage::Stepwise].calls,
+        out.metrics.dispatched
+    );
+}
+
+#[test]
+fn single_robot_episode_is_deterministic() {
+    let a = run(transport_world(1), PlannerMode::Elhplan, 4000);
+    let b = run(transport_world(1), PlannerMode::Elhplan, 4000);
+    assert_eq!((a.ticks, a.done), (b.ticks, b.done));
+    assert_eq!(a.metrics, b.metrics);
+}
