@@ -716,7 +716,10 @@ fn layout(rng: &mut fastrand::Rng, kinds: &[RoomKind], family: u8) -> Option<Pla
         if !grid.any_within(&reach, fp.centre(), REACH_M - 0.1 + fp.half().length()) {
             return None;
         }
-        let ok = (0..grid.len()).any(|c| reach[c] && fp.distance(grid.point(c)) <= REACH_M - 0.15);
+        let inner = rooms[o.room as usize].rect.inflate(-0.15);
+        let ok = (0..grid.len()).any(|c| {
+            reach[c] && inner.contains(grid.point(c)) && fp.distance(grid.point(c)) <= REACH_M - 0.2
+        });
         if !ok {
             return None;
         }
@@ -891,7 +894,15 @@ fn place_one(
     };
     let closed = in_room(ObjKind::Closed);
     let surfaces = in_room(ObjKind::Furniture);
-    let reachable = |p: Vec2| plan.grid.any_within(&plan.reach, p, REACH_M - 0.15);
+    let inner = rr.inflate(-0.15);
+    let reachable = |p: Vec2| {
+        plan.grid.any_within(&plan.reach, p, REACH_M - 0.2)
+            && (0..plan.grid.len()).any(|c| {
+                plan.reach[c]
+                    && inner.contains(plan.grid.point(c))
+                    && plan.grid.point(c).distance(p) <= REACH_M - 0.2
+            })
+    };
     for attempt in 0..200 {
         let roll = rng.f32();
         if kind == ObjKind::Target && roll < inside_closed && !closed.is_empty() {

@@ -34,6 +34,7 @@ struct Bot {
     next_seq: u32,
     last_pos: Vec2,
     still: u32,
+    retries: u32,
 }
 
 /// The scripted team: one state machine per robot.
@@ -58,6 +59,7 @@ impl ScriptedTeam {
                     next_seq: 1,
                     last_pos: r.pos,
                     still: 0,
+                    retries: 0,
                 })
                 .collect(),
             given_up: vec![false; world.objects().len()],
@@ -106,15 +108,22 @@ impl ScriptedTeam {
     fn plan(world: &World, from: Vec2, target: u16) -> Vec<Vec2> {
         let house = world.house();
         let spec = &house.objects[target as usize];
-        let reach = REACH_M - 0.25;
+        let reach = REACH_M - 0.12;
         let path = match spec.kind {
             ObjKind::Furniture | ObjKind::Closed => {
                 let fp = spec.footprint();
-                house.grid.path(from, |p| fp.distance(p) <= reach)
+                let room = Some(spec.room);
+                house
+                    .grid
+                    .path(from, |p| fp.distance(p) <= reach && house.room_at(p, 0.15) == room)
             }
             _ => {
-                let at = world.objects()[target as usize].pos.truncate();
-                house.grid.path(from, |p| p.distance(at) <= reach)
+                let o = &world.objects()[target as usize];
+                let at = o.pos.truncate();
+                let room = Some(o.room);
+                house
+                    .grid
+                    .path(from, |p| p.distance(at) <= reach && house.room_at(p, 0.15) == room)
             }
         };
         path.unwrap_or_default()
@@ -153,21 +162,29 @@ impl ScriptedTeam {
             match (kind, ok) {
                 (SkillKind::Open, true) => {}
                 (SkillKind::Grasp, true) => {
+                    self.bots[r].retries = 0;
                     self.bots[r].phase = Phase::ToGoal;
                     self.bots[r].path = Self::plan(world, pos, job.location);
                 }
                 (SkillKind::PutOn | SkillKind::PutIn, true) => {
+                    self.bots[r].retries = 0;
                     self.bots[r].phase = Phase::Idle;
                     self.bots[r].job = None;
                 }
                 (_, false) => {
-                    if !world.robots()[r].hands.contains(&job.object) {
+                    self.bots[r].retries += 1;
+                    let target = if self.bots[r].phase == Phase::ToGoal {
+                        job.location
+                    } else {
+                        job.object
+                    };
+                    if self.bots[r].retries <= 3 {
+                        self.bots[r].path = Self::plan(world, pos, target);
+                    } else if !world.robots()[r].hands.contains(&job.object) {
+                        self.bots[r].retries = 0;
                         self.given_up[job.object as usize] = true;
                         self.bots[r].job = None;
                         self.bots[r].phase = Phase::Idle;
-                    } else {
-                        // re-plan to the goal and retry the put
-                        self.bots[r].path = Self::plan(world, pos, job.location);
                     }
                 }
                 _ => {}
@@ -199,9 +216,20 @@ impl ScriptedTeam {
             }
             bot.last_pos = pos;
             if bot.still > 30 {
-                // stuck (another robot in the way): give the waypoint up
+                // stuck: plan again from here
                 bot.still = 0;
-                bot.path.remove(0);
+                let target = if bot.phase == Phase::ToGoal {
+                    job.location
+                } else {
+                    job.object
+                };
+                bot.path = Self::plan(world, pos, target);
+                if let Some(&w) = bot.path.first() {
+                    cmd.mode = MotionMode::Waypoint.tag();
+                    cmd.vx = w.x;
+                    cmd.vy = w.y;
+                }
+                return cmd;
             }
             cmd.mode = MotionMode::Waypoint.tag();
             cmd.vx = w.x;

@@ -44,11 +44,23 @@ impl World {
     }
 
     /// Planar distance from robot `r` to an object: centre for movable
-    /// things, nearest footprint point for static ones.
+    /// things, nearest footprint point for static ones (and for things
+    /// inside them). Nothing is in reach
+    /// through a wall: an object in another room is infinitely far.
     pub fn reach_distance(&self, r: usize, id: u16) -> f32 {
-        let p = self.robots[r].pos;
-        match self.kind(id) {
-            ObjKind::Furniture | ObjKind::Closed => self.footprint(id).distance(p),
+        let robot = &self.robots[r];
+        let p = robot.pos;
+        let room = match self.kind(id) {
+            ObjKind::Furniture | ObjKind::Closed => self.house.objects[id as usize].room,
+            _ => self.objs[id as usize].room,
+        };
+        if room != u8::MAX && robot.room != room && !(robot.room == u8::MAX && robot.last_room == room) {
+            return f32::INFINITY;
+        }
+        match (self.kind(id), self.objs[id as usize].place) {
+            (ObjKind::Furniture | ObjKind::Closed, _) => self.footprint(id).distance(p),
+            // inside a closed container: reach its door, like the container
+            (_, Place::InClosed(c)) => self.footprint(c).distance(p),
             _ => self.objs[id as usize].pos.truncate().distance(p),
         }
     }

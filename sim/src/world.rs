@@ -40,7 +40,9 @@ pub struct WorldConfig {
     pub perception_every: u32,
     /// Physics sub-steps per frame.
     pub substeps: u32,
-    /// Whether robots block each other.
+    /// Whether robots block each other. Off by default: the HAL's navigation
+    /// plans on the static map only, and two robots meeting in a door gap
+    /// would otherwise deadlock; on for physical realism.
     pub robots_collide: bool,
 }
 
@@ -49,7 +51,7 @@ impl Default for WorldConfig {
         WorldConfig {
             perception_every: 1,
             substeps: 1,
-            robots_collide: true,
+            robots_collide: false,
         }
     }
 }
@@ -423,6 +425,27 @@ impl World {
     /// Live robot states.
     pub fn robots(&self) -> &[RobotState] {
         &self.robots
+    }
+
+    /// Moves a robot to a planar position at once (scenario setup and tests);
+    /// the move takes effect with the next step.
+    pub fn teleport_robot(&mut self, r: usize, p: Vec2) {
+        let Some(rs) = self.robots.get_mut(r) else {
+            return;
+        };
+        rs.pos = p;
+        if let Some(rb) = self.bodies.get_mut(rs.body) {
+            rb.set_translation(Vector::new(p.x, p.y, ROBOT_CENTRE_Z), true);
+        }
+        rs.room = self.house.room_at(p, 0.15).unwrap_or(u8::MAX);
+        if rs.room != u8::MAX {
+            rs.last_room = rs.room;
+        }
+    }
+
+    /// Re-runs perception now (after a teleport or a direct skill call).
+    pub fn refresh_frames(&mut self) {
+        self.perceive_all();
     }
 
     /// Applies one command per robot (index = robot; missing entries hold the
