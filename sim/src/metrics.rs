@@ -71,7 +71,7 @@ impl EpisodeMetrics {
             } else {
                 st.satisfied as f32 / st.total as f32
             },
-            finished_frame: (st.finished_tick != u32::MAX).then_some(st.finished_tick + 1),
+            finished_frame: (st.finished_tick != u32::MAX).then(|| st.finished_tick + 1),
             total_distance_m: distance_m.iter().sum(),
             distance_m,
             skills_run: stats.skills_run,

@@ -72,7 +72,9 @@ pub struct SimServer<S: Service> {
     wake_sim: WaitPoint<S>,
     status_tx: Tx<S, EpisodeStatus>,
     wake_coordinator: Waker<S>,
-    _brief_tx: Tx<S, TaskBrief>,
+    brief_tx: Tx<S, TaskBrief>,
+    brief: TaskBrief,
+    brief_at: Instant,
     commands: Vec<MotorCommand>,
     have: Vec<bool>,
     absent: Vec<bool>,
@@ -140,7 +142,9 @@ impl<S: Service> SimServer<S> {
             wake_sim,
             status_tx,
             wake_coordinator,
-            _brief_tx: brief_tx,
+            brief_tx,
+            brief,
+            brief_at: Instant::now(),
             frames_out_at: None,
             stats: ServerStats::default(),
             started: Instant::now(),
@@ -162,11 +166,30 @@ impl<S: Service> SimServer<S> {
         self.bus.run()
     }
 
+    /// Publishes the brief again. iceoryx2 hands its history to a late
+    /// subscriber only when the publisher next sends, so the server repeats
+    /// the brief at tick 0, every 100 ticks and while it waits for robots.
+    pub fn republish_brief(&mut self) {
+        let brief = &self.brief;
+        let sent = self.brief_tx.publish(|slot, seq| {
+            slot.clone_from(brief);
+            slot.header.seq = seq;
+            slot.header.stamp_ns = monotonic_ns();
+        });
+        if let Err(e) = sent {
+            self.send_error(&e);
+        }
+        self.brief_at = Instant::now();
+    }
+
     /// Lockstep phase 1: publishes `SensorFrame{tick=t}` to every robot and
     /// wakes each. Idempotent within a tick.
     pub fn begin_tick(&mut self) {
         if self.frames_out_at.is_some() {
             return;
+        }
+        if self.world.tick().is_multiple_of(100) {
+            self.republish_brief();
         }
         for r in 0..self.sensors.len() {
             let frame = &self.world.frames()[r];
@@ -292,6 +315,9 @@ impl<S: Service> SimServer<S> {
             }
             if shutdown.load(Ordering::Relaxed) {
                 return Ok(None);
+            }
+            if self.brief_at.elapsed() > Duration::from_millis(200) {
+                self.republish_brief();
             }
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);
