@@ -200,57 +200,55 @@ fn plan_robot(
             })
             .collect();
         avail.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        if can_take {
-            if let Some(&(d0, id, class)) = avail.first() {
-                // Fetch a carry-container first when the trip pays for it.
-                if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
-                    let mut boxes: Vec<(f32, ObjectId, ClassId)> = s
-                        .objects
-                        .values()
-                        .filter(|o| has_role(o.class, role::CARRY) && !is_target(&s, o.id))
-                        .filter(|o| !claims.objects.contains(&o.id))
-                        .filter(|o| {
-                            feasible(
-                                &s,
-                                robot,
-                                &Action::Grab {
-                                    object: o.id,
-                                    class: o.class,
-                                },
-                            )
-                            .is_ok()
-                        })
-                        .filter_map(|o| {
-                            let (_, x, y) = s.locate(o.id)?;
-                            Some((dist(here, (x, y)), o.id, o.class))
-                        })
-                        .collect();
-                    boxes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                    if let Some(&(db, bid, bclass)) = boxes.first() {
-                        if db <= d0 + CONTAINER_DETOUR_M {
-                            intention.push(format!(
-                                "carry several targets in {} ({bid})",
-                                catalog::class_name(bclass)
-                            ));
-                            push(
-                                &mut s,
-                                robot,
-                                &mut actions,
-                                Action::Grab {
-                                    object: bid,
-                                    class: bclass,
-                                },
-                            );
-                            continue;
-                        }
-                    }
-                }
-                let a = Action::Grab { object: id, class };
-                if feasible(&s, robot, &a).is_ok() {
-                    intention.push(format!("fetch {} ({id})", catalog::class_name(class)));
-                    push(&mut s, robot, &mut actions, a);
+        if can_take && let Some(&(d0, id, class)) = avail.first() {
+            // Fetch a carry-container first when the trip pays for it.
+            if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
+                let mut boxes: Vec<(f32, ObjectId, ClassId)> = s
+                    .objects
+                    .values()
+                    .filter(|o| has_role(o.class, role::CARRY) && !is_target(&s, o.id))
+                    .filter(|o| !claims.objects.contains(&o.id))
+                    .filter(|o| {
+                        feasible(
+                            &s,
+                            robot,
+                            &Action::Grab {
+                                object: o.id,
+                                class: o.class,
+                            },
+                        )
+                        .is_ok()
+                    })
+                    .filter_map(|o| {
+                        let (_, x, y) = s.locate(o.id)?;
+                        Some((dist(here, (x, y)), o.id, o.class))
+                    })
+                    .collect();
+                boxes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                if let Some(&(db, bid, bclass)) = boxes.first()
+                    && db <= d0 + CONTAINER_DETOUR_M
+                {
+                    intention.push(format!(
+                        "carry several targets in {} ({bid})",
+                        catalog::class_name(bclass)
+                    ));
+                    push(
+                        &mut s,
+                        robot,
+                        &mut actions,
+                        Action::Grab {
+                            object: bid,
+                            class: bclass,
+                        },
+                    );
                     continue;
                 }
+            }
+            let a = Action::Grab { object: id, class };
+            if feasible(&s, robot, &a).is_ok() {
+                intention.push(format!("fetch {} ({id})", catalog::class_name(class)));
+                push(&mut s, robot, &mut actions, a);
+                continue;
             }
         }
         // 3. Deliver what is held.

@@ -631,3 +631,135 @@ pub fn answer_reason(stage: Stage, json: &Value) -> String {
         ),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::testkit::{self, Rep, seen};
+    use shared_types::SuiteKind;
+    use std::sync::Arc;
+
+    fn req(kind: RequestKind, sights: &[shared_types::SeenObject]) -> ReasonerRequest {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 2, 1)).unwrap();
+        s.apply_report(&Rep::new(0, 1, 0, 1.0, 2.0).sees(sights).0)
+            .unwrap();
+        ReasonerRequest {
+            id: 1,
+            kind,
+            state: Arc::new(s),
+            chains: vec![None, None],
+            with_intention: true,
+        }
+    }
+
+    #[test]
+    fn static_prefix_is_identical_across_states() {
+        let lib = CaseLibrary::load();
+        let k = RequestKind::Construct {
+            robots: vec![RobotId(0), RobotId(1)],
+        };
+        let a = render(&req(k.clone(), &[]), &lib);
+        let b = render(
+            &req(
+                k,
+                &[seen(10, "apple", 0, 1.0, 1.0), seen(11, "pen", 0, 2.0, 2.0)],
+            ),
+            &lib,
+        );
+        assert_eq!(a.system, b.system);
+        assert_ne!(a.user, b.user);
+        assert!(a.system.contains("[gograb] <object> (id)"));
+        assert!(a.system.contains("robot_id_task_pairs"));
+        assert!(b.user.contains("apple (10)"));
+        assert!(b.user.contains("## Action space of robot 0"));
+        assert!(
+            a.user.contains("## Examples"),
+            "unexplored rooms select a case"
+        );
+        assert_eq!(a.schema["required"][1], "robot_id_task_pairs");
+        for st in Stage::ALL {
+            assert_eq!(schema(st)["type"], "object");
+        }
+    }
+
+    #[test]
+    fn parse_answer_reads_every_template_shape() {
+        let rs = [RobotId(0), RobotId(1)];
+        let t1 = json!({"reason": "r", "robot_id_task_pairs": [
+            {"robot_id": "robot 1", "intention": "i1", "action_chain": ["[gograb] <apple> (10)"]},
+            {"robot_id": 0, "intention": "i0", "action_chain": "[goexplore] <kitchen> (1), [gograb] <pen> (11)"}
+        ]});
+        let p = parse_answer(Stage::Construction, &t1, &rs).unwrap();
+        assert_eq!(p[0].robot, RobotId(1));
+        assert_eq!(
+            p[1].actions,
+            vec!["[goexplore] <kitchen> (1)", "[gograb] <pen> (11)"]
+        );
+        for id in [json!("Agent0"), json!("0"), json!("robot_0"), json!(0)] {
+            assert_eq!(parse_robot_id(&id), Some(RobotId(0)));
+        }
+        let bad = json!({"robot_id_task_pairs": [{"robot_id": 5, "action_chain": []}]});
+        assert!(matches!(
+            parse_answer(Stage::Construction, &bad, &rs),
+            Err(AnswerError::UnknownRobot(_))
+        ));
+        let t2 = json!({"inference_process": "x", "intention": "i", "action_chain": ["replan"]});
+        let p = parse_answer(Stage::Refinement, &t2, &rs[..1]).unwrap();
+        assert_eq!(
+            (p[0].robot, p[0].actions.clone()),
+            (RobotId(0), vec!["replan".to_string()])
+        );
+        let t3 = json!({"Inference_Process": "x", "Intention": "i", "Action_Chain": ["[wait]"]});
+        assert_eq!(
+            parse_answer(Stage::Insertion, &t3, &rs[1..]).unwrap()[0].robot,
+            RobotId(1)
+        );
+        let t4 = json!({"reason_agent0": "a", "action_chain0": ["[wait]"], "intention0": "i0",
+            "reason_agent1": "b", "action_chain_1": ["replan"], "intention1": "i1"});
+        let p = parse_answer(Stage::Conflict, &t4, &rs).unwrap();
+        assert_eq!((p[1].robot, p[1].intention.as_str()), (RobotId(1), "i1"));
+        assert_eq!(answer_reason(Stage::Conflict, &t4), "a | b");
+        let sw = json!({"reason": "r", "action": "[wait]"});
+        assert_eq!(
+            parse_answer(Stage::Stepwise, &sw, &rs[..1]).unwrap()[0].actions,
+            vec!["[wait]"]
+        );
+        assert!(matches!(
+            parse_answer(Stage::Refinement, &json!([1]), &rs),
+            Err(AnswerError::NotAnObject)
+        ));
+        assert!(matches!(
+            parse_answer(Stage::Refinement, &json!({}), &rs),
+            Err(AnswerError::Missing(_))
+        ));
+        assert!(matches!(
+            parse_answer(Stage::Stepwise, &sw, &[]),
+            Err(AnswerError::NoRobots)
+        ));
+    }
+
+    #[test]
+    fn answer_json_round_trips_through_parse_answer() {
+        let props = vec![
+            ChainProposal {
+                robot: RobotId(0),
+                intention: "a".into(),
+                actions: vec!["[wait]".into()],
+            },
+            ChainProposal {
+                robot: RobotId(1),
+                intention: "b".into(),
+                actions: vec!["replan".into()],
+            },
+        ];
+        let rs = [RobotId(0), RobotId(1)];
+        for st in [Stage::Construction, Stage::Conflict] {
+            assert_eq!(
+                parse_answer(st, &answer_json(st, &props, "why"), &rs).unwrap(),
+                props,
+                "{st:?}"
+            );
+        }
+    }
+}

@@ -257,7 +257,7 @@ pub fn predict(state: &mut StateEstimate, robot: RobotId, action: &Action) {
         return;
     };
     let mut rb = rb.clone();
-    let goto = |s: &StateEstimate, id: ObjectId| s.locate(id).map(|(room, x, y)| (room, x, y));
+    let goto = |s: &StateEstimate, id: ObjectId| s.locate(id);
     match *action {
         Action::Explore { room, .. } => {
             if let Some(r) = state.rooms.get_mut(room.index()) {
@@ -297,10 +297,10 @@ pub fn predict(state: &mut StateEstimate, robot: RobotId, action: &Action) {
             }
         }
         Action::PutIn { object, .. } => {
-            if let Some(slot) = rb.held.iter_mut().find(|h| h.is_some_and(|h| h != object)) {
-                if let Some(o) = slot.take() {
-                    rb.carried.push(o);
-                }
+            if let Some(slot) = rb.held.iter_mut().find(|h| h.is_some_and(|h| h != object))
+                && let Some(o) = slot.take()
+            {
+                rb.carried.push(o);
             }
         }
         Action::Put { object, .. } | Action::Transport { object, .. } => {
@@ -396,4 +396,252 @@ pub fn resolve_proposal(
 ) -> Result<Vec<Action>, Vec<ProposalError>> {
     let (ok, errs) = resolve_lenient(state, texts);
     if errs.is_empty() { Ok(ok) } else { Err(errs) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::testkit::{self, Rep, cls, seen};
+    use shared_types::catalog::RoomKind;
+    use shared_types::{ClassId, SuiteKind, seen_flags};
+
+    fn state() -> StateEstimate {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 2, 1)).unwrap();
+        let mut other = seen(13, "apple", u8::MAX, 0.0, 0.0);
+        other.flags = seen_flags::HELD_BY_OTHER;
+        let mut in_fridge = seen(14, "apple", 1, 7.5, 4.0);
+        in_fridge.inside = 1;
+        let sights = [
+            seen(10, "apple", 0, 1.0, 1.0),
+            seen(11, "pen", 0, 2.0, 1.0),
+            seen(12, "wicker_basket", 0, 3.0, 1.0),
+            other,
+        ];
+        s.apply_report(&Rep::new(0, 1, 0, 1.0, 2.0).sees(&sights).0)
+            .unwrap();
+        // The fridge was seen open with the apple inside, then closed.
+        s.apply_report(&Rep::new(1, 1, 1, 7.0, 2.0).sees(&[in_fridge]).0)
+            .unwrap();
+        s.fixtures.get_mut(&ObjectId(1)).unwrap().open = false;
+        s.fixtures.get_mut(&ObjectId(1)).unwrap().checked = false;
+        s
+    }
+
+    fn grab(id: u16, c: &str) -> Action {
+        Action::Grab {
+            object: ObjectId(id),
+            class: cls(c),
+        }
+    }
+
+    #[test]
+    fn each_precondition_is_checked() {
+        let mut s = state();
+        let r0 = RobotId(0);
+        let bed = ObjectId(0);
+        let bedc = cls("bed");
+        let kitchen = Action::Explore {
+            room: RoomId(1),
+            kind: RoomKind::Kitchen,
+        };
+        assert_eq!(feasible(&s, r0, &kitchen), Ok(()));
+        assert_eq!(
+            feasible(&s, RobotId(5), &kitchen),
+            Err(Infeasible::UnknownRobot(RobotId(5)))
+        );
+        assert_eq!(
+            feasible(
+                &s,
+                r0,
+                &Action::Explore {
+                    room: RoomId(9),
+                    kind: RoomKind::Kitchen
+                }
+            ),
+            Err(Infeasible::UnknownRoom(RoomId(9)))
+        );
+        s.rooms[1].explored = true;
+        assert_eq!(
+            feasible(&s, r0, &kitchen),
+            Err(Infeasible::AlreadyExplored(RoomId(1)))
+        );
+        assert_eq!(feasible(&s, r0, &grab(10, "apple")), Ok(()));
+        assert_eq!(
+            feasible(&s, r0, &grab(99, "apple")),
+            Err(Infeasible::UnknownObject(ObjectId(99)))
+        );
+        assert_eq!(
+            feasible(&s, r0, &grab(13, "apple")),
+            Err(Infeasible::HeldByOther(ObjectId(13)))
+        );
+        assert_eq!(
+            feasible(&s, r0, &grab(14, "apple")),
+            Err(Infeasible::ContainerClosed(ObjectId(1)))
+        );
+        assert_eq!(
+            feasible(&s, r0, &grab(0, "bed")),
+            Err(Infeasible::NotGrabbable(bed))
+        );
+        let fridge = Action::Check {
+            object: ObjectId(1),
+            class: cls("fridge"),
+        };
+        assert_eq!(feasible(&s, r0, &fridge), Ok(()));
+        assert_eq!(
+            feasible(
+                &s,
+                r0,
+                &Action::Check {
+                    object: bed,
+                    class: bedc
+                }
+            ),
+            Err(Infeasible::NotAContainer(bed))
+        );
+        let put = Action::Transport {
+            object: bed,
+            class: bedc,
+        };
+        assert_eq!(feasible(&s, r0, &put), Err(Infeasible::NothingHeld));
+        assert_eq!(
+            feasible(
+                &s,
+                r0,
+                &Action::Put {
+                    object: ObjectId(10),
+                    class: cls("apple")
+                }
+            ),
+            Err(Infeasible::NotALocation(ObjectId(10)))
+        );
+        let putin = Action::PutIn {
+            object: ObjectId(12),
+            class: cls("wicker_basket"),
+        };
+        assert_eq!(
+            feasible(&s, r0, &putin),
+            Err(Infeasible::NotACarryContainer(ObjectId(12)))
+        );
+        s.mark_lost(ObjectId(11));
+        assert_eq!(
+            feasible(&s, r0, &grab(11, "pen")),
+            Err(Infeasible::PositionUnknown(ObjectId(11)))
+        );
+        assert_eq!(
+            feasible(&s, r0, &Action::Replan),
+            Err(Infeasible::Placeholder)
+        );
+        assert_eq!(feasible(&s, r0, &Action::Wait), Ok(()));
+        // Hold the basket and the apple.
+        s.apply_report(&Rep::new(0, 2, 0, 1.0, 1.0).held(Some(12), Some(10)).0)
+            .unwrap();
+        assert_eq!(feasible(&s, r0, &putin), Ok(()));
+        assert_eq!(feasible(&s, r0, &put), Ok(()));
+        assert_eq!(
+            feasible(&s, r0, &grab(10, "apple")),
+            Err(Infeasible::AlreadyHeld(ObjectId(10)))
+        );
+        s.objects.get_mut(&ObjectId(11)).unwrap().lost = false;
+        assert_eq!(
+            feasible(&s, r0, &grab(11, "pen")),
+            Err(Infeasible::HandsFull)
+        );
+        let mut full = Rep::new(0, 3, 0, 1.0, 1.0).held(Some(12), Some(11)).0;
+        full.carried = [10, 15, 16];
+        s.apply_report(&full).unwrap();
+        assert_eq!(
+            feasible(&s, r0, &putin),
+            Err(Infeasible::ContainerFull(ObjectId(12)))
+        );
+        s.fixtures.get_mut(&ObjectId(1)).unwrap().checked = true;
+        assert_eq!(
+            feasible(&s, r0, &fridge),
+            Err(Infeasible::AlreadyChecked(ObjectId(1)))
+        );
+        assert_eq!(
+            feasible(
+                &s,
+                r0,
+                &Action::Put {
+                    object: ObjectId(1),
+                    class: cls("fridge")
+                }
+            ),
+            Err(Infeasible::ContainerClosed(ObjectId(1)))
+        );
+        s.objects.get_mut(&ObjectId(13)).unwrap().held_by = None;
+        s.objects.get_mut(&ObjectId(13)).unwrap().at_goal = true;
+        s.apply_report(&Rep::new(0, 4, 0, 1.0, 1.0).0).unwrap();
+        assert_eq!(
+            feasible(&s, r0, &grab(13, "apple")),
+            Err(Infeasible::AlreadyAtGoal(ObjectId(13)))
+        );
+    }
+
+    #[test]
+    fn action_space_holds_only_feasible_actions() {
+        let s = state();
+        let space = action_space(&s, RobotId(0));
+        assert_eq!(space.last(), Some(&Action::Wait));
+        for a in &space {
+            assert!(feasible(&s, RobotId(0), a).is_ok(), "{a}");
+        }
+        let text: Vec<String> = space.iter().map(|a| a.to_string()).collect();
+        assert!(text.contains(&"[gograb] <apple> (10)".to_string()));
+        assert!(text.contains(&"[gocheck] <fridge> (1)".to_string()));
+        assert!(!text.iter().any(|t| t.contains("(13)")), "held by other");
+        assert!(
+            !text.iter().any(|t| t.starts_with("[transport]")),
+            "nothing held"
+        );
+    }
+
+    #[test]
+    fn proposals_resolve_against_the_name_table() {
+        let s = state();
+        let texts = vec![
+            "[gograb] <apple> (10)".to_string(),
+            "go grab pen 11".into(),
+            "[gograb] <apple>".into(),
+            "[fly] <x> (1)".into(),
+        ];
+        let err = resolve_proposal(&s, RobotId(0), &texts).unwrap_err();
+        assert_eq!(err.len(), 2);
+        assert_eq!(err[0].index, 2);
+        assert_eq!(err[0].kind(), "parse:ambiguous");
+        assert!(err[0].to_string().contains("ambiguous"), "{}", err[0]);
+        let (ok, _) = resolve_lenient(&s, &texts);
+        assert_eq!(ok, vec![grab(10, "apple"), grab(11, "pen")]);
+        assert_eq!(
+            resolve_proposal(&s, RobotId(0), &texts[..2]).unwrap().len(),
+            2
+        );
+        let _ = ClassId(0);
+    }
+
+    #[test]
+    fn predict_moves_objects_along_a_chain() {
+        let mut s = state();
+        let r = RobotId(0);
+        for a in [
+            grab(12, "wicker_basket"),
+            grab(10, "apple"),
+            Action::PutIn {
+                object: ObjectId(12),
+                class: cls("wicker_basket"),
+            },
+        ] {
+            assert_eq!(feasible(&s, r, &a), Ok(()), "{a}");
+            predict(&mut s, r, &a);
+        }
+        assert_eq!(s.robots[0].carried, vec![ObjectId(10)]);
+        let t = Action::Transport {
+            object: ObjectId(0),
+            class: cls("bed"),
+        };
+        predict(&mut s, r, &t);
+        assert_eq!(s.goals[0].done, vec![ObjectId(10)]);
+        assert!(s.held_by_robot(r).is_empty());
+    }
 }

@@ -399,10 +399,10 @@ impl StateEstimate {
 
     /// Marks an object's position unknown (a robot went there and did not find it).
     pub fn mark_lost(&mut self, id: ObjectId) {
-        if let Some(o) = self.objects.get_mut(&id) {
-            if o.held_by.is_none() {
-                o.lost = true;
-            }
+        if let Some(o) = self.objects.get_mut(&id)
+            && o.held_by.is_none()
+        {
+            o.lost = true;
         }
         self.update_goals();
     }
@@ -424,5 +424,71 @@ pub fn fail_text(reason: FailReason) -> &'static str {
         FailReason::UnknownTarget => "unknown-target",
         FailReason::Preempted => "preempted",
         FailReason::ContainerFull => "container-full",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::testkit::{self, Rep, seen};
+    use shared_types::{FailReason, SuiteKind};
+
+    #[test]
+    fn brief_and_reports_build_the_estimate() {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 2, 2, 1)).unwrap();
+        assert!(!s.transport);
+        assert_eq!(s.rooms.len(), 3);
+        assert!(s.fixtures[&ObjectId(1)].is_container);
+        assert!(!s.fixtures[&ObjectId(0)].is_container);
+        assert_eq!(s.progress(), (0, 3));
+        let mut inside = seen(11, "apple", 1, 7.5, 4.0);
+        inside.inside = 1;
+        let d = s
+            .apply_report(
+                &Rep::new(0, 5, 1, 7.0, 2.0)
+                    .sees(&[seen(10, "apple", 1, 6.0, 1.0), inside])
+                    .explored(1)
+                    .status(0, ActionStatus::Succeeded, FailReason::None)
+                    .0,
+            )
+            .unwrap();
+        assert!(d.sightings && d.explored == Some(RoomId(1)));
+        assert!(s.rooms[1].explored);
+        assert!(
+            s.fixtures[&ObjectId(1)].checked,
+            "contents seen: container open"
+        );
+        assert_eq!(s.objects[&ObjectId(11)].inside, Some(ObjectId(1)));
+        assert_eq!(s.robots[0].room, Some(RoomId(1)));
+        assert_eq!(s.history[0].len(), 1);
+        // Grab: the apple moves with the robot.
+        s.apply_report(&Rep::new(0, 6, 1, 8.0, 2.0).held(Some(10), None).0)
+            .unwrap();
+        assert_eq!(s.objects[&ObjectId(10)].held_by, Some(RobotId(0)));
+        assert_eq!(s.locate(ObjectId(10)).map(|l| l.1), Some(8.0));
+        // Released next to the bed: counts for the goal.
+        s.apply_report(&Rep::new(0, 9, 2, 12.5, 1.5).0).unwrap();
+        assert_eq!(s.objects[&ObjectId(10)].on, Some(ObjectId(0)));
+        assert_eq!(s.goals[0].done, vec![ObjectId(10)]);
+        assert!(s.objects[&ObjectId(10)].at_goal);
+        // A sighting on the bed from another robot counts too.
+        let mut on_bed = seen(20, "pen", 2, 12.0, 2.0);
+        on_bed.on = 0;
+        s.apply_report(&Rep::new(1, 9, 2, 11.0, 2.0).sees(&[on_bed]).0)
+            .unwrap();
+        assert_eq!(s.progress(), (2, 3));
+        let names = s.name_table();
+        assert_eq!(names.rooms.len(), 3);
+        assert_eq!(names.objects.len(), 3 + 3);
+        assert_eq!(
+            s.apply_report(&Rep::new(9, 0, 0, 0.0, 0.0).0),
+            Err(StateError::UnknownRobot(9))
+        );
+        for t in 0..40 {
+            let r = Rep::new(1, 10 + t, 2, 11.0, 2.0).sees(&[seen(21, "pen", 2, 11.0, 2.0)]);
+            s.apply_report(&r.0).unwrap();
+        }
+        assert_eq!(s.history[1].len(), HISTORY_CAP);
     }
 }

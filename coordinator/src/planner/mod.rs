@@ -126,6 +126,8 @@ pub enum PlannerError {
 }
 
 /// What the shell must do.
+// `Ask` is the large variant; outputs are few per poll, so no boxing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum PlannerOutput {
     /// Publish this action as an `ActionCommand` with exactly this `command_seq`.
@@ -348,11 +350,11 @@ impl Planner {
                 }
             }
             (Some(Action::Grab { object, .. }), F::ContainerClosed) => {
-                if let Some(c) = self.state.objects.get(&object).and_then(|o| o.inside) {
-                    if let Some(f) = self.state.fixtures.get_mut(&c) {
-                        f.open = false;
-                        f.checked = false;
-                    }
+                if let Some(c) = self.state.objects.get(&object).and_then(|o| o.inside)
+                    && let Some(f) = self.state.fixtures.get_mut(&c)
+                {
+                    f.open = false;
+                    f.checked = false;
                 }
             }
             (
@@ -377,10 +379,11 @@ impl Planner {
             _ => {}
         }
         self.cancel_for(robot);
-        if let (Some(c), Some(f)) = (self.chains[r].as_mut(), failed) {
-            if c.cursor > 0 && c.actions.get(c.cursor - 1) == Some(&f) {
-                c.cursor -= 1;
-            }
+        if let (Some(c), Some(f)) = (self.chains[r].as_mut(), failed)
+            && c.cursor > 0
+            && c.actions.get(c.cursor - 1) == Some(&f)
+        {
+            c.cursor -= 1;
         }
         let slot = &mut self.slots[r];
         slot.version += 1;
@@ -390,17 +393,17 @@ impl Planner {
 
     /// Cancels the request a robot is part of (it is no longer needed).
     fn cancel_for(&mut self, robot: RobotId) {
-        if let Some(id) = self.slots[robot.index()].in_flight {
-            if let Some(p) = self.pending.remove(&id) {
-                for r in &p.robots {
-                    self.slots[r.index()].in_flight = None;
-                }
-                if self.construct_in_flight == Some(id) {
-                    self.construct_in_flight = None;
-                }
-                self.metrics.cancelled += 1;
-                self.outbox.push(PlannerOutput::Cancel(id));
+        if let Some(id) = self.slots[robot.index()].in_flight
+            && let Some(p) = self.pending.remove(&id)
+        {
+            for r in &p.robots {
+                self.slots[r.index()].in_flight = None;
             }
+            if self.construct_in_flight == Some(id) {
+                self.construct_in_flight = None;
+            }
+            self.metrics.cancelled += 1;
+            self.outbox.push(PlannerOutput::Cancel(id));
         }
     }
 
@@ -455,14 +458,12 @@ impl Planner {
                 }
                 actions = ok;
             }
-            if resolve_busy {
-                if let (Some(d), Some(first)) =
+            if resolve_busy
+                && let (Some(d), Some(first)) =
                     (self.state.robots[r.index()].doing, actions.first())
-                {
-                    if d == *first {
-                        actions.remove(0);
-                    }
-                }
+                && d == *first
+            {
+                actions.remove(0);
             }
             actions.truncate(self.config.max_chain_len.max(1));
             if actions.is_empty() {
@@ -664,10 +665,10 @@ impl Planner {
     /// next action if it is waiting for a command.
     fn committed(&self, o: RobotId) -> Vec<Action> {
         let mut v: Vec<Action> = self.state.robots[o.index()].doing.into_iter().collect();
-        if self.needs_action(o) {
-            if let Some(a) = self.chains[o.index()].as_ref().and_then(|c| c.next()) {
-                v.push(*a);
-            }
+        if self.needs_action(o)
+            && let Some(a) = self.chains[o.index()].as_ref().and_then(|c| c.next())
+        {
+            v.push(*a);
         }
         v
     }
@@ -687,10 +688,10 @@ impl Planner {
             if o == r {
                 continue;
             }
-            if let Some(t) = target(a) {
-                if self.committed(o).iter().any(|b| target(b) == Some(t)) {
-                    return Some((o, format!("both robots' next actions target {a}")));
-                }
+            if let Some(t) = target(a)
+                && self.committed(o).iter().any(|b| target(b) == Some(t))
+            {
+                return Some((o, format!("both robots' next actions target {a}")));
             }
             if self.config.mode == PlannerMode::NoIntention {
                 continue;

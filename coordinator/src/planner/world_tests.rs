@@ -185,15 +185,15 @@ impl World {
 
     fn step(&mut self, tick: u64) {
         for i in 0..self.robots.len() {
-            if let Some((a, due)) = self.robots[i].job {
-                if due <= tick {
-                    self.robots[i].job = None;
-                    match self.finish(i, a) {
-                        Ok(()) => self.robots[i].status = ActionStatus::Succeeded,
-                        Err(e) => {
-                            self.robots[i].status = ActionStatus::Failed;
-                            self.robots[i].reason = e;
-                        }
+            if let Some((a, due)) = self.robots[i].job
+                && due <= tick
+            {
+                self.robots[i].job = None;
+                match self.finish(i, a) {
+                    Ok(()) => self.robots[i].status = ActionStatus::Succeeded,
+                    Err(e) => {
+                        self.robots[i].status = ActionStatus::Failed;
+                        self.robots[i].reason = e;
                     }
                 }
             }
@@ -255,10 +255,10 @@ impl World {
         for (k, c) in r.carried.iter().enumerate() {
             rep.0.carried[k] = *c;
         }
-        if let Some(e) = r.explored {
-            if r.status == ActionStatus::Succeeded {
-                rep = rep.explored(e);
-            }
+        if let Some(e) = r.explored
+            && r.status == ActionStatus::Succeeded
+        {
+            rep = rep.explored(e);
         }
         rep.0.distance_m = r.dist;
         rep.0
