@@ -4,7 +4,9 @@
 
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, StructuredOutput};
 use coordinator::memory::CaseLibrary;
-use coordinator::memory::{FixtureBelief, ObjectBelief, RobotBelief, RoomBelief, StateEstimate};
+use coordinator::memory::{
+    FixtureBelief, GoalBelief, ObjectBelief, RobotBelief, RoomBelief, StateEstimate,
+};
 use coordinator::reasoner::{
     BoxFuture, ChainProposal, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest,
     RequestKind, Usage,
@@ -17,7 +19,8 @@ pub fn class(name: &str) -> shared_types::ClassId {
     class_id(name).unwrap_or_else(|| panic!("class {name} in catalogue"))
 }
 
-/// Kitchen (0) with fridge 5 and apple 23; living room (1) with dinner table 7.
+/// Kitchen (0) with fridge 5 and apple 23; living room (1) with dinner table 7;
+/// goal: the apple on the dinner table.
 pub fn state() -> StateEstimate {
     let mut s = StateEstimate {
         tick: 10,
@@ -77,6 +80,13 @@ pub fn state() -> StateEstimate {
             lost: false,
         },
     );
+    s.goals = vec![GoalBelief {
+        inside: false,
+        class: class("apple"),
+        count: 1,
+        location: ObjectId(7),
+        done: Vec::new(),
+    }];
     s.robots = vec![
         RobotBelief {
             id: RobotId(0),
