@@ -360,7 +360,7 @@ pub(crate) fn choose_rooms(rng: &mut fastrand::Rng, needed: &[RoomKind]) -> Vec<
 /// Builds the house and task of a spec. Deterministic in the spec.
 pub fn build(spec: &TaskSpec) -> Result<House, TaskError> {
     let res = resolve(spec)?;
-    let mut rng = fastrand::Rng::with_seed(spec.house.seed ^ 0x5eed_0f_4005e);
+    let mut rng = fastrand::Rng::with_seed(spec.house.seed ^ 0x05ee_d0f4_005e);
     let needed: Vec<RoomKind> = res.goals.iter().filter_map(|g| room_holding(g.3)).collect();
     let kinds = match &spec.house.rooms {
         Some(r) => r.clone(),
@@ -463,33 +463,36 @@ fn prefix(v: &[f32]) -> Vec<f32> {
     out
 }
 
+/// A grid cell of the plan: (column, row).
+type Cell = (usize, usize);
+
 /// Builds rooms, doors, walls and furniture; `None` if the furniture did not fit.
 fn layout(rng: &mut fastrand::Rng, kinds: &[RoomKind], family: u8) -> Option<Plan> {
     let n = kinds.len();
     // cells: (col, row) per room, and door pairs
-    let (cells, links, cols, rows): (Vec<(usize, usize)>, Vec<(usize, usize)>, usize, usize) =
-        if family == 0 {
-            let nc = n.div_ceil(2);
-            let top = n - nc;
-            let mut cells: Vec<(usize, usize)> = (0..nc).map(|c| (c, 0)).collect();
-            cells.extend((0..top).map(|c| (c, 1)));
-            let mut links: Vec<(usize, usize)> = (0..nc - 1).map(|c| (c, c + 1)).collect();
-            links.extend((0..top.saturating_sub(1)).map(|c| (nc + c, nc + c + 1)));
-            links.push((0, nc));
-            if top > 1 {
-                links.push((top - 1, nc + top - 1));
-            }
-            (cells, links, nc, 2)
-        } else {
-            let k = n.div_ceil(2);
-            let up = n - k;
-            let mut cells: Vec<(usize, usize)> = (0..k).map(|c| (c, 0)).collect();
-            cells.extend((1..=up).map(|r| (0, r)));
-            let mut links: Vec<(usize, usize)> = (0..k - 1).map(|c| (c, c + 1)).collect();
-            links.push((0, k));
-            links.extend((0..up.saturating_sub(1)).map(|r| (k + r, k + r + 1)));
-            (cells, links, k, up + 1)
-        };
+    let (cells, links, cols, rows): (Vec<Cell>, Vec<(usize, usize)>, usize, usize) = if family == 0
+    {
+        let nc = n.div_ceil(2);
+        let top = n - nc;
+        let mut cells: Vec<(usize, usize)> = (0..nc).map(|c| (c, 0)).collect();
+        cells.extend((0..top).map(|c| (c, 1)));
+        let mut links: Vec<(usize, usize)> = (0..nc - 1).map(|c| (c, c + 1)).collect();
+        links.extend((0..top.saturating_sub(1)).map(|c| (nc + c, nc + c + 1)));
+        links.push((0, nc));
+        if top > 1 {
+            links.push((top - 1, nc + top - 1));
+        }
+        (cells, links, nc, 2)
+    } else {
+        let k = n.div_ceil(2);
+        let up = n - k;
+        let mut cells: Vec<(usize, usize)> = (0..k).map(|c| (c, 0)).collect();
+        cells.extend((1..=up).map(|r| (0, r)));
+        let mut links: Vec<(usize, usize)> = (0..k - 1).map(|c| (c, c + 1)).collect();
+        links.push((0, k));
+        links.extend((0..up.saturating_sub(1)).map(|r| (k + r, k + r + 1)));
+        (cells, links, k, up + 1)
+    };
     let xs = prefix(&sizes(rng, cols, 4.6, 7.0, (16.0, 24.0)));
     let ys = prefix(&sizes(
         rng,

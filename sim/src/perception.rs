@@ -129,14 +129,11 @@ impl World {
                             seen.push((d, self.seen(i as u16, 0, u16::MAX)));
                         }
                     }
-                    Place::Held { robot, .. } => {
-                        if robot as usize != r && robot_seen[robot as usize] {
-                            mask[i] = true;
-                            seen.push((
-                                d,
-                                self.seen(i as u16, seen_flags::HELD_BY_OTHER, u16::MAX),
-                            ));
-                        }
+                    Place::Held { robot, .. }
+                        if robot as usize != r && robot_seen[robot as usize] =>
+                    {
+                        mask[i] = true;
+                        seen.push((d, self.seen(i as u16, seen_flags::HELD_BY_OTHER, u16::MAX)));
                     }
                     _ => {}
                 }

@@ -113,17 +113,17 @@ impl ScriptedTeam {
             ObjKind::Furniture | ObjKind::Closed => {
                 let fp = spec.footprint();
                 let room = Some(spec.room);
-                house
-                    .grid
-                    .path(from, |p| fp.distance(p) <= reach && house.room_at(p, 0.15) == room)
+                house.grid.path(from, |p| {
+                    fp.distance(p) <= reach && house.room_at(p, 0.15) == room
+                })
             }
             _ => {
                 let o = &world.objects()[target as usize];
                 let at = o.pos.truncate();
                 let room = Some(o.room);
-                house
-                    .grid
-                    .path(from, |p| p.distance(at) <= reach && house.room_at(p, 0.15) == room)
+                house.grid.path(from, |p| {
+                    p.distance(at) <= reach && house.room_at(p, 0.15) == room
+                })
             }
         };
         path.unwrap_or_default()

@@ -54,7 +54,10 @@ impl World {
             ObjKind::Furniture | ObjKind::Closed => self.house.objects[id as usize].room,
             _ => self.objs[id as usize].room,
         };
-        if room != u8::MAX && robot.room != room && !(robot.room == u8::MAX && robot.last_room == room) {
+        if room != u8::MAX
+            && robot.room != room
+            && !(robot.room == u8::MAX && robot.last_room == room)
+        {
             return f32::INFINITY;
         }
         match (self.kind(id), self.objs[id as usize].place) {

@@ -475,15 +475,13 @@ impl World {
             self.stats.missing_commands += 1;
             return;
         };
-        let valid = cmd.validate(&self.limits).and_then(|()| {
-            if cmd.robot as usize == r {
-                Ok(())
-            } else {
-                Err(shared_types::WireError::UnknownId {
-                    field: "robot",
-                    id: cmd.robot as u32,
-                })
-            }
+        let valid = cmd.validate(&self.limits).and(if cmd.robot as usize == r {
+            Ok(())
+        } else {
+            Err(shared_types::WireError::UnknownId {
+                field: "robot",
+                id: cmd.robot as u32,
+            })
         });
         if let Err(e) = valid {
             self.stats.invalid_commands += 1;
@@ -497,9 +495,10 @@ impl World {
             }
             return;
         }
-        if cmd.skill.seq > self.robots[r].skill_seq {
-            if let Ok(kind) = cmd.skill_kind()
-                && kind != shared_types::SkillKind::None
+        if cmd.skill.seq > self.robots[r].skill_seq
+            && let Ok(kind) = cmd.skill_kind()
+            && kind != shared_types::SkillKind::None
+        {
             {
                 let result = self.run_skill(r, kind, cmd.skill.target, cmd.skill.object);
                 self.stats.skills_run += 1;

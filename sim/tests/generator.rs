@@ -1,11 +1,13 @@
 //! Generator invariants, suite files, and task-file rejection.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use shared_types::catalog::role;
 use shared_types::physical::REACH_M;
 use shared_types::task::Suite;
+use sim::TaskError;
 use sim::house::{self, ObjKind, Start};
 use sim::suite::{self, parse_task, suite_tasks, task_file_name, task_json};
-use sim::TaskError;
 
 fn all_tasks() -> Vec<shared_types::task::TaskSpec> {
     let mut v = suite_tasks(Suite::Transport);
@@ -41,12 +43,26 @@ fn houses_respect_every_invariant() {
         assert!((15.0..=25.5).contains(&across), "{name}: {across} m across");
         // counts, and static ids first
         let statics = h.statics();
-        assert!(h.objects[statics..]
+        assert!(
+            h.objects[statics..]
+                .iter()
+                .all(|o| matches!(o.kind, ObjKind::Target | ObjKind::Carry))
+        );
+        let targets = h
+            .objects
             .iter()
-            .all(|o| matches!(o.kind, ObjKind::Target | ObjKind::Carry)));
-        let targets = h.objects.iter().filter(|o| o.kind == ObjKind::Target).count();
-        let carries = h.objects.iter().filter(|o| o.kind == ObjKind::Carry).count();
-        assert_eq!(targets, spec.goal_units() as usize + spec.distractors.len(), "{name}");
+            .filter(|o| o.kind == ObjKind::Target)
+            .count();
+        let carries = h
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjKind::Carry)
+            .count();
+        assert_eq!(
+            targets,
+            spec.goal_units() as usize + spec.distractors.len(),
+            "{name}"
+        );
         assert_eq!(carries, spec.carry_containers.len(), "{name}");
         for (i, o) in h.objects.iter().enumerate() {
             assert_eq!(o.id as usize, i);
@@ -81,11 +97,17 @@ fn houses_respect_every_invariant() {
         // nothing inside a wall or a piece of furniture
         for o in &h.objects[statics..] {
             let fp = o.footprint();
-            assert!(!h.walls.iter().any(|w| w.overlaps(&fp)), "{name}: {} in a wall", o.id);
+            assert!(
+                !h.walls.iter().any(|w| w.overlaps(&fp)),
+                "{name}: {} in a wall",
+                o.id
+            );
             match o.start {
                 Start::Floor => {
                     assert!(
-                        !h.objects[..statics].iter().any(|f| f.footprint().overlaps(&fp)),
+                        !h.objects[..statics]
+                            .iter()
+                            .any(|f| f.footprint().overlaps(&fp)),
                         "{name}: {} inside furniture",
                         o.id
                     );
@@ -102,9 +124,16 @@ fn houses_respect_every_invariant() {
             }
         }
         for (i, a) in h.objects[..statics].iter().enumerate() {
-            assert!(!h.walls.iter().any(|w| w.overlaps(&a.footprint().inflate(-0.01))));
+            assert!(
+                !h.walls
+                    .iter()
+                    .any(|w| w.overlaps(&a.footprint().inflate(-0.01)))
+            );
             for b in &h.objects[i + 1..statics] {
-                assert!(!a.footprint().overlaps(&b.footprint()), "{name}: furniture overlaps");
+                assert!(
+                    !a.footprint().overlaps(&b.footprint()),
+                    "{name}: furniture overlaps"
+                );
             }
         }
         // the brief is valid and holds exactly the statics
@@ -154,7 +183,10 @@ fn suite_files_equal_generator_output() {
         let tasks = suite_tasks(s);
         let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
         names.sort();
-        assert_eq!(files, names, "regenerate with elhplan-sim --write-suites sim/suites");
+        assert_eq!(
+            files, names,
+            "regenerate with elhplan-sim --write-suites sim/suites"
+        );
         for t in &tasks {
             let text = std::fs::read_to_string(dir.join(task_file_name(t))).unwrap();
             assert_eq!(text, task_json(t), "{} differs from the generator", t.name);

@@ -1,5 +1,7 @@
 //! The lockstep protocol over iceoryx2's `local` service, in one thread.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use iceoryx2::prelude::local;
 use shared_types::bus::{Bus, RunId, Topic};
 use shared_types::task::Suite;
@@ -24,10 +26,16 @@ fn lockstep_ticks_drop_stale_commands_and_survive_stalls() {
     let brief = bus.subscriber::<TaskBrief>(Topic::Brief).unwrap();
     let status = bus.subscriber::<EpisodeStatus>(Topic::Status).unwrap();
     let sensors: Vec<_> = (0..2)
-        .map(|r| bus.subscriber::<SensorFrame>(Topic::Sensor(RobotId(r))).unwrap())
+        .map(|r| {
+            bus.subscriber::<SensorFrame>(Topic::Sensor(RobotId(r)))
+                .unwrap()
+        })
         .collect();
     let mut motors: Vec<_> = (0..2)
-        .map(|r| bus.publisher::<MotorCommand>(Topic::Motor(RobotId(r))).unwrap())
+        .map(|r| {
+            bus.publisher::<MotorCommand>(Topic::Motor(RobotId(r)))
+                .unwrap()
+        })
         .collect();
     let wake_sim = bus.waker(Topic::WakeSim).unwrap();
     let robot_wake = bus.wait_point(Topic::WakeRobot(RobotId(0))).unwrap();
@@ -38,7 +46,9 @@ fn lockstep_ticks_drop_stale_commands_and_survive_stalls() {
     assert_eq!(b.robots, 2);
     assert_eq!(b.furniture.len(), server.world().house().statics());
 
-    let send = |motors: &mut Vec<shared_types::bus::Tx<local::Service, MotorCommand>>, r: usize, t: u64| {
+    let send = |motors: &mut Vec<shared_types::bus::Tx<local::Service, MotorCommand>>,
+                r: usize,
+                t: u64| {
         motors[r]
             .publish(|c, seq| {
                 *c = MotorCommand {
@@ -64,7 +74,10 @@ fn lockstep_ticks_drop_stale_commands_and_survive_stalls() {
         send(&mut motors, 0, t);
         send(&mut motors, 1, t);
         wake_sim.wake().unwrap();
-        assert_eq!(server.try_finish_tick(), TickOutcome::Stepped { done: false });
+        assert_eq!(
+            server.try_finish_tick(),
+            TickOutcome::Stepped { done: false }
+        );
         let st = status.latest().unwrap().expect("a status per tick");
         assert_eq!(st.header.tick, t);
     }
@@ -74,7 +87,10 @@ fn lockstep_ticks_drop_stale_commands_and_survive_stalls() {
     send(&mut motors, 0, 3);
     assert_eq!(server.try_finish_tick(), TickOutcome::Waiting);
     std::thread::sleep(Duration::from_millis(200));
-    assert_eq!(server.try_finish_tick(), TickOutcome::Stepped { done: false });
+    assert_eq!(
+        server.try_finish_tick(),
+        TickOutcome::Stepped { done: false }
+    );
     assert_eq!(server.stats().stalls, 1);
     // while absent it is not waited for; the episode runs to its horizon
     let flag = std::sync::atomic::AtomicBool::new(false);

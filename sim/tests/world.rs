@@ -1,5 +1,7 @@
 //! Skills, goals, perception and determinism on the bus-free world API.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use glam::Vec2;
 use shared_types::physical::REACH_M;
 use shared_types::task::Suite;
@@ -61,41 +63,76 @@ fn hold(r: u8, t: u64) -> MotorCommand {
 fn grasp_and_put_paths() {
     let mut w = world(Suite::Transport, 0);
     let free_target = |w: &World| {
-        first(w, |s, o| s.kind == ObjKind::Target && o.place == Place::Free)
+        first(w, |s, o| {
+            s.kind == ObjKind::Target && o.place == Place::Free
+        })
     };
     let t = free_target(&w);
     let bed = w.house().goals[0].location;
     // unknown object / wrong target
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, 9999, u16::MAX), SkillResult::UnknownObject);
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, bed, u16::MAX), SkillResult::WrongTarget);
-    assert_eq!(w.run_skill(0, SkillKind::Open, t, u16::MAX), SkillResult::WrongTarget);
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, 9999, u16::MAX),
+        SkillResult::UnknownObject
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, bed, u16::MAX),
+        SkillResult::WrongTarget
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::Open, t, u16::MAX),
+        SkillResult::WrongTarget
+    );
     // out of reach
     let tp = w.objects()[t as usize].pos.truncate();
     let far = w.house().robot_starts[0];
     if far.distance(tp) > REACH_M {
-        assert_eq!(w.run_skill(0, SkillKind::Grasp, t, u16::MAX), SkillResult::OutOfReach);
+        assert_eq!(
+            w.run_skill(0, SkillKind::Grasp, t, u16::MAX),
+            SkillResult::OutOfReach
+        );
     }
     // put with nothing held
-    assert_eq!(w.run_skill(0, SkillKind::PutOn, bed, u16::MAX), SkillResult::NotHeld);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutOn, bed, u16::MAX),
+        SkillResult::NotHeld
+    );
     // in reach: ok, then held by other for robot 1
     w.teleport_robot(0, stand_near(&w, tp, REACH_M - 0.2));
     w.teleport_robot(1, stand_near(&w, tp, REACH_M - 0.2));
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, t, u16::MAX), SkillResult::Ok);
-    assert_eq!(w.objects()[t as usize].place, Place::Held { robot: 0, hand: 0 });
-    assert_eq!(w.run_skill(1, SkillKind::Grasp, t, u16::MAX), SkillResult::HeldByOther);
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, t, u16::MAX),
+        SkillResult::Ok
+    );
+    assert_eq!(
+        w.objects()[t as usize].place,
+        Place::Held { robot: 0, hand: 0 }
+    );
+    assert_eq!(
+        w.run_skill(1, SkillKind::Grasp, t, u16::MAX),
+        SkillResult::HeldByOther
+    );
     // put on a far bed: out of reach; put on the bed from near: ok, settles there
-    assert_eq!(w.run_skill(0, SkillKind::PutOn, bed, u16::MAX), SkillResult::OutOfReach);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutOn, bed, u16::MAX),
+        SkillResult::OutOfReach
+    );
     w.teleport_robot(0, stand_near_static(&w, bed));
     assert_eq!(w.run_skill(0, SkillKind::PutOn, bed, t), SkillResult::Ok);
     assert_eq!(w.objects()[t as usize].place, Place::Free);
     for r in 0..20 {
         w.step(&[hold(0, r), hold(1, r)]);
     }
-    assert!(w.satisfies(t, Relation::On, bed), "object did not stay on the bed");
+    assert!(
+        w.satisfies(t, Relation::On, bed),
+        "object did not stay on the bed"
+    );
     assert_eq!(w.status().satisfied, 1);
     assert_eq!(w.objects()[t as usize].on, bed);
     // PutIn on furniture: wrong target
-    assert_eq!(w.run_skill(0, SkillKind::PutIn, bed, u16::MAX), SkillResult::WrongTarget);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIn, bed, u16::MAX),
+        SkillResult::WrongTarget
+    );
 }
 
 #[test]
@@ -127,17 +164,38 @@ fn hands_and_carry_containers() {
     // both hands full
     assert_eq!(grab(&mut w, targets[1]), SkillResult::HandsFull);
     // into the held container: wrong target / not held / ok
-    assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, targets[0], u16::MAX), SkillResult::WrongTarget);
-    assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, carries[1], u16::MAX), SkillResult::NotHeld);
-    assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, carries[0], targets[1]), SkillResult::NotHeld);
-    assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, carries[0], u16::MAX), SkillResult::Ok);
-    assert_eq!(w.objects()[targets[0] as usize].place, Place::InCarry(carries[0]));
-    for k in 1..3 {
-        assert_eq!(grab(&mut w, targets[k]), SkillResult::Ok);
-        assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, carries[0], targets[k]), SkillResult::Ok);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIntoHeld, targets[0], u16::MAX),
+        SkillResult::WrongTarget
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIntoHeld, carries[1], u16::MAX),
+        SkillResult::NotHeld
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIntoHeld, carries[0], targets[1]),
+        SkillResult::NotHeld
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIntoHeld, carries[0], u16::MAX),
+        SkillResult::Ok
+    );
+    assert_eq!(
+        w.objects()[targets[0] as usize].place,
+        Place::InCarry(carries[0])
+    );
+    for &t in &targets[1..3] {
+        assert_eq!(grab(&mut w, t), SkillResult::Ok);
+        assert_eq!(
+            w.run_skill(0, SkillKind::PutIntoHeld, carries[0], t),
+            SkillResult::Ok
+        );
     }
     assert_eq!(grab(&mut w, targets[3]), SkillResult::Ok);
-    assert_eq!(w.run_skill(0, SkillKind::PutIntoHeld, carries[0], u16::MAX), SkillResult::ContainerFull);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIntoHeld, carries[0], u16::MAX),
+        SkillResult::ContainerFull
+    );
     w.refresh_frames();
     let f = &w.frames()[0];
     assert_eq!(f.carried, [targets[0], targets[1], targets[2]]);
@@ -145,8 +203,14 @@ fn hands_and_carry_containers() {
     // take one out of the container onto the bed; then the container with the rest
     let bed = w.house().goals[0].location;
     w.teleport_robot(0, stand_near_static(&w, bed));
-    assert_eq!(w.run_skill(0, SkillKind::PutOn, bed, targets[1]), SkillResult::Ok);
-    assert_eq!(w.run_skill(0, SkillKind::PutOn, bed, carries[0]), SkillResult::Ok);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutOn, bed, targets[1]),
+        SkillResult::Ok
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutOn, bed, carries[0]),
+        SkillResult::Ok
+    );
     for t in 0..15 {
         w.step(&[hold(0, t), hold(1, t)]);
     }
@@ -160,7 +224,11 @@ fn closed_containers_open_and_hide_contents() {
     // household tasks hide some targets in closed containers
     let mut w = (0..10)
         .map(|i| world(Suite::Household, i))
-        .find(|w| w.objects().iter().any(|o| matches!(o.place, Place::InClosed(_))))
+        .find(|w| {
+            w.objects()
+                .iter()
+                .any(|o| matches!(o.place, Place::InClosed(_)))
+        })
         .unwrap();
     let t = first(&w, |_, o| matches!(o.place, Place::InClosed(_)));
     let Place::InClosed(c) = w.objects()[t as usize].place else {
@@ -171,27 +239,51 @@ fn closed_containers_open_and_hide_contents() {
     w.step(&[hold(0, 0), hold(1, 0)]);
     let sees = |w: &World, id: u16| w.frames()[0].visible.iter().any(|s| s.id == id);
     assert!(sees(&w, c), "the closed container itself is visible");
-    assert!(!sees(&w, t), "contents of a closed container must not be visible");
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, t, u16::MAX), SkillResult::ContainerClosed);
-    assert_eq!(w.run_skill(0, SkillKind::Open, c, u16::MAX), SkillResult::Ok);
+    assert!(
+        !sees(&w, t),
+        "contents of a closed container must not be visible"
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, t, u16::MAX),
+        SkillResult::ContainerClosed
+    );
+    assert_eq!(
+        w.run_skill(0, SkillKind::Open, c, u16::MAX),
+        SkillResult::Ok
+    );
     w.step(&[hold(0, 1), hold(1, 1)]);
-    assert!(sees(&w, t), "contents of an open container in reach are visible");
+    assert!(
+        sees(&w, t),
+        "contents of an open container in reach are visible"
+    );
     let seen = w.frames()[0].visible.iter().find(|s| s.id == c).unwrap();
     assert_ne!(seen.flags & shared_types::seen_flags::OPEN, 0);
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, t, u16::MAX), SkillResult::Ok);
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, t, u16::MAX),
+        SkillResult::Ok
+    );
     // put it back in: PutIn needs an open closed container
     assert_eq!(w.run_skill(0, SkillKind::PutIn, c, t), SkillResult::Ok);
     assert!(w.satisfies(t, Relation::Inside, c));
     // far away: open is out of reach
     w.teleport_robot(1, w.house().robot_starts[1]);
     if w.reach_distance(1, c) > REACH_M {
-        assert_eq!(w.run_skill(1, SkillKind::Open, c, u16::MAX), SkillResult::OutOfReach);
+        assert_eq!(
+            w.run_skill(1, SkillKind::Open, c, u16::MAX),
+            SkillResult::OutOfReach
+        );
     }
     // closing does not exist; a closed one rejects PutIn
     let other = first(&w, |s, o| s.kind == ObjKind::Closed && !o.open);
-    assert_eq!(w.run_skill(0, SkillKind::Grasp, t, u16::MAX), SkillResult::Ok);
+    assert_eq!(
+        w.run_skill(0, SkillKind::Grasp, t, u16::MAX),
+        SkillResult::Ok
+    );
     w.teleport_robot(0, stand_near_static(&w, other));
-    assert_eq!(w.run_skill(0, SkillKind::PutIn, other, t), SkillResult::ContainerClosed);
+    assert_eq!(
+        w.run_skill(0, SkillKind::PutIn, other, t),
+        SkillResult::ContainerClosed
+    );
 }
 
 #[test]
@@ -202,7 +294,10 @@ fn perception_sees_only_its_room_in_line_of_sight() {
         assert!(f.visible.len() <= shared_types::MAX_SEEN);
         for s in f.visible.iter() {
             let o = &w.objects()[s.id as usize];
-            assert!(o.room == room || s.inside != u16::MAX, "saw into another room");
+            assert!(
+                o.room == room || s.inside != u16::MAX,
+                "saw into another room"
+            );
             assert_ne!(w.house().objects[s.id as usize].kind, ObjKind::Furniture);
             assert!(!matches!(o.place, Place::InClosed(_)));
         }
@@ -230,7 +325,10 @@ fn invalid_commands_are_counted_and_held_still() {
     assert_eq!(w.stats().invalid_commands, 1);
     assert_eq!(w.robots()[0].pos, p0);
     assert_eq!(w.frames()[0].skill_seq, 7);
-    assert_eq!(w.frames()[0].skill_result, SkillResult::InvalidRequest.tag());
+    assert_eq!(
+        w.frames()[0].skill_result,
+        SkillResult::InvalidRequest.tag()
+    );
     // speed is clamped to ROBOT_SPEED_MPS
     let mut fast = hold(0, 1);
     fast.mode = MotionMode::Velocity.tag();
