@@ -1,7 +1,11 @@
 //! ELHPlan as a real-time coordinator: memory, Action Chains, validation and
 //! refinement, reasoners, and the event loop that connects them to the bus.
 
+pub mod bench;
+pub mod episode;
+pub mod figures;
 pub mod heuristic;
+pub mod launch;
 pub mod llm;
 pub mod memory;
 pub mod metrics;

@@ -1,1 +1,591 @@
-//! (being written)
+//! The coordinator's I/O shell: one iceoryx2 thread that owns every port
+//! (they are `!Send`), one tokio event loop with one handler per event kind,
+//! and reasoner calls as spawned tasks whose answers come back as events.
+//! Nothing slow is awaited inline, and no iceoryx2 call waits for an LLM.
+
+use crate::metrics::PlannerMetrics;
+use crate::planner::{Planner, PlannerConfig, PlannerOutput};
+use crate::reasoner::{Reasoner, ReasonerAnswer, ReasonerError};
+use iceoryx2::prelude::ipc;
+use serde::{Deserialize, Serialize};
+use shared_types::bus::{self, Bus, BusError, RunId, Topic};
+use shared_types::{
+    ActionCommand, ActionStatus, AgentReport, EpisodeStatus, Header, Limits, RobotId, TaskBrief,
+    Validate,
+};
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use tokio::sync::mpsc;
+use tokio::task::AbortHandle;
+
+/// How simulated time relates to the wall clock; the sim decides, the
+/// coordinator must be told the same.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Deterministic: a tick ends when every robot sent its command.
+    #[default]
+    Lockstep,
+    /// Wall-clock ticks; planning latency costs robot time.
+    Realtime,
+}
+
+impl std::str::FromStr for ClockMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "lockstep" => Ok(ClockMode::Lockstep),
+            "realtime" => Ok(ClockMode::Realtime),
+            other => Err(format!("unknown clock mode `{other}` (lockstep|realtime)")),
+        }
+    }
+}
+
+impl std::fmt::Display for ClockMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ClockMode::Lockstep => "lockstep",
+            ClockMode::Realtime => "realtime",
+        })
+    }
+}
+
+/// Settings of one coordinator instance.
+#[derive(Clone, Debug)]
+pub struct CoordinatorConfig {
+    /// The run to join.
+    pub run: RunId,
+    /// Clock mode (must match the sim's).
+    pub clock: ClockMode,
+    /// Planner settings (mode, chain length...).
+    pub planner: PlannerConfig,
+    /// How long to wait for the task brief.
+    pub brief_timeout: Duration,
+    /// Give up when nothing at all arrives for this long.
+    pub silence_timeout: Duration,
+}
+
+/// Why the coordinator stopped without a finished episode.
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// The bus could not be opened.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// No task brief arrived.
+    #[error("no task brief within {0:?}: is the simulator (or bridge) running on this run id?")]
+    NoBrief(Duration),
+    /// The brief failed validation.
+    #[error("invalid task brief: {0}")]
+    BadBrief(String),
+    /// The planner refused the task.
+    #[error("planner: {0}")]
+    Planner(String),
+    /// Nothing arrived for too long.
+    #[error("no message for {0:?}: a process died or stalled")]
+    Silence(Duration),
+    /// Shutdown was requested (SIGINT/SIGTERM).
+    #[error("interrupted")]
+    Interrupted,
+    /// The bus thread ended unexpectedly.
+    #[error("bus thread: {0}")]
+    BusThread(String),
+}
+
+/// Live numbers for a progress display.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// Latest sim tick seen.
+    pub tick: u64,
+    /// Horizon.
+    pub horizon: u32,
+    /// Goal units satisfied (ground truth, from EpisodeStatus).
+    pub satisfied: u16,
+    /// Goal units in total.
+    pub total: u16,
+    /// Reasoner calls so far.
+    pub calls: u64,
+}
+
+/// Everything the coordinator measured in one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeOutcome {
+    /// The task as briefed.
+    pub brief: TaskBrief,
+    /// The final ground-truth status.
+    pub status: EpisodeStatus,
+    /// Planner counters (calls, tokens, rejections per stage).
+    pub metrics: PlannerMetrics,
+    /// Sum of reasoner call latencies.
+    pub it_sum: Duration,
+    /// Wall time with at least one reasoner call in flight.
+    pub it_wall: Duration,
+    /// Wall time of the episode.
+    pub wall: Duration,
+    /// Frames each robot spent waiting for a command (realtime: costs robot time).
+    pub idle_frames: Vec<u64>,
+    /// Messages dropped by validate(), by reason.
+    pub rejected_messages: BTreeMap<String, u64>,
+    /// Commands published.
+    pub commands: u64,
+}
+
+enum BusIn {
+    Brief(Box<TaskBrief>),
+    /// Every per-robot port exists: agents may start now without losing a report.
+    Ready,
+    Report(Box<AgentReport>),
+    Status(EpisodeStatus),
+    Rejected(&'static str),
+    Failed(String),
+}
+
+enum BusOut {
+    Command(ActionCommand),
+}
+
+/// The iceoryx2 side: joins the run, waits for the brief, then forwards
+/// validated reports and statuses and publishes commands. Runs until the
+/// outgoing channel closes or a shutdown is requested.
+fn bus_thread(
+    run: RunId,
+    clock: ClockMode,
+    brief_timeout: Duration,
+    to_loop: mpsc::Sender<BusIn>,
+    from_loop: std::sync::mpsc::Receiver<BusOut>,
+) {
+    let fail = |e: String| {
+        let _ = to_loop.blocking_send(BusIn::Failed(e));
+    };
+    let bus = match Bus::<ipc::Service>::join(&run, "coordinator") {
+        Ok(b) => b,
+        Err(e) => return fail(e.to_string()),
+    };
+    let ports = (|| -> Result<_, BusError> {
+        let brief_rx = bus.subscriber::<TaskBrief>(Topic::Brief)?;
+        let status_rx = bus.subscriber::<EpisodeStatus>(Topic::Status)?;
+        let wake = bus.wait_point(Topic::WakeCoordinator)?;
+        Ok((brief_rx, status_rx, wake))
+    })();
+    let (brief_rx, status_rx, wake) = match ports {
+        Ok(p) => p,
+        Err(e) => return fail(e.to_string()),
+    };
+    // 1. The brief (latched: a late subscriber still gets it).
+    let start = Instant::now();
+    let brief = loop {
+        match brief_rx.latest() {
+            Ok(Some(b)) => break b,
+            Ok(None) => {}
+            Err(e) => return fail(e.to_string()),
+        }
+        if start.elapsed() > brief_timeout || bus::shutdown_requested() {
+            return fail(format!("no task brief within {brief_timeout:?}"));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    if let Err(e) = brief.validate(&Limits::MAX) {
+        return fail(format!("invalid task brief: {e}"));
+    }
+    let limits = brief.limits();
+    let robots = brief.robots;
+    tracing::debug!(robots, rooms = brief.rooms.len(), "task brief received");
+    if to_loop
+        .blocking_send(BusIn::Brief(Box::new(brief)))
+        .is_err()
+    {
+        return;
+    }
+    // 2. Per-robot ports.
+    let ports = (|| -> Result<_, BusError> {
+        let mut reports = Vec::new();
+        let mut actions = Vec::new();
+        let mut wakers = Vec::new();
+        for r in 0..robots {
+            let id = RobotId(r);
+            reports.push(bus.subscriber::<AgentReport>(Topic::Report(id))?);
+            actions.push(bus.publisher::<ActionCommand>(Topic::Action(id))?);
+            wakers.push(bus.waker(Topic::WakeRobot(id))?);
+        }
+        Ok((reports, actions, wakers))
+    })();
+    let (reports, mut actions, wakers) = match ports {
+        Ok(p) => p,
+        Err(e) => return fail(e.to_string()),
+    };
+    if to_loop.blocking_send(BusIn::Ready).is_err() {
+        return;
+    }
+    // Outgoing commands are picked up at least this often.
+    let poll = match clock {
+        ClockMode::Lockstep => Duration::from_micros(200),
+        ClockMode::Realtime => Duration::from_millis(1),
+    };
+    loop {
+        if bus::shutdown_requested() {
+            return;
+        }
+        if let Err(e) = wake.wait(poll) {
+            return fail(e.to_string());
+        }
+        for rx in &reports {
+            let mut out = Vec::new();
+            let drained = rx.drain(|m| match m.validate(&limits) {
+                Ok(()) => out.push(BusIn::Report(Box::new(m.clone()))),
+                Err(e) => out.push(BusIn::Rejected(e.label())),
+            });
+            if let Err(e) = drained {
+                return fail(e.to_string());
+            }
+            for ev in out {
+                if to_loop.blocking_send(ev).is_err() {
+                    return;
+                }
+            }
+        }
+        let mut statuses = Vec::new();
+        let drained = status_rx.drain(|s| match s.validate(&limits) {
+            Ok(()) => statuses.push(BusIn::Status(*s)),
+            Err(e) => statuses.push(BusIn::Rejected(e.label())),
+        });
+        if let Err(e) = drained {
+            return fail(e.to_string());
+        }
+        for ev in statuses {
+            if to_loop.blocking_send(ev).is_err() {
+                return;
+            }
+        }
+        loop {
+            match from_loop.try_recv() {
+                Ok(BusOut::Command(cmd)) => {
+                    let r = cmd.robot as usize;
+                    let (Some(tx), Some(waker)) = (actions.get_mut(r), wakers.get(r)) else {
+                        continue;
+                    };
+                    if let Err(e) = tx.publish(|slot, seq| {
+                        *slot = cmd;
+                        slot.header.seq = seq;
+                    }) {
+                        return fail(e.to_string());
+                    }
+                    if let Err(e) = waker.wake() {
+                        tracing::warn!("cannot wake robot {r}: {e}");
+                    }
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => return,
+            }
+        }
+    }
+}
+
+/// The event loop's state.
+struct Shell {
+    clock: ClockMode,
+    planner: Planner,
+    reasoner: Arc<dyn Reasoner>,
+    robots: usize,
+    out: std::sync::mpsc::Sender<BusOut>,
+    answers_tx: mpsc::Sender<(u64, Result<ReasonerAnswer, ReasonerError>)>,
+    in_flight: BTreeMap<u64, AbortHandle>,
+    inflight_since: Option<Instant>,
+    it_wall: Duration,
+    it_sum: Duration,
+    /// Lockstep: reports not yet handled, per robot, in arrival (= tick) order.
+    pending: Vec<VecDeque<AgentReport>>,
+    last_tick: Vec<Option<u64>>,
+    tick: u64,
+    commands: u64,
+    idle_frames: Vec<u64>,
+    rejected: BTreeMap<String, u64>,
+    status: EpisodeStatus,
+}
+
+impl Shell {
+    fn handle_outputs(&mut self, outputs: Vec<PlannerOutput>) {
+        for out in outputs {
+            match out {
+                PlannerOutput::Dispatch {
+                    robot,
+                    action,
+                    chain_iteration,
+                    hint,
+                    command_seq,
+                } => {
+                    let r = robot.index();
+                    let mut cmd = ActionCommand::new(
+                        Header::new(u32::MAX, 0, self.tick),
+                        robot.0,
+                        command_seq,
+                        chain_iteration,
+                        &action,
+                    );
+                    if let Some((room, x, y)) = hint {
+                        cmd = cmd.with_hint(room.0, x, y);
+                    }
+                    tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
+                    self.commands += 1;
+                    let _ = self.out.send(BusOut::Command(cmd));
+                }
+                PlannerOutput::Ask(req) => {
+                    let id = req.id;
+                    let fut = self.reasoner.call(req);
+                    let tx = self.answers_tx.clone();
+                    let handle = tokio::spawn(async move {
+                        let result = fut.await;
+                        let _ = tx.send((id, result)).await;
+                    });
+                    if self.in_flight.is_empty() {
+                        self.inflight_since = Some(Instant::now());
+                    }
+                    self.in_flight.insert(id, handle.abort_handle());
+                }
+                PlannerOutput::Cancel(id) => {
+                    if let Some(h) = self.in_flight.remove(&id) {
+                        h.abort();
+                        self.close_inflight_window();
+                    }
+                }
+            }
+        }
+    }
+
+    fn close_inflight_window(&mut self) {
+        if self.in_flight.is_empty()
+            && let Some(since) = self.inflight_since.take()
+        {
+            self.it_wall += since.elapsed();
+        }
+    }
+
+    fn poll(&mut self) {
+        let outputs = self.planner.poll(self.tick);
+        self.handle_outputs(outputs);
+    }
+
+    fn on_report(&mut self, report: AgentReport) {
+        let r = report.robot as usize;
+        tracing::trace!(
+            robot = r,
+            tick = report.header.tick,
+            status = report.status,
+            "report"
+        );
+        if r >= self.robots {
+            return;
+        }
+        if matches!(
+            report.status(),
+            Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
+        ) && let Some(idle) = self.idle_frames.get_mut(r)
+        {
+            *idle += 1;
+        }
+        match self.clock {
+            ClockMode::Realtime => {
+                self.tick = self.tick.max(report.header.tick);
+                self.planner.on_report(&report);
+                self.poll();
+            }
+            ClockMode::Lockstep => {
+                self.last_tick[r] = Some(report.header.tick);
+                self.pending[r].push_back(report);
+                self.pump_lockstep();
+            }
+        }
+    }
+
+    /// Handles complete ticks in order, robot by robot, never while a
+    /// reasoner call is in flight: that is what makes lockstep deterministic.
+    fn pump_lockstep(&mut self) {
+        while self.in_flight.is_empty() {
+            let Some(complete) = self.last_tick.iter().copied().min().flatten() else {
+                return;
+            };
+            let Some(next) = self
+                .pending
+                .iter()
+                .filter_map(|q| q.front().map(|m| m.header.tick))
+                .min()
+            else {
+                return;
+            };
+            if next > complete {
+                return;
+            }
+            self.tick = next;
+            for r in 0..self.robots {
+                while self.pending[r]
+                    .front()
+                    .is_some_and(|m| m.header.tick == next)
+                {
+                    if let Some(m) = self.pending[r].pop_front() {
+                        self.planner.on_report(&m);
+                    }
+                }
+            }
+            self.poll();
+        }
+    }
+
+    fn on_answer(&mut self, id: u64, result: Result<ReasonerAnswer, ReasonerError>) {
+        if self.in_flight.remove(&id).is_none() {
+            return; // cancelled meanwhile
+        }
+        if let Ok(a) = &result {
+            self.it_sum += a.latency;
+        }
+        self.close_inflight_window();
+        self.planner.on_answer(id, result);
+        self.poll();
+        if self.clock == ClockMode::Lockstep {
+            self.pump_lockstep();
+        }
+    }
+}
+
+/// Runs the coordinator of one episode until the sim reports `done`.
+///
+/// `ready` fires once the coordinator listens on every robot's services: a
+/// launcher starts the agents after it, so no early report is lost.
+pub async fn run_coordinator(
+    config: CoordinatorConfig,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<EpisodeOutcome, RuntimeError> {
+    let mut ready = ready;
+    let started = Instant::now();
+    let (to_loop, mut from_bus) = mpsc::channel::<BusIn>(4096);
+    let (out_tx, out_rx) = std::sync::mpsc::channel::<BusOut>();
+    let run = config.run.clone();
+    let clock = config.clock;
+    let brief_timeout = config.brief_timeout;
+    let bus = std::thread::Builder::new()
+        .name("coordinator-bus".into())
+        .spawn(move || bus_thread(run, clock, brief_timeout, to_loop, out_rx))
+        .map_err(|e| RuntimeError::BusThread(e.to_string()))?;
+
+    // Wait for the brief.
+    let brief = loop {
+        match tokio::time::timeout(
+            config.brief_timeout + Duration::from_secs(1),
+            from_bus.recv(),
+        )
+        .await
+        {
+            Ok(Some(BusIn::Brief(b))) => break *b,
+            Ok(Some(BusIn::Failed(e))) => {
+                return Err(if e.starts_with("no task brief") {
+                    RuntimeError::NoBrief(config.brief_timeout)
+                } else {
+                    RuntimeError::BadBrief(e)
+                });
+            }
+            Ok(Some(_)) => continue,
+            Ok(None) => return Err(RuntimeError::BusThread("ended before the brief".into())),
+            Err(_) => return Err(RuntimeError::NoBrief(config.brief_timeout)),
+        }
+    };
+    let planner = Planner::new(&brief, config.planner.clone())
+        .map_err(|e| RuntimeError::Planner(e.to_string()))?;
+    let robots = brief.robots as usize;
+    let (answers_tx, mut answers_rx) = mpsc::channel(256);
+    let mut shell = Shell {
+        clock: config.clock,
+        planner,
+        reasoner,
+        robots,
+        out: out_tx,
+        answers_tx,
+        in_flight: BTreeMap::new(),
+        inflight_since: None,
+        it_wall: Duration::ZERO,
+        it_sum: Duration::ZERO,
+        pending: vec![VecDeque::new(); robots],
+        last_tick: vec![None; robots],
+        tick: 0,
+        commands: 0,
+        idle_frames: vec![0; robots],
+        rejected: BTreeMap::new(),
+        status: EpisodeStatus::default(),
+    };
+    let mut shown = Progress {
+        horizon: brief.horizon,
+        ..Progress::default()
+    };
+    let mut last_event = Instant::now();
+    let result = loop {
+        if bus::shutdown_requested() {
+            break Err(RuntimeError::Interrupted);
+        }
+        tokio::select! {
+            ev = from_bus.recv() => { last_event = Instant::now(); match ev {
+                Some(BusIn::Report(r)) => shell.on_report(*r),
+                Some(BusIn::Status(s)) => {
+                    shell.status = s;
+                    if s.done == 1 {
+                        break Ok(());
+                    }
+                }
+                Some(BusIn::Rejected(reason)) => {
+                    tracing::warn!("dropped an invalid message: {reason}");
+                    *shell.rejected.entry(reason.to_string()).or_default() += 1;
+                }
+                Some(BusIn::Brief(_)) => {}
+                Some(BusIn::Ready) => {
+                    if let Some(tx) = ready.take() {
+                        let _ = tx.send(());
+                    }
+                }
+                Some(BusIn::Failed(e)) => break Err(RuntimeError::BusThread(e)),
+                None => break Err(RuntimeError::BusThread("ended".into())),
+            }},
+            Some((id, result)) = answers_rx.recv() => {
+                last_event = Instant::now();
+                shell.on_answer(id, result);
+            }
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+                // Silence only counts while no reasoner call is pending: a
+                // slow LLM is not a dead process.
+                if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
+                    break Err(RuntimeError::Silence(config.silence_timeout));
+                }
+            }
+        }
+        if let Some(tx) = &progress {
+            let p = Progress {
+                tick: shell.status.header.tick,
+                horizon: brief.horizon,
+                satisfied: shell.status.satisfied,
+                total: shell.status.total,
+                calls: shell.planner.metrics().total_calls(),
+            };
+            if p != shown {
+                shown = p;
+                let _ = tx.send(p);
+            }
+        }
+    };
+    for (_, h) in std::mem::take(&mut shell.in_flight) {
+        h.abort();
+    }
+    shell.close_inflight_window();
+    drop(shell.out);
+    drop(from_bus);
+    let _ = tokio::task::spawn_blocking(move || bus.join()).await;
+    result?;
+    Ok(EpisodeOutcome {
+        brief,
+        status: shell.status,
+        metrics: shell.planner.metrics().clone(),
+        it_sum: shell.it_sum,
+        it_wall: shell.it_wall,
+        wall: started.elapsed(),
+        idle_frames: shell.idle_frames,
+        rejected_messages: shell.rejected,
+        commands: shell.commands,
+    })
+}

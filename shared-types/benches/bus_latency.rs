@@ -108,7 +108,10 @@ fn sender_uds<T: Msg>(path: &str, n: u64) -> anyhow::Result<()> {
 }
 
 fn spawn_peer(args: &[&str]) -> anyhow::Result<Child> {
-    Ok(Command::new(std::env::current_exe()?).arg("--peer").args(args).spawn()?)
+    Ok(Command::new(std::env::current_exe()?)
+        .arg("--peer")
+        .args(args)
+        .spawn()?)
 }
 
 struct Stats {
@@ -181,8 +184,18 @@ fn peer(args: &[String]) -> anyhow::Result<()> {
     let get = |i: usize| args.get(i).map(String::as_str).unwrap_or_default();
     let n: u64 = get(args.len() - 1).parse()?;
     match (get(0), get(1)) {
-        ("iox", "SensorFrame") => sender_iox::<SensorFrame>(&RunId::new(get(3))?, n, Topic::Sensor(RobotId(0)), get(2) == "event"),
-        ("iox", _) => sender_iox::<MotorCommand>(&RunId::new(get(3))?, n, Topic::Sensor(RobotId(0)), get(2) == "event"),
+        ("iox", "SensorFrame") => sender_iox::<SensorFrame>(
+            &RunId::new(get(3))?,
+            n,
+            Topic::Sensor(RobotId(0)),
+            get(2) == "event",
+        ),
+        ("iox", _) => sender_iox::<MotorCommand>(
+            &RunId::new(get(3))?,
+            n,
+            Topic::Sensor(RobotId(0)),
+            get(2) == "event",
+        ),
         ("uds", "SensorFrame") => sender_uds::<SensorFrame>(get(2), n),
         ("uds", _) => sender_uds::<MotorCommand>(get(2), n),
         _ => anyhow::bail!("bad peer args {args:?}"),
@@ -226,9 +239,16 @@ fn main() -> anyhow::Result<()> {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
         .unwrap_or(100_000u64);
-    println!("one-way latency, {n} samples each, µs (sender paced every {} µs)", PACE_NS / 1000);
-    println!("| message       | transport              |      p50 |      p99 |    p99.9 |       max |");
-    println!("|---------------|------------------------|----------|----------|----------|-----------|");
+    println!(
+        "one-way latency, {n} samples each, µs (sender paced every {} µs)",
+        PACE_NS / 1000
+    );
+    println!(
+        "| message       | transport              |      p50 |      p99 |    p99.9 |       max |"
+    );
+    println!(
+        "|---------------|------------------------|----------|----------|----------|-----------|"
+    );
     run_for::<SensorFrame>(n)?;
     run_for::<MotorCommand>(n)?;
     Ok(())

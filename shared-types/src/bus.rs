@@ -104,9 +104,9 @@ impl RunId {
             .map(char::from)
             .collect();
         RunId(format!(
-            "{tag}-{:x}-{:x}",
+            "{tag}-{:x}-{n:x}{:03x}",
             std::process::id(),
-            t & 0xff_ffff
+            t & 0xfff
         ))
     }
 
@@ -177,10 +177,11 @@ impl Topic {
                 history: 0,
                 safe_overflow: true,
             },
-            // Reports and actions carry events the coordinator must not miss.
+            // Reports and actions carry events nobody may miss; the history
+            // hands a late-joining coordinator (or agent) what it missed.
             Topic::Report(_) | Topic::Action(_) => Qos {
                 buffer: 64,
-                history: 0,
+                history: 16,
                 safe_overflow: false,
             },
             Topic::Status => Qos {

@@ -206,6 +206,25 @@ impl<S: Service> SimServer<S> {
         self.frames_out_at = Some(Instant::now());
     }
 
+    /// Publishes the current frame again to robots whose command for this
+    /// tick has not arrived.
+    fn resend_frames_to_silent(&mut self) {
+        for r in 0..self.sensors.len() {
+            if self.have[r] {
+                continue;
+            }
+            let frame = &self.world.frames()[r];
+            let sent = self.sensors[r].publish(|slot, seq| {
+                slot.clone_from(frame);
+                slot.header.seq = seq;
+                slot.header.stamp_ns = monotonic_ns();
+            });
+            if let Err(e) = sent.map(|_| ()).and_then(|()| self.wake_robots[r].wake()) {
+                self.send_error(&e);
+            }
+        }
+    }
+
     fn send_error(&mut self, e: &shared_types::bus::BusError) {
         self.stats.send_errors += 1;
         if self.stats.send_errors <= 10 {
@@ -318,6 +337,10 @@ impl<S: Service> SimServer<S> {
             }
             if self.brief_at.elapsed() > Duration::from_millis(200) {
                 self.republish_brief();
+                // A robot that joined after this tick's frames went out has
+                // none to answer: send the current frame again to every robot
+                // still silent (agents ignore frames of ticks they handled).
+                self.resend_frames_to_silent();
             }
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);

@@ -16,7 +16,10 @@ pub struct Proc {
 impl Proc {
     /// Spawns `cmd` with piped stdout.
     pub fn spawn(name: &str, mut cmd: Command) -> anyhow::Result<Proc> {
-        let child = cmd.stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn()?;
+        let child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()?;
         Ok(Proc {
             child,
             name: name.to_string(),
@@ -72,7 +75,10 @@ impl Drop for TestRun {
 /// Reads lines from a child's stdout until one starts with `prefix`.
 pub fn wait_for_line(child: &mut Child, prefix: &str, timeout: Duration) -> anyhow::Result<String> {
     use std::io::{BufRead, BufReader};
-    let out = child.stdout.take().ok_or_else(|| anyhow::anyhow!("no stdout"))?;
+    let out = child
+        .stdout
+        .take()
+        .ok_or_else(|| anyhow::anyhow!("no stdout"))?;
     let (tx, rx) = std::sync::mpsc::channel();
     let prefix = prefix.to_string();
     std::thread::spawn(move || {
@@ -85,4 +91,24 @@ pub fn wait_for_line(child: &mut Child, prefix: &str, timeout: Duration) -> anyh
         }
     });
     Ok(rx.recv_timeout(timeout)?)
+}
+
+/// Path of a workspace binary (built by `cargo test --workspace`, which
+/// builds every member's binaries next to the test executables).
+pub fn bin_path(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let mut dir = exe
+        .parent()
+        .map(std::path::Path::to_path_buf)
+        .unwrap_or_default();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    let p = dir.join(name);
+    assert!(
+        p.is_file(),
+        "{} is missing: run `cargo test --workspace` (or `cargo build -p sim -p agent-runtime`) first",
+        p.display()
+    );
+    p
 }

@@ -46,8 +46,17 @@ fn ten_thousand_frames_arrive_in_order_and_intact() {
         .unwrap();
         std::hint::spin_loop();
     }
-    assert_eq!(expected, 10_001, "received {} of 10000 frames", expected - 1);
-    assert!(peer.wait_timeout(Duration::from_secs(20)).unwrap().success());
+    assert_eq!(
+        expected,
+        10_001,
+        "received {} of 10000 frames",
+        expected - 1
+    );
+    assert!(
+        peer.wait_timeout(Duration::from_secs(20))
+            .unwrap()
+            .success()
+    );
 }
 
 #[test]
@@ -57,7 +66,10 @@ fn sigkilled_publisher_is_cleaned_up_and_the_next_run_starts() {
     cmd.args(["hold", run.id.as_str()]);
     let mut peer = Proc::spawn("holder", cmd).unwrap();
     wait_for_line(&mut peer.child, "ready", Duration::from_secs(20)).unwrap();
-    assert!(bus::count_run_files(&run.id) > 0, "the peer created no files?");
+    assert!(
+        bus::count_run_files(&run.id) > 0,
+        "the peer created no files?"
+    );
 
     // SIGKILL: no destructor runs, the node and its ports stay behind.
     peer.child.kill().unwrap();
@@ -69,9 +81,14 @@ fn sigkilled_publisher_is_cleaned_up_and_the_next_run_starts() {
     // The next participant of the same run starts and talks normally.
     {
         let bus = Bus::<ipc::Service>::join(&run.id, "next").unwrap();
-        let mut tx = bus.publisher::<SensorFrame>(Topic::Sensor(RobotId(0))).unwrap();
-        let rx = bus.subscriber::<SensorFrame>(Topic::Sensor(RobotId(0))).unwrap();
-        tx.publish(|f, seq| f.header = shared_types::Header::new(0, seq, 42)).unwrap();
+        let mut tx = bus
+            .publisher::<SensorFrame>(Topic::Sensor(RobotId(0)))
+            .unwrap();
+        let rx = bus
+            .subscriber::<SensorFrame>(Topic::Sensor(RobotId(0)))
+            .unwrap();
+        tx.publish(|f, seq| f.header = shared_types::Header::new(0, seq, 42))
+            .unwrap();
         assert_eq!(rx.latest().unwrap().map(|f| f.header.tick), Some(42));
     }
     bus::remove_run_files(&run.id);

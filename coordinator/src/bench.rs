@@ -1,0 +1,351 @@
+//! The benchmark harness: many episodes (tasks × planners × team sizes ×
+//! trials) run in parallel, each on its own run prefix; results as JSON
+//! lines, a summary in the paper's layout, and figures.
+
+use crate::episode::{EpisodeResult, EpisodeSpec, TaskRef, planner_config, run_episode};
+use crate::launch::Binaries;
+use crate::planner::PlannerMode;
+use crate::reasoner::{Reasoner, Stage};
+use crate::runtime::ClockMode;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct BenchPlan {
+    /// Tasks to run.
+    pub tasks: Vec<TaskRef>,
+    /// Planner modes to compare.
+    pub planners: Vec<PlannerMode>,
+    /// Team sizes.
+    pub robots: Vec<u8>,
+    /// Trials per configuration; trial `k > 0` varies the house seed.
+    pub trials: u32,
+    /// Episodes in parallel.
+    pub jobs: usize,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Wall limit per episode.
+    pub timeout: Duration,
+}
+
+impl BenchPlan {
+    /// Every episode of the plan, in a stable order.
+    pub fn episodes(&self) -> Vec<EpisodeSpec> {
+        let mut v = Vec::new();
+        for &mode in &self.planners {
+            for &robots in &self.robots {
+                for (ti, task) in self.tasks.iter().enumerate() {
+                    for trial in 0..self.trials {
+                        let seed = (trial > 0).then(|| 1_000_003 * trial as u64 + 7919 * ti as u64);
+                        let dir = self.out.join("episodes").join(format!(
+                            "{}-{}-r{robots}-t{trial}",
+                            mode,
+                            task.label()
+                        ));
+                        v.push(EpisodeSpec {
+                            task: task.clone(),
+                            robots,
+                            seed,
+                            trial,
+                            planner: planner_config(mode),
+                            clock: self.clock,
+                            out_dir: dir,
+                            timeout: self.timeout,
+                            speedup: 1.0,
+                        });
+                    }
+                }
+            }
+        }
+        v
+    }
+}
+
+/// Runs every episode, `jobs` at a time, appending each result to
+/// `out/results.jsonl` as soon as it is known. A failed episode is recorded
+/// with its reason and the run goes on.
+pub async fn run_bench(
+    plan: &BenchPlan,
+    bins: &Binaries,
+    reasoner: Arc<dyn Reasoner>,
+    on_done: impl Fn(&EpisodeResult) + Send + Sync + 'static,
+) -> std::io::Result<Vec<EpisodeResult>> {
+    std::fs::create_dir_all(&plan.out)?;
+    let path = plan.out.join("results.jsonl");
+    let file = Arc::new(std::sync::Mutex::new(std::fs::File::create(&path)?));
+    let sem = Arc::new(tokio::sync::Semaphore::new(plan.jobs.max(1)));
+    let on_done = Arc::new(on_done);
+    let mut handles = Vec::new();
+    for (i, spec) in plan.episodes().into_iter().enumerate() {
+        let sem = Arc::clone(&sem);
+        let bins = bins.clone();
+        let reasoner = Arc::clone(&reasoner);
+        let file = Arc::clone(&file);
+        let on_done = Arc::clone(&on_done);
+        handles.push(tokio::spawn(async move {
+            let _permit = sem.acquire_owned().await;
+            let result = run_episode(&spec, &bins, reasoner, None).await;
+            if let Ok(line) = serde_json::to_string(&result)
+                && let Ok(mut f) = file.lock()
+            {
+                let _ = writeln!(f, "{line}");
+            }
+            on_done(&result);
+            (i, result)
+        }));
+    }
+    let mut results = Vec::with_capacity(handles.len());
+    for h in handles {
+        match h.await {
+            Ok(r) => results.push(r),
+            Err(e) => tracing::error!("episode task panicked: {e}"),
+        }
+    }
+    results.sort_by_key(|(i, _)| *i);
+    Ok(results.into_iter().map(|(_, r)| r).collect())
+}
+
+/// Mean and sample standard deviation.
+pub fn mean_std(xs: &[f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = if xs.len() > 1 {
+        xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// One row of the summary: a planner at a team size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SummaryRow {
+    /// Planner mode.
+    pub planner: String,
+    /// Team size.
+    pub robots: u8,
+    /// Episodes that completed.
+    pub episodes: usize,
+    /// Episodes that failed.
+    pub failed: usize,
+    /// (mean, std) per metric name: tr, ss, md, tc, it, calls.
+    pub metrics: BTreeMap<&'static str, (f64, f64)>,
+    /// Mean calls per stage.
+    pub stage_calls: BTreeMap<Stage, f64>,
+    /// Mean tokens per stage.
+    pub stage_tokens: BTreeMap<Stage, f64>,
+}
+
+/// The metrics a summary reports, with their column headers.
+pub const COLUMNS: [(&str, &str); 6] = [
+    ("tr", "TR ↑"),
+    ("ss", "SS (frames) ↓"),
+    ("md", "MD (m) ↓"),
+    ("tc", "TC (tokens) ↓"),
+    ("it", "IT (s) ↓"),
+    ("calls", "calls ↓"),
+];
+
+/// Groups results by (planner, robots) and averages over tasks and trials.
+pub fn summarize(results: &[EpisodeResult]) -> Vec<SummaryRow> {
+    let mut groups: BTreeMap<(String, u8), Vec<&EpisodeResult>> = BTreeMap::new();
+    for r in results {
+        groups
+            .entry((r.planner.clone(), r.robots))
+            .or_default()
+            .push(r);
+    }
+    groups
+        .into_iter()
+        .map(|((planner, robots), rs)| {
+            let ok: Vec<&EpisodeResult> =
+                rs.iter().copied().filter(|r| r.error.is_none()).collect();
+            let col = |f: &dyn Fn(&EpisodeResult) -> f64| {
+                mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>())
+            };
+            let mut metrics = BTreeMap::new();
+            metrics.insert("tr", col(&|r| r.tr));
+            metrics.insert("ss", col(&|r| r.ss as f64));
+            metrics.insert("md", col(&|r| r.md));
+            metrics.insert("tc", col(&|r| r.tc.total as f64));
+            metrics.insert("it", col(&|r| r.it_sum_s));
+            metrics.insert("calls", col(&|r| r.calls as f64));
+            let mut stage_calls = BTreeMap::new();
+            let mut stage_tokens = BTreeMap::new();
+            for stage in Stage::ALL {
+                let calls: Vec<f64> = ok
+                    .iter()
+                    .map(|r| r.metrics.stages.get(&stage).map_or(0.0, |s| s.calls as f64))
+                    .collect();
+                let tokens: Vec<f64> = ok
+                    .iter()
+                    .map(|r| {
+                        r.metrics
+                            .stages
+                            .get(&stage)
+                            .map_or(0.0, |s| (s.prompt_tokens + s.completion_tokens) as f64)
+                    })
+                    .collect();
+                stage_calls.insert(stage, mean_std(&calls).0);
+                stage_tokens.insert(stage, mean_std(&tokens).0);
+            }
+            SummaryRow {
+                planner,
+                robots,
+                episodes: ok.len(),
+                failed: rs.len() - ok.len(),
+                metrics,
+                stage_calls,
+                stage_tokens,
+            }
+        })
+        .collect()
+}
+
+fn fmt_cell(key: &str, (m, s): (f64, f64)) -> String {
+    if m.is_nan() {
+        return "–".into();
+    }
+    match key {
+        "tr" => format!("{:.3} ± {:.3}", m, s),
+        "it" => format!("{:.3} ± {:.3}", m, s),
+        _ => format!("{:.0} ± {:.0}", m, s),
+    }
+}
+
+/// The summary as markdown: one table of the paper's metrics, one of calls
+/// and tokens per stage.
+pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
+    let mut s = format!("## {title}\n\n| planner | robots | episodes |");
+    for (_, h) in COLUMNS {
+        s.push_str(&format!(" {h} |"));
+    }
+    s.push_str("\n|---|---|---|");
+    for _ in COLUMNS {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for r in rows {
+        let failed = if r.failed > 0 {
+            format!(" ({} failed)", r.failed)
+        } else {
+            String::new()
+        };
+        s.push_str(&format!(
+            "| {} | {} | {}{failed} |",
+            r.planner, r.robots, r.episodes
+        ));
+        for (k, _) in COLUMNS {
+            s.push_str(&format!(" {} |", fmt_cell(k, r.metrics[k])));
+        }
+        s.push('\n');
+    }
+    s.push_str("\nMean calls / tokens per stage:\n\n| planner | robots |");
+    for st in Stage::ALL {
+        s.push_str(&format!(" {} |", st.name()));
+    }
+    s.push_str("\n|---|---|");
+    for _ in Stage::ALL {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for r in rows {
+        s.push_str(&format!("| {} | {} |", r.planner, r.robots));
+        for st in Stage::ALL {
+            s.push_str(&format!(
+                " {:.1} / {:.0} |",
+                r.stage_calls[&st], r.stage_tokens[&st]
+            ));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Reads a results file back (one JSON object per line; bad lines are skipped
+/// and counted).
+pub fn read_results(path: &Path) -> std::io::Result<(Vec<EpisodeResult>, usize)> {
+    let text = std::fs::read_to_string(path)?;
+    let mut ok = Vec::new();
+    let mut bad = 0;
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        match serde_json::from_str(line) {
+            Ok(r) => ok.push(r),
+            Err(_) => bad += 1,
+        }
+    }
+    Ok((ok, bad))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(planner: &str, robots: u8, tr: f64, tc: u64, error: Option<&str>) -> EpisodeResult {
+        let mut r = EpisodeResult {
+            planner: planner.into(),
+            robots,
+            tr,
+            ss: 100,
+            error: error.map(str::to_string),
+            ..EpisodeResult::default()
+        };
+        r.tc.total = tc;
+        r
+    }
+
+    #[test]
+    fn means_and_failures() {
+        let rs = vec![
+            result("elhplan", 2, 0.5, 100, None),
+            result("elhplan", 2, 1.0, 300, None),
+            result("elhplan", 2, 0.0, 0, Some("boom")),
+            result("stepwise", 2, 0.8, 1000, None),
+        ];
+        let rows = summarize(&rs);
+        assert_eq!(rows.len(), 2);
+        let e = &rows[0];
+        assert_eq!(
+            (e.planner.as_str(), e.episodes, e.failed),
+            ("elhplan", 2, 1)
+        );
+        assert_eq!(e.metrics["tr"].0, 0.75);
+        assert_eq!(e.metrics["tc"].0, 200.0);
+        assert!((e.metrics["tc"].1 - 141.421).abs() < 0.01);
+        let md = summary_markdown(&rows, "t");
+        assert!(md.contains("| elhplan | 2 | 2 (1 failed) |"), "{md}");
+        assert_eq!(mean_std(&[]).0.is_nan(), true);
+    }
+
+    #[test]
+    fn episodes_vary_seed_by_trial_and_get_own_dirs() {
+        let plan = BenchPlan {
+            tasks: vec![TaskRef::Suite {
+                suite: shared_types::task::Suite::Household,
+                index: 0,
+            }],
+            planners: vec![PlannerMode::Elhplan, PlannerMode::Stepwise],
+            robots: vec![2, 3],
+            trials: 2,
+            jobs: 2,
+            out: PathBuf::from("/tmp/x"),
+            clock: ClockMode::Lockstep,
+            timeout: Duration::from_secs(1),
+        };
+        let eps = plan.episodes();
+        assert_eq!(eps.len(), 8);
+        assert_eq!(eps[0].seed, None);
+        assert!(eps[1].seed.is_some());
+        let dirs: std::collections::BTreeSet<_> = eps.iter().map(|e| e.out_dir.clone()).collect();
+        assert_eq!(dirs.len(), 8);
+    }
+}

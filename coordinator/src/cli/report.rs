@@ -1,0 +1,76 @@
+//! Printing: the progress bar and the episode summary.
+
+use coordinator::episode::EpisodeResult;
+use coordinator::runtime::Progress;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Shows frames and goals while an episode runs; ends when the sender drops.
+pub fn progress_bar(mut rx: tokio::sync::watch::Receiver<Progress>) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let bar = ProgressBar::new(1);
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} frame {pos}/{len} {bar:30} {msg} [{elapsed}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        while rx.changed().await.is_ok() {
+            let p = *rx.borrow();
+            bar.set_length(p.horizon.max(1) as u64);
+            bar.set_position(p.tick);
+            bar.set_message(format!(
+                "goals {}/{} calls {}",
+                p.satisfied, p.total, p.calls
+            ));
+        }
+        bar.finish_and_clear();
+    })
+}
+
+/// The episode's metrics as a short table.
+pub fn print_episode(r: &EpisodeResult) {
+    println!(
+        "task {} ({}), {} robots, planner {}, reasoner {}, {}",
+        r.task, r.suite, r.robots, r.planner, r.reasoner, r.clock
+    );
+    if let Some(e) = &r.error {
+        println!("  FAILED: {e}");
+        return;
+    }
+    let est = if r.tc.estimated {
+        " (estimated by tokenizer)"
+    } else {
+        ""
+    };
+    println!(
+        "  TR  {:.3}   SS {} frames{}   MD {:.1} m",
+        r.tr,
+        r.ss,
+        if r.finished { "" } else { " (not finished)" },
+        r.md
+    );
+    println!(
+        "  TC  {} tokens: {} prompt + {} completion, {} cached{est}",
+        r.tc.total, r.tc.prompt, r.tc.completion, r.tc.cached
+    );
+    println!(
+        "  IT  {:.3} s summed over calls, {:.3} s wall with calls in flight",
+        r.it_sum_s, r.it_wall_s
+    );
+    println!("  calls per stage:");
+    for (stage, m) in &r.metrics.stages {
+        println!(
+            "    {:<13} {:>5} calls {:>8} prompt {:>7} completion tokens",
+            stage.name(),
+            m.calls,
+            m.prompt_tokens,
+            m.completion_tokens
+        );
+    }
+    println!(
+        "  rejected actions {}, rejected messages {}, commands {}, idle {:.1} s, wall {:.2} s",
+        r.metrics.rejected_total(),
+        r.rejected_messages,
+        r.commands,
+        r.idle_s,
+        r.wall_s
+    );
+}

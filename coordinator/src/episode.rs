@@ -1,0 +1,372 @@
+//! One episode end to end: start the simulator and one agent per robot on a
+//! fresh run, coordinate until the sim says done, stop everything, remove
+//! the run's shared memory, and return the episode's numbers.
+
+use crate::launch::{Binaries, Children};
+use crate::metrics::PlannerMetrics;
+use crate::planner::{PlannerConfig, PlannerMode};
+use crate::reasoner::Reasoner;
+use crate::runtime::{ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator};
+use serde::{Deserialize, Serialize};
+use shared_types::bus::{self, RunId};
+use shared_types::task::Suite;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Which task to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskRef {
+    /// A task file (JSON, see the README).
+    File(PathBuf),
+    /// Task `index` of a built-in suite.
+    Suite {
+        /// The suite.
+        suite: Suite,
+        /// Index in it.
+        index: usize,
+    },
+}
+
+impl TaskRef {
+    /// Short label for reports.
+    pub fn label(&self) -> String {
+        match self {
+            TaskRef::File(p) => p.file_stem().map_or_else(
+                || p.display().to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            ),
+            TaskRef::Suite { suite, index } => format!("{}-{index:02}", suite.name()),
+        }
+    }
+
+    fn sim_args(&self) -> Vec<String> {
+        match self {
+            TaskRef::File(p) => vec!["--task".into(), p.display().to_string()],
+            TaskRef::Suite { suite, index } => {
+                vec![
+                    "--suite".into(),
+                    suite.name().into(),
+                    "--index".into(),
+                    index.to_string(),
+                ]
+            }
+        }
+    }
+}
+
+/// Everything that defines one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeSpec {
+    /// The task.
+    pub task: TaskRef,
+    /// Team size.
+    pub robots: u8,
+    /// Seed override (trials vary it); `None` keeps the task's.
+    pub seed: Option<u64>,
+    /// Trial number (for reports).
+    pub trial: u32,
+    /// Planner settings.
+    pub planner: PlannerConfig,
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Directory for this episode's files (logs, SVG, sim metrics).
+    pub out_dir: PathBuf,
+    /// Wall-clock limit for the whole episode.
+    pub timeout: Duration,
+    /// Realtime speed-up factor passed to the sim.
+    pub speedup: f32,
+}
+
+/// Token totals of an episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct TokenTotals {
+    /// Prompt tokens.
+    pub prompt: u64,
+    /// Completion tokens.
+    pub completion: u64,
+    /// Cached prompt tokens (server-reported).
+    pub cached: u64,
+    /// Prompt + completion.
+    pub total: u64,
+    /// Counted by our tokenizer, not reported by a server.
+    pub estimated: bool,
+}
+
+/// One JSON line of results.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct EpisodeResult {
+    /// Task label (`transport-03`, or a file stem).
+    pub task: String,
+    /// `transport` or `household`.
+    pub suite: String,
+    /// Planner mode.
+    pub planner: String,
+    /// Reasoner name.
+    pub reasoner: String,
+    /// Team size.
+    pub robots: u8,
+    /// Trial number.
+    pub trial: u32,
+    /// Seed used.
+    pub seed: u64,
+    /// Clock mode.
+    pub clock: String,
+    /// Fraction of goal units satisfied at the end (Transport Rate).
+    pub tr: f64,
+    /// Frames to finish (the horizon if not finished): Simulation Steps.
+    pub ss: u64,
+    /// Whether every goal held before the horizon.
+    pub finished: bool,
+    /// Metres moved, all robots.
+    pub md: f64,
+    /// Token consumption.
+    pub tc: TokenTotals,
+    /// Sum of reasoner latencies, seconds.
+    pub it_sum_s: f64,
+    /// Wall time with a reasoner call in flight, seconds.
+    pub it_wall_s: f64,
+    /// Reasoner calls.
+    pub calls: u64,
+    /// Planner counters, per stage.
+    pub metrics: PlannerMetrics,
+    /// Robot idle time waiting for a command, seconds of sim time, summed.
+    pub idle_s: f64,
+    /// Commands published.
+    pub commands: u64,
+    /// Messages dropped by validation.
+    pub rejected_messages: u64,
+    /// Horizon in frames.
+    pub horizon: u32,
+    /// Episode wall time, seconds.
+    pub wall_s: f64,
+    /// `elhplan-rs <version>, schema <n>`.
+    pub version: String,
+    /// Why the episode failed, if it did.
+    pub error: Option<String>,
+}
+
+impl EpisodeResult {
+    /// A result for an episode that did not complete.
+    pub fn failed(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
+        EpisodeResult {
+            task: spec.task.label(),
+            suite: suite_of(&spec.task),
+            planner: spec.planner.mode.to_string(),
+            reasoner: reasoner.to_string(),
+            robots: spec.robots,
+            trial: spec.trial,
+            seed: spec.seed.unwrap_or_default(),
+            clock: spec.clock.to_string(),
+            version: version(),
+            error: Some(error),
+            ..EpisodeResult::default()
+        }
+    }
+
+    fn from_outcome(spec: &EpisodeSpec, reasoner: &str, o: &EpisodeOutcome) -> EpisodeResult {
+        let s = &o.status;
+        let usage = o.metrics.total_usage();
+        let robots = (o.brief.robots as usize).min(s.distance_m.len());
+        let finished = s.finished_tick != u32::MAX;
+        EpisodeResult {
+            task: spec.task.label(),
+            suite: match o.brief.suite() {
+                Ok(shared_types::SuiteKind::Household) => "household".into(),
+                _ => "transport".into(),
+            },
+            planner: spec.planner.mode.to_string(),
+            reasoner: reasoner.to_string(),
+            robots: o.brief.robots,
+            trial: spec.trial,
+            seed: o.brief.seed,
+            clock: spec.clock.to_string(),
+            tr: if s.total == 0 {
+                0.0
+            } else {
+                s.satisfied as f64 / s.total as f64
+            },
+            ss: if finished {
+                s.finished_tick as u64 + 1
+            } else {
+                o.brief.horizon as u64
+            },
+            finished,
+            md: s.distance_m[..robots].iter().map(|d| *d as f64).sum(),
+            tc: TokenTotals {
+                prompt: usage.prompt_tokens,
+                completion: usage.completion_tokens,
+                cached: usage.cached_prompt_tokens,
+                total: usage.total(),
+                estimated: usage.estimated,
+            },
+            it_sum_s: o.it_sum.as_secs_f64(),
+            it_wall_s: o.it_wall.as_secs_f64(),
+            calls: o.metrics.total_calls(),
+            metrics: o.metrics.clone(),
+            idle_s: o.idle_frames.iter().sum::<u64>() as f64
+                * shared_types::physical::FRAME_DT_S as f64,
+            commands: o.commands,
+            rejected_messages: o.rejected_messages.values().sum(),
+            horizon: o.brief.horizon,
+            wall_s: o.wall.as_secs_f64(),
+            version: version(),
+            error: None,
+        }
+    }
+}
+
+fn suite_of(task: &TaskRef) -> String {
+    match task {
+        TaskRef::Suite { suite, .. } => suite.name().to_string(),
+        TaskRef::File(_) => String::new(),
+    }
+}
+
+/// Version string written into every result.
+pub fn version() -> String {
+    format!(
+        "elhplan-rs {}, schema {}",
+        env!("CARGO_PKG_VERSION"),
+        shared_types::SCHEMA_VERSION
+    )
+}
+
+/// Runs one episode; failures come back as a result with `error` set, so a
+/// benchmark records them and goes on.
+pub async fn run_episode(
+    spec: &EpisodeSpec,
+    bins: &Binaries,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+) -> EpisodeResult {
+    let name = reasoner.name();
+    let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
+    let result = run_inner(spec, bins, reasoner, progress, &run).await;
+    bus::remove_run_files(&run);
+    match result {
+        Ok(outcome) => EpisodeResult::from_outcome(spec, &name, &outcome),
+        Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
+    }
+}
+
+async fn run_inner(
+    spec: &EpisodeSpec,
+    bins: &Binaries,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    run: &RunId,
+) -> anyhow::Result<EpisodeOutcome> {
+    std::fs::create_dir_all(&spec.out_dir)?;
+    let mut children = Children::default();
+    let mut sim_args = vec![
+        "--run-id".to_string(),
+        run.to_string(),
+        "--robots".into(),
+        spec.robots.to_string(),
+        "--clock".into(),
+        spec.clock.to_string(),
+        "--svg".into(),
+        spec.out_dir.join("trajectories.svg").display().to_string(),
+        "--metrics".into(),
+        spec.out_dir.join("sim-metrics.json").display().to_string(),
+    ];
+    sim_args.extend(spec.task.sim_args());
+    if let Some(seed) = spec.seed {
+        sim_args.extend(["--seed".into(), seed.to_string()]);
+    }
+    if spec.clock == ClockMode::Realtime {
+        sim_args.extend(["--speedup".into(), spec.speedup.to_string()]);
+    }
+    children.spawn(
+        "sim",
+        &bins.sim,
+        &sim_args,
+        Some(&spec.out_dir.join("sim.log")),
+    )?;
+    let config = CoordinatorConfig {
+        run: run.clone(),
+        clock: spec.clock,
+        planner: spec.planner.clone(),
+        brief_timeout: Duration::from_secs(30),
+        silence_timeout: Duration::from_secs(30),
+    };
+    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
+    let coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
+    let abort = coordinator.abort_handle();
+    let _abort_on_exit = AbortOnDrop(abort);
+    // Agents start once the coordinator listens on every robot's services.
+    match tokio::time::timeout(Duration::from_secs(40), ready_rx).await {
+        Ok(Ok(())) => {}
+        _ => {
+            if coordinator.is_finished() {
+                return match coordinator.await {
+                    Ok(Err(e)) => Err(e.into()),
+                    _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
+                };
+            }
+            anyhow::bail!("coordinator not ready within 40 s (did the sim start? see sim.log)");
+        }
+    }
+    for r in 0..spec.robots {
+        let args = vec![
+            "--run-id".to_string(),
+            run.to_string(),
+            "--robot".into(),
+            r.to_string(),
+            "--clock".into(),
+            spec.clock.to_string(),
+        ];
+        let log = spec.out_dir.join(format!("agent{r}.log"));
+        children.spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))?;
+    }
+    let coordinator = async {
+        match coordinator.await {
+            Ok(r) => r.map_err(anyhow::Error::from),
+            Err(e) => Err(anyhow::anyhow!("coordinator task: {e}")),
+        }
+    };
+    tokio::pin!(coordinator);
+    let deadline = tokio::time::sleep(spec.timeout);
+    tokio::pin!(deadline);
+    let outcome = loop {
+        tokio::select! {
+            r = &mut coordinator => break r?,
+            _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
+            _ = tokio::time::sleep(Duration::from_millis(200)) => {
+                if let Some((name, status)) = children.first_exited()
+                    && !(name == "sim" && status.success())
+                {
+                    let log = spec.out_dir.join(format!("{name}.log"));
+                    let tail = std::fs::read_to_string(&log).unwrap_or_default();
+                    let tail: String = tail.lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join(" | ");
+                    anyhow::bail!("{name} exited early ({status}): {tail}");
+                }
+            }
+        }
+    };
+    // The sim writes its SVG and metrics after `done`, then exits.
+    children.wait_for("sim", Duration::from_secs(10));
+    children.stop_all(Duration::from_secs(2));
+    Ok(outcome)
+}
+
+/// Aborts the coordinator task when the episode ends early.
+struct AbortOnDrop(tokio::task::AbortHandle);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Planner settings for a mode with defaults elsewhere.
+pub fn planner_config(mode: PlannerMode) -> PlannerConfig {
+    PlannerConfig {
+        mode,
+        ..PlannerConfig::default()
+    }
+}
