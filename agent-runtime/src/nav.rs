@@ -155,7 +155,8 @@ pub fn plan(
     };
     let success = |c: &Cell| {
         let (x, y) = grid.centre(*c);
-        grid.is_free(*c) && goal.contains(x, y, 0.0)
+        // A goal tighter than a cell still has a cell: the nearest centres.
+        grid.is_free(*c) && goal.contains(x, y, (res * 0.75 - goal.tol()).max(0.0))
     };
     let (cells, _) = astar(&s, succ, heur, success).ok_or(NavError::Unreachable)?;
     Ok(cells.into_iter().map(|c| grid.centre(c)).collect())
