@@ -59,7 +59,7 @@ fn fake_sim(run: RunId, ready: Arc<AtomicBool>, stop: Arc<AtomicBool>) {
         if idle {
             seq += 1;
             // Alternate between the rooms so the robot keeps navigating.
-            let room = if seq % 2 == 0 { 0 } else { 1 };
+            let room = (seq % 2) as u8;
             let kind = if room == 0 {
                 RoomKind::Kitchen
             } else {

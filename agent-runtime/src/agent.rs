@@ -145,16 +145,15 @@ impl Agent {
     /// Validates and takes in a frame without stepping (sightings, room,
     /// holdings). `Err` means dropped and counted.
     pub fn ingest(&mut self, frame: &SensorFrame) -> Result<(), WireError> {
-        let check = frame.validate(&self.map.limits()).and_then(|()| {
-            if frame.robot == self.robot.0 {
-                Ok(())
-            } else {
-                Err(WireError::UnknownId {
-                    field: "robot",
-                    id: frame.robot as u32,
-                })
-            }
-        });
+        let wrong_robot = WireError::UnknownId {
+            field: "robot",
+            id: frame.robot as u32,
+        };
+        let check = frame.validate(&self.map.limits()).and(
+            (frame.robot == self.robot.0)
+                .then_some(())
+                .ok_or(wrong_robot),
+        );
         if let Err(e) = check {
             self.counters.frames_invalid += 1;
             self.counters.last_error = Some(e);

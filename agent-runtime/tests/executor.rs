@@ -1,5 +1,6 @@
 //! Executor state machine against the kinematic fake HAL: every action kind,
 //! pre-emption, stale commands, failure reasons, invalid frames.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 use agent_runtime::testkit::{
     FRIDGE, FakeHal, FakeObject, TABLE, closed_wall_brief, two_room_brief,

@@ -1,6 +1,7 @@
 //! Zero allocations per tick after warm-up (copper-rs style counting
 //! allocator). Covers path following, waiting and explore coverage; A* runs
 //! only when a goal is set and is outside the measured window.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 #![allow(unsafe_code)]
 
 use agent_runtime::testkit::{FakeHal, FakeObject, two_room_brief};

@@ -1,6 +1,7 @@
 //! The lockstep runtime over `local::Service` with a fake sim + coordinator
 //! thread: frames out, reports back every tick, idle waits for a command,
 //! the motor command of each tick comes back for that tick.
+#![allow(clippy::unwrap_used)] // test helpers: a panic is the failure report
 
 use agent_runtime::testkit::{FakeHal, two_room_brief};
 use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig, StepOutcome};
