@@ -403,11 +403,14 @@ impl Executor {
         }
     }
 
-    fn reach_region(&self, x: f32, y: f32) -> GoalRegion {
+    /// Within reach of a point, standing in the point's room: the HAL
+    /// refuses skills through walls, however thin.
+    fn reach_region(&self, x: f32, y: f32, map: &Map) -> GoalRegion {
         GoalRegion::Point {
             x,
             y,
             tol: REACH_M - self.config.reach_margin_m,
+            room: map.room_at(x, y).and_then(|r| room_bounds(map, r)),
         }
     }
 
@@ -420,18 +423,15 @@ impl Executor {
                 max_x: f.max_x,
                 max_y: f.max_y,
                 tol,
+                room: room_bounds(map, f.room),
             });
         }
         if let Some(s) = seen.get(id) {
-            return Some(GoalRegion::Point {
-                x: s.x,
-                y: s.y,
-                tol,
-            });
+            return Some(self.reach_region(s.x, s.y, map));
         }
         self.hint
             .position()
-            .map(|(x, y)| GoalRegion::Point { x, y, tol })
+            .map(|(x, y)| self.reach_region(x, y, map))
     }
 
     fn begin(
@@ -459,6 +459,7 @@ impl Executor {
                     x: cx,
                     y: cy,
                     tol: half.min(1.0),
+                    room: None,
                 };
                 self.navigate(goal, Purpose::Viewpoint, map, frame)
             }
@@ -473,6 +474,7 @@ impl Executor {
                     max_x: f.max_x,
                     max_y: f.max_y,
                     tol,
+                    room: room_bounds(map, f.room),
                 };
                 self.navigate(goal, Purpose::Target, map, frame)
             }
@@ -493,7 +495,7 @@ impl Executor {
                 let Some((x, y)) = pos else {
                     return Some(self.fail(FailReason::UnknownTarget));
                 };
-                let goal = self.reach_region(x, y);
+                let goal = self.reach_region(x, y, map);
                 self.navigate(goal, Purpose::Target, map, frame)
             }
             Action::Put { object, class } | Action::Transport { object, class } => {
@@ -555,7 +557,7 @@ impl Executor {
                 if (s.x - planned.0).hypot(s.y - planned.1) > 0.5 && self.retargets < 3 {
                     self.retargets += 1;
                     self.nav_replans += 1;
-                    let g = self.reach_region(s.x, s.y);
+                    let g = self.reach_region(s.x, s.y, map);
                     return self.navigate(g, purpose, map, frame);
                 }
             }
@@ -636,7 +638,7 @@ impl Executor {
                         return Some(self.fail(FailReason::Unreachable));
                     }
                     self.retargets += 1;
-                    let g = self.reach_region(s.x, s.y);
+                    let g = self.reach_region(s.x, s.y, map);
                     return self.navigate(g, Purpose::Target, map, frame);
                 }
                 Some(self.request(SkillKind::Grasp, object.0, u16::MAX, frame))
@@ -770,7 +772,12 @@ impl Executor {
                     else {
                         break;
                     };
-                    let goal = GoalRegion::Point { x, y, tol: 0.5 };
+                    let goal = GoalRegion::Point {
+                        x,
+                        y,
+                        tol: 0.5,
+                        room: None,
+                    };
                     match self.navigate(goal, Purpose::Viewpoint, map, frame) {
                         None => return None,
                         Some(_) => {
@@ -821,6 +828,11 @@ fn fill_put_queue(q: &mut heapless::Vec<u16, 5>, frame: &SensorFrame, seen: &Sig
         }
     }
     q.len()
+}
+
+/// Bounds of room `id` as a goal restriction.
+fn room_bounds(map: &Map, id: u8) -> Option<[f32; 4]> {
+    map.room(id).map(|r| [r.min_x, r.min_y, r.max_x, r.max_y])
 }
 
 /// Maps a refused skill onto the reason the coordinator refines on.

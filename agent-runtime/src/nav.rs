@@ -35,6 +35,9 @@ pub enum GoalRegion {
         y: f32,
         /// Acceptance radius.
         tol: f32,
+        /// Bounds `[min_x, min_y, max_x, max_y]` the robot must stand in
+        /// (the target's room: the HAL refuses skills through walls).
+        room: Option<[f32; 4]>,
     },
     /// Within `tol` metres of the nearest point of a rectangle.
     Rect {
@@ -48,6 +51,8 @@ pub enum GoalRegion {
         max_y: f32,
         /// Acceptance distance.
         tol: f32,
+        /// Bounds the robot must stand in, as for `Point`.
+        room: Option<[f32; 4]>,
     },
 }
 
@@ -77,9 +82,21 @@ impl GoalRegion {
         }
     }
 
-    /// Whether a point is inside the region (with `slack` extra metres).
+    /// The room bounds a goal is restricted to, if any.
+    pub fn room(&self) -> Option<[f32; 4]> {
+        match *self {
+            GoalRegion::Point { room, .. } | GoalRegion::Rect { room, .. } => room,
+        }
+    }
+
+    /// Whether a point is inside the region (with `slack` extra metres) and,
+    /// for a room-bound goal, inside that room clear of its walls.
     pub fn contains(&self, px: f32, py: f32, slack: f32) -> bool {
-        self.distance(px, py) <= self.tol() + slack
+        let in_room = self.room().is_none_or(|[x0, y0, x1, y1]| {
+            let m = shared_types::physical::ROBOT_RADIUS_M;
+            px > x0 + m * 0.5 && px < x1 - m * 0.5 && py > y0 + m * 0.5 && py < y1 - m * 0.5
+        });
+        in_room && self.distance(px, py) <= self.tol() + slack
     }
 }
 
@@ -315,6 +332,7 @@ mod tests {
             x: 8.0,
             y: 1.0,
             tol: 0.1,
+            room: None,
         };
         let path = plan(&g, (1.0, 1.0), &goal).unwrap();
         assert!(path.iter().all(|&(x, y)| g.flags_at(x, y) & BLOCKED == 0));
@@ -335,6 +353,7 @@ mod tests {
             x: 8.0,
             y: 1.0,
             tol: 0.1,
+            room: None,
         };
         let path = plan(&g, (1.0, 1.0), &goal).unwrap();
         let mut out = Vec::with_capacity(MAX_WAYPOINTS);
@@ -366,6 +385,7 @@ mod tests {
                 x: 3.5,
                 y: 3.0,
                 tol: 0.05,
+                room: None,
             },
         )
         .unwrap();
@@ -379,6 +399,7 @@ mod tests {
             x: 8.0,
             y: 1.0,
             tol: 0.3,
+            room: None,
         };
         assert_eq!(plan(&g, (1.0, 1.0), &goal), Err(NavError::Unreachable));
         assert_eq!(plan(&g, (-20.0, 1.0), &goal), Err(NavError::BadStart));
@@ -393,6 +414,7 @@ mod tests {
             max_x: 8.0,
             max_y: 3.5,
             tol: 1.0,
+            room: None,
         };
         let path = plan(&g, (1.0, 1.0), &goal).unwrap();
         let (x, y) = *path.last().unwrap();
@@ -411,6 +433,7 @@ mod tests {
                 x: 2.0,
                 y: 2.0,
                 tol: 0.1,
+                room: None,
             },
         )
         .unwrap();
@@ -425,6 +448,7 @@ mod tests {
             x: 8.0,
             y: 1.0,
             tol: 0.1,
+            room: None,
         };
         f.set_goal(&g, (1.0, 1.0), &goal).unwrap();
         let (mut x, mut y, mut yaw) = (1.0f32, 1.0f32, 0.0f32);

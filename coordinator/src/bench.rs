@@ -323,7 +323,7 @@ mod tests {
         assert!((e.metrics["tc"].1 - 141.421).abs() < 0.01);
         let md = summary_markdown(&rows, "t");
         assert!(md.contains("| elhplan | 2 | 2 (1 failed) |"), "{md}");
-        assert_eq!(mean_std(&[]).0.is_nan(), true);
+        assert!(mean_std(&[]).0.is_nan());
     }
 
     #[test]

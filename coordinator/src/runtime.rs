@@ -289,7 +289,7 @@ struct Shell {
     robots: usize,
     out: std::sync::mpsc::Sender<BusOut>,
     answers_tx: mpsc::Sender<(u64, Result<ReasonerAnswer, ReasonerError>)>,
-    in_flight: BTreeMap<u64, AbortHandle>,
+    in_flight: BTreeMap<u64, (AbortHandle, Instant)>,
     inflight_since: Option<Instant>,
     it_wall: Duration,
     it_sum: Duration,
@@ -340,10 +340,11 @@ impl Shell {
                     if self.in_flight.is_empty() {
                         self.inflight_since = Some(Instant::now());
                     }
-                    self.in_flight.insert(id, handle.abort_handle());
+                    self.in_flight
+                        .insert(id, (handle.abort_handle(), Instant::now()));
                 }
                 PlannerOutput::Cancel(id) => {
-                    if let Some(h) = self.in_flight.remove(&id) {
+                    if let Some((h, _)) = self.in_flight.remove(&id) {
                         h.abort();
                         self.close_inflight_window();
                     }
@@ -373,6 +374,9 @@ impl Shell {
             status = report.status,
             "report"
         );
+        if report.status == ActionStatus::Failed as u8 {
+            tracing::debug!(robot = r, tick = report.header.tick, reason = ?report.reason(), seq = report.command_seq, "action failed");
+        }
         if r >= self.robots {
             return;
         }
@@ -431,12 +435,11 @@ impl Shell {
     }
 
     fn on_answer(&mut self, id: u64, result: Result<ReasonerAnswer, ReasonerError>) {
-        if self.in_flight.remove(&id).is_none() {
+        let Some((_, asked)) = self.in_flight.remove(&id) else {
             return; // cancelled meanwhile
-        }
-        if let Ok(a) = &result {
-            self.it_sum += a.latency;
-        }
+        };
+        // IT counts what the call cost as seen from here, for every reasoner.
+        self.it_sum += asked.elapsed();
         self.close_inflight_window();
         self.planner.on_answer(id, result);
         self.poll();
@@ -569,7 +572,7 @@ pub async fn run_coordinator(
             }
         }
     };
-    for (_, h) in std::mem::take(&mut shell.in_flight) {
+    for (_, (h, _)) in std::mem::take(&mut shell.in_flight) {
         h.abort();
     }
     shell.close_inflight_window();

@@ -112,3 +112,42 @@ pub fn bin_path(name: &str) -> std::path::PathBuf {
     );
     p
 }
+
+/// The sim and agent binaries of this build, for `coordinator::episode`.
+pub fn binaries() -> coordinator::launch::Binaries {
+    coordinator::launch::Binaries {
+        sim: bin_path("elhplan-sim"),
+        agent: bin_path("elhplan-agent"),
+    }
+}
+
+/// A lockstep episode spec with the heuristic planner in `mode`.
+pub fn spec(
+    suite: shared_types::task::Suite,
+    index: usize,
+    robots: u8,
+    mode: coordinator::planner::PlannerMode,
+    out: &std::path::Path,
+) -> coordinator::episode::EpisodeSpec {
+    coordinator::episode::EpisodeSpec {
+        task: coordinator::episode::TaskRef::Suite { suite, index },
+        robots,
+        seed: None,
+        trial: 0,
+        planner: coordinator::episode::planner_config(mode),
+        clock: coordinator::runtime::ClockMode::Lockstep,
+        out_dir: out.to_path_buf(),
+        timeout: Duration::from_secs(240),
+        speedup: 1.0,
+    }
+}
+
+/// A scratch directory under the target dir, emptied first.
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir()
+        .join("elhplan-tests")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::create_dir_all(&dir);
+    dir
+}
