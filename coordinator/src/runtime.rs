@@ -290,6 +290,9 @@ struct Shell {
     out: std::sync::mpsc::Sender<BusOut>,
     answers_tx: mpsc::Sender<(u64, Result<ReasonerAnswer, ReasonerError>)>,
     in_flight: BTreeMap<u64, (AbortHandle, Instant)>,
+    /// Lockstep: answers held until every call of the tick is back, then
+    /// applied in request order, so arrival order cannot change the episode.
+    answered: BTreeMap<u64, Result<ReasonerAnswer, ReasonerError>>,
     inflight_since: Option<Instant>,
     it_wall: Duration,
     it_sum: Duration,
@@ -405,6 +408,13 @@ impl Shell {
     /// reasoner call is in flight: that is what makes lockstep deterministic.
     fn pump_lockstep(&mut self) {
         while self.in_flight.is_empty() {
+            if !self.answered.is_empty() {
+                for (id, result) in std::mem::take(&mut self.answered) {
+                    self.planner.on_answer(id, result);
+                }
+                self.poll();
+                continue;
+            }
             let Some(complete) = self.last_tick.iter().copied().min().flatten() else {
                 return;
             };
@@ -441,10 +451,15 @@ impl Shell {
         // IT counts what the call cost as seen from here, for every reasoner.
         self.it_sum += asked.elapsed();
         self.close_inflight_window();
-        self.planner.on_answer(id, result);
-        self.poll();
-        if self.clock == ClockMode::Lockstep {
-            self.pump_lockstep();
+        match self.clock {
+            ClockMode::Realtime => {
+                self.planner.on_answer(id, result);
+                self.poll();
+            }
+            ClockMode::Lockstep => {
+                self.answered.insert(id, result);
+                self.pump_lockstep();
+            }
         }
     }
 }
@@ -504,6 +519,7 @@ pub async fn run_coordinator(
         out: out_tx,
         answers_tx,
         in_flight: BTreeMap::new(),
+        answered: BTreeMap::new(),
         inflight_since: None,
         it_wall: Duration::ZERO,
         it_sum: Duration::ZERO,
