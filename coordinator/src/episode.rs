@@ -273,6 +273,9 @@ async fn run_inner(
         spec.out_dir.join("trajectories.svg").display().to_string(),
         "--metrics".into(),
         spec.out_dir.join("sim-metrics.json").display().to_string(),
+        // The coordinator has read the final status when it stops waiting.
+        "--grace-ms".into(),
+        "50".into(),
     ];
     sim_args.extend(spec.task.sim_args());
     if let Some(seed) = spec.seed {

@@ -335,7 +335,9 @@ impl<S: Service> SimServer<S> {
             if shutdown.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            if self.brief_at.elapsed() > Duration::from_millis(200) {
+            // While robots are missing, repeat quickly: a joining agent needs
+            // the brief and then this tick's frame before it can answer.
+            if self.brief_at.elapsed() > Duration::from_millis(20) {
                 self.republish_brief();
                 // A robot that joined after this tick's frames went out has
                 // none to answer: send the current frame again to every robot
