@@ -9,7 +9,7 @@
 
 use crate::explore::Coverage;
 use crate::map::Map;
-use crate::nav::{Follower, GoalRegion, NavError, Velocity};
+use crate::nav::{ARRIVE_SLACK_M, Follower, GoalRegion, NavError, Velocity};
 use crate::sightings::Sightings;
 use shared_types::catalog::{self, role};
 use shared_types::messages::seen_flags;
@@ -397,7 +397,16 @@ impl Executor {
             .set_goal(&map.grid, (frame.pose.x, frame.pose.y), &goal)
         {
             Ok(()) => None,
-            Err(NavError::Unreachable | NavError::BadStart) => {
+            Err(e @ (NavError::Unreachable | NavError::BadStart)) => {
+                tracing::debug!(
+                    tick = frame.header.tick,
+                    x = frame.pose.x,
+                    y = frame.pose.y,
+                    room = frame.room,
+                    ?goal,
+                    error = %e,
+                    "no path"
+                );
                 Some(self.fail(FailReason::Unreachable))
             }
         }
@@ -562,7 +571,7 @@ impl Executor {
                 }
             }
         }
-        if goal.contains(x, y, 0.05) {
+        if goal.contains(x, y, ARRIVE_SLACK_M) {
             self.follower.clear();
             return self.arrived(action, purpose, map, seen, frame);
         }
@@ -595,6 +604,15 @@ impl Executor {
         self.replans += 1;
         self.nav_replans += 1;
         if self.replans > self.config.max_replans {
+            tracing::debug!(
+                tick = frame.header.tick,
+                x = frame.pose.x,
+                y = frame.pose.y,
+                room = frame.room,
+                ?goal,
+                path = ?self.follower.waypoints(),
+                "stuck: replans exhausted"
+            );
             return self.fail(FailReason::Stuck);
         }
         match self.navigate(goal, purpose, map, frame) {
@@ -697,6 +715,19 @@ impl Executor {
         frame: &SensorFrame,
     ) -> Option<ExecOutput> {
         let kind = SkillKind::from_tag(req.kind).unwrap_or(SkillKind::None);
+        if result != SkillResult::Ok {
+            tracing::debug!(
+                tick = frame.header.tick,
+                x = frame.pose.x,
+                y = frame.pose.y,
+                room = frame.room,
+                ?kind,
+                target = req.target,
+                object = req.object,
+                ?result,
+                "skill refused"
+            );
+        }
         match (action, kind) {
             (Action::Check { object, .. }, SkillKind::Open) => {
                 let open = seen
@@ -825,6 +856,15 @@ fn fill_put_queue(q: &mut heapless::Vec<u16, 5>, frame: &SensorFrame, seen: &Sig
     for &c in &frame.carried {
         if c != u16::MAX {
             let _ = q.push(c);
+        }
+    }
+    // An empty carry-class object is itself something to deliver (a plate
+    // is a household target and a carry-container).
+    if frame.carried.iter().all(|&c| c == u16::MAX) {
+        for &h in &frame.held {
+            if h != u16::MAX && !q.contains(&h) {
+                let _ = q.push(h);
+            }
         }
     }
     q.len()

@@ -7,7 +7,7 @@
 
 use crate::grid::{BLOCKED, Cell, Grid, HARD};
 use pathfinding::directed::astar::astar;
-use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS};
+use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS, ROOM_INSET_M};
 use thiserror::Error;
 
 /// Most waypoints a smoothed path keeps; longer paths are cut and replanned.
@@ -91,14 +91,26 @@ impl GoalRegion {
 
     /// Whether a point is inside the region (with `slack` extra metres) and,
     /// for a room-bound goal, inside that room clear of its walls.
+    /// The room margin shrinks with `slack` but never below
+    /// [`ROOM_INSET_M`] + 0.02: the HAL must agree the robot is in the room.
     pub fn contains(&self, px: f32, py: f32, slack: f32) -> bool {
         let in_room = self.room().is_none_or(|[x0, y0, x1, y1]| {
-            let m = shared_types::physical::ROBOT_RADIUS_M;
-            px > x0 + m * 0.5 && px < x1 - m * 0.5 && py > y0 + m * 0.5 && py < y1 - m * 0.5
+            let m = (ROOM_MARGIN_M - slack).max(ROOM_INSET_M + 0.02);
+            px > x0 + m && px < x1 - m && py > y0 + m && py < y1 - m
         });
         in_room && self.distance(px, py) <= self.tol() + slack
     }
 }
+
+/// How deep inside its room a room-bound goal lies: deeper than the HAL's
+/// [`ROOM_INSET_M`] (a robot in a door gap is in no room and skills there
+/// use its previous room), with room for the follower's arrival radius.
+pub const ROOM_MARGIN_M: f32 = ROOM_INSET_M + 0.12;
+
+/// Slack with which an executor accepts arrival: more than the follower's
+/// arrival radius, so a robot that reached the last waypoint of a path
+/// into the region is inside it.
+pub const ARRIVE_SLACK_M: f32 = ARRIVE_RADIUS_M + 0.04;
 
 const STRAIGHT: u32 = 10;
 const DIAGONAL: u32 = 14;
@@ -465,6 +477,50 @@ mod tests {
         }
         assert!(f.done());
         assert!(goal.contains(x, y, 0.1), "ended at {x},{y}");
+    }
+
+    /// Regression (transport-09): a goal bound to a room accepted spots in a
+    /// door gap 0.125 m inside the room, where the HAL (inset 0.15 m) puts the
+    /// robot in no room and refuses skills as out of reach, forever.
+    #[test]
+    fn room_goal_lies_deeper_than_hal_room_inset() {
+        let goal = GoalRegion::Point {
+            x: 5.5,
+            y: 2.0,
+            tol: 1.08,
+            room: Some([5.0, 0.0, 10.0, 4.0]),
+        };
+        for slack in [0.0, 0.05, ARRIVE_SLACK_M, 1.0] {
+            assert!(!goal.contains(5.0 + ROOM_INSET_M + 0.01, 2.0, slack));
+        }
+        assert!(goal.contains(5.0 + ROOM_MARGIN_M + 0.01, 2.0, 0.0));
+        // A* still finds a standing spot for it from the other room.
+        let path = plan(&grid(), (1.0, 2.0), &goal).unwrap();
+        let (x, y) = *path.last().unwrap();
+        assert!(goal.contains(x, y, 0.0) && x > 5.0 + ROOM_MARGIN_M);
+    }
+
+    /// Regression (transport-01/07): the follower stops within 0.06 m of the
+    /// last waypoint but arrival was checked with 0.05 m slack, so a robot
+    /// at the end of a path into the region replanned a one-cell path until
+    /// it failed `Stuck`, every 3 ticks.
+    #[test]
+    fn arrival_slack_covers_follower_radius() {
+        let goal = GoalRegion::Rect {
+            min_x: 7.0,
+            min_y: 1.0,
+            max_x: 8.0,
+            max_y: 2.0,
+            tol: 1.08,
+            room: Some([5.0, 0.0, 10.0, 4.0]),
+        };
+        let path = plan(&grid(), (1.0, 2.0), &goal).unwrap();
+        let (x, y) = *path.last().unwrap();
+        for k in 0..16 {
+            let a = k as f32 * core::f32::consts::TAU / 16.0;
+            let (px, py) = (x + a.cos() * ARRIVE_RADIUS_M, y + a.sin() * ARRIVE_RADIUS_M);
+            assert!(goal.contains(px, py, ARRIVE_SLACK_M), "{px},{py}");
+        }
     }
 
     #[test]

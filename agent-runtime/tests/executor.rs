@@ -128,6 +128,41 @@ fn grab_seen_object_then_put_on_table() {
     assert_eq!(apple.on, TABLE);
 }
 
+/// Regression (household-02): a plate is a household target *and* a
+/// carry-container; `put` skipped held carry-containers, so putting a held
+/// plate failed `NothingHeld` every tick.
+#[test]
+fn put_delivers_a_held_plate_itself() {
+    let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);
+    rig.hal.objects.push(FakeObject::new(10, "plate", 3.0, 1.0));
+    let grab = cmd(
+        1,
+        Action::Grab {
+            object: ObjectId(10),
+            class: cls("plate"),
+        },
+    )
+    .with_hint(0, 3.0, 1.0);
+    assert_eq!(
+        rig.run(grab, 600),
+        (ActionStatus::Succeeded, FailReason::None)
+    );
+    let put = cmd(
+        2,
+        Action::Put {
+            object: ObjectId(TABLE),
+            class: cls("dinnertable"),
+        },
+    );
+    assert_eq!(
+        rig.run(put, 600),
+        (ActionStatus::Succeeded, FailReason::None)
+    );
+    assert_eq!(rig.hal.held, [u16::MAX; 2]);
+    let plate = rig.hal.objects.iter().find(|o| o.id == 10).unwrap();
+    assert_eq!(plate.on, TABLE);
+}
+
 #[test]
 fn grab_missing_object_fails_not_found() {
     let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);

@@ -13,6 +13,11 @@ pub const ROBOT_SPEED_MPS: f32 = 1.0;
 pub const REACH_M: f32 = 1.2;
 /// Wall thickness; walls are centred on room boundaries.
 pub const WALL_THICKNESS_M: f32 = 0.1;
+/// A robot counts as inside a room when its centre is at least this far
+/// inside the room's rectangle (in a door gap nearer the edge it is in no
+/// room, and skills keep its last room). Agents choose standing spots
+/// deeper than this so the HAL agrees which room they are in.
+pub const ROOM_INSET_M: f32 = 0.15;
 /// Width of a door gap.
 pub const DOOR_WIDTH_M: f32 = 1.2;
 /// Objects a held carry-container holds.

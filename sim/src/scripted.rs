@@ -6,7 +6,7 @@
 use crate::house::ObjKind;
 use crate::world::{Place, World};
 use glam::Vec2;
-use shared_types::physical::REACH_M;
+use shared_types::physical::{REACH_M, ROOM_INSET_M};
 use shared_types::{
     Header, MotionMode, MotorCommand, Relation, SkillKind, SkillRequest, SkillResult,
 };
@@ -114,7 +114,7 @@ impl ScriptedTeam {
                 let fp = spec.footprint();
                 let room = Some(spec.room);
                 house.grid.path(from, |p| {
-                    fp.distance(p) <= reach && house.room_at(p, 0.15) == room
+                    fp.distance(p) <= reach && house.room_at(p, ROOM_INSET_M) == room
                 })
             }
             _ => {
@@ -122,7 +122,7 @@ impl ScriptedTeam {
                 let at = o.pos.truncate();
                 let room = Some(o.room);
                 house.grid.path(from, |p| {
-                    p.distance(at) <= reach && house.room_at(p, 0.15) == room
+                    p.distance(at) <= reach && house.room_at(p, ROOM_INSET_M) == room
                 })
             }
         };

@@ -8,7 +8,7 @@ use crate::house::{House, ObjKind, Start};
 use glam::{Quat, Vec2, Vec3};
 use rapier3d::control::{CharacterLength, KinematicCharacterController};
 use rapier3d::prelude::*;
-use shared_types::physical::{FRAME_DT_S, ROBOT_RADIUS_M, ROBOT_SPEED_MPS};
+use shared_types::physical::{FRAME_DT_S, ROBOT_RADIUS_M, ROBOT_SPEED_MPS, ROOM_INSET_M};
 use shared_types::validate::{Limits, Validate};
 use shared_types::{
     EpisodeStatus, Header, MAX_ROBOTS, MotionMode, MotorCommand, SensorFrame, SkillResult,
@@ -289,7 +289,7 @@ impl World {
                 bh,
                 &mut bodies,
             );
-            let room = house.room_at(*s, 0.15).unwrap_or(0);
+            let room = house.room_at(*s, ROOM_INSET_M).unwrap_or(0);
             let mut trail = Vec::with_capacity(house.horizon as usize / 2 + 16);
             trail.push(*s);
             robots.push(RobotState {
@@ -437,7 +437,7 @@ impl World {
         if let Some(rb) = self.bodies.get_mut(rs.body) {
             rb.set_translation(Vector::new(p.x, p.y, ROBOT_CENTRE_Z), true);
         }
-        rs.room = self.house.room_at(p, 0.15).unwrap_or(u8::MAX);
+        rs.room = self.house.room_at(p, ROOM_INSET_M).unwrap_or(u8::MAX);
         if rs.room != u8::MAX {
             rs.last_room = rs.room;
         }
@@ -624,7 +624,7 @@ impl World {
             if rs.trail.last().is_none_or(|l| l.distance(p) >= 0.1) {
                 rs.trail.push(p);
             }
-            rs.room = self.house.room_at(p, 0.15).unwrap_or(u8::MAX);
+            rs.room = self.house.room_at(p, ROOM_INSET_M).unwrap_or(u8::MAX);
             if rs.room != u8::MAX {
                 rs.last_room = rs.room;
             }
