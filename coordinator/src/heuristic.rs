@@ -460,7 +460,7 @@ pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> Rea
     let p = prompt::render(req, cases);
     let json = prompt::answer_json(req.kind.stage(), &proposals, &reason);
     let usage = Usage {
-        prompt_tokens: tokens::count(&p.system) + tokens::count(&p.user),
+        prompt_tokens: tokens::count_static(&p.system) + tokens::count(&p.user),
         completion_tokens: tokens::count(&json.to_string()),
         cached_prompt_tokens: 0,
         estimated: true,

@@ -19,8 +19,38 @@ pub fn count(text: &str) -> u64 {
     }
 }
 
+/// Like [`count`], memoised: for the static part of prompts, which is
+/// byte-identical across calls of a stage and would otherwise be re-encoded
+/// on every call.
+pub fn count_static(text: &str) -> u64 {
+    use std::collections::HashMap;
+    use std::hash::{Hash, Hasher};
+    static CACHE: OnceLock<std::sync::Mutex<HashMap<(u64, usize), u64>>> = OnceLock::new();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    text.hash(&mut h);
+    let key = (h.finish(), text.len());
+    let cache = CACHE.get_or_init(Default::default);
+    if let Some(n) = cache.lock().ok().and_then(|c| c.get(&key).copied()) {
+        return n;
+    }
+    let n = count(text);
+    if let Ok(mut c) = cache.lock()
+        && c.len() < 64
+    {
+        c.insert(key, n);
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn static_counts_match_plain_counts() {
+        let t = "You are the planner of a robot team. ".repeat(20);
+        assert_eq!(super::count_static(&t), super::count(&t));
+        assert_eq!(super::count_static(&t), super::count(&t));
+    }
+
     #[test]
     fn counts_are_plausible() {
         assert_eq!(super::count(""), 0);
