@@ -421,12 +421,10 @@ fn split(text: &str) -> Result<(String, String, Option<u16>), ParseError> {
             None => (stripped.trim().to_string(), String::new()),
         }
     } else {
-        let end = rest
-            .find(|c: char| c == '(' || c == '#')
-            .unwrap_or(rest.len());
+        let end = rest.find(['(', '#']).unwrap_or(rest.len());
         let head = rest[..end].trim();
         // A trailing bare number is the id: "apple 23", "apple_23".
-        let (n, id_text) = match head.rfind(|c: char| c == ' ' || c == '_') {
+        let (n, id_text) = match head.rfind([' ', '_']) {
             Some(i) if head[i + 1..].chars().all(|c| c.is_ascii_digit()) && i + 1 < head.len() => {
                 (head[..i].trim().to_string(), head[i + 1..].to_string())
             }

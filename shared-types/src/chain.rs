@@ -33,15 +33,13 @@ impl SubGoal {
         };
         for a in actions {
             match *a {
-                Action::Grab { object, .. } | Action::Check { object, .. } => {
-                    if !sg.objects.contains(&object) {
-                        sg.objects.push(object);
-                    }
+                Action::Grab { object, .. } | Action::Check { object, .. }
+                    if !sg.objects.contains(&object) =>
+                {
+                    sg.objects.push(object);
                 }
-                Action::Explore { room, .. } => {
-                    if !sg.rooms.contains(&room) {
-                        sg.rooms.push(room);
-                    }
+                Action::Explore { room, .. } if !sg.rooms.contains(&room) => {
+                    sg.rooms.push(room);
                 }
                 _ => {}
             }

@@ -98,7 +98,8 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
     // Two episodes ran in parallel, each on its own prefix: both finished
     // with their own, different task's numbers and no rejected messages.
     assert!(
-        ok.iter().all(|r| r.tr > 0.0 && r.commands > 0 && r.rejected_messages == 0),
+        ok.iter()
+            .all(|r| r.tr > 0.0 && r.commands > 0 && r.rejected_messages == 0),
         "{ok:#?}"
     );
     assert_ne!(ok[0].task, ok[1].task);
