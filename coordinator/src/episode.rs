@@ -139,6 +139,10 @@ pub struct EpisodeResult {
     pub commands: u64,
     /// Messages dropped by validation.
     pub rejected_messages: u64,
+    /// Per stage: answers, HTTP calls, valid JSON, repairs, fallbacks, retries.
+    pub answers: std::collections::BTreeMap<crate::reasoner::Stage, crate::runtime::AnswerTotals>,
+    /// Share of answers whose first JSON was valid (LLM runs; 1.0 for the heuristic).
+    pub json_validity: f64,
     /// Horizon in frames.
     pub horizon: u32,
     /// Episode wall time, seconds.
@@ -211,6 +215,14 @@ impl EpisodeResult {
                 * shared_types::physical::FRAME_DT_S as f64,
             commands: o.commands,
             rejected_messages: o.rejected_messages.values().sum(),
+            answers: o.answers.clone(),
+            json_validity: {
+                let (n, ok) = o
+                    .answers
+                    .values()
+                    .fold((0, 0), |(n, ok), t| (n + t.answers, ok + t.json_valid));
+                if n == 0 { 1.0 } else { ok as f64 / n as f64 }
+            },
             horizon: o.brief.horizon,
             wall_s: o.wall.as_secs_f64(),
             version: version(),

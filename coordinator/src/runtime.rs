@@ -108,6 +108,27 @@ pub struct Progress {
     pub calls: u64,
 }
 
+/// What the reasoner reported about its answers for one stage: how often
+/// the LLM's JSON was valid, needed a repair, or fell back to the heuristic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct AnswerTotals {
+    /// Answers received.
+    pub answers: u64,
+    /// HTTP calls made for them (retries and repairs included).
+    pub http_calls: u64,
+    /// Answers whose first JSON was valid and of the right shape.
+    pub json_valid: u64,
+    /// Answers that needed a repair call.
+    pub repaired: u64,
+    /// Answers the heuristic gave instead of the LLM.
+    pub fell_back: u64,
+    /// Transport retries.
+    pub retries: u64,
+    /// Requests that ended in an error.
+    pub errors: u64,
+}
+
 /// Everything the coordinator measured in one episode.
 #[derive(Clone, Debug)]
 pub struct EpisodeOutcome {
@@ -129,6 +150,8 @@ pub struct EpisodeOutcome {
     pub rejected_messages: BTreeMap<String, u64>,
     /// Commands published.
     pub commands: u64,
+    /// Answer bookkeeping per stage (LLM validity, repairs, fallbacks).
+    pub answers: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
 }
 
 enum BusIn {
@@ -293,6 +316,7 @@ struct Shell {
     /// Lockstep: answers held until every call of the tick is back, then
     /// applied in request order, so arrival order cannot change the episode.
     answered: BTreeMap<u64, Result<ReasonerAnswer, ReasonerError>>,
+    answer_totals: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
     inflight_since: Option<Instant>,
     it_wall: Duration,
     it_sum: Duration,
@@ -450,6 +474,20 @@ impl Shell {
         };
         // IT counts what the call cost as seen from here, for every reasoner.
         self.it_sum += asked.elapsed();
+        if let Some(stage) = self.planner.pending_stage(id) {
+            let t = self.answer_totals.entry(stage).or_default();
+            match &result {
+                Ok(a) => {
+                    t.answers += 1;
+                    t.http_calls += a.notes.calls as u64;
+                    t.json_valid += a.notes.json_valid as u64;
+                    t.repaired += a.notes.repaired as u64;
+                    t.fell_back += a.notes.fell_back as u64;
+                    t.retries += a.notes.retries as u64;
+                }
+                Err(_) => t.errors += 1,
+            }
+        }
         self.close_inflight_window();
         match self.clock {
             ClockMode::Realtime => {
@@ -520,6 +558,7 @@ pub async fn run_coordinator(
         answers_tx,
         in_flight: BTreeMap::new(),
         answered: BTreeMap::new(),
+        answer_totals: BTreeMap::new(),
         inflight_since: None,
         it_wall: Duration::ZERO,
         it_sum: Duration::ZERO,
@@ -606,5 +645,6 @@ pub async fn run_coordinator(
         idle_frames: shell.idle_frames,
         rejected_messages: shell.rejected,
         commands: shell.commands,
+        answers: shell.answer_totals,
     })
 }

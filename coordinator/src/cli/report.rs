@@ -65,6 +65,13 @@ pub fn print_episode(r: &EpisodeResult) {
             m.completion_tokens
         );
     }
+    let (repaired, fell_back, retries) = r.answers.values().fold((0, 0, 0), |(a, b, c), t| {
+        (a + t.repaired, b + t.fell_back, c + t.retries)
+    });
+    println!(
+        "  answers: JSON valid {:.0} %, {repaired} repaired, {fell_back} fell back to the heuristic, {retries} retries",
+        r.json_validity * 100.0
+    );
     println!(
         "  rejected actions {}, rejected messages {}, commands {}, idle {:.1} s, wall {:.2} s",
         r.metrics.rejected_total(),
