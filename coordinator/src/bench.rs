@@ -143,6 +143,12 @@ pub struct SummaryRow {
     pub stage_calls: BTreeMap<Stage, f64>,
     /// Mean tokens per stage.
     pub stage_tokens: BTreeMap<Stage, f64>,
+    /// Mean share of answers with valid first JSON.
+    pub json_validity: f64,
+    /// Mean repairs per episode.
+    pub repaired: f64,
+    /// Mean heuristic fallbacks per episode.
+    pub fell_back: f64,
 }
 
 /// The metrics a summary reports, with their column headers.
@@ -198,7 +204,18 @@ pub fn summarize(results: &[EpisodeResult]) -> Vec<SummaryRow> {
                 stage_calls.insert(stage, mean_std(&calls).0);
                 stage_tokens.insert(stage, mean_std(&tokens).0);
             }
+            let answers = |f: &dyn Fn(&crate::runtime::AnswerTotals) -> u64| {
+                mean_std(
+                    &ok.iter()
+                        .map(|r| r.answers.values().map(f).sum::<u64>() as f64)
+                        .collect::<Vec<_>>(),
+                )
+                .0
+            };
             SummaryRow {
+                json_validity: mean_std(&ok.iter().map(|r| r.json_validity).collect::<Vec<_>>()).0,
+                repaired: answers(&|t| t.repaired),
+                fell_back: answers(&|t| t.fell_back),
                 planner,
                 robots,
                 episodes: ok.len(),
@@ -267,6 +284,17 @@ pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
             ));
         }
         s.push('\n');
+    }
+    s.push_str("\nReasoner answers (mean per episode):\n\n| planner | robots | JSON valid | repaired | fell back |\n|---|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {:.0} % | {:.1} | {:.1} |\n",
+            r.planner,
+            r.robots,
+            r.json_validity * 100.0,
+            r.repaired,
+            r.fell_back
+        ));
     }
     s
 }

@@ -23,6 +23,15 @@ fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
+/// Team sizes are whole numbers: label only those.
+fn integer_ticks(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-6 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
 fn planners(rows: &[SummaryRow]) -> Vec<String> {
     let mut v: Vec<String> = rows.iter().map(|r| r.planner.clone()).collect();
     v.dedup();
@@ -127,7 +136,18 @@ pub fn scaling(rows: &[SummaryRow], path: &Path) -> DrawResult<()> {
             .x_label_area_size(30)
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, 0.0..ymax)?;
-        chart.configure_mesh().x_desc("robots").draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("robots")
+            .x_label_formatter(&integer_ticks)
+            .y_label_formatter(&|v| {
+                if ymax < 10.0 {
+                    format!("{v:.2}")
+                } else {
+                    format!("{v:.0}")
+                }
+            })
+            .draw()?;
         for (pi, planner) in ps.iter().enumerate() {
             let pts: Vec<(f64, f64)> = rows
                 .iter()
