@@ -94,6 +94,7 @@ fn run_once(secs: f64) -> (Summary, u32, u64) {
     let config = RuntimeConfig {
         clock: ClockMode::Realtime,
         rate_hz: 100.0,
+        realtime_priority: rt_priority(),
         ..RuntimeConfig::default()
     };
     let mut rt =
@@ -110,6 +111,15 @@ fn run_once(secs: f64) -> (Summary, u32, u64) {
     let _ = sim.join();
     let accepted = rt.agent().counters().commands_accepted as u32;
     (rt.period_stats(), accepted, rt.counters().motor_sent)
+}
+
+/// `SCHED_FIFO` priority for the loop: `ELHPLAN_RT_PRIORITY` (0 = off), default 50.
+fn rt_priority() -> Option<i32> {
+    let p = std::env::var("ELHPLAN_RT_PRIORITY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(50);
+    (p > 0).then_some(p)
 }
 
 fn main() {

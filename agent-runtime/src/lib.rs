@@ -14,6 +14,7 @@ pub mod explore;
 pub mod grid;
 pub mod map;
 pub mod nav;
+pub mod rt;
 pub mod runtime;
 pub mod sightings;
 pub mod stats;

@@ -33,6 +33,9 @@ struct Args {
     /// Seconds to wait for the task brief.
     #[arg(long, default_value_t = 30.0)]
     brief_timeout_s: f64,
+    /// Realtime: SCHED_FIFO priority of the loop (0 keeps the default scheduler).
+    #[arg(long, default_value_t = 50)]
+    rt_priority: i32,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -56,6 +59,7 @@ fn main() -> anyhow::Result<()> {
         },
         rate_hz: args.rate_hz,
         brief_timeout: Duration::from_secs_f64(args.brief_timeout_s.max(0.0)),
+        realtime_priority: (args.rt_priority > 0).then_some(args.rt_priority),
         ..RuntimeConfig::default()
     };
     let mut rt = AgentRuntime::new(bus, robot, config).context("starting the agent runtime")?;
