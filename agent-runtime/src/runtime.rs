@@ -53,6 +53,10 @@ pub struct RuntimeConfig {
     pub spin_margin: Duration,
     /// Realtime: also wake the sim after each motor command.
     pub wake_sim_realtime: bool,
+    /// Realtime: ask the OS for `SCHED_FIFO` at this priority (1-99) and lock
+    /// memory, so a loaded core cannot preempt the loop; `None` keeps the
+    /// default scheduler. Refusal (no privilege) is logged, not fatal.
+    pub realtime_priority: Option<i32>,
     /// Agent core tunables.
     pub agent: AgentConfig,
 }
@@ -69,6 +73,7 @@ impl Default for RuntimeConfig {
             command_wait_timeout: Duration::from_secs(30),
             spin_margin: Duration::from_micros(1500),
             wake_sim_realtime: true,
+            realtime_priority: None,
             agent: AgentConfig::default(),
         }
     }
@@ -464,6 +469,16 @@ impl<S: Service> AgentRuntime<S> {
     /// The realtime loop until shutdown or until `stop()` says so; records
     /// period statistics (start error against the schedule, overruns).
     pub fn run_realtime_until(&mut self, mut stop: impl FnMut() -> bool) {
+        if let Some(priority) = self.config.realtime_priority {
+            match crate::rt::enter_realtime(priority) {
+                Ok(()) => {
+                    tracing::info!(priority, "control loop runs SCHED_FIFO with locked memory")
+                }
+                Err(e) => {
+                    tracing::warn!("no realtime scheduling ({e}); running with default priority")
+                }
+            }
+        }
         let period = Duration::from_secs_f64(1.0 / self.config.rate_hz);
         let mut next = Instant::now() + period;
         let mut last_frame_at = None;
