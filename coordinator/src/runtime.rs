@@ -144,7 +144,8 @@ pub struct EpisodeOutcome {
     pub it_wall: Duration,
     /// Wall time of the episode.
     pub wall: Duration,
-    /// Frames each robot spent waiting for a command (realtime: costs robot time).
+    /// Frames each robot spent waiting for a command: zero in lockstep (the
+    /// sim waits), robot time lost to planning latency in realtime.
     pub idle_frames: Vec<u64>,
     /// Messages dropped by validate(), by reason.
     pub rejected_messages: BTreeMap<String, u64>,
@@ -326,6 +327,7 @@ struct Shell {
     tick: u64,
     commands: u64,
     idle_frames: Vec<u64>,
+    idle_since: Vec<Option<u64>>,
     rejected: BTreeMap<String, u64>,
     status: EpisodeStatus,
 }
@@ -342,6 +344,9 @@ impl Shell {
                     command_seq,
                 } => {
                     let r = robot.index();
+                    if let Some(since) = self.idle_since.get_mut(r).and_then(Option::take) {
+                        self.idle_frames[r] += self.tick.saturating_sub(since);
+                    }
                     let mut cmd = ActionCommand::new(
                         Header::new(u32::MAX, 0, self.tick),
                         robot.0,
@@ -407,12 +412,14 @@ impl Shell {
         if r >= self.robots {
             return;
         }
+        // A robot is idle from the first report that says it needs a command
+        // until a command goes out (counted at dispatch).
         if matches!(
             report.status(),
             Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
-        ) && let Some(idle) = self.idle_frames.get_mut(r)
+        ) && self.idle_since[r].is_none()
         {
-            *idle += 1;
+            self.idle_since[r] = Some(report.header.tick);
         }
         match self.clock {
             ClockMode::Realtime => {
@@ -567,6 +574,7 @@ pub async fn run_coordinator(
         tick: 0,
         commands: 0,
         idle_frames: vec![0; robots],
+        idle_since: vec![None; robots],
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
     };
