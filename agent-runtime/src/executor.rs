@@ -19,6 +19,10 @@ use shared_types::{
     SkillRequest, SkillResult,
 };
 
+/// How close a robot walks up to a grab target it could not see from where
+/// it first stopped, before it reports `NotFound`.
+const CLOSE_LOOK_M: f32 = 0.6;
+
 /// Tunables of the executor, in frames and metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExecConfig {
@@ -646,6 +650,35 @@ impl Executor {
             }
             Action::Grab { object, .. } => {
                 let Some(s) = frame.visible.iter().find(|s| s.id == object.0) else {
+                    // Out of sight from here (furniture or a teammate in the
+                    // line of sight): look again from close by first.
+                    let last = seen
+                        .get(object.0)
+                        .map(|s| (s.x, s.y))
+                        .or_else(|| self.hint.position());
+                    if let Some((x, y)) = last
+                        && self.retargets < 2
+                        && frame.pose.dist_xy(x, y) > CLOSE_LOOK_M + 0.1
+                    {
+                        self.retargets += 1;
+                        let goal = GoalRegion::Point {
+                            x,
+                            y,
+                            tol: CLOSE_LOOK_M,
+                            room: map.room_at(x, y).and_then(|r| room_bounds(map, r)),
+                        };
+                        return self.navigate(goal, Purpose::Target, map, frame);
+                    }
+                    tracing::debug!(
+                        tick = frame.header.tick,
+                        x = frame.pose.x,
+                        y = frame.pose.y,
+                        room = frame.room,
+                        object = object.0,
+                        last_seen = ?seen.get(object.0).map(|s| (s.x, s.y, s.z, s.room, s.flags)),
+                        visible = frame.visible.len(),
+                        "grab target not in sight on arrival"
+                    );
                     return Some(self.fail(FailReason::NotFound));
                 };
                 if s.flags & seen_flags::HELD_BY_OTHER != 0 {

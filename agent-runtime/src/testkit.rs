@@ -158,6 +158,9 @@ pub struct FakeHal {
     pub distance: f32,
     /// When true the base does not move (a stuck wheel).
     pub jammed: bool,
+    /// Objects farther than this are not seen (models occlusion by
+    /// furniture; [`SENSOR_RANGE_M`] by default).
+    pub sight_m: f32,
     seq: u64,
 }
 
@@ -183,6 +186,7 @@ impl FakeHal {
             refuse: None,
             distance: 0.0,
             jammed: false,
+            sight_m: SENSOR_RANGE_M,
             seq: 0,
         }
     }
@@ -232,7 +236,7 @@ impl FakeHal {
                 || (!closed
                     && r == room
                     && room != u8::MAX
-                    && (o.x - self.x).hypot(o.y - self.y) <= SENSOR_RANGE_M);
+                    && (o.x - self.x).hypot(o.y - self.y) <= self.sight_m);
             if !visible || f.visible.len() >= f.visible.capacity() {
                 continue;
             }

@@ -163,6 +163,30 @@ fn put_delivers_a_held_plate_itself() {
     assert_eq!(plate.on, TABLE);
 }
 
+/// Regression (transport-06/10): the target was hidden from the first
+/// standing spot (furniture in the line of sight) and the grab failed
+/// `NotFound` at once; the object was then lost for good. Now the robot
+/// walks up close and looks again.
+#[test]
+fn grab_target_out_of_sight_from_first_stop_is_looked_for_close_by() {
+    let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);
+    rig.hal.sight_m = 0.8;
+    rig.hal.objects.push(FakeObject::new(10, "apple", 3.5, 1.0));
+    let grab = cmd(
+        1,
+        Action::Grab {
+            object: ObjectId(10),
+            class: cls("apple"),
+        },
+    )
+    .with_hint(0, 3.5, 1.0);
+    assert_eq!(
+        rig.run(grab, 600),
+        (ActionStatus::Succeeded, FailReason::None)
+    );
+    assert!(rig.hal.held.contains(&10));
+}
+
 #[test]
 fn grab_missing_object_fails_not_found() {
     let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);

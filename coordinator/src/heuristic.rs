@@ -137,6 +137,7 @@ fn plan_robot(
     let mut actions: Vec<Action> = Vec::new();
     let mut intention: Vec<String> = Vec::new();
     let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
+    let mut delivery_barred = false;
     let max_len = max_len.max(2);
     while actions.len() + 2 <= max_len {
         let Some(rb) = s.robots.get(robot.index()).cloned() else {
@@ -256,17 +257,6 @@ fn plan_robot(
             let Some(loc) = dest.and_then(|d| s.fixtures.get(&d).cloned()) else {
                 break;
             };
-            if loc.is_container && !loc.open {
-                push(
-                    &mut s,
-                    robot,
-                    &mut actions,
-                    Action::Check {
-                        object: loc.id,
-                        class: loc.class,
-                    },
-                );
-            }
             let a = if s.transport {
                 Action::Transport {
                     object: loc.id,
@@ -278,13 +268,29 @@ fn plan_robot(
                     class: loc.class,
                 }
             };
-            intention.push(format!(
-                "deliver to {} ({})",
-                catalog::class_name(loc.class),
-                loc.id
-            ));
-            push(&mut s, robot, &mut actions, a);
-            continue;
+            // Delivery failed just now: search meanwhile, deliver later.
+            if s.is_barred(robot, &a) {
+                delivery_barred = true;
+            } else {
+                if loc.is_container && !loc.open {
+                    push(
+                        &mut s,
+                        robot,
+                        &mut actions,
+                        Action::Check {
+                            object: loc.id,
+                            class: loc.class,
+                        },
+                    );
+                }
+                intention.push(format!(
+                    "deliver to {} ({})",
+                    catalog::class_name(loc.class),
+                    loc.id
+                ));
+                push(&mut s, robot, &mut actions, a);
+                continue;
+            }
         }
         // 4. Search: nearest unexplored room or unchecked closed container.
         if n.values().all(|v| *v == 0) {
@@ -355,7 +361,11 @@ fn plan_robot(
     }
     if actions.is_empty() {
         actions.push(Action::Wait);
-        intention.push("nothing useful is known; wait for teammates' observations".into());
+        intention.push(if delivery_barred {
+            "delivery failed just now; wait, then try again".into()
+        } else {
+            "nothing useful is known; wait for teammates' observations".into()
+        });
     }
     (intention.join(", then "), actions)
 }

@@ -67,6 +67,9 @@ pub enum Infeasible {
     /// `replan` is a placeholder, never executed.
     #[error("replan is a placeholder, not an executable action")]
     Placeholder,
+    /// This robot failed at this very action recently; another robot may try.
+    #[error("this robot failed at this action recently; another robot or another action")]
+    RecentlyFailed,
 }
 
 impl Infeasible {
@@ -91,6 +94,7 @@ impl Infeasible {
             Infeasible::AlreadyChecked(_) => "already-checked",
             Infeasible::AlreadyAtGoal(_) => "already-at-goal",
             Infeasible::Placeholder => "placeholder",
+            Infeasible::RecentlyFailed => "recently-failed",
         }
     }
 }
@@ -110,6 +114,9 @@ pub fn feasible(state: &StateEstimate, robot: RobotId, action: &Action) -> Resul
         .get(robot.index())
         .ok_or(Infeasible::UnknownRobot(robot))?;
     let held: Vec<ObjectId> = rb.held.iter().flatten().copied().collect();
+    if state.is_barred(robot, action) {
+        return Err(Infeasible::RecentlyFailed);
+    }
     match *action {
         Action::Explore { room, .. } => {
             let r = state

@@ -126,6 +126,69 @@ pub struct StateEstimate {
     /// Per-robot bounded observation history (index = robot id), oldest first.
     #[serde(default)]
     pub history: Vec<Vec<Observation>>,
+    /// Actions a robot failed at, barred for that robot for a while (the
+    /// other robots may still try them).
+    #[serde(default)]
+    pub barred: Vec<Barred>,
+}
+
+/// An action one robot failed at: how often, and until when it is barred.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Barred {
+    /// The robot that failed.
+    pub robot: RobotId,
+    /// The action (same target) it failed at.
+    pub action: Action,
+    /// Failures so far.
+    pub failures: u32,
+    /// Barred while `tick < until`.
+    pub until: u64,
+}
+
+/// Ticks a robot is barred from an action after its n-th failure at it: a
+/// short pause after the first (never the same action again at once), long
+/// after repeated failures.
+pub fn bar_ticks(failures: u32) -> u64 {
+    match failures {
+        0 | 1 => 40,
+        2 => 300,
+        _ => 1200,
+    }
+}
+
+impl StateEstimate {
+    /// Whether `robot` is barred from `action` now.
+    pub fn is_barred(&self, robot: RobotId, action: &Action) -> bool {
+        self.barred
+            .iter()
+            .any(|b| b.robot == robot && b.action == *action && self.tick < b.until)
+    }
+
+    /// Records a failure of `robot` at `action` and bars it accordingly;
+    /// returns the failures so far.
+    pub fn bar(&mut self, robot: RobotId, action: Action) -> u32 {
+        let tick = self.tick;
+        let entry = match self
+            .barred
+            .iter_mut()
+            .position(|b| b.robot == robot && b.action == action)
+        {
+            Some(i) => &mut self.barred[i],
+            None => {
+                self.barred.push(Barred {
+                    robot,
+                    action,
+                    failures: 0,
+                    until: 0,
+                });
+                let last = self.barred.len() - 1;
+                &mut self.barred[last]
+            }
+        };
+        entry.failures += 1;
+        entry.until = tick + bar_ticks(entry.failures);
+        entry.failures
+    }
 }
 
 /// One noteworthy report of one robot, kept for prompts ("recent observations").

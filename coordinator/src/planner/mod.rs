@@ -196,7 +196,11 @@ pub struct Planner {
     tick: u64,
     outbox: Vec<PlannerOutput>,
     metrics: PlannerMetrics,
+    search_round_at: u64,
 }
+
+/// Shortest spacing of two search rounds, ticks.
+pub const SEARCH_ROUND_TICKS: u64 = 300;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Target {
@@ -244,6 +248,7 @@ impl Planner {
             tick: 0,
             outbox: Vec::new(),
             metrics: PlannerMetrics::default(),
+            search_round_at: 0,
         })
     }
 
@@ -339,11 +344,26 @@ impl Planner {
         self.metrics.action_failures += 1;
         let failed = self.state.robots[r].doing.take();
         use FailReason as F;
+        // Never the same action again at once for this robot; longer after
+        // repeated failures. Other robots may still take it.
+        // (A closed container or a teammate's hold changes ŝ_t instead.)
+        if let Some(a) = failed
+            && !matches!(a, Action::Wait | Action::Replan)
+            && !matches!(reason, F::ContainerClosed | F::HeldByOther)
+        {
+            self.state.bar(robot, a);
+        }
         match (failed, reason) {
-            (
-                Some(Action::Grab { object, .. }),
-                F::NotFound | F::Unreachable | F::Stuck | F::Timeout | F::UnknownTarget,
-            ) => self.state.mark_lost(object),
+            // Not where it was seen: lost, and its room is searched again.
+            (Some(Action::Grab { object, .. }), F::NotFound | F::UnknownTarget) => {
+                let room = self.state.objects.get(&object).and_then(|o| o.room);
+                self.state.mark_lost(object);
+                if let Some(x) = room.and_then(|rm| self.state.rooms.get_mut(rm.index())) {
+                    x.explored = false;
+                }
+            }
+            // Could not get there: the position is still good; the bar keeps
+            // this robot away for a while and leaves it to the others.
             (Some(Action::Grab { object, .. }), F::HeldByOther) => {
                 if let Some(o) = self.state.objects.get_mut(&object) {
                     o.held_by.get_or_insert(RobotId::NONE);
@@ -849,10 +869,38 @@ impl Planner {
         }
     }
 
+    /// When goals remain open, a robot idles (`[wait]`), and every room is
+    /// explored and every closed container checked, starts a new search
+    /// round: rooms count as unexplored again (at most every
+    /// [`SEARCH_ROUND_TICKS`]). Explore coverage is not perfect, and targets
+    /// can be moved by teammates.
+    fn maybe_new_search_round(&mut self) {
+        let s = &self.state;
+        if self.tick < self.search_round_at + SEARCH_ROUND_TICKS {
+            return;
+        }
+        let open = s.goals.iter().any(|g| g.done.len() < g.count as usize);
+        let idle = s.robots.iter().any(|rb| rb.doing == Some(Action::Wait));
+        let unexplored = s.rooms.iter().any(|r| !r.explored);
+        let unchecked = s
+            .fixtures
+            .values()
+            .any(|f| f.is_container && !f.open && !f.checked);
+        if !open || !idle || unexplored || unchecked {
+            return;
+        }
+        self.search_round_at = self.tick;
+        for r in &mut self.state.rooms {
+            r.explored = false;
+        }
+        self.dirty = true;
+    }
+
     /// Runs the cycle: returns the commands to publish, the reasoner calls
     /// to start and the calls to cancel.
     pub fn poll(&mut self, tick: u64) -> Vec<PlannerOutput> {
         self.tick = self.tick.max(tick);
+        self.maybe_new_search_round();
         let mut out = std::mem::take(&mut self.outbox);
         if self.dirty && self.config.mode.proactive() {
             self.proactive(&mut out);

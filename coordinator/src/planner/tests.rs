@@ -348,6 +348,15 @@ fn failure_refines_with_the_reason_and_forgets_the_object() {
     p.on_report(&fail);
     p.on_report(&fail); // repeated every lockstep tick: handled once
     assert!(p.state().objects[&ObjectId(10)].lost);
+    // Not where it was seen: its room is searched again (transport-06/10
+    // ended with both robots waiting while a lost target remained).
+    assert!(!p.state().rooms[0].explored);
+    let grab10 = Action::Grab {
+        object: ObjectId(10),
+        class: testkit::cls("apple"),
+    };
+    assert!(p.state().is_barred(RobotId(0), &grab10));
+    assert!(!p.state().is_barred(RobotId(1), &grab10));
     let outs = p.poll(30);
     let a = asks(&outs);
     assert_eq!(a.len(), 1);
@@ -560,4 +569,31 @@ fn bad_reports_are_counted_not_fatal() {
     assert_eq!(p.metrics().bad_reports, 2);
     p.on_answer(12345, Ok(ReasonerAnswer::default()));
     assert_eq!(p.metrics().stale_answers, 1);
+}
+
+/// Regression (transport-06/10): with every room explored and every container
+/// checked, a lost target left both robots waiting until the horizon. An
+/// idle robot now starts a new search round.
+#[test]
+fn idle_team_with_open_goals_searches_again() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let _ = p.poll(0);
+    for r in 0..3 {
+        p.state.rooms[r].explored = true;
+    }
+    for f in p.state.fixtures.values_mut() {
+        f.checked = true;
+    }
+    p.state.robots[0].doing = Some(Action::Wait);
+    p.tick = SEARCH_ROUND_TICKS;
+    p.maybe_new_search_round();
+    assert!(p.state().rooms.iter().all(|r| !r.explored));
+    // Not again right away.
+    for r in 0..3 {
+        p.state.rooms[r].explored = true;
+    }
+    p.tick += 10;
+    p.maybe_new_search_round();
+    assert!(p.state().rooms.iter().all(|r| r.explored));
 }

@@ -38,6 +38,8 @@ struct World {
     objs: BTreeMap<u16, WObj>,
     open: Vec<u16>,
     robots: Vec<WRobot>,
+    /// (robot, target id, reason): that robot's actions on that target always fail.
+    jam: Option<(usize, u16, FailReason)>,
 }
 
 fn room_of(x: f32) -> u8 {
@@ -65,6 +67,7 @@ impl World {
                     dist: 0.0,
                 })
                 .collect(),
+            jam: None,
         }
     }
 
@@ -105,6 +108,12 @@ impl World {
     }
 
     fn finish(&mut self, i: usize, a: Action) -> Result<(), FailReason> {
+        if let Some((r, id, reason)) = self.jam
+            && r == i
+            && a.object() == Some(ObjectId(id))
+        {
+            return Err(reason);
+        }
         if let Some((x, y)) = self.target_xy(&a) {
             let r = &mut self.robots[i];
             r.dist += ((x - r.x).powi(2) + (y - r.y).powi(2)).sqrt();
@@ -442,4 +451,46 @@ fn single_robot_episode_is_deterministic() {
     let b = run(transport_world(1), PlannerMode::Elhplan, 4000);
     assert_eq!((a.ticks, a.done), (b.ticks, b.done));
     assert_eq!(a.metrics, b.metrics);
+}
+
+/// Regression (transport-07): a robot failing `Stuck` at the same delivery
+/// was re-dispatched the same action every 3 ticks (~170 failures) while its
+/// teammate waited. Now a failed action is barred for that robot (longer
+/// after each failure) and the failures stay few.
+#[test]
+fn repeated_delivery_failure_is_not_redispatched_at_once() {
+    let mut world = transport_world(2);
+    world.jam = Some((0, 0, FailReason::Stuck)); // robot 0 never reaches the bed
+    let out = run(world, PlannerMode::Elhplan, 3000);
+    assert!(
+        out.metrics.action_failures <= 6,
+        "{} failures",
+        out.metrics.action_failures
+    );
+    assert!(
+        out.done >= 1,
+        "robot 1 still delivers: {}/{}",
+        out.done,
+        out.total
+    );
+}
+
+/// Regression (transport-08/09): a grab the robot cannot get to marked the
+/// object lost for the whole team; now only that robot is barred from it
+/// and the teammate fetches it.
+#[test]
+fn grab_one_robot_cannot_reach_goes_to_the_other() {
+    let mut world = transport_world(2);
+    world.jam = Some((0, 10, FailReason::Unreachable));
+    let out = run(world, PlannerMode::Elhplan, 3000);
+    assert_eq!(
+        out.done, out.total,
+        "{}/{} by {}",
+        out.done, out.total, out.ticks
+    );
+    assert!(
+        out.metrics.action_failures <= 4,
+        "{}",
+        out.metrics.action_failures
+    );
 }
