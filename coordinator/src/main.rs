@@ -56,6 +56,9 @@ pub struct ReasonerArgs {
     /// Per-call timeout in seconds.
     #[arg(long)]
     pub llm_timeout_s: Option<f64>,
+    /// Most completion tokens per call.
+    #[arg(long)]
+    pub llm_max_tokens: Option<u32>,
 }
 
 #[derive(Args)]
@@ -142,6 +145,9 @@ pub(crate) fn make_reasoner(args: &ReasonerArgs) -> anyhow::Result<Arc<dyn Reaso
             }
             if let Some(t) = args.llm_timeout_s {
                 cfg.timeout_ms = (t * 1000.0) as u64;
+            }
+            if let Some(n) = args.llm_max_tokens {
+                cfg.max_tokens = Some(n);
             }
             let cases = Arc::new(coordinator::memory::CaseLibrary::load());
             let codec = Arc::new(coordinator::llm::CoreCodec::new(cases));
