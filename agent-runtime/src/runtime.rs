@@ -61,6 +61,9 @@ pub struct RuntimeConfig {
     pub agent: AgentConfig,
 }
 
+/// Keepalive period while a lockstep robot waits for its next command.
+const KEEPALIVE: Duration = Duration::from_millis(500);
+
 impl Default for RuntimeConfig {
     fn default() -> Self {
         RuntimeConfig {
@@ -70,7 +73,7 @@ impl Default for RuntimeConfig {
             frame_timeout: Duration::from_millis(500),
             brief_timeout: Duration::from_secs(30),
             poll: Duration::from_millis(50),
-            command_wait_timeout: Duration::from_secs(30),
+            command_wait_timeout: Duration::from_secs(3600),
             spin_margin: Duration::from_micros(1500),
             wake_sim_realtime: true,
             realtime_priority: None,
@@ -411,7 +414,18 @@ impl<S: Service> AgentRuntime<S> {
         self.send_report(tick);
         if self.agent.needs_command() {
             let t0 = Instant::now();
+            let mut keepalive_at = Instant::now();
             loop {
+                // While the planner thinks: tell the sim we are alive (a
+                // KEEPALIVE-flagged stop, never taken as the tick's command)
+                // and repeat the report, so a late coordinator still gets it.
+                if keepalive_at.elapsed() >= KEEPALIVE {
+                    keepalive_at = Instant::now();
+                    let mut alive = self.agent.stop_command(tick);
+                    alive.flags |= shared_types::motor_flags::KEEPALIVE;
+                    self.send_motor(&alive, true);
+                    self.send_report(tick);
+                }
                 if self.stopping() {
                     self.stop_robot();
                     return Ok(StepOutcome::Shutdown);

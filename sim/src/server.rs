@@ -78,6 +78,8 @@ pub struct SimServer<S: Service> {
     commands: Vec<MotorCommand>,
     have: Vec<bool>,
     absent: Vec<bool>,
+    /// Last time anything (even a keepalive for an older tick) came from a robot.
+    last_heard: Vec<Instant>,
     frames_out_at: Option<Instant>,
     stats: ServerStats,
     started: Instant,
@@ -133,6 +135,7 @@ impl<S: Service> SimServer<S> {
             commands: vec![MotorCommand::default(); n],
             have: vec![false; n],
             absent: vec![false; n],
+            last_heard: vec![Instant::now(); n],
             world,
             bus,
             cfg,
@@ -241,8 +244,12 @@ impl<S: Service> SimServer<S> {
             let mut stale = 0;
             let mut rejected = 0;
             let mut got: Option<MotorCommand> = None;
+            let mut heard = false;
             let res = self.motors[r].drain(|c| {
-                if c.header.tick < t && !realtime {
+                heard = true;
+                if c.flags & shared_types::motor_flags::KEEPALIVE != 0 {
+                    // alive, still waiting for its planner: not a command
+                } else if c.header.tick < t && !realtime {
                     stale += 1;
                 } else if c.header.tick > t && !realtime {
                     rejected += 1;
@@ -254,6 +261,10 @@ impl<S: Service> SimServer<S> {
             });
             if let Err(e) = res {
                 self.send_error(&e);
+            }
+            if heard {
+                // Anything, a keepalive included, proves the robot is alive.
+                self.last_heard[r] = Instant::now();
             }
             self.stats.stale_commands += stale;
             self.stats.rejected_commands += rejected;
@@ -275,8 +286,16 @@ impl<S: Service> SimServer<S> {
         self.begin_tick();
         self.drain_commands(false);
         let all = self.have.iter().zip(&self.absent).all(|(h, a)| *h || *a);
-        let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
-        if !all && waited < self.cfg.stall_timeout {
+        let out_at = self.frames_out_at.unwrap_or_else(Instant::now);
+        // Silent = nothing at all heard since the frames went out for the
+        // stall timeout. A robot that keeps sending keepalives while its
+        // planner thinks is waited for, however long that takes.
+        let any_alive_missing = (0..self.have.len()).any(|r| {
+            !self.have[r]
+                && !self.absent[r]
+                && self.last_heard[r].max(out_at).elapsed() < self.cfg.stall_timeout
+        });
+        if !all && any_alive_missing {
             return TickOutcome::Waiting;
         }
         if !all {

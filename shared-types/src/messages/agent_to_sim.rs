@@ -39,6 +39,13 @@ wire_enum!(
     }
 );
 
+/// Flags of a [`MotorCommand`].
+pub mod motor_flags {
+    /// Not a command: "alive, still waiting for my planner". Lockstep sims
+    /// keep waiting for a robot that sends these instead of declaring it dead.
+    pub const KEEPALIVE: u8 = 1 << 0;
+}
+
 /// A skill request: repeated every tick until the frame reports its `seq`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
@@ -81,8 +88,10 @@ pub struct MotorCommand {
     pub robot: u8,
     /// [`MotionMode`] tag.
     pub mode: u8,
+    /// [`motor_flags`] bits.
+    pub flags: u8,
     /// Padding, zero.
-    pub _pad: [u8; 2],
+    pub _pad: u8,
     /// Velocity x (m/s) or waypoint x (m).
     pub vx: f32,
     /// Velocity y (m/s) or waypoint y (m).
