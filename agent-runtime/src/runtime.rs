@@ -62,7 +62,7 @@ pub struct RuntimeConfig {
 }
 
 /// Keepalive period while a lockstep robot waits for its next command.
-const KEEPALIVE: Duration = Duration::from_millis(500);
+const KEEPALIVE: Duration = Duration::from_millis(100);
 
 impl Default for RuntimeConfig {
     fn default() -> Self {

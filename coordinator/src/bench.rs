@@ -58,6 +58,7 @@ impl BenchPlan {
                             out_dir: dir,
                             timeout: self.timeout,
                             speedup: 1.0,
+                            extra_sim_args: Vec::new(),
                         });
                     }
                 }

@@ -77,6 +77,8 @@ pub struct EpisodeSpec {
     pub timeout: Duration,
     /// Realtime speed-up factor passed to the sim.
     pub speedup: f32,
+    /// More flags for the sim (e.g. `--stall-timeout-s 0.5`).
+    pub extra_sim_args: Vec<String>,
 }
 
 /// Token totals of an episode.
@@ -290,6 +292,7 @@ async fn run_inner(
         "50".into(),
     ];
     sim_args.extend(spec.task.sim_args());
+    sim_args.extend(spec.extra_sim_args.iter().cloned());
     if let Some(seed) = spec.seed {
         sim_args.extend(["--seed".into(), seed.to_string()]);
     }

@@ -189,6 +189,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),
         speedup: args.speedup,
+        extra_sim_args: Vec::new(),
     };
     let reasoner = make_reasoner(&args.reasoner)?;
     let bins = locate_binaries()?;

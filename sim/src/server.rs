@@ -24,6 +24,9 @@ pub enum ClockMode {
     Realtime,
 }
 
+/// How long a robot that has not spoken yet is waited for (process start-up).
+const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
+
 /// Server knobs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ServerConfig {
@@ -78,8 +81,9 @@ pub struct SimServer<S: Service> {
     commands: Vec<MotorCommand>,
     have: Vec<bool>,
     absent: Vec<bool>,
-    /// Last time anything (even a keepalive for an older tick) came from a robot.
-    last_heard: Vec<Instant>,
+    /// Last time anything (a keepalive included) came from a robot; `None`
+    /// until it first spoke.
+    last_heard: Vec<Option<Instant>>,
     frames_out_at: Option<Instant>,
     stats: ServerStats,
     started: Instant,
@@ -135,7 +139,7 @@ impl<S: Service> SimServer<S> {
             commands: vec![MotorCommand::default(); n],
             have: vec![false; n],
             absent: vec![false; n],
-            last_heard: vec![Instant::now(); n],
+            last_heard: vec![None; n],
             world,
             bus,
             cfg,
@@ -264,7 +268,7 @@ impl<S: Service> SimServer<S> {
             }
             if heard {
                 // Anything, a keepalive included, proves the robot is alive.
-                self.last_heard[r] = Instant::now();
+                self.last_heard[r] = Some(Instant::now());
             }
             self.stats.stale_commands += stale;
             self.stats.rejected_commands += rejected;
@@ -290,10 +294,14 @@ impl<S: Service> SimServer<S> {
         // Silent = nothing at all heard since the frames went out for the
         // stall timeout. A robot that keeps sending keepalives while its
         // planner thinks is waited for, however long that takes.
+        // A robot that never spoke is still starting: it gets JOIN_TIMEOUT.
         let any_alive_missing = (0..self.have.len()).any(|r| {
             !self.have[r]
                 && !self.absent[r]
-                && self.last_heard[r].max(out_at).elapsed() < self.cfg.stall_timeout
+                && match self.last_heard[r] {
+                    Some(t) => t.max(out_at).elapsed() < self.cfg.stall_timeout,
+                    None => out_at.elapsed() < JOIN_TIMEOUT.max(self.cfg.stall_timeout),
+                }
         });
         if !all && any_alive_missing {
             return TickOutcome::Waiting;

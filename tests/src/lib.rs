@@ -139,6 +139,7 @@ pub fn spec(
         out_dir: out.to_path_buf(),
         timeout: Duration::from_secs(240),
         speedup: 1.0,
+        extra_sim_args: Vec::new(),
     }
 }
 

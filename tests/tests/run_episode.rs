@@ -86,3 +86,52 @@ async fn every_planner_mode_runs_an_episode_end_to_end() {
         }
     }
 }
+
+/// Answers like the heuristic, but only after a delay: a slow LLM.
+struct Slow(HeuristicReasoner, std::time::Duration);
+
+impl coordinator::reasoner::Reasoner for Slow {
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+
+    fn call(
+        &self,
+        req: coordinator::reasoner::ReasonerRequest,
+    ) -> coordinator::reasoner::BoxFuture<
+        Result<coordinator::reasoner::ReasonerAnswer, coordinator::reasoner::ReasonerError>,
+    > {
+        let fut = self.0.call(req);
+        let delay = self.1;
+        Box::pin(async move {
+            tokio::time::sleep(delay).await;
+            fut.await
+        })
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lockstep_results_do_not_depend_on_planning_latency() {
+    let fast = episode(Suite::Household, 1, 2, PlannerMode::Elhplan, "lat-fast").await;
+    // Every call takes longer than the sim's stall timeout: robots waiting
+    // for their planner must be waited for (keepalives), not dropped.
+    let out = scratch("lat-slow");
+    let mut s = spec(Suite::Household, 1, 2, PlannerMode::Elhplan, &out);
+    s.extra_sim_args = vec!["--stall-timeout-s".into(), "0.3".into()];
+    let slow = run_episode(
+        &s,
+        &binaries(),
+        Arc::new(Slow(
+            HeuristicReasoner::new(),
+            std::time::Duration::from_millis(700),
+        )),
+        None,
+    )
+    .await;
+    assert!(slow.error.is_none(), "{:?}", slow.error);
+    assert_eq!(
+        (slow.tr, slow.ss, slow.md, slow.commands),
+        (fast.tr, fast.ss, fast.md, fast.commands)
+    );
+    assert!(slow.it_sum_s > fast.it_sum_s);
+}
