@@ -135,3 +135,22 @@ async fn lockstep_results_do_not_depend_on_planning_latency() {
     );
     assert!(slow.it_sum_s > fast.it_sum_s);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_episode_completes_on_the_wall_clock() {
+    let out = scratch("realtime");
+    let mut s = spec(Suite::Household, 0, 2, PlannerMode::Elhplan, &out);
+    s.clock = coordinator::runtime::ClockMode::Realtime;
+    s.speedup = 10.0;
+    let r = run_episode(&s, &binaries(), Arc::new(HeuristicReasoner::new()), None).await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert!(r.tr > 0.0, "TR {}", r.tr);
+    assert_eq!(r.clock, "realtime");
+    // Frames ran on the wall clock: at 10x, one frame is 10 ms.
+    assert!(
+        r.wall_s >= r.ss.min(r.horizon as u64) as f64 * 0.01 * 0.8,
+        "wall {} for {} frames",
+        r.wall_s,
+        r.ss
+    );
+}
