@@ -195,6 +195,19 @@ fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
         if let Some(d) = rb.doing {
             let _ = write!(out, "; doing {d}");
         }
+        let barred: Vec<String> = s
+            .barred
+            .iter()
+            .filter(|b| b.robot == rb.id && s.tick < b.until)
+            .map(|b| b.action.to_string())
+            .collect();
+        if !barred.is_empty() {
+            let _ = write!(
+                out,
+                "; failed recently, not for this robot now: {}",
+                barred.join(", ")
+            );
+        }
         out.push('\n');
     }
     for r in focus {
