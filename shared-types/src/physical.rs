@@ -6,8 +6,9 @@
 pub const FRAME_DT_S: f32 = 0.1;
 /// Robot base radius, metres (a capsule standing on the floor).
 pub const ROBOT_RADIUS_M: f32 = 0.25;
-/// Cruise speed of the base, m/s.
-pub const ROBOT_SPEED_MPS: f32 = 1.0;
+/// Cruise speed of the base, m/s (a typical indoor mobile manipulator;
+/// calibrated with the suite horizons, see `sim::suite`).
+pub const ROBOT_SPEED_MPS: f32 = 0.5;
 /// Planar distance from the robot centre to an object's centre (or to the
 /// nearest point of a furniture/container footprint) within which skills work.
 pub const REACH_M: f32 = 1.2;

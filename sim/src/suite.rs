@@ -8,9 +8,13 @@ use shared_types::catalog::{self, RoomKind, role};
 use shared_types::task::{GoalPredicateSpec, HouseSpec, RelationSpec, Suite, TaskSpec};
 use std::path::{Path, PathBuf};
 
-/// Horizon of transport tasks, frames (300 s at `FRAME_DT_S`).
-pub const TRANSPORT_HORIZON: u32 = 3000;
-/// Horizon of household tasks, frames.
+/// Horizon of transport tasks, frames (120 s at `FRAME_DT_S`). Calibrated
+/// with `ROBOT_SPEED_MPS` = 0.5 so that the 2-robot heuristic ELHPlan team
+/// reaches a mean TR of about 0.85 and leaves most tasks unfinished (the
+/// paper's planners reach 55-88 %); 3000 let it finish every task by ~2300.
+pub const TRANSPORT_HORIZON: u32 = 1200;
+/// Horizon of household tasks, frames (the heuristic team finishes 9 of 10
+/// at 0.5 m/s, mean SS ~950).
 pub const HOUSEHOLD_HORIZON: u32 = 1500;
 /// Targets per transport task.
 pub const TRANSPORT_TARGETS: u16 = 10;

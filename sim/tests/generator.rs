@@ -25,7 +25,7 @@ fn suites_have_the_promised_shape() {
         assert_eq!(spec.goal_units(), 10, "{}", spec.name);
         assert!(spec.goal.iter().all(|g| g.location == "bed"));
         assert!([2, 5].contains(&spec.carry_containers.len()));
-        assert_eq!(spec.horizon, 3000);
+        assert_eq!(spec.horizon, suite::TRANSPORT_HORIZON);
     }
     for spec in &h {
         assert!((3..=5).contains(&spec.goal.len()), "{}", spec.name);

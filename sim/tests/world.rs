@@ -361,7 +361,12 @@ fn same_seed_and_commands_give_identical_worlds() {
 
 #[test]
 fn scripted_team_finishes_within_the_horizon() {
-    let w = scripted::run_episode(world(Suite::Transport, 0));
+    // The suite horizon is calibrated to be tight for planners; the world
+    // and skills are checked here, with the old, generous 3000 frames.
+    let mut spec = suite_tasks(Suite::Transport).remove(0);
+    spec.horizon = 3000;
+    let w = World::new(house::build(&spec).unwrap(), WorldConfig::default());
+    let w = scripted::run_episode(w);
     let st = *w.status();
     assert_eq!(st.done, 1);
     assert_eq!(st.satisfied, st.total);
