@@ -328,6 +328,7 @@ struct Shell {
     commands: u64,
     idle_frames: Vec<u64>,
     idle_since: Vec<Option<u64>>,
+    waiting_since: Vec<Option<Instant>>,
     rejected: BTreeMap<String, u64>,
     status: EpisodeStatus,
 }
@@ -365,15 +366,26 @@ impl Shell {
                     let id = req.id;
                     let fut = self.reasoner.call(req);
                     let tx = self.answers_tx.clone();
-                    let handle = tokio::spawn(async move {
-                        let result = fut.await;
+                    // The call runs in its own task; a supervisor turns a panic
+                    // into an error answer, so a broken reasoner can never
+                    // leave a request in flight forever (lockstep would stall).
+                    let call = tokio::spawn(fut);
+                    let abort = call.abort_handle();
+                    tokio::spawn(async move {
+                        let result = match call.await {
+                            Ok(r) => r,
+                            Err(e) if e.is_cancelled() => return,
+                            Err(e) => Err(ReasonerError::Unusable(format!(
+                                "reasoner task failed: {e}"
+                            ))),
+                        };
                         let _ = tx.send((id, result)).await;
                     });
+
                     if self.in_flight.is_empty() {
                         self.inflight_since = Some(Instant::now());
                     }
-                    self.in_flight
-                        .insert(id, (handle.abort_handle(), Instant::now()));
+                    self.in_flight.insert(id, (abort, Instant::now()));
                 }
                 PlannerOutput::Cancel(id) => {
                     if let Some((h, _)) = self.in_flight.remove(&id) {
@@ -472,6 +484,37 @@ impl Shell {
                 }
             }
             self.poll();
+        }
+    }
+
+    /// Runs on the idle timer: finishes any lockstep work that is ready
+    /// (nothing should be, but a stalled sim costs more than a re-check) and
+    /// reports a robot that has waited for a command for a long time.
+    fn watchdog(&mut self) {
+        if self.clock == ClockMode::Lockstep {
+            self.pump_lockstep();
+        } else {
+            self.poll();
+        }
+        let now = Instant::now();
+        for r in 0..self.robots {
+            let waiting =
+                self.idle_since[r].is_some() && self.planner.needs_action(RobotId(r as u8));
+            match (waiting, self.waiting_since[r]) {
+                (true, None) => self.waiting_since[r] = Some(now),
+                (true, Some(t)) if now.duration_since(t) > Duration::from_secs(10) => {
+                    tracing::warn!(
+                        robot = r,
+                        tick = self.tick,
+                        in_flight = self.in_flight.len(),
+                        pending = self.pending.get(r).map_or(0, VecDeque::len),
+                        "robot has waited 10 s for a command"
+                    );
+                    self.waiting_since[r] = Some(now);
+                }
+                (false, _) => self.waiting_since[r] = None,
+                _ => {}
+            }
         }
     }
 
@@ -575,6 +618,7 @@ pub async fn run_coordinator(
         commands: 0,
         idle_frames: vec![0; robots],
         idle_since: vec![None; robots],
+        waiting_since: vec![None; robots],
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
     };
@@ -619,6 +663,7 @@ pub async fn run_coordinator(
                 if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
                     break Err(RuntimeError::Silence(config.silence_timeout));
                 }
+                shell.watchdog();
             }
         }
         if let Some(tx) = &progress {

@@ -8,7 +8,7 @@
 //! `local::Service` for threads of one process (bench fast path, unit tests).
 
 use crate::ids::RobotId;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -578,15 +578,17 @@ pub struct WaitPoint<S: Service> {
 impl<S: Service> WaitPoint<S> {
     /// Waits up to `timeout` for a wake-up; `true` if woken. Drains all
     /// pending wake-ups so one wait consumes a burst.
+    /// A signal arriving during the wait (EINTR) is a spurious wake-up, not
+    /// an error: the caller checks its shutdown flag and waits again.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        let n = self
-            .listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| BusError::Receive {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => Ok(n > 0),
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(BusError::Receive {
                 service: self.service.clone(),
                 reason: format!("{e:?}"),
-            })?;
-        Ok(n > 0)
+            }),
+        }
     }
 
     /// Consumes pending wake-ups without blocking; `true` if there were any.
