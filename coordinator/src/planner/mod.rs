@@ -13,7 +13,7 @@ use crate::heuristic;
 use crate::memory::{StateError, StateEstimate};
 use crate::metrics::PlannerMetrics;
 use crate::reasoner::{ReasonerAnswer, ReasonerError, ReasonerRequest, RequestKind, Stage, Usage};
-use crate::space::{self, feasible};
+use crate::space::{self, Infeasible, feasible};
 use serde::{Deserialize, Serialize};
 use shared_types::{
     Action, ActionChain, ActionStatus, AgentReport, FailReason, ObjectId, RobotId, RoomId, SubGoal,
@@ -170,6 +170,94 @@ struct Slot {
     attempts: u32,
     in_flight: Option<u64>,
     last_proactive: Option<(u64, usize, Action)>,
+    /// The free work known when the robot's chain was last planned.
+    known: Option<FreeWork>,
+}
+
+/// Work no other robot claims, as known in ŝ_t: a `replan` placeholder or a
+/// wait-only chain needs a new plan only when this gained something since
+/// the chain was written (otherwise the reasoner would see nothing new).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub(crate) struct FreeWork {
+    /// Targets that can be grabbed now (goal class still open, not held,
+    /// not at a goal, position known), unclaimed by other robots.
+    targets: std::collections::BTreeSet<ObjectId>,
+    /// Unexplored rooms and unchecked closed containers, unclaimed.
+    search: std::collections::BTreeSet<(u8, u32)>,
+    /// Actions barred for the robot now.
+    barred: usize,
+}
+
+impl FreeWork {
+    /// What `state` and the other robots' chains leave to `robot`.
+    pub(crate) fn of(
+        state: &StateEstimate,
+        chains: &[Option<ActionChain>],
+        robot: RobotId,
+    ) -> FreeWork {
+        let mut claimed: Vec<Target> = Vec::new();
+        for (i, c) in chains.iter().enumerate() {
+            if i == robot.index() {
+                continue;
+            }
+            if let Some(c) = c {
+                claimed.extend(c.remaining().iter().filter_map(target));
+            }
+            if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing.as_ref()) {
+                claimed.extend(target(d));
+            }
+        }
+        let targets = state
+            .objects
+            .values()
+            .filter(|o| o.held_by.is_none() && !o.at_goal && !o.lost)
+            .filter(|o| state.hidden_in(o.id).is_none())
+            .filter(|o| {
+                !state.open_goals_for(o.class).is_empty()
+                    || (state.transport
+                        && shared_types::catalog::class(o.class)
+                            .is_some_and(|c| c.has(shared_types::catalog::role::CARRY)))
+            })
+            .filter(|o| !claimed.contains(&Target::Obj(o.id)))
+            .map(|o| o.id)
+            .collect();
+        let mut search: std::collections::BTreeSet<(u8, u32)> = state
+            .rooms
+            .iter()
+            .filter(|r| !r.explored && !claimed.contains(&Target::Room(r.id)))
+            .map(|r| (0, u32::from(r.id.0)))
+            .collect();
+        search.extend(
+            state
+                .fixtures
+                .values()
+                .filter(|f| f.is_container && !f.open && !f.checked)
+                .filter(|f| !claimed.contains(&Target::Obj(f.id)))
+                .map(|f| (1, u32::from(f.id.0))),
+        );
+        let barred = state
+            .barred
+            .iter()
+            .filter(|b| b.robot == robot && state.tick < b.until)
+            .count();
+        FreeWork {
+            targets,
+            search,
+            barred,
+        }
+    }
+
+    /// Targets known now that were not known (or were claimed) before.
+    fn new_targets(&self, before: &FreeWork) -> bool {
+        !self.targets.is_subset(&before.targets)
+    }
+
+    /// Anything gained: targets, places to search, or a bar expired.
+    fn gained(&self, before: &FreeWork) -> bool {
+        self.new_targets(before)
+            || !self.search.is_subset(&before.search)
+            || self.barred < before.barred
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -237,6 +325,7 @@ impl Planner {
                     attempts: 0,
                     in_flight: None,
                     last_proactive: None,
+                    known: None,
                 };
                 n
             ],
@@ -491,6 +580,7 @@ impl Planner {
                 self.fallback(r);
                 continue;
             }
+            let known = FreeWork::of(&p.req.state, &p.req.chains, r);
             let intention = match (prop, p.req.with_intention) {
                 (Some(x), true) => x.intention.clone(),
                 _ => String::new(),
@@ -505,6 +595,7 @@ impl Planner {
                             c.actions[fix] = a;
                             c.iteration = p.iteration;
                             self.slots[r.index()].version += 1;
+                            self.slots[r.index()].known = Some(known);
                         }
                         _ => {
                             self.metrics.fallbacks += 1;
@@ -513,9 +604,9 @@ impl Planner {
                     }
                 }
                 (RequestKind::Construct { .. } | RequestKind::NextAction { .. }, _) => {
-                    self.install(r, actions, intention, p.iteration, false);
+                    self.install(r, actions, intention, p.iteration, false, known);
                 }
-                _ => self.install(r, actions, intention, p.iteration, true),
+                _ => self.install(r, actions, intention, p.iteration, true, known),
             }
         }
     }
@@ -528,6 +619,7 @@ impl Planner {
         intention: String,
         iteration: u32,
         keep_prefix: bool,
+        known: FreeWork,
     ) {
         let goals: Vec<usize> = self
             .state
@@ -563,6 +655,7 @@ impl Planner {
         };
         self.chains[r.index()] = Some(chain);
         self.slots[r.index()].version += 1;
+        self.slots[r.index()].known = Some(known);
     }
 
     /// Decides for a robot with the built-in rules, now (no reasoner call).
@@ -587,7 +680,8 @@ impl Planner {
         let keep = self.chains[r.index()]
             .as_ref()
             .is_some_and(|c| !c.is_exhausted());
-        self.install(r, actions, intention, self.iteration, keep);
+        let known = FreeWork::of(&self.state, &self.chains, r);
+        self.install(r, actions, intention, self.iteration, keep, known);
     }
 
     fn ask(
@@ -772,6 +866,9 @@ impl Planner {
                 _ => {}
             }
         }
+        if !stepwise && self.settled(r, out) {
+            return;
+        }
         let chain = self.chains[r.index()].clone();
         let next = chain.as_ref().and_then(|c| c.next()).copied();
         let Some(a) = next else {
@@ -827,6 +924,52 @@ impl Planner {
         self.dispatch(r, a, out);
     }
 
+    /// Validation shortcuts that need no reasoner call, applied to a robot's
+    /// chain before its next action is validated:
+    /// * a search action whose purpose a teammate already served (room
+    ///   explored, container checked) is passed over;
+    /// * a `replan` followed by more actions is passed over when no new
+    ///   target became known since the chain was planned: nothing the
+    ///   placeholder waited for was learned, so the rest of the chain stands;
+    /// * a wait-only chain that is done is repeated (one `[wait]` dispatched)
+    ///   while no work was freed since it was planned.
+    ///
+    /// Returns true when it dispatched.
+    fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
+        let now = FreeWork::of(&self.state, &self.chains, r);
+        let Some(before) = self.slots[r.index()].known.clone() else {
+            return false;
+        };
+        let Some(c) = self.chains[r.index()].as_mut() else {
+            return false;
+        };
+        loop {
+            let rest = c.remaining();
+            match rest.first() {
+                Some(a @ (Action::Explore { .. } | Action::Check { .. }))
+                    if matches!(
+                        feasible(&self.state, r, a),
+                        Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
+                    ) && rest.len() > 1 =>
+                {
+                    c.advance();
+                }
+                Some(Action::Replan) if rest.len() > 1 && !now.new_targets(&before) => {
+                    c.advance();
+                }
+                _ => break,
+            }
+        }
+        let wait_only = c.is_exhausted()
+            && !c.actions.is_empty()
+            && c.actions.iter().all(|a| *a == Action::Wait);
+        if wait_only && !now.gained(&before) {
+            self.dispatch(r, Action::Wait, out);
+            return true;
+        }
+        false
+    }
+
     /// Re-validates the rest of every busy robot's chain against new
     /// observations and refines it in the background.
     fn proactive(&mut self, out: &mut Vec<PlannerOutput>) {
@@ -848,6 +991,15 @@ impl Planner {
                     break;
                 }
                 if let Err(e) = feasible(&s, r, a) {
+                    // A teammate already served this search step: the
+                    // robot passes over it when it gets there.
+                    if matches!(
+                        e,
+                        Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_)
+                    ) && k + 1 < c.remaining().len()
+                    {
+                        continue;
+                    }
                     let key = (slot.version, c.cursor, *a);
                     if slot.last_proactive == Some(key) {
                         break;
