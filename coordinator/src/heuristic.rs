@@ -31,6 +31,10 @@ pub const DEFAULT_CHAIN_LEN: usize = 10;
 /// than the nearest target (metres).
 const CONTAINER_DETOUR_M: f32 = 6.0;
 
+/// Most closed containers one chain checks in a row (each followed by
+/// `replan`), within the robot's share of the places left to search.
+const MAX_CHECKS_IN_A_ROW: usize = 2;
+
 /// What other robots' chains already claim (their remaining actions and the
 /// action they are executing).
 #[derive(Clone, Debug, Default)]
@@ -138,6 +142,9 @@ fn plan_robot(
     let mut intention: Vec<String> = Vec::new();
     let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
     let mut delivery_barred = false;
+    let mut search_share: Option<usize> = None;
+    let mut searched = 0usize;
+    let team = s.robots.len().max(1);
     let max_len = max_len.max(2);
     while actions.len() + 2 <= max_len {
         let Some(rb) = s.robots.get(robot.index()).cloned() else {
@@ -340,6 +347,11 @@ fn plan_robot(
             a.0.total_cmp(&b.0)
                 .then(a.1.to_string().cmp(&b.1.to_string()))
         });
+        // The team splits the places left to search; this robot's share is
+        // searched in one chain, each step followed by `replan` (the planner
+        // asks again only when a step turns up a target).
+        let share = *search_share
+            .get_or_insert_with(|| options.len().div_ceil(team).clamp(1, MAX_CHECKS_IN_A_ROW));
         if let Some((_, a)) = options.first().copied() {
             if let Action::Explore { room, .. } = a {
                 explored_here.insert(room);
@@ -354,8 +366,15 @@ fn plan_robot(
                     other.object().map_or(0, |o| o.0)
                 ),
             });
+            space::predict(&mut s, robot, &a);
             actions.push(a);
             actions.push(Action::Replan);
+            searched += 1;
+            // Rooms one at a time (what is found there decides the rest);
+            // closed containers in a row.
+            if searched < share && matches!(a, Action::Check { .. }) {
+                continue;
+            }
         }
         break;
     }
@@ -530,5 +549,37 @@ impl Reasoner for HeuristicReasoner {
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
         let me = self.clone();
         Box::pin(async move { Ok(me.answer_now(&req)) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::testkit;
+    use shared_types::SuiteKind;
+
+    #[test]
+    fn search_chain_checks_containers_in_a_row_and_explores_rooms_one_at_a_time() {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 1, 1, 0)).unwrap();
+        for r in &mut s.rooms {
+            r.explored = true;
+        }
+        let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
+        let checks = a
+            .iter()
+            .filter(|x| matches!(x, Action::Check { .. }))
+            .count();
+        let closed = s
+            .fixtures
+            .values()
+            .filter(|f| f.is_container && !f.open && !f.checked)
+            .count();
+        assert_eq!(checks, closed.min(MAX_CHECKS_IN_A_ROW), "{a:?}");
+        assert!(a.chunks(2).all(|p| p.len() == 2 && p[1] == Action::Replan));
+        let s = StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 1, 1, 0)).unwrap();
+        let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
+        assert_eq!(a.len(), 2, "one room, then replan: {a:?}");
+        assert!(matches!(a[0], Action::Explore { .. }));
     }
 }

@@ -597,3 +597,49 @@ fn idle_team_with_open_goals_searches_again() {
     p.maybe_new_search_round();
     assert!(p.state().rooms.iter().all(|r| r.explored));
 }
+
+#[test]
+fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[goexplore] <kitchen> (1)", "replan", "[wait]"]),
+            (1, &["[wait]"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    // The kitchen held nothing new: the placeholder is passed over.
+    p.on_report(
+        &Rep::new(0, 50, 1, 7.5, 2.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(1)
+            .0,
+    );
+    // Robot 1's wait ended and no work was freed: it waits again.
+    p.on_report(
+        &Rep::new(1, 50, 0, 4.0, 2.0)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .0,
+    );
+    let outs = p.poll(50);
+    assert!(asks(&outs).is_empty(), "{outs:?}");
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2);
+    assert!(d.iter().all(|x| x.1 == Action::Wait));
+    assert_eq!(p.metrics().insertions, 0);
+    // A new target is seen: robot 1 gets a new plan when its wait ends.
+    p.on_report(
+        &Rep::new(1, 70, 0, 4.0, 2.0)
+            .status(2, ActionStatus::Succeeded, FailReason::None)
+            .sees(&[seen(13, "apple", 0, 3.0, 3.0)])
+            .0,
+    );
+    let outs = p.poll(70);
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1, "{outs:?}");
+    assert!(matches!(a[0].kind, RequestKind::Construct { .. }));
+}
