@@ -22,12 +22,12 @@ BIN=target/release/elhplan
 
 # The speed goal: the whole transport suite, 5 trials, 2 robots, one planner.
 start=$(date +%s.%N)
-$BIN bench --suite transport --planner elhplan --robots 2 --trials "$TRIALS" --out "$OUT/speed" > "$OUT-speed.log" 2>&1 || true
+$BIN bench --suite transport --planner elhplan --robots 2 --trials "$TRIALS" --timeout-s 120 --out "$OUT/speed" > "$OUT-speed.log" 2>&1 || true
 end=$(date +%s.%N)
 SPEED=$(echo "$end - $start" | bc)
 
 for suite in transport household; do
-  $BIN bench --suite $suite --planner $PLANNERS --robots "$ROBOTS" --trials "$TRIALS" --out "$OUT/$suite"
+  $BIN bench --suite $suite --planner $PLANNERS --robots "$ROBOTS" --trials "$TRIALS" --timeout-s 120 --out "$OUT/$suite"
 done
 
 {
