@@ -18,11 +18,12 @@ while [[ $# -gt 0 ]]; do
 done
 PLANNERS=elhplan,stepwise,no-intention,single-action-refine,no-proactive
 cargo build --release -p sim -p agent-runtime -p coordinator
+mkdir -p "$OUT"
 BIN=target/release/elhplan
 
 # The speed goal: the whole transport suite, 5 trials, 2 robots, one planner.
 start=$(date +%s.%N)
-$BIN bench --suite transport --planner elhplan --robots 2 --trials "$TRIALS" --timeout-s 120 --out "$OUT/speed" > "$OUT-speed.log" 2>&1 || true
+$BIN bench --suite transport --planner elhplan --robots 2 --trials "$TRIALS" --timeout-s 120 --out "$OUT/speed" > "$OUT/speed.log" 2>&1 || true
 end=$(date +%s.%N)
 SPEED=$(echo "$end - $start" | bc)
 
