@@ -33,7 +33,9 @@ const CONTAINER_DETOUR_M: f32 = 6.0;
 
 /// Most closed containers one chain checks in a row (each followed by
 /// `replan`), within the robot's share of the places left to search.
-const MAX_CHECKS_IN_A_ROW: usize = 2;
+/// 2 saved ~4 insertion calls per household episode but cost search time
+/// (mean SS 955 -> 970 at 2 robots, 666 -> 728 at 5, one trial), so one.
+const MAX_CHECKS_IN_A_ROW: usize = 1;
 
 /// What other robots' chains already claim (their remaining actions and the
 /// action they are executing).
@@ -559,7 +561,7 @@ mod tests {
     use shared_types::SuiteKind;
 
     #[test]
-    fn search_chain_checks_containers_in_a_row_and_explores_rooms_one_at_a_time() {
+    fn search_chain_respects_the_checks_cap_and_explores_rooms_one_at_a_time() {
         let mut s =
             StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 1, 1, 0)).unwrap();
         for r in &mut s.rooms {
