@@ -6,7 +6,6 @@
 
 use elhplan_tests::{Proc, TestRun, bin_path};
 use iceoryx2::prelude::ipc;
-use iceoryx2_bb_container::vector::Vector;
 use shared_types::bus::{Bus, Topic};
 use shared_types::catalog::RoomKind;
 use shared_types::{
@@ -17,6 +16,9 @@ use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+/// What the driver remembers of a sighting: (class, room, x, y, inside).
+type Seen = (u16, u8, f32, f32, u16);
+
 struct Driver {
     bus: Bus<ipc::Service>,
     brief: TaskBrief,
@@ -25,8 +27,7 @@ struct Driver {
     actions: shared_types::bus::Tx<ipc::Service, ActionCommand>,
     wake: shared_types::bus::Waker<ipc::Service>,
     seq: u32,
-    /// id -> (class, room, x, y, inside)
-    seen: BTreeMap<u16, (u16, u8, f32, f32, u16)>,
+    seen: BTreeMap<u16, Seen>,
     last_status: EpisodeStatus,
 }
 
@@ -80,7 +81,7 @@ impl Driver {
         (g.class, g.location)
     }
 
-    fn find(&self, class: u16) -> Option<(u16, (u16, u8, f32, f32, u16))> {
+    fn find(&self, class: u16) -> Option<(u16, Seen)> {
         self.seen
             .iter()
             .find(|(_, v)| v.0 == class)

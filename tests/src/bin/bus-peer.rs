@@ -47,7 +47,7 @@ fn main() -> anyhow::Result<()> {
             let wake = bus.waker(Topic::WakeRobot(RobotId(0)))?;
             println!("ready");
             for _ in 0..count {
-                tx.publish(|f, seq| fill(f, seq))?;
+                tx.publish(fill)?;
             }
             wake.wake()?;
             println!("done {count}");
