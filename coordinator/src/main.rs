@@ -4,7 +4,7 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use coordinator::episode::{EpisodeResult, EpisodeSpec, TaskRef, planner_config, run_episode};
+use coordinator::episode::{EpisodeSpec, TaskRef, planner_config, run_episode};
 use coordinator::launch::locate_binaries;
 use coordinator::planner::PlannerMode;
 use coordinator::reasoner::Reasoner;
@@ -223,20 +223,18 @@ async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
         silence_timeout: Duration::from_secs(120),
     };
     let reasoner = make_reasoner(&args.reasoner)?;
-    let name = reasoner.name();
     let outcome = run_coordinator(config, reasoner, None, None).await?;
-    let result = EpisodeResult {
-        reasoner: name,
-        ..EpisodeResult::default()
-    };
+    let usage = outcome.metrics.total_usage();
     println!(
-        "episode done at tick {}: {}/{} goal units, {} calls",
+        "episode done at tick {}: {}/{} goal units, {} reasoner calls, {} tokens{}, {} commands",
         outcome.status.header.tick,
         outcome.status.satisfied,
         outcome.status.total,
-        outcome.metrics.total_calls()
+        outcome.metrics.total_calls(),
+        usage.total(),
+        if usage.estimated { " (estimated)" } else { "" },
+        outcome.commands
     );
-    let _ = result;
     Ok(())
 }
 
