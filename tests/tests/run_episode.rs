@@ -154,3 +154,30 @@ async fn realtime_episode_completes_on_the_wall_clock() {
         r.ss
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_dead_agent_fails_the_episode_with_a_clear_error() {
+    let out = scratch("dead-agent");
+    let mut bins = binaries();
+    // An "agent" that dies at once.
+    bins.agent = std::path::PathBuf::from("/bin/false");
+    let started = std::time::Instant::now();
+    let r = run_episode(
+        &spec(Suite::Household, 0, 2, PlannerMode::Elhplan, &out),
+        &bins,
+        Arc::new(HeuristicReasoner::new()),
+        None,
+    )
+    .await;
+    let err = r.error.expect("the episode must fail");
+    assert!(
+        err.contains("agent") && err.contains("exited early"),
+        "{err}"
+    );
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(30),
+        "took {:?}",
+        started.elapsed()
+    );
+    assert_eq!(r.tr, 0.0);
+}
