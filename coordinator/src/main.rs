@@ -209,6 +209,10 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         println!("trajectories: {}", svg.display());
     }
     if let Some(e) = &result.error {
+        if shared_types::bus::shutdown_requested() {
+            eprintln!("interrupted: children stopped, the run's shared memory removed");
+            std::process::exit(130);
+        }
         anyhow::bail!("episode failed: {e}");
     }
     Ok(())

@@ -651,6 +651,7 @@ pub async fn run_coordinator(
                     }
                 }
                 Some(BusIn::Failed(e)) => break Err(RuntimeError::BusThread(e)),
+                None if bus::shutdown_requested() => break Err(RuntimeError::Interrupted),
                 None => break Err(RuntimeError::BusThread("ended".into())),
             }},
             Some((id, result)) = answers_rx.recv() => {

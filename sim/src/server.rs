@@ -136,7 +136,7 @@ impl<S: Service> SimServer<S> {
             slot.header.stamp_ns = monotonic_ns();
         })?;
         Ok(SimServer {
-            commands: vec![MotorCommand::default(); n],
+            commands: (0..n).map(|r| hold_still(r as u8, 0)).collect(),
             have: vec![false; n],
             absent: vec![false; n],
             last_heard: vec![None; n],
