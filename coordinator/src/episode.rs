@@ -139,6 +139,8 @@ pub struct EpisodeResult {
     pub idle_s: f64,
     /// Commands published.
     pub commands: u64,
+    /// Commands sent again because a robot never took them up (lost messages).
+    pub resent_commands: u64,
     /// Messages dropped by validation.
     pub rejected_messages: u64,
     /// Per stage: answers, HTTP calls, valid JSON, repairs, fallbacks, retries.
@@ -216,6 +218,7 @@ impl EpisodeResult {
             idle_s: o.idle_frames.iter().sum::<u64>() as f64
                 * shared_types::physical::FRAME_DT_S as f64,
             commands: o.commands,
+            resent_commands: o.resent_commands,
             rejected_messages: o.rejected_messages.values().sum(),
             answers: o.answers.clone(),
             json_validity: {

@@ -151,6 +151,8 @@ pub struct EpisodeOutcome {
     pub rejected_messages: BTreeMap<String, u64>,
     /// Commands published.
     pub commands: u64,
+    /// Commands sent again because the robot never took them up.
+    pub resent_commands: u64,
     /// Answer bookkeeping per stage (LLM validity, repairs, fallbacks).
     pub answers: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
 }
@@ -329,6 +331,11 @@ struct Shell {
     idle_frames: Vec<u64>,
     idle_since: Vec<Option<u64>>,
     waiting_since: Vec<Option<Instant>>,
+    /// The newest command sent to each robot, and when: re-sent while the
+    /// robot's reports show it never took it up.
+    last_command: Vec<Option<(ActionCommand, Instant)>>,
+    /// Commands re-sent because a robot kept reporting an older one.
+    resent: u64,
     rejected: BTreeMap<String, u64>,
     status: EpisodeStatus,
 }
@@ -361,6 +368,9 @@ impl Shell {
                     tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
                     self.commands += 1;
                     let _ = self.out.send(BusOut::Command(cmd));
+                    if let Some(last) = self.last_command.get_mut(r) {
+                        *last = Some((cmd, Instant::now()));
+                    }
                 }
                 PlannerOutput::Ask(req) => {
                     let id = req.id;
@@ -410,8 +420,39 @@ impl Shell {
         self.handle_outputs(outputs);
     }
 
+    /// A robot that reports an older command than the newest one sent to it,
+    /// and is not busy with it, never received it: send it again (same
+    /// `command_seq`, so a robot that did get it ignores the copy).
+    fn resend_lost_command(&mut self, report: &AgentReport) {
+        let r = report.robot as usize;
+        let Some(Some((cmd, sent_at))) = self.last_command.get(r).copied() else {
+            return;
+        };
+        let idle = matches!(
+            report.status(),
+            Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
+        );
+        if idle
+            && report.command_seq < cmd.command_seq
+            && sent_at.elapsed() > Duration::from_millis(500)
+        {
+            tracing::warn!(
+                robot = r,
+                sent = cmd.command_seq,
+                reported = report.command_seq,
+                "robot never took up its command: sending it again"
+            );
+            self.resent += 1;
+            let _ = self.out.send(BusOut::Command(cmd));
+            self.last_command[r] = Some((cmd, Instant::now()));
+        }
+    }
+
     fn on_report(&mut self, report: AgentReport) {
         let r = report.robot as usize;
+        if r < self.robots {
+            self.resend_lost_command(&report);
+        }
         tracing::trace!(
             robot = r,
             tick = report.header.tick,
@@ -498,8 +539,9 @@ impl Shell {
         }
         let now = Instant::now();
         for r in 0..self.robots {
-            let waiting =
-                self.idle_since[r].is_some() && self.planner.needs_action(RobotId(r as u8));
+            // Waiting = the robot says it needs a command, whatever the
+            // planner believes; the log line tells which side is stuck.
+            let waiting = self.idle_since[r].is_some();
             match (waiting, self.waiting_since[r]) {
                 (true, None) => self.waiting_since[r] = Some(now),
                 (true, Some(t)) if now.duration_since(t) > Duration::from_secs(10) => {
@@ -508,6 +550,8 @@ impl Shell {
                         tick = self.tick,
                         in_flight = self.in_flight.len(),
                         pending = self.pending.get(r).map_or(0, VecDeque::len),
+                        planner_needs_action = self.planner.needs_action(RobotId(r as u8)),
+                        last_sent = self.last_command[r].map_or(0, |(c, _)| c.command_seq),
                         "robot has waited 10 s for a command"
                     );
                     self.waiting_since[r] = Some(now);
@@ -619,6 +663,8 @@ pub async fn run_coordinator(
         idle_frames: vec![0; robots],
         idle_since: vec![None; robots],
         waiting_since: vec![None; robots],
+        last_command: vec![None; robots],
+        resent: 0,
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
     };
@@ -699,6 +745,7 @@ pub async fn run_coordinator(
         idle_frames: shell.idle_frames,
         rejected_messages: shell.rejected,
         commands: shell.commands,
+        resent_commands: shell.resent,
         answers: shell.answer_totals,
     })
 }
