@@ -38,7 +38,7 @@ done
   echo "($(nproc) cores, $(git rev-parse --short HEAD)); heuristic reasoner, lockstep clock,"
   echo "tokens estimated with o200k as the rendered prompt and answer would cost."
   echo
-  echo "Speed: the whole transport suite (24 tasks x $TRIALS trials, 2 robots, elhplan) took ${SPEED} s wall"
+  echo "Speed: the whole transport suite (24 tasks x $TRIALS trials, 2 robots, elhplan) took $(printf "%.1f" "$SPEED") s wall"
   echo "(\`elhplan bench --suite transport --planner elhplan --robots 2 --trials $TRIALS\`)."
   echo
   echo "## Goals"
