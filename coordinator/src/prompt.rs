@@ -128,13 +128,7 @@ fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
                 "{} in {}: {}",
                 obj_name(s, f.id),
                 room_name(s, f.room),
-                if f.open {
-                    "open"
-                } else if f.checked {
-                    "closed, checked"
-                } else {
-                    "closed, unchecked"
-                }
+                container_state(f)
             )
         })
         .collect();
@@ -358,19 +352,7 @@ fn render_local(out: &mut String, req: &ReasonerRequest, r: RobotId) {
             .fixtures
             .values()
             .filter(|f| f.is_container && f.room == room)
-            .map(|f| {
-                format!(
-                    "{} {}",
-                    obj_name(s, f.id),
-                    if f.open {
-                        "open"
-                    } else if f.checked {
-                        "closed, checked"
-                    } else {
-                        "closed, unchecked"
-                    }
-                )
-            })
+            .map(|f| format!("{} {}", obj_name(s, f.id), container_state(f)))
             .collect();
         if !containers.is_empty() {
             let _ = writeln!(out, "containers: {}", containers.join("; "));
@@ -839,6 +821,17 @@ pub fn answer_reason(stage: Stage, json: &Value) -> String {
             text(get(o, &["reason_agent0"])),
             text(get(o, &["reason_agent1"]))
         ),
+    }
+}
+
+/// How a closed container is described in the state part of a prompt.
+fn container_state(f: &crate::memory::FixtureBelief) -> &'static str {
+    if f.open {
+        "open"
+    } else if f.checked {
+        "closed, checked"
+    } else {
+        "closed, unchecked"
     }
 }
 
