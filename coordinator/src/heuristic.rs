@@ -187,54 +187,19 @@ fn plan_robot(
         let can_take = hands.len() < 2;
         // 2. Grab the nearest needed target.
         let n = need(&s, claims);
-        let mut avail: Vec<(f32, ObjectId, ClassId)> = s
-            .objects
-            .values()
-            .filter(|o| n.get(&o.class).copied().unwrap_or(0) > 0)
-            .filter(|o| !claims.objects.contains(&o.id))
-            .filter(|o| dest.is_none() || location_for(&s, o.class) == dest)
-            .filter(|o| {
-                feasible(
-                    &s,
-                    robot,
-                    &Action::Grab {
-                        object: o.id,
-                        class: o.class,
-                    },
-                )
-                .is_ok()
-            })
-            .filter_map(|o| {
-                let (_, x, y) = s.locate(o.id)?;
-                Some((dist(here, (x, y)), o.id, o.class))
-            })
-            .collect();
-        avail.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let avail = grabbable_nearest_first(&s, robot, here, |o| {
+            n.get(&o.class).copied().unwrap_or(0) > 0
+                && !claims.objects.contains(&o.id)
+                && (dest.is_none() || location_for(&s, o.class) == dest)
+        });
         if can_take && let Some(&(d0, id, class)) = avail.first() {
             // Fetch a carry-container first when the trip pays for it.
             if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
-                let mut boxes: Vec<(f32, ObjectId, ClassId)> = s
-                    .objects
-                    .values()
-                    .filter(|o| has_role(o.class, role::CARRY) && !is_target(&s, o.id))
-                    .filter(|o| !claims.objects.contains(&o.id))
-                    .filter(|o| {
-                        feasible(
-                            &s,
-                            robot,
-                            &Action::Grab {
-                                object: o.id,
-                                class: o.class,
-                            },
-                        )
-                        .is_ok()
-                    })
-                    .filter_map(|o| {
-                        let (_, x, y) = s.locate(o.id)?;
-                        Some((dist(here, (x, y)), o.id, o.class))
-                    })
-                    .collect();
-                boxes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let boxes = grabbable_nearest_first(&s, robot, here, |o| {
+                    has_role(o.class, role::CARRY)
+                        && !is_target(&s, o.id)
+                        && !claims.objects.contains(&o.id)
+                });
                 if let Some(&(db, bid, bclass)) = boxes.first()
                     && db <= d0 + CONTAINER_DETOUR_M
                 {
@@ -552,6 +517,38 @@ impl Reasoner for HeuristicReasoner {
         let me = self.clone();
         Box::pin(async move { Ok(me.answer_now(&req)) })
     }
+}
+
+/// Objects `keep` accepts that `robot` may grab now, with their distance
+/// from `here`, nearest first (ties by id, so plans are deterministic).
+fn grabbable_nearest_first(
+    s: &StateEstimate,
+    robot: RobotId,
+    here: (f32, f32),
+    keep: impl Fn(&crate::memory::ObjectBelief) -> bool,
+) -> Vec<(f32, ObjectId, ClassId)> {
+    let mut v: Vec<(f32, ObjectId, ClassId)> = s
+        .objects
+        .values()
+        .filter(|o| keep(o))
+        .filter(|o| {
+            feasible(
+                s,
+                robot,
+                &Action::Grab {
+                    object: o.id,
+                    class: o.class,
+                },
+            )
+            .is_ok()
+        })
+        .filter_map(|o| {
+            let (_, x, y) = s.locate(o.id)?;
+            Some((dist(here, (x, y)), o.id, o.class))
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    v
 }
 
 #[cfg(test)]
