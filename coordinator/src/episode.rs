@@ -263,6 +263,12 @@ pub async fn run_episode(
     let name = reasoner.name();
     let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
     let result = run_inner(spec, bins, reasoner, progress, &run).await;
+    if result.is_err() {
+        // An aborted coordinator's bus thread notices within a poll period;
+        // let it drop its ports before the files go, so iceoryx2 finds what
+        // it expects to remove.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
     bus::remove_run_files(&run);
     match result {
         Ok(outcome) => EpisodeResult::from_outcome(spec, &name, &outcome),
