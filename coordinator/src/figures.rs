@@ -23,6 +23,15 @@ fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
+/// The x range covering every team size in `rows`, padded by `pad`.
+fn robot_axis<'a>(rows: impl Iterator<Item = &'a SummaryRow>, pad: f64) -> (f64, f64) {
+    let (lo, hi) = rows.fold((u8::MAX, 0u8), |(lo, hi), r| {
+        (lo.min(r.robots), hi.max(r.robots))
+    });
+    let (lo, hi) = if lo > hi { (2, 2) } else { (lo, hi) };
+    (lo as f64 - pad, hi as f64 + pad)
+}
+
 /// Team sizes are whole numbers: label only those.
 fn integer_ticks(v: &f64) -> String {
     if (v - v.round()).abs() < 1e-6 {
@@ -65,11 +74,7 @@ pub fn stage_bars(rows: &[SummaryRow], path: &Path) -> DrawResult<()> {
                 .map(|r| Stage::ALL.iter().map(|s| pick(r, *s)).sum::<f64>())
                 .fold(1.0, f64::max)
                 * 1.15;
-            let xs: Vec<u8> = mine.iter().map(|r| r.robots).collect();
-            let (x0, x1) = (
-                *xs.iter().min().unwrap_or(&2) as f64 - 0.6,
-                *xs.iter().max().unwrap_or(&2) as f64 + 0.6,
-            );
+            let (x0, x1) = robot_axis(mine.iter().copied(), 0.6);
             let mut chart = ChartBuilder::on(area)
                 .caption(format!("{planner}: {what} per stage"), ("sans-serif", 16))
                 .margin(10)
@@ -125,11 +130,7 @@ pub fn scaling(rows: &[SummaryRow], path: &Path) -> DrawResult<()> {
             .filter(|v| v.is_finite())
             .fold(1e-9, f64::max)
             * 1.15;
-        let xs: Vec<u8> = rows.iter().map(|r| r.robots).collect();
-        let (x0, x1) = (
-            *xs.iter().min().unwrap_or(&2) as f64 - 0.2,
-            *xs.iter().max().unwrap_or(&2) as f64 + 0.2,
-        );
+        let (x0, x1) = robot_axis(rows.iter(), 0.2);
         let mut chart = ChartBuilder::on(area)
             .caption(format!("{label} vs robots"), ("sans-serif", 16))
             .margin(10)

@@ -91,8 +91,8 @@ fn chain_text(actions: &[shared_types::Action]) -> String {
     serde_json::to_string(&v).unwrap_or_default()
 }
 
-fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
-    let s = &req.state;
+/// The goal section, the same in the team and the local view.
+fn render_goals(out: &mut String, s: &crate::memory::StateEstimate) {
     out.push_str("## Goal\n");
     for (i, g) in s.goals.iter().enumerate() {
         let _ = writeln!(
@@ -105,6 +105,11 @@ fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
             g.done.len()
         );
     }
+}
+
+fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[RobotId]) {
+    let s = &req.state;
+    render_goals(out, s);
     out.push_str("## Rooms\n");
     let rooms: Vec<String> = s
         .rooms
@@ -297,18 +302,7 @@ fn task_related(s: &StateEstimate, o: &crate::memory::state::ObjectBelief) -> bo
 /// recent observations and the actions relevant to it.
 fn render_local(out: &mut String, req: &ReasonerRequest, r: RobotId) {
     let s = &req.state;
-    out.push_str("## Goal\n");
-    for (i, g) in s.goals.iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "goal {i}: {} x {} {} {}: {} done",
-            g.count,
-            catalog::class_name(g.class),
-            if g.inside { "inside" } else { "on" },
-            obj_name(s, g.location),
-            g.done.len()
-        );
-    }
+    render_goals(out, s);
     let Some(rb) = s.robots.get(r.index()) else {
         return;
     };
