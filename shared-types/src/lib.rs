@@ -9,6 +9,7 @@ pub mod action;
 pub mod bus;
 pub mod catalog;
 pub mod chain;
+pub mod clock;
 pub mod codec;
 pub mod header;
 pub mod ids;
@@ -19,13 +20,15 @@ pub mod validate;
 
 pub use action::{Action, ActionKind, NameTable, ParseError, parse_action};
 pub use chain::{ActionChain, SubGoal};
+pub use clock::ClockMode;
 pub use header::{Header, SCHEMA_VERSION, monotonic_ns};
 pub use ids::{ClassId, ObjectId, RobotId, RoomId};
 pub use messages::*;
 pub use validate::{Limits, Validate, WireError};
 
-/// Most robots in one run.
-pub const MAX_ROBOTS: usize = 8;
+/// Most robots in one run. 16 keeps `EpisodeStatus` at 112 bytes (one
+/// `f32` per robot) and the per-robot services of a run under 100.
+pub const MAX_ROBOTS: usize = 16;
 /// Most rooms in one floor plan.
 pub const MAX_ROOMS: usize = 12;
 /// Object ids of one house are `0..MAX_OBJECTS`.

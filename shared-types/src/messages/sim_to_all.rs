@@ -120,7 +120,7 @@ impl GoalInfo {
 /// The task as every participant may know it: building map, goal, horizon.
 /// Published once with history, so late subscribers get it.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::TaskBrief/v1")]
+#[type_name("elhplan::TaskBrief/v2")]
 #[repr(C)]
 pub struct TaskBrief {
     /// Common header.
@@ -129,14 +129,19 @@ pub struct TaskBrief {
     pub suite: u8,
     /// Robots in the team.
     pub robots: u8,
+    /// [`crate::ClockMode`] tag: the HAL provider's clock, which every
+    /// participant follows.
+    pub clock: u8,
     /// Padding, zero.
-    pub _pad: u16,
+    pub _pad: u8,
     /// Number of object ids in the house (`0..objects`).
     pub objects: u16,
     /// Padding, zero.
     pub _pad2: u16,
     /// Episode horizon, frames.
     pub horizon: u32,
+    /// Padding before the 8-byte aligned `seed`, zero.
+    pub _pad3: u32,
     /// Seed the house was built from (for logs).
     pub seed: u64,
     /// Floor plan.
@@ -159,6 +164,14 @@ impl TaskBrief {
         }
     }
 
+    /// Typed clock mode.
+    pub fn clock(&self) -> Result<crate::ClockMode, WireError> {
+        crate::ClockMode::from_tag(self.clock).ok_or(WireError::UnknownTag {
+            field: "clock",
+            tag: self.clock,
+        })
+    }
+
     /// Typed suite.
     pub fn suite(&self) -> Result<SuiteKind, WireError> {
         SuiteKind::from_tag(self.suite).ok_or(WireError::UnknownTag {
@@ -172,6 +185,7 @@ impl Validate for TaskBrief {
     fn validate(&self, _limits: &Limits) -> Result<(), WireError> {
         validate::header(&self.header)?;
         self.suite()?;
+        self.clock()?;
         validate::capacity("rooms", self.rooms.len(), MAX_ROOMS)?;
         validate::capacity("doors", self.doors.len(), MAX_DOORS)?;
         validate::capacity("furniture", self.furniture.len(), MAX_FURNITURE)?;
@@ -226,7 +240,7 @@ impl Validate for TaskBrief {
 
 /// Ground-truth progress, for metrics only: planners never read it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::EpisodeStatus/v1")]
+#[type_name("elhplan::EpisodeStatus/v2")]
 #[repr(C)]
 pub struct EpisodeStatus {
     /// Common header; `tick` is the tick just simulated.

@@ -52,7 +52,7 @@ fn sizes_and_layouts_are_fixed() {
     assert_eq!(size_of::<ActionCommand>(), 56);
     assert_eq!(size_of::<SensorFrame>(), 1232);
     assert_eq!(size_of::<AgentReport>(), 1240);
-    assert_eq!(size_of::<EpisodeStatus>(), 32 + 16 + 32);
+    assert_eq!(size_of::<EpisodeStatus>(), 32 + 16 + 4 * crate::MAX_ROBOTS);
     assert!(size_of::<TaskBrief>() <= crate::MAX_MESSAGE_BYTES);
     assert_eq!(align_of::<SensorFrame>(), 8);
 }
@@ -72,7 +72,11 @@ fn type_names_are_versioned() {
         ]
     };
     for n in names {
-        assert!(n.starts_with("elhplan::") && n.ends_with("/v1"), "{n}");
+        let version = n.rsplit_once("/v").map(|(_, v)| v.parse::<u32>());
+        assert!(
+            n.starts_with("elhplan::") && matches!(version, Some(Ok(v)) if v >= 1),
+            "{n}"
+        );
     }
 }
 
