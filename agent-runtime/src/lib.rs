@@ -18,6 +18,7 @@ pub mod rt;
 pub mod runtime;
 pub mod sightings;
 pub mod stats;
+#[cfg(any(test, feature = "testing"))]
 pub mod testkit;
 
 pub use agent::{Agent, AgentConfig, Counters};

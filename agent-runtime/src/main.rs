@@ -3,16 +3,10 @@
 
 use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
 use anyhow::Context;
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use shared_types::RobotId;
 use shared_types::bus::{Bus, RunId};
 use std::time::Duration;
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Clock {
-    Lockstep,
-    Realtime,
-}
 
 /// One robot's control loop: navigation and skill execution on the bus of a run.
 #[derive(Debug, Parser)]
@@ -24,9 +18,9 @@ struct Args {
     /// Robot index, `0..robots`.
     #[arg(long, default_value_t = 0)]
     robot: u8,
-    /// Clock mode; must match the sim's.
-    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
-    clock: Clock,
+    /// Clock mode; must match the one the HAL provider announces in the brief.
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    clock: ClockMode,
     /// Loop rate in realtime mode.
     #[arg(long, default_value_t = 100.0)]
     rate_hz: f64,
@@ -53,10 +47,7 @@ fn main() -> anyhow::Result<()> {
     let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &format!("agent{}", args.robot))
         .context("joining the run's bus")?;
     let config = RuntimeConfig {
-        clock: match args.clock {
-            Clock::Lockstep => ClockMode::Lockstep,
-            Clock::Realtime => ClockMode::Realtime,
-        },
+        clock: args.clock,
         rate_hz: args.rate_hz,
         brief_timeout: Duration::from_secs_f64(args.brief_timeout_s.max(0.0)),
         realtime_priority: (args.rt_priority > 0).then_some(args.rt_priority),

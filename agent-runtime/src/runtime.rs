@@ -14,23 +14,15 @@
 use crate::agent::{Agent, AgentConfig};
 use crate::map::MapError;
 use crate::stats::{PeriodStats, Summary};
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use shared_types::bus::{Bus, BusError, Rx, Topic, Tx, WaitPoint, Waker};
-use shared_types::{ActionCommand, AgentReport, MotorCommand, RobotId, SensorFrame, TaskBrief};
+use shared_types::bus::{AgentPorts, Bus, BusError};
+use shared_types::{MotorCommand, RobotId, SensorFrame};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
-/// Which clock drives the loop (the sim's choice; the agent follows).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ClockMode {
-    /// One iteration per sim tick, deterministic.
-    Lockstep,
-    /// Fixed-rate loop on the wall clock.
-    Realtime,
-}
+pub use shared_types::ClockMode;
 
 /// Tunables of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +86,16 @@ pub enum RuntimeError {
     /// No task brief arrived in time.
     #[error("no task brief within {0:?}")]
     NoBrief(Duration),
+    /// The HAL provider runs another clock than this agent was started for.
+    #[error(
+        "the run's clock is {run} (announced in the task brief), this agent was started for {agent}"
+    )]
+    ClockMismatch {
+        /// What the brief says.
+        run: String,
+        /// What this agent's config says.
+        agent: ClockMode,
+    },
     /// The rate is not a positive number.
     #[error("invalid loop rate {0} Hz")]
     BadRate(f64),
@@ -135,71 +137,13 @@ pub struct LoopCounters {
     pub command_wait_timeouts: u64,
 }
 
-/// A report publisher that discards rather than blocks when a subscriber's
-/// buffer is full (the bus's default for reports is retry-until-delivered).
-struct ReportTx<S: Service> {
-    publisher: Publisher<S, AgentReport, ()>,
-    seq: u64,
-}
-
-impl<S: Service> ReportTx<S> {
-    fn open(bus: &Bus<S>, robot: RobotId) -> Result<ReportTx<S>, BusError> {
-        let topic = Topic::Report(robot);
-        let qos = topic.qos();
-        let name = topic.service_name(bus.run());
-        let svc_err = |reason: String| BusError::Service {
-            service: name.clone(),
-            reason,
-        };
-        let sname = ServiceName::new(&name).map_err(|e| svc_err(format!("{e:?}")))?;
-        let factory = bus
-            .node()
-            .service_builder(&sname)
-            .publish_subscribe::<AgentReport>()
-            .subscriber_max_buffer_size(qos.buffer)
-            .history_size(qos.history)
-            .enable_safe_overflow(qos.safe_overflow)
-            .max_publishers(4)
-            .max_subscribers(8)
-            .max_nodes(16)
-            .open_or_create()
-            .map_err(|e| svc_err(format!("{e:?}")))?;
-        let publisher = factory
-            .publisher_builder()
-            .max_loaned_samples(2)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| BusError::Port {
-                port: "publisher",
-                service: name.clone(),
-                reason: format!("{e:?}"),
-            })?;
-        Ok(ReportTx { publisher, seq: 0 })
-    }
-
-    fn publish(&mut self, fill: impl FnOnce(&mut AgentReport, u64)) -> bool {
-        let Ok(mut sample) = self.publisher.loan() else {
-            return false;
-        };
-        self.seq += 1;
-        fill(sample.payload_mut(), self.seq);
-        sample.send().is_ok()
-    }
-}
-
 /// One robot's runtime on the bus.
 pub struct AgentRuntime<S: Service> {
     bus: Bus<S>,
     robot: RobotId,
     config: RuntimeConfig,
     agent: Agent,
-    sensor: Rx<S, SensorFrame>,
-    actions: Rx<S, ActionCommand>,
-    motor: Tx<S, MotorCommand>,
-    report: ReportTx<S>,
-    wake_sim: Waker<S>,
-    wake_coordinator: Waker<S>,
-    wake_me: WaitPoint<S>,
+    ports: AgentPorts<S>,
     frame: SensorFrame,
     last_tick: Option<u64>,
     stats: PeriodStats,
@@ -239,17 +183,10 @@ impl<S: Service> AgentRuntime<S> {
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
             return Err(RuntimeError::BadRate(config.rate_hz));
         }
-        let sensor = bus.subscriber::<SensorFrame>(Topic::Sensor(robot))?;
-        let actions = bus.subscriber::<ActionCommand>(Topic::Action(robot))?;
-        let motor = bus.publisher::<MotorCommand>(Topic::Motor(robot))?;
-        let report = ReportTx::open(&bus, robot)?;
-        let wake_sim = bus.waker(Topic::WakeSim)?;
-        let wake_coordinator = bus.waker(Topic::WakeCoordinator)?;
-        let wake_me = bus.wait_point(Topic::WakeRobot(robot))?;
-        let brief_rx = bus.subscriber::<TaskBrief>(Topic::Brief)?;
+        let ports = AgentPorts::open(&bus, robot)?;
         let t0 = Instant::now();
         let brief = loop {
-            if let Some(b) = brief_rx.latest()? {
+            if let Some(b) = ports.brief.latest()? {
                 break b;
             }
             if t0.elapsed() > config.brief_timeout || shutdown.load(Ordering::Relaxed) {
@@ -257,6 +194,21 @@ impl<S: Service> AgentRuntime<S> {
             }
             std::thread::sleep(Duration::from_millis(5));
         };
+        match brief.clock() {
+            Ok(clock) if clock == config.clock => {}
+            Ok(clock) => {
+                return Err(RuntimeError::ClockMismatch {
+                    run: clock.to_string(),
+                    agent: config.clock,
+                });
+            }
+            Err(e) => {
+                return Err(RuntimeError::ClockMismatch {
+                    run: e.to_string(),
+                    agent: config.clock,
+                });
+            }
+        }
         let agent = Agent::new(robot, &brief, config.agent)?;
         tracing::info!(
             robot = robot.0,
@@ -268,13 +220,7 @@ impl<S: Service> AgentRuntime<S> {
             robot,
             config,
             agent,
-            sensor,
-            actions,
-            motor,
-            report,
-            wake_sim,
-            wake_coordinator,
-            wake_me,
+            ports,
             frame: SensorFrame::default(),
             last_tick: None,
             stats: PeriodStats::new(),
@@ -317,7 +263,7 @@ impl<S: Service> AgentRuntime<S> {
         let last = self.last_tick;
         let frame = &mut self.frame;
         let mut fresh = false;
-        let r = self.sensor.drain(|f| {
+        let r = self.ports.sensor.drain(|f| {
             if last.is_none_or(|t| f.header.tick > t) {
                 frame.clone_from(f);
                 fresh = true;
@@ -333,7 +279,7 @@ impl<S: Service> AgentRuntime<S> {
     fn poll_actions(&mut self) -> bool {
         let agent = &mut self.agent;
         let mut accepted = false;
-        let r = self.actions.drain(|c| {
+        let r = self.ports.actions.drain(|c| {
             accepted |= agent.offer_command(c) == crate::executor::Verdict::Accepted;
         });
         if r.is_err() {
@@ -344,6 +290,7 @@ impl<S: Service> AgentRuntime<S> {
 
     fn send_motor(&mut self, cmd: &MotorCommand, wake: bool) {
         let ok = self
+            .ports
             .motor
             .publish(|slot, seq| {
                 *slot = *cmd;
@@ -355,23 +302,23 @@ impl<S: Service> AgentRuntime<S> {
         } else {
             self.counters.send_errors += 1;
         }
-        if wake && self.wake_sim.wake().is_err() {
+        if wake && self.ports.wake_hal.wake().is_err() {
             self.counters.send_errors += 1;
         }
     }
 
     fn send_report(&mut self, tick: u64) {
         let agent = &mut self.agent;
-        let ok = self.report.publish(|slot, seq| {
+        let sent = self.ports.report.publish(|slot, seq| {
             agent.fill_report(tick, slot);
             slot.header.seq = seq;
         });
-        if ok {
+        if sent.is_ok() {
             self.counters.reports_sent += 1;
         } else {
             self.counters.send_errors += 1;
         }
-        if self.wake_coordinator.wake().is_err() {
+        if self.ports.wake_coordinator.wake().is_err() {
             self.counters.send_errors += 1;
         }
     }
@@ -393,7 +340,7 @@ impl<S: Service> AgentRuntime<S> {
             return Ok(StepOutcome::Shutdown);
         }
         if !self.poll_frame() {
-            if self.wake_me.wait(self.config.poll).is_err() {
+            if self.ports.wake_me.wait(self.config.poll).is_err() {
                 self.counters.receive_errors += 1;
             }
             if !self.poll_frame() {
@@ -438,7 +385,7 @@ impl<S: Service> AgentRuntime<S> {
                     self.counters.command_wait_timeouts += 1;
                     break;
                 }
-                if self.wake_me.wait(self.config.poll).is_err() {
+                if self.ports.wake_me.wait(self.config.poll).is_err() {
                     self.counters.receive_errors += 1;
                 }
             }

@@ -1,11 +1,10 @@
 //! ELHPlan as a real-time coordinator: memory, Action Chains, validation and
 //! refinement, reasoners, and the event loop that connects them to the bus.
+//!
+//! This is the deployable planner (`elhplan-coordinator`): it holds no
+//! launcher, plotting or benchmark code; those live in the `harness` crate.
 
-pub mod bench;
-pub mod episode;
-pub mod figures;
 pub mod heuristic;
-pub mod launch;
 pub mod llm;
 pub mod memory;
 pub mod metrics;
@@ -13,5 +12,6 @@ pub mod planner;
 pub mod prompt;
 pub mod reasoner;
 pub mod runtime;
+pub mod setup;
 pub mod space;
 pub mod tokens;

@@ -6,9 +6,9 @@
 use crate::metrics::PlannerMetrics;
 use crate::planner::{Planner, PlannerConfig, PlannerOutput};
 use crate::reasoner::{Reasoner, ReasonerAnswer, ReasonerError};
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::{Service, ipc};
 use serde::{Deserialize, Serialize};
-use shared_types::bus::{self, Bus, BusError, RunId, Topic};
+use shared_types::bus::{self, Bus, BusError, PlannerPorts, RunId};
 use shared_types::{
     ActionCommand, ActionStatus, AgentReport, EpisodeStatus, Header, Limits, RobotId, TaskBrief,
     Validate,
@@ -20,37 +20,7 @@ use thiserror::Error;
 use tokio::sync::mpsc;
 use tokio::task::AbortHandle;
 
-/// How simulated time relates to the wall clock; the sim decides, the
-/// coordinator must be told the same.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum ClockMode {
-    /// Deterministic: a tick ends when every robot sent its command.
-    #[default]
-    Lockstep,
-    /// Wall-clock ticks; planning latency costs robot time.
-    Realtime,
-}
-
-impl std::str::FromStr for ClockMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "lockstep" => Ok(ClockMode::Lockstep),
-            "realtime" => Ok(ClockMode::Realtime),
-            other => Err(format!("unknown clock mode `{other}` (lockstep|realtime)")),
-        }
-    }
-}
-
-impl std::fmt::Display for ClockMode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            ClockMode::Lockstep => "lockstep",
-            ClockMode::Realtime => "realtime",
-        })
-    }
-}
+pub use shared_types::ClockMode;
 
 /// Settings of one coordinator instance.
 #[derive(Clone, Debug)]
@@ -174,7 +144,7 @@ enum BusOut {
 /// The iceoryx2 side: joins the run, waits for the brief, then forwards
 /// validated reports and statuses and publishes commands. Runs until the
 /// outgoing channel closes or a shutdown is requested.
-fn bus_thread(
+fn bus_thread<S: Service>(
     run: RunId,
     clock: ClockMode,
     brief_timeout: Duration,
@@ -184,24 +154,18 @@ fn bus_thread(
     let fail = |e: String| {
         let _ = to_loop.blocking_send(BusIn::Failed(e));
     };
-    let bus = match Bus::<ipc::Service>::join(&run, "coordinator") {
+    let bus = match Bus::<S>::join(&run, "coordinator") {
         Ok(b) => b,
         Err(e) => return fail(e.to_string()),
     };
-    let ports = (|| -> Result<_, BusError> {
-        let brief_rx = bus.subscriber::<TaskBrief>(Topic::Brief)?;
-        let status_rx = bus.subscriber::<EpisodeStatus>(Topic::Status)?;
-        let wake = bus.wait_point(Topic::WakeCoordinator)?;
-        Ok((brief_rx, status_rx, wake))
-    })();
-    let (brief_rx, status_rx, wake) = match ports {
+    let mut ports = match PlannerPorts::open(&bus) {
         Ok(p) => p,
         Err(e) => return fail(e.to_string()),
     };
     // 1. The brief (latched: a late subscriber still gets it).
     let start = Instant::now();
     let brief = loop {
-        match brief_rx.latest() {
+        match ports.brief.latest() {
             Ok(Some(b)) => break b,
             Ok(None) => {}
             Err(e) => return fail(e.to_string()),
@@ -214,6 +178,15 @@ fn bus_thread(
     if let Err(e) = brief.validate(&Limits::MAX) {
         return fail(format!("invalid task brief: {e}"));
     }
+    match brief.clock() {
+        Ok(c) if c == clock => {}
+        Ok(c) => {
+            return fail(format!(
+                "the run's clock is {c} (announced in the task brief), this coordinator was started for {clock}"
+            ));
+        }
+        Err(e) => return fail(format!("invalid task brief: {e}")),
+    }
     let limits = brief.limits();
     let robots = brief.robots;
     tracing::debug!(robots, rooms = brief.rooms.len(), "task brief received");
@@ -224,22 +197,9 @@ fn bus_thread(
         return;
     }
     // 2. Per-robot ports.
-    let ports = (|| -> Result<_, BusError> {
-        let mut reports = Vec::new();
-        let mut actions = Vec::new();
-        let mut wakers = Vec::new();
-        for r in 0..robots {
-            let id = RobotId(r);
-            reports.push(bus.subscriber::<AgentReport>(Topic::Report(id))?);
-            actions.push(bus.publisher::<ActionCommand>(Topic::Action(id))?);
-            wakers.push(bus.waker(Topic::WakeRobot(id))?);
-        }
-        Ok((reports, actions, wakers))
-    })();
-    let (reports, mut actions, wakers) = match ports {
-        Ok(p) => p,
-        Err(e) => return fail(e.to_string()),
-    };
+    if let Err(e) = ports.open_team(&bus, robots as usize) {
+        return fail(e.to_string());
+    }
     if to_loop.blocking_send(BusIn::Ready).is_err() {
         return;
     }
@@ -252,10 +212,10 @@ fn bus_thread(
         if bus::shutdown_requested() {
             return;
         }
-        if let Err(e) = wake.wait(poll) {
+        if let Err(e) = ports.wake_me.wait(poll) {
             return fail(e.to_string());
         }
-        for rx in &reports {
+        for rx in &ports.reports {
             let mut out = Vec::new();
             let drained = rx.drain(|m| match m.validate(&limits) {
                 Ok(()) => out.push(BusIn::Report(Box::new(m.clone()))),
@@ -271,7 +231,7 @@ fn bus_thread(
             }
         }
         let mut statuses = Vec::new();
-        let drained = status_rx.drain(|s| match s.validate(&limits) {
+        let drained = ports.status.drain(|s| match s.validate(&limits) {
             Ok(()) => statuses.push(BusIn::Status(*s)),
             Err(e) => statuses.push(BusIn::Rejected(e.label())),
         });
@@ -287,7 +247,9 @@ fn bus_thread(
             match from_loop.try_recv() {
                 Ok(BusOut::Command(cmd)) => {
                     let r = cmd.robot as usize;
-                    let (Some(tx), Some(waker)) = (actions.get_mut(r), wakers.get(r)) else {
+                    let (Some(tx), Some(waker)) =
+                        (ports.actions.get_mut(r), ports.wake_robots.get(r))
+                    else {
                         continue;
                     };
                     if let Err(e) = tx.publish(|slot, seq| {
@@ -606,6 +568,18 @@ pub async fn run_coordinator(
     progress: Option<tokio::sync::watch::Sender<Progress>>,
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<EpisodeOutcome, RuntimeError> {
+    run_coordinator_on::<ipc::Service>(config, reasoner, progress, ready).await
+}
+
+/// [`run_coordinator`] on any iceoryx2 service type: `ipc::Service` between
+/// processes, `local::Service` when the HAL provider and the agents are
+/// threads of this process (the harness's in-process runner).
+pub async fn run_coordinator_on<S: Service>(
+    config: CoordinatorConfig,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<EpisodeOutcome, RuntimeError> {
     let mut ready = ready;
     let started = Instant::now();
     let (to_loop, mut from_bus) = mpsc::channel::<BusIn>(4096);
@@ -615,7 +589,7 @@ pub async fn run_coordinator(
     let brief_timeout = config.brief_timeout;
     let bus = std::thread::Builder::new()
         .name("coordinator-bus".into())
-        .spawn(move || bus_thread(run, clock, brief_timeout, to_loop, out_rx))
+        .spawn(move || bus_thread::<S>(run, clock, brief_timeout, to_loop, out_rx))
         .map_err(|e| RuntimeError::BusThread(e.to_string()))?;
 
     // Wait for the brief.

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 /// Which benchmark family (JSON: `"transport"` / `"household"`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Suite {
     /// TDW-MAT-like.
     Transport,

@@ -23,4 +23,5 @@ pub mod svg;
 pub use metrics::EpisodeMetrics;
 pub use server::{ClockMode, ServerConfig, SimServer};
 pub use suite::{load_task, suite_tasks};
+#[cfg(any(test, feature = "testing"))]
 pub mod scripted;

@@ -3,7 +3,7 @@
 //! lists the task suites.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{RunId, shutdown_flag};
 use shared_types::task::{Suite, TaskSpec};
@@ -11,18 +11,6 @@ use sim::server::{ClockMode, ServerConfig, SimServer};
 use sim::{World, WorldConfig, house, suite};
 use std::path::PathBuf;
 use std::time::Duration;
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum SuiteArg {
-    Transport,
-    Household,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum ClockArg {
-    Lockstep,
-    Realtime,
-}
 
 /// rapier3d household simulator serving the ELHPlan robot HAL.
 #[derive(Debug, Parser)]
@@ -36,7 +24,7 @@ struct Args {
     task: Option<PathBuf>,
     /// Built-in suite to take the task from.
     #[arg(long, value_enum)]
-    suite: Option<SuiteArg>,
+    suite: Option<Suite>,
     /// Index into the suite.
     #[arg(long, default_value_t = 0)]
     index: usize,
@@ -51,7 +39,7 @@ struct Args {
     horizon: Option<u32>,
     /// Clock mode.
     #[arg(long, value_enum, default_value = "lockstep")]
-    clock: ClockArg,
+    clock: ClockMode,
     /// Realtime speed-up factor.
     #[arg(long, default_value_t = 1.0)]
     speedup: f32,
@@ -111,10 +99,6 @@ fn main() -> Result<()> {
     let mut spec: TaskSpec = match (&args.task, args.suite) {
         (Some(path), _) => suite::load_task(path)?,
         (None, Some(s)) => {
-            let s = match s {
-                SuiteArg::Transport => Suite::Transport,
-                SuiteArg::Household => Suite::Household,
-            };
             let tasks = suite::suite_tasks(s);
             let n = tasks.len();
             tasks
@@ -146,10 +130,7 @@ fn main() -> Result<()> {
         None => RunId::fresh("sim"),
     };
     let cfg = ServerConfig {
-        clock: match args.clock {
-            ClockArg::Lockstep => ClockMode::Lockstep,
-            ClockArg::Realtime => ClockMode::Realtime,
-        },
+        clock: args.clock,
         speedup: args.speedup,
         stall_timeout: Duration::from_secs_f64(args.stall_timeout_s.max(0.001)),
         grace: Duration::from_millis(args.grace_ms),

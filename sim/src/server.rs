@@ -7,22 +7,14 @@ use crate::error::SimError;
 use crate::metrics::EpisodeMetrics;
 use crate::world::World;
 use iceoryx2::prelude::Service;
-use shared_types::bus::{Bus, RunId, Rx, Topic, Tx, WaitPoint, Waker};
+use shared_types::bus::{Bus, HalPorts, RunId};
 use shared_types::physical::FRAME_DT_S;
 use shared_types::validate::Validate;
-use shared_types::{EpisodeStatus, MotorCommand, RobotId, SensorFrame, TaskBrief, monotonic_ns};
+use shared_types::{MotorCommand, TaskBrief, monotonic_ns};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// How simulated time advances.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ClockMode {
-    /// Tick `t+1` starts when every robot sent its command for `t`.
-    Lockstep,
-    /// Ticks follow the wall clock (`FRAME_DT_S / speedup`), using each
-    /// robot's latest command.
-    Realtime,
-}
+pub use shared_types::ClockMode;
 
 /// How long a robot that has not spoken yet is waited for (process start-up).
 const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
@@ -69,13 +61,7 @@ pub struct SimServer<S: Service> {
     world: World,
     bus: Bus<S>,
     cfg: ServerConfig,
-    sensors: Vec<Tx<S, SensorFrame>>,
-    motors: Vec<Rx<S, MotorCommand>>,
-    wake_robots: Vec<Waker<S>>,
-    wake_sim: WaitPoint<S>,
-    status_tx: Tx<S, EpisodeStatus>,
-    wake_coordinator: Waker<S>,
-    brief_tx: Tx<S, TaskBrief>,
+    ports: HalPorts<S>,
     brief: TaskBrief,
     brief_at: Instant,
     commands: Vec<MotorCommand>,
@@ -116,21 +102,11 @@ impl<S: Service> SimServer<S> {
     pub fn new(run: &RunId, world: World, cfg: ServerConfig) -> Result<SimServer<S>, SimError> {
         let bus = Bus::<S>::join(run, "sim")?;
         let n = world.robot_count();
-        let mut sensors = Vec::with_capacity(n);
-        let mut motors = Vec::with_capacity(n);
-        let mut wake_robots = Vec::with_capacity(n);
-        for r in 0..n {
-            let id = RobotId(r as u8);
-            sensors.push(bus.publisher::<SensorFrame>(Topic::Sensor(id))?);
-            motors.push(bus.subscriber::<MotorCommand>(Topic::Motor(id))?);
-            wake_robots.push(bus.waker(Topic::WakeRobot(id))?);
-        }
-        let wake_sim = bus.wait_point(Topic::WakeSim)?;
-        let status_tx = bus.publisher::<EpisodeStatus>(Topic::Status)?;
-        let wake_coordinator = bus.waker(Topic::WakeCoordinator)?;
-        let mut brief_tx = bus.publisher::<TaskBrief>(Topic::Brief)?;
-        let brief = world.house().brief();
-        brief_tx.publish(|slot, seq| {
+        let mut ports = HalPorts::open(&bus, n)?;
+        let mut brief = world.house().brief();
+        // The HAL provider owns the clock; everyone else reads it here.
+        brief.clock = cfg.clock.tag();
+        ports.brief.publish(|slot, seq| {
             *slot = brief.clone();
             slot.header.seq = seq;
             slot.header.stamp_ns = monotonic_ns();
@@ -143,13 +119,7 @@ impl<S: Service> SimServer<S> {
             world,
             bus,
             cfg,
-            sensors,
-            motors,
-            wake_robots,
-            wake_sim,
-            status_tx,
-            wake_coordinator,
-            brief_tx,
+            ports,
             brief,
             brief_at: Instant::now(),
             frames_out_at: None,
@@ -178,7 +148,7 @@ impl<S: Service> SimServer<S> {
     /// the brief at tick 0, every 100 ticks and while it waits for robots.
     pub fn republish_brief(&mut self) {
         let brief = &self.brief;
-        let sent = self.brief_tx.publish(|slot, seq| {
+        let sent = self.ports.brief.publish(|slot, seq| {
             slot.clone_from(brief);
             slot.header.seq = seq;
             slot.header.stamp_ns = monotonic_ns();
@@ -198,14 +168,17 @@ impl<S: Service> SimServer<S> {
         if self.world.tick().is_multiple_of(100) {
             self.republish_brief();
         }
-        for r in 0..self.sensors.len() {
+        for r in 0..self.ports.sensors.len() {
             let frame = &self.world.frames()[r];
-            let sent = self.sensors[r].publish(|slot, seq| {
+            let sent = self.ports.sensors[r].publish(|slot, seq| {
                 slot.clone_from(frame);
                 slot.header.seq = seq;
                 slot.header.stamp_ns = monotonic_ns();
             });
-            if let Err(e) = sent.map(|_| ()).and_then(|()| self.wake_robots[r].wake()) {
+            if let Err(e) = sent
+                .map(|_| ())
+                .and_then(|()| self.ports.wake_robots[r].wake())
+            {
                 self.send_error(&e);
             }
         }
@@ -216,17 +189,20 @@ impl<S: Service> SimServer<S> {
     /// Publishes the current frame again to robots whose command for this
     /// tick has not arrived.
     fn resend_frames_to_silent(&mut self) {
-        for r in 0..self.sensors.len() {
+        for r in 0..self.ports.sensors.len() {
             if self.have[r] {
                 continue;
             }
             let frame = &self.world.frames()[r];
-            let sent = self.sensors[r].publish(|slot, seq| {
+            let sent = self.ports.sensors[r].publish(|slot, seq| {
                 slot.clone_from(frame);
                 slot.header.seq = seq;
                 slot.header.stamp_ns = monotonic_ns();
             });
-            if let Err(e) = sent.map(|_| ()).and_then(|()| self.wake_robots[r].wake()) {
+            if let Err(e) = sent
+                .map(|_| ())
+                .and_then(|()| self.ports.wake_robots[r].wake())
+            {
                 self.send_error(&e);
             }
         }
@@ -244,12 +220,12 @@ impl<S: Service> SimServer<S> {
     fn drain_commands(&mut self, realtime: bool) {
         let t = self.world.tick();
         let limits = self.world.limits();
-        for r in 0..self.motors.len() {
+        for r in 0..self.ports.motors.len() {
             let mut stale = 0;
             let mut rejected = 0;
             let mut got: Option<MotorCommand> = None;
             let mut heard = false;
-            let res = self.motors[r].drain(|c| {
+            let res = self.ports.motors[r].drain(|c| {
                 heard = true;
                 if c.flags & shared_types::motor_flags::KEEPALIVE != 0 {
                     // alive, still waiting for its planner: not a command
@@ -334,14 +310,15 @@ impl<S: Service> SimServer<S> {
         self.world.step(&self.commands);
         let status = *self.world.status();
         if let Err(e) = self
-            .status_tx
+            .ports
+            .status
             .publish(|slot, seq| {
                 *slot = status;
                 slot.header.seq = seq;
                 slot.header.stamp_ns = monotonic_ns();
             })
             .map(|_| ())
-            .and_then(|()| self.wake_coordinator.wake())
+            .and_then(|()| self.ports.wake_coordinator.wake())
         {
             self.send_error(&e);
         }
@@ -373,7 +350,7 @@ impl<S: Service> SimServer<S> {
             }
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);
-            self.wake_sim.wait(
+            self.ports.wake_me.wait(
                 left.min(Duration::from_millis(50))
                     .max(Duration::from_micros(100)),
             )?;
@@ -429,11 +406,11 @@ impl<S: Service> SimServer<S> {
         }
         if self.world.done() {
             let status = *self.world.status();
-            let _ = self.status_tx.publish(|slot, seq| {
+            let _ = self.ports.status.publish(|slot, seq| {
                 *slot = status;
                 slot.header.seq = seq;
             });
-            let _ = self.wake_coordinator.wake();
+            let _ = self.ports.wake_coordinator.wake();
             let end = Instant::now() + self.cfg.grace;
             while Instant::now() < end && !shutdown.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(10));

@@ -113,9 +113,9 @@ pub fn bin_path(name: &str) -> std::path::PathBuf {
     p
 }
 
-/// The sim and agent binaries of this build, for `coordinator::episode`.
-pub fn binaries() -> coordinator::launch::Binaries {
-    coordinator::launch::Binaries {
+/// The sim and agent binaries of this build, for `harness::episode`.
+pub fn binaries() -> harness::launch::Binaries {
+    harness::launch::Binaries {
         sim: bin_path("elhplan-sim"),
         agent: bin_path("elhplan-agent"),
     }
@@ -128,13 +128,13 @@ pub fn spec(
     robots: u8,
     mode: coordinator::planner::PlannerMode,
     out: &std::path::Path,
-) -> coordinator::episode::EpisodeSpec {
-    coordinator::episode::EpisodeSpec {
-        task: coordinator::episode::TaskRef::Suite { suite, index },
+) -> harness::episode::EpisodeSpec {
+    harness::episode::EpisodeSpec {
+        task: harness::episode::TaskRef::Suite { suite, index },
         robots,
         seed: None,
         trial: 0,
-        planner: coordinator::episode::planner_config(mode),
+        planner: harness::episode::planner_config(mode),
         clock: coordinator::runtime::ClockMode::Lockstep,
         out_dir: out.to_path_buf(),
         timeout: Duration::from_secs(240),

@@ -3,12 +3,12 @@
 //! parallel episodes never share shared-memory services.
 #![allow(clippy::unwrap_used)]
 
-use coordinator::bench::{BenchPlan, read_results, run_bench, summarize};
-use coordinator::episode::TaskRef;
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::PlannerMode;
 use coordinator::runtime::ClockMode;
 use elhplan_tests::{binaries, scratch};
+use harness::bench::{BenchPlan, read_results, run_bench, summarize};
+use harness::episode::{Runner, TaskRef};
 use shared_types::task::Suite;
 use std::sync::Arc;
 use std::time::Duration;
@@ -38,7 +38,7 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
     };
     let results = run_bench(
         &plan,
-        &binaries(),
+        &Runner::Processes(binaries()),
         Arc::new(HeuristicReasoner::new()),
         |_| {},
     )

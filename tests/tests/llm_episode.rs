@@ -3,13 +3,13 @@
 //! exactly what the server reported in `usage`.
 #![allow(clippy::unwrap_used)]
 
-use coordinator::episode::run_episode;
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, MockLlmServer, Reply, RequestTap};
 use coordinator::memory::CaseLibrary;
 use coordinator::planner::PlannerMode;
 use coordinator::reasoner::{Reasoner, Stage};
 use elhplan_tests::{binaries, scratch, spec};
+use harness::episode::run_episode;
 use shared_types::task::Suite;
 use std::sync::Arc;
 use std::time::Duration;

@@ -2,10 +2,10 @@
 //! over real iceoryx2 services, with the heuristic reasoner.
 #![allow(clippy::unwrap_used)]
 
-use coordinator::episode::{EpisodeResult, run_episode};
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::PlannerMode;
 use elhplan_tests::{binaries, scratch, spec};
+use harness::episode::{EpisodeResult, run_episode};
 use shared_types::task::Suite;
 use std::sync::Arc;
 

@@ -54,10 +54,12 @@ impl StructuredOutput {
     }
 }
 
-/// Everything the LLM reasoner needs to reach a server. Kebab-case in
-/// config files; every field has a default so a partial file works.
+/// Everything the LLM reasoner needs to reach a server. Loaded from a JSON
+/// file with [`LlmConfig::from_file`] (`--llm-config`), kebab-case keys; every
+/// field has a default so a partial file works, and an unknown key is an
+/// error that names it.
 #[derive(Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", default)]
+#[serde(rename_all = "kebab-case", default, deny_unknown_fields)]
 pub struct LlmConfig {
     /// Base URL up to and including `/v1` (env `OPENAI_BASE_URL`).
     pub base_url: String,
@@ -121,7 +123,69 @@ impl Default for LlmConfig {
     }
 }
 
+/// Why an LLM config file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum LlmConfigError {
+    /// The file could not be read.
+    #[error("cannot read LLM config {path}: {source}")]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not a valid config (names the key or line).
+    #[error("invalid LLM config {path}: {reason}")]
+    Parse {
+        /// The file.
+        path: std::path::PathBuf,
+        /// serde's message: the unknown or mistyped key and its line.
+        reason: String,
+    },
+    /// A value is out of its range.
+    #[error("invalid LLM config {path}: `{field}` {reason}")]
+    Value {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The key.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+}
+
 impl LlmConfig {
+    /// Reads a JSON config file; keys it leaves out keep their defaults
+    /// (environment included), so a file can hold only what differs.
+    pub fn from_file(path: &std::path::Path) -> Result<LlmConfig, LlmConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| LlmConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let config: LlmConfig = serde_json::from_str(&text).map_err(|e| LlmConfigError::Parse {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        let bad = |field, reason| LlmConfigError::Value {
+            path: path.to_path_buf(),
+            field,
+            reason,
+        };
+        if !config.temperature.is_finite() || config.temperature < 0.0 {
+            return Err(bad("temperature", "must be a finite number >= 0"));
+        }
+        if config.max_concurrency == 0 {
+            return Err(bad("max-concurrency", "must be at least 1"));
+        }
+        if config.timeout_ms == 0 {
+            return Err(bad("timeout-ms", "must be at least 1"));
+        }
+        if !(config.base_url.starts_with("http://") || config.base_url.starts_with("https://")) {
+            return Err(bad("base-url", "must start with http:// or https://"));
+        }
+        Ok(config)
+    }
+
     /// A config for a given server and model, other fields default (key from env).
     pub fn for_server(base_url: impl Into<String>, model: impl Into<String>) -> Self {
         LlmConfig {
@@ -169,5 +233,46 @@ impl fmt::Debug for LlmConfig {
             .field("max_repairs", &self.max_repairs)
             .field("fallback", &self.fallback)
             .finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("elh-llmcfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_other_defaults() {
+        let p = write(
+            "partial.json",
+            r#"{"model": "smollm2", "max-concurrency": 3}"#,
+        );
+        let c = LlmConfig::from_file(&p).expect("valid");
+        assert_eq!(c.model, "smollm2");
+        assert_eq!(c.max_concurrency, 3);
+        assert_eq!(c.max_repairs, LlmConfig::default().max_repairs);
+    }
+
+    #[test]
+    fn an_unknown_key_is_named() {
+        let p = write("unknown.json", r#"{"modle": "x"}"#);
+        let e = LlmConfig::from_file(&p)
+            .expect_err("unknown key")
+            .to_string();
+        assert!(e.contains("modle"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_value_is_named() {
+        let p = write("zero.json", r#"{"max-concurrency": 0}"#);
+        let e = LlmConfig::from_file(&p).expect_err("zero").to_string();
+        assert!(e.contains("max-concurrency"), "{e}");
     }
 }

@@ -17,12 +17,14 @@ pub mod client;
 pub mod config;
 pub mod core;
 pub mod extract;
+#[cfg(any(test, feature = "testing"))]
 pub mod mock;
 
 pub use client::{CallStats, ChatClient, ChatError, ChatMessage, ChatResponse, ResponseSchema};
-pub use config::{LlmConfig, StructuredOutput};
+pub use config::{LlmConfig, LlmConfigError, StructuredOutput};
 pub use core::{CoreCodec, asked_robots};
 pub use extract::{ExtractError, extract_json};
+#[cfg(any(test, feature = "testing"))]
 pub use mock::{MockLlmServer, MockRequest, Reply, RequestTap};
 
 use crate::reasoner::{
@@ -93,6 +95,7 @@ pub struct LlmReasoner {
     client: Arc<ChatClient>,
     codec: Arc<dyn PromptCodec>,
     fallback: Option<Arc<dyn Reasoner>>,
+    #[cfg(any(test, feature = "testing"))]
     tap: Option<RequestTap>,
 }
 
@@ -115,12 +118,14 @@ impl LlmReasoner {
             client: Arc::new(client),
             codec,
             fallback,
+            #[cfg(any(test, feature = "testing"))]
             tap: None,
         })
     }
 
     /// Publishes each request in `tap` while it is being answered, so the
     /// mock's smart mode can answer it (tests only; costs a map insert).
+    #[cfg(any(test, feature = "testing"))]
     pub fn with_tap(mut self, tap: RequestTap) -> Self {
         self.tap = Some(tap);
         self
@@ -158,6 +163,7 @@ impl LlmReasoner {
 
     async fn answer(self, req: ReasonerRequest) -> Result<ReasonerAnswer, ReasonerError> {
         let start = Instant::now();
+        #[cfg(any(test, feature = "testing"))]
         let _guard = self.tap.as_ref().map(|t| t.publish(&req));
         let prompt = self.codec.render(&req);
         let mut messages = vec![

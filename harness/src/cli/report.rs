@@ -1,7 +1,7 @@
 //! Printing: the progress bar and the episode summary.
 
-use coordinator::episode::EpisodeResult;
 use coordinator::runtime::Progress;
+use harness::episode::EpisodeResult;
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Shows frames and goals while an episode runs; ends when the sender drops.

@@ -3,10 +3,12 @@
 //! the run's shared memory, and return the episode's numbers.
 
 use crate::launch::{Binaries, Children};
-use crate::metrics::PlannerMetrics;
-use crate::planner::{PlannerConfig, PlannerMode};
-use crate::reasoner::Reasoner;
-use crate::runtime::{ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator};
+use coordinator::metrics::PlannerMetrics;
+use coordinator::planner::{PlannerConfig, PlannerMode};
+use coordinator::reasoner::Reasoner;
+use coordinator::runtime::{
+    ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator,
+};
 use serde::{Deserialize, Serialize};
 use shared_types::bus::{self, RunId};
 use shared_types::task::Suite;
@@ -144,7 +146,10 @@ pub struct EpisodeResult {
     /// Messages dropped by validation.
     pub rejected_messages: u64,
     /// Per stage: answers, HTTP calls, valid JSON, repairs, fallbacks, retries.
-    pub answers: std::collections::BTreeMap<crate::reasoner::Stage, crate::runtime::AnswerTotals>,
+    pub answers: std::collections::BTreeMap<
+        coordinator::reasoner::Stage,
+        coordinator::runtime::AnswerTotals,
+    >,
     /// Share of answers whose first JSON was valid (LLM runs; 1.0 for the heuristic).
     pub json_validity: f64,
     /// Horizon in frames.
@@ -175,7 +180,11 @@ impl EpisodeResult {
         }
     }
 
-    fn from_outcome(spec: &EpisodeSpec, reasoner: &str, o: &EpisodeOutcome) -> EpisodeResult {
+    pub(crate) fn from_outcome(
+        spec: &EpisodeSpec,
+        reasoner: &str,
+        o: &EpisodeOutcome,
+    ) -> EpisodeResult {
         let s = &o.status;
         let usage = o.metrics.total_usage();
         let robots = (o.brief.robots as usize).min(s.distance_m.len());
@@ -250,6 +259,32 @@ pub fn version() -> String {
         env!("CARGO_PKG_VERSION"),
         shared_types::SCHEMA_VERSION
     )
+}
+
+/// How an episode's components are run.
+#[derive(Clone, Debug)]
+pub enum Runner {
+    /// The sim and one agent per robot as child processes over
+    /// `ipc::Service`, the coordinator in this process: what a deployment does.
+    Processes(Binaries),
+    /// Everything as threads of this process over `local::Service`
+    /// (benchmarks; same results in lockstep).
+    InProcess,
+}
+
+impl Runner {
+    /// Runs one episode with this runner.
+    pub async fn run(
+        &self,
+        spec: &EpisodeSpec,
+        reasoner: Arc<dyn Reasoner>,
+        progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ) -> EpisodeResult {
+        match self {
+            Runner::Processes(bins) => run_episode(spec, bins, reasoner, progress).await,
+            Runner::InProcess => crate::inproc::run_episode_inproc(spec, reasoner, progress).await,
+        }
+    }
 }
 
 /// Runs one episode; failures come back as a result with `error` set, so a

@@ -2,11 +2,10 @@
 //! trials) run in parallel, each on its own run prefix; results as JSON
 //! lines, a summary in the paper's layout, and figures.
 
-use crate::episode::{EpisodeResult, EpisodeSpec, TaskRef, planner_config, run_episode};
-use crate::launch::Binaries;
-use crate::planner::PlannerMode;
-use crate::reasoner::{Reasoner, Stage};
-use crate::runtime::ClockMode;
+use crate::episode::{EpisodeResult, EpisodeSpec, Runner, TaskRef, planner_config};
+use coordinator::planner::PlannerMode;
+use coordinator::reasoner::{Reasoner, Stage};
+use coordinator::runtime::ClockMode;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -73,7 +72,7 @@ impl BenchPlan {
 /// with its reason and the run goes on.
 pub async fn run_bench(
     plan: &BenchPlan,
-    bins: &Binaries,
+    runner: &Runner,
     reasoner: Arc<dyn Reasoner>,
     on_done: impl Fn(&EpisodeResult) + Send + Sync + 'static,
 ) -> std::io::Result<Vec<EpisodeResult>> {
@@ -85,13 +84,13 @@ pub async fn run_bench(
     let mut handles = Vec::new();
     for (i, spec) in plan.episodes().into_iter().enumerate() {
         let sem = Arc::clone(&sem);
-        let bins = bins.clone();
+        let runner = runner.clone();
         let reasoner = Arc::clone(&reasoner);
         let file = Arc::clone(&file);
         let on_done = Arc::clone(&on_done);
         handles.push(tokio::spawn(async move {
             let _permit = sem.acquire_owned().await;
-            let result = run_episode(&spec, &bins, reasoner, None).await;
+            let result = runner.run(&spec, reasoner, None).await;
             if let Ok(line) = serde_json::to_string(&result)
                 && let Ok(mut f) = file.lock()
             {
@@ -205,7 +204,7 @@ pub fn summarize(results: &[EpisodeResult]) -> Vec<SummaryRow> {
                 stage_calls.insert(stage, mean_std(&calls).0);
                 stage_tokens.insert(stage, mean_std(&tokens).0);
             }
-            let answers = |f: &dyn Fn(&crate::runtime::AnswerTotals) -> u64| {
+            let answers = |f: &dyn Fn(&coordinator::runtime::AnswerTotals) -> u64| {
                 mean_std(
                     &ok.iter()
                         .map(|r| r.answers.values().map(f).sum::<u64>() as f64)

@@ -4,7 +4,7 @@
 
 use crate::bench::SummaryRow;
 use crate::episode::EpisodeResult;
-use crate::reasoner::Stage;
+use coordinator::reasoner::Stage;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 

@@ -1,13 +1,17 @@
 //! `elhplan bench`: many episodes, results as JSON lines, a summary table
 //! in the paper's layout, and figures.
 
-use crate::{ReasonerArgs, make_reasoner, parse_clock, parse_mode, parse_suite};
+use crate::RunnerArg;
+use crate::parse_mode;
 use clap::Args;
-use coordinator::bench::{BenchPlan, read_results, run_bench, summarize, summary_markdown};
-use coordinator::episode::TaskRef;
-use coordinator::figures;
-use coordinator::launch::locate_binaries;
+use coordinator::planner::PlannerMode;
+use coordinator::runtime::ClockMode;
+use coordinator::setup::ReasonerArgs;
+use harness::bench::{BenchPlan, read_results, run_bench, summarize, summary_markdown};
+use harness::episode::TaskRef;
+use harness::figures;
 use indicatif::{ProgressBar, ProgressStyle};
+use shared_types::task::Suite;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -21,78 +25,74 @@ pub struct BenchArgs {
     #[arg(long)]
     pub tasks: Option<String>,
     /// Planner modes, comma-separated.
-    #[arg(long, default_value = "elhplan")]
-    pub planner: String,
+    #[arg(long, default_value = "elhplan", value_delimiter = ',', value_parser = parse_mode)]
+    pub planner: Vec<PlannerMode>,
     #[command(flatten)]
     pub reasoner: ReasonerArgs,
     /// Team sizes, comma-separated.
-    #[arg(long, default_value = "2")]
-    pub robots: String,
+    #[arg(long, default_value = "2", value_delimiter = ',', value_parser = clap::value_parser!(u8).range(1..=shared_types::MAX_ROBOTS as i64))]
+    pub robots: Vec<u8>,
     /// Trials per configuration (the house seed varies per trial).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub trials: u32,
     /// Episodes in parallel (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Clock mode.
-    #[arg(long, default_value = "lockstep")]
-    pub clock: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    pub clock: ClockMode,
     /// Output directory.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
     /// Wall limit per episode, seconds.
     #[arg(long, default_value_t = 600)]
     pub timeout_s: u64,
+    /// How episodes run: `in-process` (threads over iceoryx2's local
+    /// service, fastest) or `process` (child processes, as `run` does).
+    #[arg(long, value_enum, default_value_t = RunnerArg::InProcess)]
+    pub runner: RunnerArg,
     /// Only re-summarise an existing results.jsonl in --out.
     #[arg(long)]
     pub summarize_only: bool,
 }
 
-fn parse_list<T>(s: &str, f: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
-    s.split(',')
-        .map(str::trim)
-        .filter(|x| !x.is_empty())
-        .map(f)
-        .collect()
-}
-
 fn parse_indices(s: &str, n: usize) -> anyhow::Result<Vec<usize>> {
     let mut v = Vec::new();
     for part in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let index = |x: &str| {
+            x.trim()
+                .parse::<usize>()
+                .map_err(|_| anyhow::anyhow!("--tasks: `{x}` is not a task index"))
+        };
         if let Some((a, b)) = part.split_once('-') {
-            let (a, b): (usize, usize) = (a.parse()?, b.parse()?);
+            let (a, b) = (index(a)?, index(b)?);
+            if a > b {
+                anyhow::bail!("--tasks: range `{part}` is empty (write it low-high)");
+            }
             v.extend(a..=b);
         } else {
-            v.push(part.parse()?);
+            v.push(index(part)?);
         }
     }
     if let Some(bad) = v.iter().find(|i| **i >= n) {
-        anyhow::bail!("task index {bad} out of range (suite has {n})");
+        anyhow::bail!(
+            "--tasks: index {bad} out of range (the suite has {n} tasks, 0-{})",
+            n.saturating_sub(1)
+        );
     }
     Ok(v)
 }
 
-/// Tasks in a built-in suite, counted from its committed files.
-fn suite_len(suite: shared_types::task::Suite) -> usize {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../sim/suites")
-        .join(suite.name());
-    match std::fs::read_dir(&dir) {
-        Ok(entries) => entries
-            .flatten()
-            .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
-            .count(),
-        Err(_) => match suite {
-            shared_types::task::Suite::Transport => 24,
-            shared_types::task::Suite::Household => 10,
-        },
-    }
+/// Tasks in a built-in suite (the generator's list, which the committed
+/// files in `sim/suites/` equal; a test checks that).
+fn suite_len(suite: Suite) -> usize {
+    sim::suite_tasks(suite).len()
 }
 
 fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
     let mut out = Vec::new();
     for item in args.suite.split(',').map(str::trim) {
-        match parse_suite(item) {
+        match <Suite as clap::ValueEnum>::from_str(item, true) {
             Ok(suite) => {
                 let n = suite_len(suite);
                 let idx = match &args.tasks {
@@ -111,14 +111,14 @@ fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
 pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     let plan = BenchPlan {
         tasks: tasks(&args)?,
-        planners: parse_list(&args.planner, parse_mode)?,
-        robots: parse_list(&args.robots, |s| Ok(s.parse::<u8>()?))?,
-        trials: args.trials.max(1),
+        planners: args.planner.clone(),
+        robots: args.robots.clone(),
+        trials: args.trials,
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
         out: args.out.clone(),
-        clock: parse_clock(&args.clock)?,
+        clock: args.clock,
         timeout: Duration::from_secs(args.timeout_s),
     };
     let started = Instant::now();
@@ -129,8 +129,8 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         }
         r
     } else {
-        let reasoner = make_reasoner(&args.reasoner)?;
-        let bins = locate_binaries()?;
+        let reasoner = args.reasoner.make_reasoner()?;
+        let runner = args.runner.runner()?;
         let total = plan.episodes().len() as u64;
         let bar = ProgressBar::new(total);
         bar.set_style(
@@ -138,7 +138,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         let b = bar.clone();
-        let results = run_bench(&plan, &bins, reasoner, move |r| {
+        let results = run_bench(&plan, &runner, reasoner, move |r| {
             b.inc(1);
             if let Some(e) = &r.error {
                 b.println(format!(

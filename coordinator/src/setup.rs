@@ -1,0 +1,109 @@
+//! Choosing and building a reasoner from command-line flags, shared by the
+//! deployable `elhplan-coordinator` and the harness's `elhplan`, so both
+//! accept the same flags with the same meaning.
+
+use crate::heuristic::HeuristicReasoner;
+use crate::llm::{CoreCodec, LlmConfig, LlmConfigError, LlmReasoner};
+use crate::memory::CaseLibrary;
+use crate::reasoner::Reasoner;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Which reasoner answers planning requests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReasonerKind {
+    /// Rules, no network; tokens estimated from the rendered prompts.
+    #[default]
+    Heuristic,
+    /// An OpenAI-compatible chat-completions server.
+    Llm,
+}
+
+/// Which reasoner answers planning requests, and how to reach an LLM.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ReasonerArgs {
+    /// The reasoner.
+    #[arg(long, value_enum, default_value_t = ReasonerKind::Heuristic)]
+    pub reasoner: ReasonerKind,
+    /// LLM settings from a JSON file (kebab-case keys of `LlmConfig`); the
+    /// flags below override it.
+    #[arg(long)]
+    pub llm_config: Option<PathBuf>,
+    /// LLM base URL (default: $OPENAI_BASE_URL or http://127.0.0.1:8080/v1).
+    #[arg(long)]
+    pub llm_base_url: Option<String>,
+    /// LLM model name (default: $ELHPLAN_LLM_MODEL or gpt-4o-mini).
+    #[arg(long)]
+    pub llm_model: Option<String>,
+    /// Per-call timeout in seconds.
+    #[arg(long)]
+    pub llm_timeout_s: Option<f64>,
+    /// Most completion tokens per call.
+    #[arg(long)]
+    pub llm_max_tokens: Option<u32>,
+}
+
+/// Why the flags do not make a reasoner.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The `--llm-config` file is unusable.
+    #[error(transparent)]
+    Config(#[from] LlmConfigError),
+    /// A flag's value is out of range.
+    #[error("--{flag}: {reason}")]
+    Flag {
+        /// The flag, without dashes.
+        flag: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The LLM client could not be built.
+    #[error("LLM reasoner: {0}")]
+    Client(String),
+}
+
+impl ReasonerArgs {
+    /// The LLM settings: the file if given, then the flags on top.
+    pub fn llm_config(&self) -> Result<LlmConfig, SetupError> {
+        let mut cfg = match &self.llm_config {
+            Some(path) => LlmConfig::from_file(path)?,
+            None => LlmConfig::default(),
+        };
+        if let Some(url) = &self.llm_base_url {
+            cfg.base_url = url.clone();
+        }
+        if let Some(model) = &self.llm_model {
+            cfg.model = model.clone();
+        }
+        if let Some(t) = self.llm_timeout_s {
+            if !t.is_finite() || t <= 0.0 {
+                return Err(SetupError::Flag {
+                    flag: "llm-timeout-s",
+                    reason: format!("must be a positive number of seconds, got {t}"),
+                });
+            }
+            cfg.timeout_ms = (t * 1000.0).ceil() as u64;
+        }
+        if let Some(n) = self.llm_max_tokens {
+            cfg.max_tokens = Some(n);
+        }
+        Ok(cfg)
+    }
+
+    /// Builds the reasoner the flags ask for (the LLM one falls back to the
+    /// heuristic when configured to).
+    pub fn make_reasoner(&self) -> Result<Arc<dyn Reasoner>, SetupError> {
+        match self.reasoner {
+            ReasonerKind::Heuristic => Ok(Arc::new(HeuristicReasoner::new())),
+            ReasonerKind::Llm => {
+                let cfg = self.llm_config()?;
+                let cases = Arc::new(CaseLibrary::load());
+                let codec = Arc::new(CoreCodec::new(cases));
+                let fallback: Arc<dyn Reasoner> = Arc::new(HeuristicReasoner::new());
+                let llm = LlmReasoner::new(cfg, codec, Some(fallback))
+                    .map_err(|e| SetupError::Client(e.to_string()))?;
+                Ok(Arc::new(llm))
+            }
+        }
+    }
+}

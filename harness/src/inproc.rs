@@ -1,0 +1,257 @@
+//! The in-process episode runner: the simulator, one agent runtime per robot
+//! and the coordinator as threads of this process over iceoryx2's `local`
+//! service. Same components, same ports and the same lockstep protocol as the
+//! process mode (`episode.rs`), without process start-up or cross-process
+//! wake-ups, so benchmarks run faster; a test checks both give identical
+//! lockstep results.
+
+use crate::episode::{EpisodeResult, EpisodeSpec, TaskRef};
+use agent_runtime::{AgentRuntime, RuntimeConfig};
+use coordinator::reasoner::Reasoner;
+use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
+use iceoryx2::prelude::local;
+use shared_types::RobotId;
+use shared_types::bus::{self, Bus, RunId};
+use shared_types::task::TaskSpec;
+use sim::server::{ServerConfig, SimServer};
+use sim::{World, WorldConfig, house};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// How long the sim stays up after its final status (as `episode.rs` asks
+/// of the sim process), so the coordinator reads it.
+const GRACE: Duration = Duration::from_millis(50);
+
+/// The task file or suite entry of a spec, with the spec's overrides applied
+/// exactly as `elhplan-sim` applies its flags.
+pub fn resolve_task(spec: &EpisodeSpec) -> anyhow::Result<TaskSpec> {
+    let mut task = match &spec.task {
+        TaskRef::File(path) => sim::load_task(path)?,
+        TaskRef::Suite { suite, index } => {
+            let tasks = sim::suite_tasks(*suite);
+            let n = tasks.len();
+            tasks.into_iter().nth(*index).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "suite {} has {n} tasks (index 0-{})",
+                    suite.name(),
+                    n.saturating_sub(1)
+                )
+            })?
+        }
+    };
+    task.robots = spec.robots;
+    if let Some(seed) = spec.seed {
+        task.house.seed = seed;
+    }
+    Ok(task)
+}
+
+/// Runs one episode in this process; failures come back as a result with
+/// `error` set, as from [`crate::episode::run_episode`].
+pub async fn run_episode_inproc(
+    spec: &EpisodeSpec,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+) -> EpisodeResult {
+    let name = reasoner.name();
+    let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
+    let stop = Arc::new(AtomicBool::new(false));
+    let result = run_inner(spec, reasoner, progress, &run, &stop).await;
+    stop.store(true, Ordering::Relaxed);
+    bus::remove_run_files(&run);
+    match result {
+        Ok(outcome) => EpisodeResult::from_outcome(spec, &name, &outcome),
+        Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
+    }
+}
+
+/// Threads of one episode; on drop every loop is told to stop and joined.
+struct Threads {
+    stop: Arc<AtomicBool>,
+    handles: Vec<(String, JoinHandle<anyhow::Result<()>>)>,
+}
+
+impl Threads {
+    fn spawn(
+        &mut self,
+        name: String,
+        f: impl FnOnce() -> anyhow::Result<()> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let handle = std::thread::Builder::new().name(name.clone()).spawn(f)?;
+        self.handles.push((name, handle));
+        Ok(())
+    }
+
+    /// The first thread that ended with an error, with its message.
+    fn failed(&mut self) -> Option<String> {
+        let i = self.handles.iter().position(|(_, h)| h.is_finished())?;
+        let (name, handle) = self.handles.swap_remove(i);
+        match handle.join() {
+            Ok(Ok(())) => None,
+            Ok(Err(e)) => Some(format!("{name}: {e:#}")),
+            Err(_) => Some(format!("{name} panicked")),
+        }
+    }
+
+    /// Waits for one named thread (the sim writes its files at the end).
+    fn join(&mut self, name: &str) -> Option<anyhow::Result<()>> {
+        let i = self.handles.iter().position(|(n, _)| n == name)?;
+        let (_, handle) = self.handles.swap_remove(i);
+        Some(
+            handle
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("{name} panicked"))),
+        )
+    }
+}
+
+impl Drop for Threads {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for (_, h) in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+async fn run_inner(
+    spec: &EpisodeSpec,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    run: &RunId,
+    stop: &Arc<AtomicBool>,
+) -> anyhow::Result<EpisodeOutcome> {
+    std::fs::create_dir_all(&spec.out_dir)?;
+    let task = resolve_task(spec)?;
+    let house = house::build(&task)?;
+    let world = World::new(house, WorldConfig::default());
+    let mut threads = Threads {
+        stop: Arc::clone(stop),
+        handles: Vec::new(),
+    };
+    let server_cfg = ServerConfig {
+        clock: spec.clock,
+        speedup: spec.speedup,
+        grace: GRACE,
+        ..ServerConfig::default()
+    };
+    let (sim_ready_tx, sim_ready_rx) = std::sync::mpsc::channel::<anyhow::Result<()>>();
+    {
+        let run = run.clone();
+        let stop = Arc::clone(stop);
+        let svg = spec.out_dir.join("trajectories.svg");
+        let metrics_path = spec.out_dir.join("sim-metrics.json");
+        threads.spawn("sim".into(), move || {
+            let mut server = match SimServer::<local::Service>::new(&run, world, server_cfg) {
+                Ok(s) => {
+                    let _ = sim_ready_tx.send(Ok(()));
+                    s
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
+                    anyhow::bail!("{msg}");
+                }
+            };
+            let metrics = server.run(&stop)?;
+            std::fs::write(
+                &metrics_path,
+                serde_json::to_string_pretty(&metrics)? + "\n",
+            )?;
+            sim::svg::write_svg(server.world(), &svg)?;
+            Ok(())
+        })?;
+    }
+    // The sim's ports (and the latched brief) exist before anyone joins.
+    tokio::task::spawn_blocking(move || sim_ready_rx.recv_timeout(Duration::from_secs(30)))
+        .await?
+        .map_err(|_| anyhow::anyhow!("the simulator did not start within 30 s"))??;
+
+    let config = CoordinatorConfig {
+        run: run.clone(),
+        clock: spec.clock,
+        planner: spec.planner.clone(),
+        brief_timeout: Duration::from_secs(30),
+        silence_timeout: Duration::from_secs(30),
+    };
+    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
+    let coordinator = tokio::spawn(run_coordinator_on::<local::Service>(
+        config,
+        reasoner,
+        progress,
+        Some(ready_tx),
+    ));
+    let _abort = AbortOnDrop(coordinator.abort_handle());
+    if tokio::time::timeout(Duration::from_secs(40), ready_rx)
+        .await
+        .map_or(true, |r| r.is_err())
+    {
+        if coordinator.is_finished() {
+            return match coordinator.await {
+                Ok(Err(e)) => Err(e.into()),
+                _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
+            };
+        }
+        anyhow::bail!("coordinator not ready within 40 s");
+    }
+    for r in 0..spec.robots {
+        let run = run.clone();
+        let stop = Arc::clone(stop);
+        let clock = spec.clock;
+        threads.spawn(format!("agent{r}"), move || {
+            let bus = Bus::<local::Service>::join(&run, &format!("agent{r}"))?;
+            let config = RuntimeConfig {
+                clock,
+                // threads of a benchmark process keep the normal scheduler
+                realtime_priority: None,
+                ..RuntimeConfig::default()
+            };
+            let mut rt = AgentRuntime::with_shutdown(bus, RobotId(r), config, stop)?;
+            rt.run()?;
+            Ok(())
+        })?;
+    }
+    let coordinator = async {
+        match coordinator.await {
+            Ok(r) => r.map_err(anyhow::Error::from),
+            Err(e) => Err(anyhow::anyhow!("coordinator task: {e}")),
+        }
+    };
+    tokio::pin!(coordinator);
+    let deadline = tokio::time::sleep(spec.timeout);
+    tokio::pin!(deadline);
+    let mut check = tokio::time::interval(Duration::from_millis(200));
+    let outcome = loop {
+        tokio::select! {
+            r = &mut coordinator => break r?,
+            _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
+            _ = check.tick() => {
+                if let Some(e) = threads.failed() {
+                    anyhow::bail!("{e}");
+                }
+            }
+        }
+    };
+    // The sim writes its SVG and metrics after `done`, then returns.
+    let joined = tokio::task::spawn_blocking(move || {
+        let sim = threads.join("sim");
+        drop(threads);
+        sim
+    })
+    .await?;
+    if let Some(Err(e)) = joined {
+        anyhow::bail!("sim: {e:#}");
+    }
+    Ok(outcome)
+}
+
+/// Aborts the coordinator task when the episode ends early.
+struct AbortOnDrop(tokio::task::AbortHandle);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}

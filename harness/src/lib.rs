@@ -1,0 +1,10 @@
+//! The experiment harness around the deployable planner: one episode end to
+//! end (processes, ordering, teardown, results), many episodes as a
+//! benchmark, and the figures made from them. It may link the simulator;
+//! the `coordinator` crate, which deployments link, never does.
+
+pub mod bench;
+pub mod episode;
+pub mod figures;
+pub mod inproc;
+pub mod launch;

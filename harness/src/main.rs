@@ -1,0 +1,221 @@
+//! `elhplan`: run an episode (`run`), benchmark planners (`bench`), or serve
+//! as the coordinator of a run started elsewhere (`coordinate`, e.g. with a
+//! hardware bridge).
+
+use clap::{Args, Parser, Subcommand};
+use coordinator::planner::PlannerMode;
+use coordinator::runtime::{ClockMode, CoordinatorConfig, Progress, run_coordinator};
+use coordinator::setup::ReasonerArgs;
+use harness::episode::{EpisodeSpec, Runner, TaskRef, planner_config};
+use harness::launch::locate_binaries;
+use shared_types::bus::RunId;
+use shared_types::task::Suite;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[path = "cli/bench.rs"]
+mod bench;
+#[path = "cli/report.rs"]
+mod report;
+
+#[derive(Parser)]
+#[command(
+    name = "elhplan",
+    version,
+    about = "ELHPlan multi-robot planning over iceoryx2"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one episode: sim + one agent per robot + the coordinator.
+    Run(RunArgs),
+    /// Run many episodes and summarise them (the paper's tables and figures).
+    Bench(bench::BenchArgs),
+    /// Only the coordinator, joining a run whose sim/bridge and agents run elsewhere.
+    Coordinate(CoordinateArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// A task file (JSON; schema in the README). Overrides --suite/--index.
+    #[arg(long)]
+    task: Option<PathBuf>,
+    /// Built-in suite.
+    #[arg(long, value_enum, default_value_t = Suite::Household)]
+    suite: Suite,
+    /// Task index in the suite.
+    #[arg(long, default_value_t = 0)]
+    index: usize,
+    /// Team size.
+    #[arg(long, default_value_t = 2)]
+    robots: u8,
+    /// Planner mode: elhplan, stepwise, no-intention, single-action-refine, no-proactive.
+    #[arg(long, default_value = "elhplan", value_parser = parse_mode)]
+    planner: PlannerMode,
+    #[command(flatten)]
+    reasoner: ReasonerArgs,
+    /// lockstep (deterministic, as fast as possible) or realtime (wall clock).
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    clock: ClockMode,
+    /// Realtime speed-up factor.
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f32,
+    /// Seed override for the house.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory (metrics JSON, trajectory SVG, logs).
+    #[arg(long, default_value = "out/run")]
+    out: PathBuf,
+    /// Wall-clock limit for the episode, seconds.
+    #[arg(long, default_value_t = 900)]
+    timeout_s: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// How the episode runs: `process` (sim and agents as child processes,
+    /// the deployment shape) or `in-process` (threads, as benchmarks run).
+    #[arg(long, value_enum, default_value_t = RunnerArg::Process)]
+    runner: RunnerArg,
+}
+
+#[derive(Args)]
+struct CoordinateArgs {
+    /// Run id the sim/bridge and agents use.
+    #[arg(long)]
+    run_id: String,
+    /// Planner mode.
+    #[arg(long, default_value = "elhplan", value_parser = parse_mode)]
+    planner: PlannerMode,
+    #[command(flatten)]
+    reasoner: ReasonerArgs,
+    /// Clock mode of the run; must match what the HAL provider announces.
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    clock: ClockMode,
+}
+
+/// How an episode's components run (see [`harness::episode::Runner`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum RunnerArg {
+    /// Sim and agents as child processes over shared memory (deployment shape).
+    Process,
+    /// Everything as threads of this process (benchmarks).
+    InProcess,
+}
+
+impl RunnerArg {
+    /// The runner, finding (and under `cargo run` building) the binaries.
+    pub(crate) fn runner(self) -> anyhow::Result<Runner> {
+        Ok(match self {
+            RunnerArg::Process => Runner::Processes(locate_binaries()?),
+            RunnerArg::InProcess => Runner::InProcess,
+        })
+    }
+}
+
+/// A planner mode from its CLI name, for clap.
+pub(crate) fn parse_mode(s: &str) -> Result<PlannerMode, String> {
+    s.parse::<PlannerMode>().map_err(|e| e.to_string())
+}
+
+fn init_tracing() {
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
+    let task = match &args.task {
+        Some(p) => TaskRef::File(p.clone()),
+        None => TaskRef::Suite {
+            suite: args.suite,
+            index: args.index,
+        },
+    };
+    let spec = EpisodeSpec {
+        task,
+        robots: args.robots,
+        seed: args.seed,
+        trial: 0,
+        planner: planner_config(args.planner),
+        clock: args.clock,
+        out_dir: args.out.clone(),
+        timeout: Duration::from_secs(args.timeout_s),
+        speedup: args.speedup,
+        extra_sim_args: Vec::new(),
+    };
+    let reasoner = args.reasoner.make_reasoner()?;
+    let runner = args.runner.runner()?;
+    let (tx, rx) = tokio::sync::watch::channel(Progress::default());
+    let bar = (!args.quiet).then(|| report::progress_bar(rx));
+    let result = runner.run(&spec, reasoner, Some(tx)).await;
+    if let Some(bar) = bar {
+        bar.await.ok();
+    }
+    std::fs::create_dir_all(&args.out)?;
+    let path = args.out.join("metrics.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&result)?)?;
+    report::print_episode(&result);
+    println!("metrics: {}", path.display());
+    let svg = args.out.join("trajectories.svg");
+    if svg.exists() {
+        println!("trajectories: {}", svg.display());
+    }
+    if let Some(e) = &result.error {
+        if shared_types::bus::shutdown_requested() {
+            eprintln!("interrupted: children stopped, the run's shared memory removed");
+            std::process::exit(130);
+        }
+        anyhow::bail!("episode failed: {e}");
+    }
+    Ok(())
+}
+
+async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
+    let config = CoordinatorConfig {
+        run: RunId::new(&args.run_id)?,
+        clock: args.clock,
+        planner: planner_config(args.planner),
+        brief_timeout: Duration::from_secs(120),
+        silence_timeout: Duration::from_secs(120),
+    };
+    let reasoner = args.reasoner.make_reasoner()?;
+    let outcome = run_coordinator(config, reasoner, None, None).await?;
+    let usage = outcome.metrics.total_usage();
+    println!(
+        "episode done at tick {}: {}/{} goal units, {} reasoner calls, {} tokens{}, {} commands",
+        outcome.status.header.tick,
+        outcome.status.satisfied,
+        outcome.status.total,
+        outcome.metrics.total_calls(),
+        usage.total(),
+        if usage.estimated { " (estimated)" } else { "" },
+        outcome.commands
+    );
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    init_tracing();
+    // Our own SIGINT/SIGTERM handling: loops see the flag and stop cleanly,
+    // children are stopped and the run's shared memory removed.
+    let _ = shared_types::bus::shutdown_flag();
+    let cli = Cli::parse();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async {
+        match cli.command {
+            Command::Run(a) => cmd_run(a).await,
+            Command::Bench(a) => bench::cmd_bench(a).await,
+            Command::Coordinate(a) => cmd_coordinate(a).await,
+        }
+    })
+}

@@ -1,0 +1,333 @@
+//! The typed bus: the services of one run, under one prefix.
+//!
+//! Every run gets its own iceoryx2 config prefix (`elh_<run>_`), so parallel
+//! runs and tests never see each other, and its files can be removed as a
+//! set. Service names follow `elhplan/<run>/<robot>/<topic>`.
+//!
+//! Generic over the service type: `ipc::Service` between processes,
+//! `local::Service` for threads of one process (bench fast path, unit tests).
+
+mod bundles;
+mod files;
+mod ports;
+mod run;
+mod services;
+mod signals;
+
+pub use bundles::{AgentPorts, HalPorts, PlannerPorts};
+pub use files::{count_run_files, remove_dead_nodes, remove_run_files};
+pub use ports::{Rx, Tx, WaitPoint, Waker};
+pub use run::{RunId, run_config};
+pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, TOPOLOGY, Topic, Topology};
+pub use signals::{request_shutdown, shutdown_flag, shutdown_requested};
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::fmt::Debug;
+use thiserror::Error;
+
+/// Errors opening or using the bus. iceoryx2's own errors are kept as text
+/// because they are many small enums; the variant says which step failed.
+#[derive(Debug, Error)]
+pub enum BusError {
+    /// The run id has characters that cannot be part of a file name.
+    #[error("invalid run id `{0}`: use 1-24 of [a-z0-9-]")]
+    InvalidRunId(String),
+    /// Creating the node failed.
+    #[error("cannot create node `{name}`: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Opening or creating a service failed.
+    #[error("cannot open service `{service}`: {reason}")]
+    Service {
+        /// Service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Creating a port failed.
+    #[error("cannot create {port} on `{service}`: {reason}")]
+    Port {
+        /// Which kind of port.
+        port: &'static str,
+        /// Service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Sending failed (no memory left to loan, or the connection broke).
+    #[error("send on `{service}` failed: {reason}")]
+    Send {
+        /// Service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("receive on `{service}` failed: {reason}")]
+    Receive {
+        /// Service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+/// One process's (or thread's) membership in a run.
+pub struct Bus<S: Service> {
+    node: Node<S>,
+    run: RunId,
+}
+
+impl<S: Service> Debug for Bus<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bus").field("run", &self.run).finish()
+    }
+}
+
+impl<S: Service> Bus<S> {
+    /// Joins a run: cleans up after dead nodes of the same run, then creates
+    /// this node with iceoryx2 signal handling disabled.
+    pub fn join(run: &RunId, name: &str) -> Result<Bus<S>, BusError> {
+        let config = run_config(run);
+        remove_dead_nodes::<S>(&config);
+        let node_err = |reason: String| BusError::Node {
+            name: name.to_string(),
+            reason,
+        };
+        let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<S>()
+            .map_err(|e| node_err(format!("{e:?}")))?;
+        Ok(Bus {
+            node,
+            run: run.clone(),
+        })
+    }
+
+    /// The run this bus belongs to.
+    pub fn run(&self) -> &RunId {
+        &self.run
+    }
+
+    /// The underlying node, for anything this module does not wrap.
+    pub fn node(&self) -> &Node<S> {
+        &self.node
+    }
+
+    fn pubsub<T>(
+        &self,
+        topic: Topic,
+        qos: Qos,
+    ) -> Result<(PubSubFactory<S, T, ()>, String), BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        let name = topic.service_name(&self.run);
+        let def = topic.def();
+        let err = |reason: String| BusError::Service {
+            service: name.clone(),
+            reason,
+        };
+        let sname = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
+        let factory = self
+            .node
+            .service_builder(&sname)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(qos.buffer)
+            .history_size(qos.history)
+            .enable_safe_overflow(qos.safe_overflow)
+            .max_publishers(def.max_writers())
+            .max_subscribers(def.max_readers())
+            .max_nodes(def.max_nodes())
+            .open_or_create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok((factory, name))
+    }
+
+    /// A publisher of `T` on `topic`, with the topic's QoS.
+    pub fn publisher<T>(&self, topic: Topic) -> Result<Tx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + Default + 'static,
+    {
+        self.publisher_with(topic, topic.qos())
+    }
+
+    /// A publisher with explicit QoS (both ends must use the same).
+    pub fn publisher_with<T>(&self, topic: Topic, qos: Qos) -> Result<Tx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + Default + 'static,
+    {
+        let blocking = !qos.safe_overflow;
+        self.publisher_built(topic, qos, blocking)
+    }
+
+    /// A publisher that never waits for a slow reader, even on a service
+    /// that loses nothing (reports): a full reader buffer drops the sample for
+    /// that reader. For control loops, which must not block on the planner.
+    pub fn publisher_nonblocking<T>(&self, topic: Topic) -> Result<Tx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + Default + 'static,
+    {
+        self.publisher_built(topic, topic.qos(), false)
+    }
+
+    fn publisher_built<T>(
+        &self,
+        topic: Topic,
+        qos: Qos,
+        blocking: bool,
+    ) -> Result<Tx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + Default + 'static,
+    {
+        let (factory, service) = self.pubsub::<T>(topic, qos)?;
+        let mut builder = factory.publisher_builder().max_loaned_samples(2);
+        builder = builder.backpressure_strategy(if blocking {
+            BackpressureStrategy::RetryUntilDelivered
+        } else {
+            BackpressureStrategy::DiscardData
+        });
+        let publisher = builder.create().map_err(|e| BusError::Port {
+            port: "publisher",
+            service: service.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        Ok(Tx::new(publisher, service))
+    }
+
+    /// A subscriber of `T` on `topic`, with the topic's QoS.
+    pub fn subscriber<T>(&self, topic: Topic) -> Result<Rx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        self.subscriber_with(topic, topic.qos())
+    }
+
+    /// A subscriber with explicit QoS (both ends must use the same).
+    pub fn subscriber_with<T>(&self, topic: Topic, qos: Qos) -> Result<Rx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        let (factory, service) = self.pubsub::<T>(topic, qos)?;
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(qos.buffer)
+            .create()
+            .map_err(|e| BusError::Port {
+                port: "subscriber",
+                service: service.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Rx::new(subscriber, service))
+    }
+
+    fn event(
+        &self,
+        topic: Topic,
+    ) -> Result<
+        (
+            iceoryx2::service::port_factory::event::PortFactory<S>,
+            String,
+        ),
+        BusError,
+    > {
+        let name = topic.service_name(&self.run);
+        let def = topic.def();
+        let err = |reason: String| BusError::Service {
+            service: name.clone(),
+            reason,
+        };
+        let sname = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
+        let factory = self
+            .node
+            .service_builder(&sname)
+            .event()
+            .max_notifiers(def.max_writers())
+            .max_listeners(def.max_readers())
+            .max_nodes(def.max_nodes())
+            .open_or_create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok((factory, name))
+    }
+
+    /// A notifier that wakes whoever listens on `topic`.
+    pub fn waker(&self, topic: Topic) -> Result<Waker<S>, BusError> {
+        let (factory, service) = self.event(topic)?;
+        let notifier = factory
+            .notifier_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                port: "notifier",
+                service: service.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Waker::new(notifier, service))
+    }
+
+    /// A listener to block on until someone wakes `topic`.
+    pub fn wait_point(&self, topic: Topic) -> Result<WaitPoint<S>, BusError> {
+        let (factory, service) = self.event(topic)?;
+        let listener = factory
+            .listener_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                port: "listener",
+                service: service.clone(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(WaitPoint::new(listener, service))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SensorFrame;
+    use crate::ids::RobotId;
+
+    #[test]
+    fn run_ids() {
+        assert!(RunId::new("abc-1").is_ok());
+        assert!(RunId::new("").is_err());
+        assert!(RunId::new("UPPER").is_err());
+        assert!(RunId::new("a/b").is_err());
+        assert!(RunId::new(&"x".repeat(25)).is_err());
+        let f = RunId::fresh("Test!");
+        assert!(RunId::new(f.as_str()).is_ok(), "{f}");
+        assert_eq!(RunId::new("a-b").unwrap().prefix(), "elh_a_b_");
+    }
+
+    #[test]
+    fn local_round_trip_and_cleanup() {
+        let run = RunId::fresh("unit");
+        {
+            let bus = Bus::<local::Service>::join(&run, "unit").unwrap();
+            let mut tx = bus
+                .publisher::<SensorFrame>(Topic::Sensor(RobotId(0)))
+                .unwrap();
+            let rx = bus
+                .subscriber::<SensorFrame>(Topic::Sensor(RobotId(0)))
+                .unwrap();
+            for tick in 0..3 {
+                tx.publish(|f, seq| {
+                    f.header = crate::Header::new(0, seq, tick);
+                })
+                .unwrap();
+            }
+            let mut ticks = vec![];
+            rx.drain(|f| ticks.push(f.header.tick)).unwrap();
+            assert_eq!(ticks, vec![0, 1, 2]);
+            assert!(rx.latest().unwrap().is_none());
+        }
+        remove_run_files(&run);
+        assert_eq!(count_run_files(&run), 0);
+    }
+}

@@ -1,0 +1,392 @@
+//! The service table of a run: for every topic its name, delivery settings
+//! and who may write and read it. Limits handed to iceoryx2 are derived from
+//! the declared [`TOPOLOGY`] and [`MAX_ROBOTS`], never written as literals, so
+//! a new participant kind or a larger team changes one constant.
+
+use super::RunId;
+use crate::MAX_ROBOTS;
+use crate::ids::RobotId;
+
+/// A participant of a run. Every service names the roles that write and
+/// read it; limits are counted from them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// The simulator or a hardware bridge: one per run.
+    Hal,
+    /// One robot's agent runtime: one per robot.
+    Agent,
+    /// The planner: one per run.
+    Coordinator,
+    /// The process that started the run (reads the brief and the status).
+    Launcher,
+    /// A read-only watcher (a dashboard, the Python client, a test probe).
+    Observer,
+    /// A relay that carries the service to another host or link.
+    Relay,
+}
+
+/// How many of the open-ended roles a run admits. Fixed per build so that
+/// every participant computes the same service limits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Topology {
+    /// Read-only watchers per service.
+    pub observers: usize,
+    /// Relays per service (each both writes and reads).
+    pub relays: usize,
+}
+
+/// The topology every run of this build declares.
+pub const TOPOLOGY: Topology = Topology {
+    observers: 2,
+    relays: 1,
+};
+
+impl Topology {
+    /// How many ports of a role may exist on one service (`per_robot`
+    /// services have one agent, run-wide ones up to [`MAX_ROBOTS`]).
+    pub const fn count(&self, role: Role, per_robot: bool) -> usize {
+        match role {
+            Role::Hal | Role::Coordinator | Role::Launcher => 1,
+            Role::Agent if per_robot => 1,
+            Role::Agent => MAX_ROBOTS,
+            Role::Observer => self.observers,
+            Role::Relay => self.relays,
+        }
+    }
+
+    /// Sum of [`Topology::count`] over `roles`.
+    pub fn sum(&self, roles: &[Role], per_robot: bool) -> usize {
+        roles.iter().map(|r| self.count(*r, per_robot)).sum()
+    }
+
+    /// Nodes that may join a run: one HAL, every agent, the coordinator, the
+    /// launcher, the observers and the relays.
+    pub const fn nodes(&self) -> usize {
+        3 + MAX_ROBOTS + self.observers + self.relays
+    }
+}
+
+/// Buffering of one publish-subscribe service.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Qos {
+    /// Samples a subscriber can hold before overflow (or back-pressure).
+    pub buffer: usize,
+    /// Samples a late subscriber receives on connect.
+    pub history: usize,
+    /// `true`: overwrite the oldest sample; `false`: the publisher retries
+    /// until there is room, so nothing is lost.
+    pub safe_overflow: bool,
+}
+
+impl Default for Qos {
+    fn default() -> Self {
+        Qos {
+            buffer: 16,
+            history: 0,
+            safe_overflow: true,
+        }
+    }
+}
+
+/// Whether a service carries samples or only wake-ups.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pattern {
+    /// Publish-subscribe of one message type.
+    PubSub {
+        /// The message type's name (its `type_name` without the version).
+        message: &'static str,
+        /// Delivery settings.
+        qos: Qos,
+    },
+    /// An event service (notifier -> listener).
+    Event,
+}
+
+/// One row of the service table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ServiceDef {
+    /// Name under the run, `{robot}` replaced by `robot<N>`.
+    pub name: &'static str,
+    /// One service per robot (`true`) or one per run.
+    pub per_robot: bool,
+    /// Samples or events.
+    pub pattern: Pattern,
+    /// Who writes (publishers / notifiers).
+    pub writers: &'static [Role],
+    /// Who reads (subscribers / listeners).
+    pub readers: &'static [Role],
+    /// What the service is for, in one line (rendered into the wire docs).
+    pub doc: &'static str,
+}
+
+impl ServiceDef {
+    /// Publishers (or notifiers) the service admits.
+    pub fn max_writers(&self) -> usize {
+        TOPOLOGY.sum(self.writers, self.per_robot).max(1)
+    }
+
+    /// Subscribers (or listeners) the service admits.
+    pub fn max_readers(&self) -> usize {
+        TOPOLOGY.sum(self.readers, self.per_robot).max(1)
+    }
+
+    /// Nodes that may attach to the service.
+    pub fn max_nodes(&self) -> usize {
+        TOPOLOGY.nodes()
+    }
+
+    /// The delivery settings (events have none).
+    pub fn qos(&self) -> Qos {
+        match self.pattern {
+            Pattern::PubSub { qos, .. } => qos,
+            Pattern::Event => Qos::default(),
+        }
+    }
+}
+
+use Role::{Agent, Coordinator, Hal, Launcher, Observer, Relay};
+
+/// Frames and motor commands: the latest matters; lockstep never has more
+/// than one in flight, realtime overwrites the oldest.
+const LATEST: Qos = Qos {
+    buffer: 4,
+    history: 0,
+    safe_overflow: true,
+};
+
+/// Reports and actions carry events nobody may miss; the history hands a
+/// late-joining coordinator (or agent) what it missed.
+const RELIABLE: Qos = Qos {
+    buffer: 64,
+    history: 16,
+    safe_overflow: false,
+};
+
+/// Every service of a run, in the order the wire docs list them.
+pub const SERVICES: &[ServiceDef] = &[
+    ServiceDef {
+        name: "brief",
+        per_robot: false,
+        pattern: Pattern::PubSub {
+            message: "TaskBrief",
+            qos: Qos {
+                buffer: 2,
+                history: 1,
+                safe_overflow: true,
+            },
+        },
+        writers: &[Hal, Relay],
+        readers: &[Agent, Coordinator, Launcher, Observer, Relay],
+        doc: "the task as everyone may know it (map, goal, horizon, clock); latched",
+    },
+    ServiceDef {
+        name: "status",
+        per_robot: false,
+        pattern: Pattern::PubSub {
+            message: "EpisodeStatus",
+            qos: Qos {
+                buffer: 8,
+                history: 1,
+                safe_overflow: true,
+            },
+        },
+        writers: &[Hal, Relay],
+        readers: &[Agent, Coordinator, Launcher, Observer, Relay],
+        doc: "ground-truth progress after each tick; metrics only, never planning",
+    },
+    ServiceDef {
+        name: "{robot}/sensor",
+        per_robot: true,
+        pattern: Pattern::PubSub {
+            message: "SensorFrame",
+            qos: LATEST,
+        },
+        writers: &[Hal, Relay],
+        readers: &[Agent, Observer, Relay],
+        doc: "what one robot senses this tick, and the result of its last skill request",
+    },
+    ServiceDef {
+        name: "{robot}/motor",
+        per_robot: true,
+        pattern: Pattern::PubSub {
+            message: "MotorCommand",
+            qos: LATEST,
+        },
+        writers: &[Agent, Relay],
+        readers: &[Hal, Observer, Relay],
+        doc: "base motion and skill request of one robot for one tick",
+    },
+    ServiceDef {
+        name: "{robot}/report",
+        per_robot: true,
+        pattern: Pattern::PubSub {
+            message: "AgentReport",
+            qos: RELIABLE,
+        },
+        writers: &[Agent, Relay],
+        readers: &[Coordinator, Observer, Relay],
+        doc: "action status, pose, holdings and new sightings of one robot",
+    },
+    ServiceDef {
+        name: "{robot}/action",
+        per_robot: true,
+        pattern: Pattern::PubSub {
+            message: "ActionCommand",
+            qos: RELIABLE,
+        },
+        writers: &[Coordinator, Relay],
+        readers: &[Agent, Observer, Relay],
+        doc: "the validated high-level action one robot executes next",
+    },
+    ServiceDef {
+        name: "sim/wake",
+        per_robot: false,
+        pattern: Pattern::Event,
+        writers: &[Agent, Relay],
+        readers: &[Hal],
+        doc: "wakes the HAL provider: a motor command arrived (lockstep)",
+    },
+    ServiceDef {
+        name: "{robot}/wake",
+        per_robot: true,
+        pattern: Pattern::Event,
+        writers: &[Hal, Coordinator, Relay],
+        readers: &[Agent],
+        doc: "wakes one robot's agent: a frame or an action arrived",
+    },
+    ServiceDef {
+        name: "coordinator/wake",
+        per_robot: false,
+        pattern: Pattern::Event,
+        writers: &[Hal, Agent, Relay],
+        readers: &[Coordinator],
+        doc: "wakes the coordinator: a report or a status arrived",
+    },
+];
+
+/// The services of a run, as addresses (a robot for per-robot services).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Topic {
+    /// Sim -> robot: [`crate::SensorFrame`].
+    Sensor(RobotId),
+    /// Robot -> sim: [`crate::MotorCommand`].
+    Motor(RobotId),
+    /// Robot -> coordinator: [`crate::AgentReport`].
+    Report(RobotId),
+    /// Coordinator -> robot: [`crate::ActionCommand`].
+    Action(RobotId),
+    /// Sim -> all: [`crate::EpisodeStatus`].
+    Status,
+    /// Sim -> all, latched: [`crate::TaskBrief`].
+    Brief,
+    /// Event: wakes the sim (a motor command arrived).
+    WakeSim,
+    /// Event: wakes a robot's runtime (a frame or an action arrived).
+    WakeRobot(RobotId),
+    /// Event: wakes the coordinator (a report or a status arrived).
+    WakeCoordinator,
+}
+
+impl Topic {
+    /// This topic's row of [`SERVICES`]: the one place that maps an address
+    /// to its settings.
+    pub fn def(&self) -> &'static ServiceDef {
+        let index = match self {
+            Topic::Brief => 0,
+            Topic::Status => 1,
+            Topic::Sensor(_) => 2,
+            Topic::Motor(_) => 3,
+            Topic::Report(_) => 4,
+            Topic::Action(_) => 5,
+            Topic::WakeSim => 6,
+            Topic::WakeRobot(_) => 7,
+            Topic::WakeCoordinator => 8,
+        };
+        &SERVICES[index]
+    }
+
+    /// The robot of a per-robot topic.
+    pub fn robot(&self) -> Option<RobotId> {
+        match self {
+            Topic::Sensor(r)
+            | Topic::Motor(r)
+            | Topic::Report(r)
+            | Topic::Action(r)
+            | Topic::WakeRobot(r) => Some(*r),
+            Topic::Status | Topic::Brief | Topic::WakeSim | Topic::WakeCoordinator => None,
+        }
+    }
+
+    /// The service name under a run: `elhplan/<run>/<name>`.
+    pub fn service_name(&self, run: &RunId) -> String {
+        let def = self.def();
+        let name = match self.robot() {
+            Some(r) => def.name.replace("{robot}", &format!("robot{}", r.0)),
+            None => def.name.to_string(),
+        };
+        format!("elhplan/{}/{name}", run.as_str())
+    }
+
+    /// Delivery settings both ends agree on.
+    pub fn qos(&self) -> Qos {
+        self.def().qos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_topic_maps_to_its_own_row() {
+        let r = RobotId(3);
+        let topics = [
+            Topic::Brief,
+            Topic::Status,
+            Topic::Sensor(r),
+            Topic::Motor(r),
+            Topic::Report(r),
+            Topic::Action(r),
+            Topic::WakeSim,
+            Topic::WakeRobot(r),
+            Topic::WakeCoordinator,
+        ];
+        assert_eq!(topics.len(), SERVICES.len());
+        for (i, t) in topics.iter().enumerate() {
+            assert_eq!(t.def(), &SERVICES[i], "{t:?}");
+            assert_eq!(t.robot().is_some(), t.def().per_robot, "{t:?}");
+        }
+    }
+
+    #[test]
+    fn names_are_unchanged_and_unique() {
+        let run = RunId::new("r1").expect("valid");
+        assert_eq!(
+            Topic::Sensor(RobotId(2)).service_name(&run),
+            "elhplan/r1/robot2/sensor"
+        );
+        assert_eq!(
+            Topic::WakeCoordinator.service_name(&run),
+            "elhplan/r1/coordinator/wake"
+        );
+        let mut names: Vec<_> = SERVICES.iter().map(|d| d.name).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), SERVICES.len());
+    }
+
+    #[test]
+    fn limits_count_every_declared_participant() {
+        // the brief is read by every agent, the coordinator, the launcher,
+        // the observers and a relay: today's literal 8 would not do for 16 robots
+        let brief = Topic::Brief.def();
+        assert_eq!(
+            brief.max_readers(),
+            MAX_ROBOTS + 2 + TOPOLOGY.observers + TOPOLOGY.relays
+        );
+        assert_eq!(brief.max_writers(), 1 + TOPOLOGY.relays);
+        let motor = Topic::Motor(RobotId(0)).def();
+        assert_eq!(motor.max_writers(), 1 + TOPOLOGY.relays);
+        assert!(TOPOLOGY.nodes() >= MAX_ROBOTS + 3);
+    }
+}

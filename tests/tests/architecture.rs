@@ -1,0 +1,148 @@
+//! The Architecture Invariants of ARCHITECTURE.md that a machine can check:
+//! the dependency rule between crates (from `cargo metadata`), what the
+//! deployable crates may not link, and the size of source files.
+#![allow(clippy::unwrap_used)]
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// Normal (non-dev) dependencies of every workspace package, by name.
+fn dependencies() -> BTreeMap<String, BTreeSet<String>> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut map = BTreeMap::new();
+    for p in meta["packages"].as_array().unwrap() {
+        let deps = p["dependencies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|d| d["kind"].is_null())
+            .map(|d| d["name"].as_str().unwrap().to_string())
+            .collect();
+        map.insert(p["name"].as_str().unwrap().to_string(), deps);
+    }
+    map
+}
+
+const WORKSPACE: &[&str] = &[
+    "shared-types",
+    "floorplan",
+    "sim",
+    "agent-runtime",
+    "coordinator",
+    "harness",
+    "elhplan-tests",
+];
+
+#[test]
+fn the_dependency_rule_holds() {
+    let deps = dependencies();
+    let local = |name: &str| -> BTreeSet<String> {
+        deps.get(name)
+            .map(|d| {
+                d.iter()
+                    .filter(|x| WORKSPACE.contains(&x.as_str()))
+                    .cloned()
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    assert!(
+        local("shared-types").is_empty(),
+        "shared-types depends on no workspace crate: {:?}",
+        local("shared-types")
+    );
+    for name in ["coordinator", "agent-runtime"] {
+        let d = local(name);
+        assert!(
+            !d.contains("sim") && !d.contains("harness"),
+            "{name} must not depend on sim or harness (the HAL swap): {d:?}"
+        );
+    }
+    for name in ["floorplan", "sim"] {
+        let d = local(name);
+        assert!(
+            d.iter().all(|x| x == "shared-types" || x == "floorplan"),
+            "{name} builds only on shared-types (and floorplan): {d:?}"
+        );
+    }
+}
+
+#[test]
+fn the_deployable_crates_link_no_harness_code() {
+    let deps = dependencies();
+    for name in ["coordinator", "agent-runtime", "shared-types"] {
+        let d = &deps[name];
+        for banned in ["plotters", "indicatif"] {
+            assert!(!d.contains(banned), "{name} links {banned}");
+        }
+    }
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// A source file over this many lines mixes jobs, unless its header says
+/// why it is one (a line starting `//! One job:`).
+const MAX_LINES: usize = 650;
+
+#[test]
+fn no_source_file_outgrows_one_job() {
+    let mut files = Vec::new();
+    for krate in WORKSPACE {
+        let dir = if *krate == "elhplan-tests" {
+            root().join("tests/src")
+        } else {
+            root().join(krate).join("src")
+        };
+        rust_files(&dir, &mut files);
+    }
+    let mut too_long = Vec::new();
+    for f in files {
+        let name = f.file_name().unwrap().to_string_lossy().to_string();
+        if name == "tests.rs" || name.ends_with("_tests.rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        let lines = text.lines().count();
+        let justified = text.lines().take(20).any(|l| l.starts_with("//! One job:"));
+        if lines > MAX_LINES && !justified {
+            too_long.push(format!("{} ({lines} lines)", f.display()));
+        }
+    }
+    assert!(too_long.is_empty(), "split these: {too_long:#?}");
+}
