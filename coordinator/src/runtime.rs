@@ -125,6 +125,45 @@ pub struct EpisodeOutcome {
     pub resent_commands: u64,
     /// Answer bookkeeping per stage (LLM validity, repairs, fallbacks).
     pub answers: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
+    /// Coordinator CPU time per handled tick (lockstep) or report (realtime):
+    /// applying reports, validating and dispatching, reasoner calls excluded.
+    pub tick_cost: Percentiles,
+    /// Latency of one reasoner request as seen from the event loop.
+    pub call_latency: Percentiles,
+}
+
+/// Median, tail and maximum of a set of durations, in microseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct Percentiles {
+    /// How many samples.
+    pub samples: u64,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Largest, µs.
+    pub max_us: f64,
+}
+
+impl Percentiles {
+    /// From raw samples in nanoseconds (sorted in place).
+    pub fn of(samples: &mut [u64]) -> Percentiles {
+        if samples.is_empty() {
+            return Percentiles::default();
+        }
+        samples.sort_unstable();
+        let at = |q: f64| {
+            let i = ((samples.len() - 1) as f64 * q).round() as usize;
+            samples[i.min(samples.len() - 1)] as f64 / 1000.0
+        };
+        Percentiles {
+            samples: samples.len() as u64,
+            p50_us: at(0.5),
+            p99_us: at(0.99),
+            max_us: at(1.0),
+        }
+    }
 }
 
 enum BusIn {
@@ -300,6 +339,10 @@ struct Shell {
     resent: u64,
     rejected: BTreeMap<String, u64>,
     status: EpisodeStatus,
+    /// Nanoseconds spent per handled tick (see [`EpisodeOutcome::tick_cost`]).
+    tick_ns: Vec<u64>,
+    /// Nanoseconds per reasoner request.
+    call_ns: Vec<u64>,
 }
 
 impl Shell {
@@ -438,9 +481,11 @@ impl Shell {
         }
         match self.clock {
             ClockMode::Realtime => {
+                let t0 = Instant::now();
                 self.tick = self.tick.max(report.header.tick);
                 self.planner.on_report(&report);
                 self.poll();
+                self.tick_ns.push(t0.elapsed().as_nanos() as u64);
             }
             ClockMode::Lockstep => {
                 self.last_tick[r] = Some(report.header.tick);
@@ -475,6 +520,7 @@ impl Shell {
             if next > complete {
                 return;
             }
+            let t0 = Instant::now();
             self.tick = next;
             for r in 0..self.robots {
                 while self.pending[r]
@@ -487,6 +533,7 @@ impl Shell {
                 }
             }
             self.poll();
+            self.tick_ns.push(t0.elapsed().as_nanos() as u64);
         }
     }
 
@@ -530,6 +577,7 @@ impl Shell {
         };
         // IT counts what the call cost as seen from here, for every reasoner.
         self.it_sum += asked.elapsed();
+        self.call_ns.push(asked.elapsed().as_nanos() as u64);
         if let Some(stage) = self.planner.pending_stage(id) {
             let t = self.answer_totals.entry(stage).or_default();
             match &result {
@@ -641,6 +689,8 @@ pub async fn run_coordinator_on<S: Service>(
         resent: 0,
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
+        tick_ns: Vec::with_capacity(4096),
+        call_ns: Vec::new(),
     };
     let mut shown = Progress {
         horizon: brief.horizon,
@@ -721,5 +771,7 @@ pub async fn run_coordinator_on<S: Service>(
         commands: shell.commands,
         resent_commands: shell.resent,
         answers: shell.answer_totals,
+        tick_cost: Percentiles::of(&mut shell.tick_ns),
+        call_latency: Percentiles::of(&mut shell.call_ns),
     })
 }

@@ -99,9 +99,10 @@ pub struct TokenTotals {
     pub estimated: bool,
 }
 
-/// One JSON line of results.
+/// One JSON line of results. Fields missing from an older file read as
+/// their defaults, so `--summarize-only` works across versions.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "kebab-case", default)]
 pub struct EpisodeResult {
     /// Task label (`transport-03`, or a file stem).
     pub task: String,
@@ -158,6 +159,10 @@ pub struct EpisodeResult {
     pub wall_s: f64,
     /// `elhplan-rs <version>, schema <n>`.
     pub version: String,
+    /// Coordinator time per handled tick (reasoner calls excluded), µs.
+    pub coordinator_tick: coordinator::runtime::Percentiles,
+    /// Latency of one reasoner request, µs.
+    pub reasoner_call: coordinator::runtime::Percentiles,
     /// Why the episode failed, if it did.
     pub error: Option<String>,
 }
@@ -240,6 +245,8 @@ impl EpisodeResult {
             horizon: o.brief.horizon,
             wall_s: o.wall.as_secs_f64(),
             version: version(),
+            coordinator_tick: o.tick_cost,
+            reasoner_call: o.call_latency,
             error: None,
         }
     }
