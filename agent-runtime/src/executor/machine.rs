@@ -80,6 +80,12 @@ pub(super) trait ActionMachine {
 }
 
 /// The current action's machine, by kind; `Idle` before the first command.
+/// Inline on purpose: `Explore` carries its coverage bitmap (~2.3 kB, as the
+/// executor always did), and boxing it would allocate on every offer.
+#[expect(
+    clippy::large_enum_variant,
+    reason = "no allocation on offer; one executor per robot"
+)]
 #[derive(Debug)]
 pub(super) enum Machine {
     /// No command accepted yet.
