@@ -494,3 +494,31 @@ fn grab_one_robot_cannot_reach_goes_to_the_other() {
         out.metrics.action_failures
     );
 }
+
+/// FNV-1a, 64 bit: a hash that no Rust release changes.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The scripted-world episodes of every mode, seed for seed: ticks, goals
+/// done and every planner counter (calls, tokens, rejections, fallbacks).
+/// Recorded before the planner was split into files by job; change it only
+/// for a planner or prompt change made on purpose.
+#[test]
+fn every_mode_episode_matches_the_recorded_fingerprint() {
+    let mut all = String::new();
+    for mode in PlannerMode::ALL {
+        let out = run(transport_world(2), mode, 4000);
+        all.push_str(&format!(
+            "{mode}: {} {}/{} {:?}\n",
+            out.ticks, out.done, out.total, out.metrics
+        ));
+    }
+    assert_eq!(
+        (fnv1a(all.as_bytes()), all.len()),
+        (9_559_557_290_762_202_367, 3006),
+        "episodes changed:\n{all}"
+    );
+}
