@@ -3,8 +3,8 @@
 
 use super::testkit::{Rep, seen};
 use super::*;
-use crate::reasoner::ChainProposal;
-use shared_types::{SuiteKind, seen_flags};
+use crate::reasoner::{ChainProposal, ReasonerAnswer, ReasonerError};
+use shared_types::{FailReason, ObjectId, SuiteKind, seen_flags};
 
 fn answer(props: &[(u8, &[&str])]) -> ReasonerAnswer {
     ReasonerAnswer {
@@ -642,4 +642,61 @@ fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
     let a = asks(&outs);
     assert_eq!(a.len(), 1, "{outs:?}");
     assert!(matches!(a[0].kind, RequestKind::Construct { .. }));
+}
+
+/// The planner's cycle needs ŝ_t, the action space and the fallback rules,
+/// never prompt rendering or token counting (ARCHITECTURE.md); ŝ_t itself
+/// knows nothing of reasoners.
+#[test]
+fn planner_and_memory_do_not_import_the_prompt_side() {
+    let planner = [
+        ("mod.rs", include_str!("mod.rs")),
+        ("mode.rs", include_str!("mode.rs")),
+        ("free_work.rs", include_str!("free_work.rs")),
+        ("effects.rs", include_str!("effects.rs")),
+        ("answer.rs", include_str!("answer.rs")),
+        ("validate.rs", include_str!("validate.rs")),
+        ("proactive.rs", include_str!("proactive.rs")),
+    ];
+    // Test modules may use anything; only the code above them counts.
+    let code = |text: &'static str| text.split("#[cfg(test)]").next().unwrap_or(text);
+    for (file, text) in planner {
+        let text = code(text);
+        for banned in [
+            "crate::heuristic",
+            "crate::prompt",
+            "crate::tokens",
+            "crate::llm",
+        ] {
+            assert!(!text.contains(banned), "planner/{file} imports {banned}");
+        }
+    }
+    let memory = [
+        ("state.rs", include_str!("../memory/state.rs")),
+        ("update.rs", include_str!("../memory/update.rs")),
+    ];
+    for (file, text) in memory {
+        let text = code(text);
+        for banned in ["crate::reasoner", "crate::prompt", "crate::planner"] {
+            assert!(!text.contains(banned), "memory/{file} imports {banned}");
+        }
+    }
+}
+
+/// `PlannerConfig::for_mode` is what `episode::planner_config` gives today
+/// (episode.rs switches over to it later), and the unknown-mode message
+/// still lists every name the CLI takes.
+#[test]
+fn a_mode_owns_its_config_and_its_names() {
+    for m in PlannerMode::ALL {
+        assert_eq!(
+            PlannerConfig::for_mode(m),
+            crate::episode::planner_config(m)
+        );
+        assert_eq!(m.config(), PlannerConfig::for_mode(m));
+    }
+    assert_eq!(
+        "fast".parse::<PlannerMode>().unwrap_err().to_string(),
+        "unknown planner mode `fast` (elhplan, stepwise, no-intention, single-action-refine, no-proactive)"
+    );
 }

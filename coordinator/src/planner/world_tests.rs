@@ -6,7 +6,7 @@ use super::testkit::{Rep, cls, seen};
 use super::*;
 use crate::heuristic::HeuristicReasoner;
 use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS, WAIT_FRAMES};
-use shared_types::{SeenObject, SuiteKind, seen_flags};
+use shared_types::{AgentReport, FailReason, ObjectId, SeenObject, SuiteKind, seen_flags};
 
 #[derive(Clone, Debug)]
 struct WObj {

@@ -5,6 +5,13 @@
 //! Answers carry actions as *text*, exactly as an LLM would write them, so
 //! both reasoners go through the same parser and validator: nothing a
 //! reasoner says reaches a robot unchecked.
+//!
+//! [`Fallback`] is the synchronous side of the seam: what the planner asks
+//! when it must decide for a robot now (an unusable answer, too many asks).
+//! [`rules`] holds the built-in planning rules, the default fallback and the
+//! core of the heuristic reasoner.
+
+pub mod rules;
 
 use crate::memory::StateEstimate;
 use serde::{Deserialize, Serialize};
@@ -223,4 +230,12 @@ pub trait Reasoner: Send + Sync {
 
     /// Starts answering `req`.
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>>;
+}
+
+/// Decides for a robot at once, without a call: the planner's last resort,
+/// so no robot stalls. Must be deterministic for lockstep episodes to repeat.
+pub trait Fallback: Send + Sync + std::fmt::Debug {
+    /// Proposals for `req` (the planner asks one robot's construction), at
+    /// most `max_len` actions each, as text like an answer's.
+    fn propose(&self, req: &ReasonerRequest, max_len: usize) -> Vec<ChainProposal>;
 }

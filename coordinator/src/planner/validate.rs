@@ -1,0 +1,208 @@
+//! Validation of a robot's next action before dispatch: `replan` -> Insert,
+//! precondition false -> Refine, same target as a teammate -> Resolve, and
+//! the shortcuts that need no reasoner call (a served search step, a
+//! `replan` with nothing new to plan for, a wait-only chain that still
+//! stands). Stepwise mode asks for one next action instead of each of these.
+
+use super::free_work::{FreeWork, target};
+use super::{Phase, Planner, PlannerOutput};
+use crate::reasoner::RequestKind;
+use crate::space::{Infeasible, feasible};
+use shared_types::{Action, RobotId, SubGoal};
+
+impl Planner {
+    /// Actions another robot is committed to now: what it executes, and its
+    /// next action if it is waiting for a command.
+    fn committed(&self, o: RobotId) -> Vec<Action> {
+        let mut v: Vec<Action> = self.state.robots[o.index()].doing.into_iter().collect();
+        if self.needs_action(o)
+            && let Some(a) = self.chains[o.index()].as_ref().and_then(|c| c.next())
+        {
+            v.push(*a);
+        }
+        v
+    }
+
+    fn live_binding(&self, r: RobotId) -> SubGoal {
+        let mut acts: Vec<Action> = self.state.robots[r.index()].doing.into_iter().collect();
+        if let Some(c) = &self.chains[r.index()] {
+            acts.extend(c.remaining().iter().copied());
+        }
+        SubGoal::from_actions(&acts, Vec::new())
+    }
+
+    /// A robot `r`'s next action `a` conflicts with another robot's commitment.
+    fn conflict(&self, r: RobotId, a: &Action) -> Option<(RobotId, String)> {
+        let mine = self.live_binding(r);
+        for o in (0..self.slots.len()).map(|i| RobotId(i as u8)) {
+            if o == r {
+                continue;
+            }
+            if let Some(t) = target(a)
+                && self.committed(o).iter().any(|b| target(b) == Some(t))
+            {
+                return Some((o, format!("both robots' next actions target {a}")));
+            }
+            if !self.config.mode.with_intention() {
+                continue;
+            }
+            let theirs = self.live_binding(o);
+            if let Some(x) = mine.objects.iter().find(|x| theirs.objects.contains(x)) {
+                return Some((o, format!("both chains claim object ({x})")));
+            }
+            if let Some(x) = mine.rooms.iter().find(|x| theirs.rooms.contains(x)) {
+                return Some((o, format!("both chains explore room ({x})")));
+            }
+        }
+        None
+    }
+
+    pub(super) fn step_robot(
+        &mut self,
+        r: RobotId,
+        out: &mut Vec<PlannerOutput>,
+        construct: &mut Vec<RobotId>,
+    ) {
+        let stepwise = self.config.mode.stepwise();
+        if self.slots[r.index()].attempts >= self.config.max_attempts {
+            self.metrics.fallbacks += 1;
+            self.slots[r.index()].phase = Phase::Ready;
+            self.fall_back(r);
+            let next = self.chains[r.index()]
+                .as_ref()
+                .and_then(|c| c.next())
+                .copied();
+            let a = next
+                .filter(|a| feasible(&self.state, r, a).is_ok() && self.conflict(r, a).is_none())
+                .unwrap_or(Action::Wait);
+            self.dispatch(r, a, out);
+            return;
+        }
+        if let Phase::Failed(reason) = self.slots[r.index()].phase.clone() {
+            self.slots[r.index()].phase = Phase::Ready;
+            if stepwise {
+                self.chains[r.index()] = None;
+            }
+            let chain = self.chains[r.index()].clone();
+            match chain
+                .as_ref()
+                .and_then(|c| c.next().copied().map(|n| (c, n)))
+            {
+                Some((c, failed)) if !stepwise => {
+                    let fix = Some(c.cursor);
+                    let kind = RequestKind::Refine {
+                        robot: r,
+                        chain: c.clone(),
+                        failed,
+                        reason: format!("the robot reported failure: {reason}"),
+                    };
+                    out.push(self.ask(kind, vec![r], fix));
+                    return;
+                }
+                _ => {}
+            }
+        }
+        if !stepwise && self.settled(r, out) {
+            return;
+        }
+        let chain = self.chains[r.index()].clone();
+        let next = chain.as_ref().and_then(|c| c.next()).copied();
+        let Some(a) = next else {
+            if stepwise {
+                out.push(self.ask(RequestKind::NextAction { robot: r }, vec![r], None));
+            } else {
+                construct.push(r);
+            }
+            return;
+        };
+        let Some(c) = chain else { return };
+        if a == Action::Replan {
+            if stepwise {
+                out.push(self.ask(RequestKind::NextAction { robot: r }, vec![r], None));
+            } else {
+                out.push(self.ask(RequestKind::Insert { robot: r, chain: c }, vec![r], None));
+            }
+            return;
+        }
+        if let Err(e) = feasible(&self.state, r, &a) {
+            self.metrics.reject(format!("infeasible:{}", e.kind()));
+            if stepwise {
+                out.push(self.ask(RequestKind::NextAction { robot: r }, vec![r], None));
+            } else {
+                let fix = Some(c.cursor);
+                let kind = RequestKind::Refine {
+                    robot: r,
+                    chain: c,
+                    failed: a,
+                    reason: e.to_string(),
+                };
+                out.push(self.ask(kind, vec![r], fix));
+            }
+            return;
+        }
+        if let Some((o, what)) = self.conflict(r, &a) {
+            if stepwise {
+                out.push(self.ask(RequestKind::NextAction { robot: r }, vec![r], None));
+                return;
+            }
+            if self.slots[o.index()].in_flight.is_some() {
+                return; // wait for the other robot's plan to land
+            }
+            let oc = self.chains[o.index()].clone().unwrap_or_default();
+            let kind = RequestKind::Resolve {
+                robots: [r, o],
+                chains: [c, oc],
+                conflict: what,
+            };
+            out.push(self.ask(kind, vec![r, o], None));
+            return;
+        }
+        self.dispatch(r, a, out);
+    }
+
+    /// Validation shortcuts that need no reasoner call, applied to a robot's
+    /// chain before its next action is validated:
+    /// * a search action whose purpose a teammate already served (room
+    ///   explored, container checked) is passed over;
+    /// * a `replan` followed by more actions is passed over when no new
+    ///   target became known since the chain was planned: nothing the
+    ///   placeholder waited for was learned, so the rest of the chain stands;
+    /// * a wait-only chain that is done is repeated (one `[wait]` dispatched)
+    ///   while no work was freed since it was planned.
+    ///
+    /// Returns true when it dispatched.
+    fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
+        let now = FreeWork::of(&self.state, &self.chains, r);
+        let Some(before) = self.slots[r.index()].known.clone() else {
+            return false;
+        };
+        let Some(c) = self.chains[r.index()].as_mut() else {
+            return false;
+        };
+        loop {
+            let rest = c.remaining();
+            match rest.first() {
+                Some(a @ (Action::Explore { .. } | Action::Check { .. }))
+                    if matches!(
+                        feasible(&self.state, r, a),
+                        Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
+                    ) && rest.len() > 1 =>
+                {
+                    c.advance();
+                }
+                Some(Action::Replan) if rest.len() > 1 && !now.new_targets(&before) => {
+                    c.advance();
+                }
+                _ => break,
+            }
+        }
+        let wait_only = c.is_exhausted()
+            && !c.actions.is_empty()
+            && c.actions.iter().all(|a| *a == Action::Wait);
+        if wait_only && !now.gained(&before) {
+            self.dispatch(r, Action::Wait, out);
+            return true;
+        }
+        false
+    }
+}

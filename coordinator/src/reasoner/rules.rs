@@ -1,0 +1,519 @@
+//! The built-in planning rules: a chain per robot from a request's state
+//! snapshot, written as action *text* like an LLM answer, so it goes through
+//! the same parser and validator. [`HeuristicReasoner`] answers with them
+//! (adding a token estimate), and the planner falls back to them through
+//! [`Fallback`] when an answer is unusable, without a call.
+//!
+//! Rules, in order: put a held target into a held carry-container; grab the
+//! nearest unclaimed target still needed (fetching a carry-container first
+//! when a transport trip pays for it); deliver when hands are full or
+//! nothing more is known; otherwise explore the nearest unexplored room or
+//! check the nearest unchecked closed container, followed by `replan`.
+//!
+//! [`HeuristicReasoner`]: crate::heuristic::HeuristicReasoner
+
+use super::{ChainProposal, Fallback, ReasonerRequest, RequestKind};
+use crate::memory::StateEstimate;
+use crate::space::{self, feasible};
+use shared_types::catalog::{self, role};
+use shared_types::physical::CONTAINER_CAPACITY;
+use shared_types::{Action, ClassId, ObjectId, RobotId, RoomId};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Default longest chain the rules write.
+pub const DEFAULT_CHAIN_LEN: usize = 10;
+
+/// A carry-container is fetched only if it is at most this much farther
+/// than the nearest target (metres).
+const CONTAINER_DETOUR_M: f32 = 6.0;
+
+/// Most closed containers one chain checks in a row (each followed by
+/// `replan`), within the robot's share of the places left to search.
+/// 2 saved ~4 insertion calls per household episode but cost search time
+/// (mean SS 955 -> 970 at 2 robots, 666 -> 728 at 5, one trial), so one.
+const MAX_CHECKS_IN_A_ROW: usize = 1;
+
+/// What other robots' chains already claim (their remaining actions and the
+/// action they are executing).
+#[derive(Clone, Debug, Default)]
+struct Claims {
+    objects: BTreeSet<ObjectId>,
+    rooms: BTreeSet<RoomId>,
+    units: BTreeMap<ClassId, usize>,
+}
+
+impl Claims {
+    fn add_actions<'a>(
+        &mut self,
+        state: &StateEstimate,
+        actions: impl Iterator<Item = &'a Action>,
+    ) {
+        for a in actions {
+            match *a {
+                Action::Grab { object, class } => {
+                    self.objects.insert(object);
+                    let held = state
+                        .objects
+                        .get(&object)
+                        .is_some_and(|o| o.held_by.is_some());
+                    if !held {
+                        *self.units.entry(class).or_default() += 1;
+                    }
+                }
+                Action::Check { object, .. } => {
+                    self.objects.insert(object);
+                }
+                Action::Explore { room, .. } => {
+                    self.rooms.insert(room);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn of_others(req: &ReasonerRequest, exclude: &[RobotId]) -> Claims {
+        let mut c = Claims::default();
+        for (i, ch) in req.chains.iter().enumerate() {
+            let r = RobotId(i as u8);
+            if exclude.contains(&r) {
+                continue;
+            }
+            if let Some(ch) = ch {
+                c.add_actions(&req.state, ch.remaining().iter());
+            }
+            if let Some(d) = req.state.robots.get(i).and_then(|rb| rb.doing) {
+                c.add_actions(&req.state, std::iter::once(&d));
+            }
+        }
+        c
+    }
+}
+
+fn dist(a: (f32, f32), b: (f32, f32)) -> f32 {
+    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
+}
+
+fn has_role(class: ClassId, r: u8) -> bool {
+    catalog::class(class).is_some_and(|c| c.has(r))
+}
+
+/// Objects of each class still needed: open goal units minus what is held or claimed.
+fn need(s: &StateEstimate, claims: &Claims) -> BTreeMap<ClassId, usize> {
+    let mut need: BTreeMap<ClassId, usize> = BTreeMap::new();
+    for g in &s.goals {
+        *need.entry(g.class).or_default() += (g.count as usize).saturating_sub(g.done.len());
+    }
+    for o in s.objects.values().filter(|o| o.held_by.is_some()) {
+        if let Some(n) = need.get_mut(&o.class) {
+            *n = n.saturating_sub(1);
+        }
+    }
+    for (c, u) in &claims.units {
+        if let Some(n) = need.get_mut(c) {
+            *n = n.saturating_sub(*u);
+        }
+    }
+    need
+}
+
+/// Goal location for an object class (first goal of that class with room left).
+fn location_for(s: &StateEstimate, class: ClassId) -> Option<ObjectId> {
+    s.goals
+        .iter()
+        .find(|g| g.class == class && g.done.len() < g.count as usize)
+        .or_else(|| s.goals.iter().find(|g| g.class == class))
+        .map(|g| g.location)
+}
+
+/// One robot's chain, planned on a private copy of ŝ_t.
+fn plan_robot(
+    state: &StateEstimate,
+    robot: RobotId,
+    claims: &Claims,
+    max_len: usize,
+) -> (String, Vec<Action>) {
+    let mut s = state.clone();
+    if let Some(d) = s.robots.get(robot.index()).and_then(|rb| rb.doing) {
+        space::predict(&mut s, robot, &d);
+    }
+    let mut actions: Vec<Action> = Vec::new();
+    let mut intention: Vec<String> = Vec::new();
+    let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
+    let mut delivery_barred = false;
+    let mut search_share: Option<usize> = None;
+    let mut searched = 0usize;
+    let team = s.robots.len().max(1);
+    let max_len = max_len.max(2);
+    while actions.len() + 2 <= max_len {
+        let Some(rb) = s.robots.get(robot.index()).cloned() else {
+            break;
+        };
+        let here = (rb.pose.x, rb.pose.y);
+        let hands: Vec<ObjectId> = rb.held.iter().flatten().copied().collect();
+        let container = hands.iter().copied().find(|h| {
+            s.objects
+                .get(h)
+                .is_some_and(|o| has_role(o.class, role::CARRY))
+                && !is_target(&s, *h)
+        });
+        let targets_held: Vec<ObjectId> = hands
+            .iter()
+            .copied()
+            .filter(|h| Some(*h) != container)
+            .chain(rb.carried.iter().copied())
+            .collect();
+        // 1. Load the held container.
+        if let Some(c) = container {
+            let loose = hands.iter().any(|h| *h != c);
+            if loose && rb.carried.len() < CONTAINER_CAPACITY {
+                let a = Action::PutIn {
+                    object: c,
+                    class: s.objects.get(&c).map_or(ClassId(0), |o| o.class),
+                };
+                if feasible(&s, robot, &a).is_ok() {
+                    push(&mut s, robot, &mut actions, a);
+                    continue;
+                }
+            }
+        }
+        let dest = targets_held
+            .first()
+            .and_then(|t| s.objects.get(t))
+            .and_then(|o| location_for(&s, o.class));
+        let can_take = hands.len() < 2;
+        // 2. Grab the nearest needed target.
+        let n = need(&s, claims);
+        let avail = grabbable_nearest_first(&s, robot, here, |o| {
+            n.get(&o.class).copied().unwrap_or(0) > 0
+                && !claims.objects.contains(&o.id)
+                && (dest.is_none() || location_for(&s, o.class) == dest)
+        });
+        if can_take && let Some(&(d0, id, class)) = avail.first() {
+            // Fetch a carry-container first when the trip pays for it.
+            if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
+                let boxes = grabbable_nearest_first(&s, robot, here, |o| {
+                    has_role(o.class, role::CARRY)
+                        && !is_target(&s, o.id)
+                        && !claims.objects.contains(&o.id)
+                });
+                if let Some(&(db, bid, bclass)) = boxes.first()
+                    && db <= d0 + CONTAINER_DETOUR_M
+                {
+                    intention.push(format!(
+                        "carry several targets in {} ({bid})",
+                        catalog::class_name(bclass)
+                    ));
+                    push(
+                        &mut s,
+                        robot,
+                        &mut actions,
+                        Action::Grab {
+                            object: bid,
+                            class: bclass,
+                        },
+                    );
+                    continue;
+                }
+            }
+            let a = Action::Grab { object: id, class };
+            if feasible(&s, robot, &a).is_ok() {
+                intention.push(format!("fetch {} ({id})", catalog::class_name(class)));
+                push(&mut s, robot, &mut actions, a);
+                continue;
+            }
+        }
+        // 3. Deliver what is held.
+        if !targets_held.is_empty() {
+            let Some(loc) = dest.and_then(|d| s.fixtures.get(&d).cloned()) else {
+                break;
+            };
+            let a = if s.transport {
+                Action::Transport {
+                    object: loc.id,
+                    class: loc.class,
+                }
+            } else {
+                Action::Put {
+                    object: loc.id,
+                    class: loc.class,
+                }
+            };
+            // Delivery failed just now: search meanwhile, deliver later.
+            if s.is_barred(robot, &a) {
+                delivery_barred = true;
+            } else {
+                if loc.is_container && !loc.open {
+                    push(
+                        &mut s,
+                        robot,
+                        &mut actions,
+                        Action::Check {
+                            object: loc.id,
+                            class: loc.class,
+                        },
+                    );
+                }
+                intention.push(format!(
+                    "deliver to {} ({})",
+                    catalog::class_name(loc.class),
+                    loc.id
+                ));
+                push(&mut s, robot, &mut actions, a);
+                continue;
+            }
+        }
+        // 4. Search: nearest unexplored room or unchecked closed container.
+        if n.values().all(|v| *v == 0) {
+            break;
+        }
+        let mut options: Vec<(f32, Action)> = Vec::new();
+        for r in s.rooms.iter().filter(|r| !r.explored) {
+            if claims.rooms.contains(&r.id) || explored_here.contains(&r.id) {
+                continue;
+            }
+            if let Some(c) = s.room_center(r.id) {
+                options.push((
+                    dist(here, c),
+                    Action::Explore {
+                        room: r.id,
+                        kind: r.kind,
+                    },
+                ));
+            }
+        }
+        let rooms_left = !options.is_empty();
+        for f in s
+            .fixtures
+            .values()
+            .filter(|f| f.is_container && !f.open && !f.checked)
+        {
+            if claims.objects.contains(&f.id) {
+                continue;
+            }
+            // Transport targets mostly lie in the open: rooms first there.
+            if s.transport && rooms_left {
+                continue;
+            }
+            if let Some((_, x, y)) = s.locate(f.id) {
+                let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
+                let penalty = if room_unexplored { 4.0 } else { 0.0 };
+                options.push((
+                    dist(here, (x, y)) + penalty,
+                    Action::Check {
+                        object: f.id,
+                        class: f.class,
+                    },
+                ));
+            }
+        }
+        options.sort_by(|a, b| {
+            a.0.total_cmp(&b.0)
+                .then(a.1.to_string().cmp(&b.1.to_string()))
+        });
+        // The team splits the places left to search; this robot's share is
+        // searched in one chain, each step followed by `replan` (the planner
+        // asks again only when a step turns up a target).
+        let share = *search_share
+            .get_or_insert_with(|| options.len().div_ceil(team).clamp(1, MAX_CHECKS_IN_A_ROW));
+        if let Some((_, a)) = options.first().copied() {
+            if let Action::Explore { room, .. } = a {
+                explored_here.insert(room);
+            }
+            intention.push(match a {
+                Action::Explore { room, kind } => {
+                    format!("explore {kind} ({room}) to find targets")
+                }
+                other => format!(
+                    "look inside {} ({})",
+                    catalog::class_name(class_of(&other)),
+                    other.object().map_or(0, |o| o.0)
+                ),
+            });
+            space::predict(&mut s, robot, &a);
+            actions.push(a);
+            actions.push(Action::Replan);
+            searched += 1;
+            // Rooms one at a time (what is found there decides the rest);
+            // closed containers in a row.
+            if searched < share && matches!(a, Action::Check { .. }) {
+                continue;
+            }
+        }
+        break;
+    }
+    if actions.is_empty() {
+        actions.push(Action::Wait);
+        intention.push(if delivery_barred {
+            "delivery failed just now; wait, then try again".into()
+        } else {
+            "nothing useful is known; wait for teammates' observations".into()
+        });
+    }
+    (intention.join(", then "), actions)
+}
+
+fn class_of(a: &Action) -> ClassId {
+    ClassId(a.to_wire().2)
+}
+
+fn is_target(s: &StateEstimate, id: ObjectId) -> bool {
+    s.objects
+        .get(&id)
+        .is_some_and(|o| s.goals.iter().any(|g| g.class == o.class))
+}
+
+fn push(s: &mut StateEstimate, robot: RobotId, actions: &mut Vec<Action>, a: Action) {
+    space::predict(s, robot, &a);
+    actions.push(a);
+}
+
+fn proposal(
+    robot: RobotId,
+    intention: String,
+    actions: &[Action],
+    with_intention: bool,
+) -> ChainProposal {
+    ChainProposal {
+        robot,
+        intention: if with_intention {
+            intention
+        } else {
+            String::new()
+        },
+        actions: actions.iter().map(|a| a.to_string()).collect(),
+    }
+}
+
+/// Answers `req` by rule: one proposal per robot asked about, and a short reason.
+pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal>, String) {
+    let s = &req.state;
+    match &req.kind {
+        RequestKind::Construct { robots } => {
+            let mut claims = Claims::of_others(req, robots);
+            let mut out = Vec::new();
+            for &r in robots {
+                let (i, a) = plan_robot(s, r, &claims, max_len);
+                claims.add_actions(s, a.iter());
+                out.push(proposal(r, i, &a, req.with_intention));
+            }
+            (
+                out,
+                "nearest needed targets first; unexplored rooms split between robots".into(),
+            )
+        }
+        RequestKind::Refine { robot, .. } | RequestKind::Insert { robot, .. } => {
+            let claims = Claims::of_others(req, &[*robot]);
+            let (i, a) = plan_robot(s, *robot, &claims, max_len);
+            (
+                vec![proposal(*robot, i, &a, req.with_intention)],
+                "replanned from what is known now".into(),
+            )
+        }
+        RequestKind::Resolve { robots, .. } => {
+            let mut claims = Claims::of_others(req, robots);
+            // A robot already executing keeps its current action; plan it first.
+            let mut order = robots.to_vec();
+            order.sort_by_key(|r| s.robots.get(r.index()).is_none_or(|rb| rb.doing.is_none()));
+            let mut out = Vec::new();
+            for r in order {
+                if let Some(d) = s.robots.get(r.index()).and_then(|rb| rb.doing) {
+                    claims.add_actions(s, std::iter::once(&d));
+                }
+                let (i, a) = plan_robot(s, r, &claims, max_len);
+                claims.add_actions(s, a.iter());
+                out.push(proposal(r, i, &a, req.with_intention));
+            }
+            out.sort_by_key(|p| robots.iter().position(|r| *r == p.robot));
+            (
+                out,
+                "each object and room is claimed by one robot only".into(),
+            )
+        }
+        RequestKind::NextAction { robot } => {
+            let claims = Claims::of_others(req, &[*robot]);
+            let (i, a) = plan_robot(s, *robot, &claims, max_len);
+            (
+                vec![proposal(
+                    *robot,
+                    i,
+                    &a[..1.min(a.len())],
+                    req.with_intention,
+                )],
+                "first step of the rule-based plan".into(),
+            )
+        }
+    }
+}
+
+/// The rules as the planner's fallback: the default of every `Planner`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Rules;
+
+impl Fallback for Rules {
+    fn propose(&self, req: &ReasonerRequest, max_len: usize) -> Vec<ChainProposal> {
+        plan_request(req, max_len).0
+    }
+}
+
+/// Objects `keep` accepts that `robot` may grab now, with their distance
+/// from `here`, nearest first (ties by id, so plans are deterministic).
+fn grabbable_nearest_first(
+    s: &StateEstimate,
+    robot: RobotId,
+    here: (f32, f32),
+    keep: impl Fn(&crate::memory::ObjectBelief) -> bool,
+) -> Vec<(f32, ObjectId, ClassId)> {
+    let mut v: Vec<(f32, ObjectId, ClassId)> = s
+        .objects
+        .values()
+        .filter(|o| keep(o))
+        .filter(|o| {
+            feasible(
+                s,
+                robot,
+                &Action::Grab {
+                    object: o.id,
+                    class: o.class,
+                },
+            )
+            .is_ok()
+        })
+        .filter_map(|o| {
+            let (_, x, y) = s.locate(o.id)?;
+            Some((dist(here, (x, y)), o.id, o.class))
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::testkit;
+    use shared_types::SuiteKind;
+    #[test]
+    fn search_chain_respects_the_checks_cap_and_explores_rooms_one_at_a_time() {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 1, 1, 0)).unwrap();
+        for r in &mut s.rooms {
+            r.explored = true;
+        }
+        let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
+        let checks = a
+            .iter()
+            .filter(|x| matches!(x, Action::Check { .. }))
+            .count();
+        let closed = s
+            .fixtures
+            .values()
+            .filter(|f| f.is_container && !f.open && !f.checked)
+            .count();
+        assert_eq!(checks, closed.min(MAX_CHECKS_IN_A_ROW), "{a:?}");
+        assert!(a.chunks(2).all(|p| p.len() == 2 && p[1] == Action::Replan));
+        let s = StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 1, 1, 0)).unwrap();
+        let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
+        assert_eq!(a.len(), 2, "one room, then replan: {a:?}");
+        assert!(matches!(a[0], Action::Explore { .. }));
+    }
+}
