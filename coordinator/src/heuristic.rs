@@ -5,8 +5,7 @@
 //! the test double for the whole cycle. (The planner falls back to the rules
 //! through `reasoner::Fallback`, so it needs no prompt rendering or tokenizer.)
 
-use crate::memory::CaseLibrary;
-use crate::prompt;
+use crate::prompt::{self, CaseLibrary};
 use crate::reasoner::{
     AnswerNotes, BoxFuture, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest, Usage,
 };

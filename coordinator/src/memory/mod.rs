@@ -1,10 +1,12 @@
-//! ELHPlan's Memory Module: the task goal, per-robot observation history,
-//! the shared state estimate ŝ_t, and few-shot case retrieval.
+//! ELHPlan's Memory Module: the task goal, per-robot observation history
+//! and the shared state estimate ŝ_t. (Few-shot case retrieval moved to
+//! `prompt::cases`: it decides what a prompt shows, not what ŝ_t holds.)
 
-pub mod cases;
 pub mod state;
 pub mod update;
 
-pub use cases::{Case, CaseLibrary};
+/// Compatibility re-export for callers that still name `memory::CaseLibrary`
+/// (`llm/core.rs`, `main.rs`, integration tests); new code uses `prompt::`.
+pub use crate::prompt::{Case, CaseLibrary};
 pub use state::*;
 pub use update::{ReportDelta, StateError};

@@ -2,15 +2,14 @@
 //! each tagged with the situations it teaches, selected by rules over the
 //! request and ŝ_t (paper: "rule-based retrieval ... from a predefined case
 //! library"). Files are embedded so the binary works from any directory;
-//! `ELHPLAN_PROMPTS_DIR` overrides them for experiments.
+//! `ELHPLAN_PROMPTS_DIR` overrides them for experiments. It lives beside the
+//! templates because it decides what a prompt shows, not what ŝ_t holds
+//! (under `memory/` it and the reasoner seam imported each other).
 
-use super::state::StateEstimate;
+use super::templates::prompt_text;
+use crate::memory::StateEstimate;
 use crate::reasoner::{ReasonerRequest, RequestKind};
 use shared_types::catalog::role;
-use std::path::PathBuf;
-
-/// Environment variable naming a directory that overrides embedded prompt files.
-pub const PROMPTS_DIR_ENV: &str = "ELHPLAN_PROMPTS_DIR";
 
 /// Most cases included in one prompt.
 pub const MAX_CASES: usize = 2;
@@ -41,15 +40,6 @@ const EMBEDDED_CASES: &[(&str, &str)] = &[
         include_str!("../../../prompts/cases/carry-container.txt"),
     ),
 ];
-
-/// Reads `rel` (e.g. `cases/x.txt`) from the override directory if set and
-/// present, else returns the embedded text.
-pub(crate) fn prompt_text(rel: &str, embedded: &'static str) -> String {
-    std::env::var_os(PROMPTS_DIR_ENV)
-        .map(|d| PathBuf::from(d).join(rel))
-        .and_then(|p| std::fs::read_to_string(p).ok())
-        .unwrap_or_else(|| embedded.to_string())
-}
 
 /// One worked example.
 #[derive(Clone, Debug, PartialEq, Eq)]
