@@ -62,6 +62,8 @@ impl Planner {
         }
     }
 
+    /// A robot's command failed: bar the action for it, correct ŝ_t for what
+    /// the failure says, cancel its pending call and step its cursor back.
     fn on_failure(&mut self, robot: RobotId, reason: FailReason) {
         let r = robot.index();
         self.metrics.action_failures += 1;

@@ -72,6 +72,7 @@ pub enum PlannerOutput {
     Cancel(u64),
 }
 
+/// Where a robot is in the cycle.
 #[derive(Clone, Debug, PartialEq)]
 enum Phase {
     /// No report yet.
@@ -84,25 +85,39 @@ enum Phase {
     Failed(String),
 }
 
+/// The planner's bookkeeping for one robot.
 #[derive(Clone, Debug)]
 struct Slot {
     phase: Phase,
+    /// `command_seq` of the newest command dispatched (0: none yet).
     seq: u32,
+    /// The last (seq, status) acted on, so a repeated report is ignored.
     handled: Option<(u32, ActionStatus)>,
+    /// Bumped whenever the chain changes; an answer asked under an older
+    /// version is stale.
     version: u64,
+    /// Requests since the last dispatch; at `max_attempts` the fallback decides.
     attempts: u32,
+    /// The request this robot waits on.
     in_flight: Option<u64>,
+    /// The last proactive refinement asked (version, cursor, action), so the
+    /// same prediction is not asked about twice.
     last_proactive: Option<(u64, usize, Action)>,
     /// The free work known when the robot's chain was last planned.
     known: Option<FreeWork>,
 }
 
+/// A request in flight and what its answer must still match.
 #[derive(Clone, Debug)]
 struct Pending {
     req: ReasonerRequest,
+    /// Robots the answer is for.
     robots: Vec<RobotId>,
+    /// Each robot's (slot version, chain cursor) when asked.
     marks: Vec<(u64, usize)>,
+    /// Planning iteration the answer's chains are numbered with.
     iteration: u32,
+    /// The chain index a Refine fixes (single-action ablation).
     fix_index: Option<usize>,
 }
 

@@ -23,6 +23,7 @@ impl Planner {
         v
     }
 
+    /// What a robot's current action and the rest of its chain bind it to.
     fn live_binding(&self, r: RobotId) -> SubGoal {
         let mut acts: Vec<Action> = self.state.robots[r.index()].doing.into_iter().collect();
         if let Some(c) = &self.chains[r.index()] {
@@ -57,6 +58,9 @@ impl Planner {
         None
     }
 
+    /// Validates a waiting robot's next action and acts: dispatch it, ask
+    /// the stage that fixes it, queue the robot for construction, or let the
+    /// fallback decide after too many asks.
     pub(super) fn step_robot(
         &mut self,
         r: RobotId,
