@@ -61,7 +61,7 @@ pub fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> TaskBrief 
         header: Header::default(),
         suite: suite as u8,
         robots,
-        clock: 0,
+        clock: shared_types::ClockMode::Lockstep.tag(),
         _pad: 0,
         objects: 64,
         _pad2: 0,
