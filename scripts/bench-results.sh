@@ -17,7 +17,7 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 PLANNERS=elhplan,stepwise,no-intention,single-action-refine,no-proactive
-cargo build --release -p sim -p agent-runtime -p coordinator
+cargo build --release -p sim -p agent-runtime -p harness
 mkdir -p "$OUT"
 BIN=target/release/elhplan
 

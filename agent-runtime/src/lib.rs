@@ -8,6 +8,8 @@
 //! core an in-process driver calls per tick), [`runtime::AgentRuntime`] (the
 //! loop over the iceoryx2 bus, lockstep or realtime).
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod agent;
 pub mod executor;
 pub mod explore;

@@ -57,6 +57,16 @@ fn main() -> anyhow::Result<()> {
     tracing::info!(run = %run, robot = args.robot, clock = ?args.clock, "agent running");
     rt.run().context("agent loop")?;
     let c = rt.agent().counters();
+    let period = rt.period_stats();
+    tracing::info!(
+        period_p50_us = period.p50_us,
+        period_p99_us = period.p99_us,
+        period_max_us = period.max_us,
+        overruns = period.overruns,
+        iterations = period.count,
+        cpu_s = cpu_seconds().unwrap_or(f64::NAN),
+        "loop timing"
+    );
     tracing::info!(
         frames = c.frames,
         frames_invalid = c.frames_invalid,
@@ -66,4 +76,17 @@ fn main() -> anyhow::Result<()> {
         "agent stopped cleanly"
     );
     Ok(())
+}
+
+/// CPU time (user + system) this process used, from `/proc/self/stat`
+/// (clock ticks of 1/100 s, the Linux default `CLK_TCK`).
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields of the whole line
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }

@@ -4,6 +4,8 @@
 //! This is the deployable planner (`elhplan-coordinator`): it holds no
 //! launcher, plotting or benchmark code; those live in the `harness` crate.
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod heuristic;
 pub mod llm;
 pub mod memory;

@@ -55,10 +55,7 @@ async fn coordinate(args: Args) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         run: RunId::new(&args.run_id)?,
         clock: args.clock,
-        planner: PlannerConfig {
-            mode: args.planner,
-            ..PlannerConfig::default()
-        },
+        planner: PlannerConfig::for_mode(args.planner),
         brief_timeout: Duration::from_secs(args.brief_timeout_s),
         silence_timeout: Duration::from_secs(120),
     };

@@ -4,7 +4,7 @@
 
 use crate::heuristic::HeuristicReasoner;
 use crate::llm::{CoreCodec, LlmConfig, LlmConfigError, LlmReasoner};
-use crate::memory::CaseLibrary;
+use crate::prompt::CaseLibrary;
 use crate::reasoner::Reasoner;
 use std::path::PathBuf;
 use std::sync::Arc;

@@ -2,7 +2,8 @@
 //! trials) run in parallel, each on its own run prefix; results as JSON
 //! lines, a summary in the paper's layout, and figures.
 
-use crate::episode::{EpisodeResult, EpisodeSpec, Runner, TaskRef, planner_config};
+use crate::episode::{EpisodeResult, EpisodeSpec, Runner, TaskRef};
+use coordinator::planner::PlannerConfig;
 use coordinator::planner::PlannerMode;
 use coordinator::reasoner::{Reasoner, Stage};
 use coordinator::runtime::ClockMode;
@@ -52,7 +53,7 @@ impl BenchPlan {
                             robots,
                             seed,
                             trial,
-                            planner: planner_config(mode),
+                            planner: PlannerConfig::for_mode(mode),
                             clock: self.clock,
                             out_dir: dir,
                             timeout: self.timeout,

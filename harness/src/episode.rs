@@ -4,7 +4,7 @@
 
 use crate::launch::{Binaries, Children};
 use coordinator::metrics::PlannerMetrics;
-use coordinator::planner::{PlannerConfig, PlannerMode};
+use coordinator::planner::PlannerConfig;
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{
     ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator,
@@ -432,10 +432,4 @@ impl Drop for AbortOnDrop {
     }
 }
 
-/// Planner settings for a mode with defaults elsewhere.
-pub fn planner_config(mode: PlannerMode) -> PlannerConfig {
-    PlannerConfig {
-        mode,
-        ..PlannerConfig::default()
-    }
 }

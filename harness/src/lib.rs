@@ -3,6 +3,8 @@
 //! benchmark, and the figures made from them. It may link the simulator;
 //! the `coordinator` crate, which deployments link, never does.
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod bench;
 pub mod episode;
 pub mod figures;

@@ -6,7 +6,8 @@ use clap::{Args, Parser, Subcommand};
 use coordinator::planner::PlannerMode;
 use coordinator::runtime::{ClockMode, CoordinatorConfig, Progress, run_coordinator};
 use coordinator::setup::ReasonerArgs;
-use harness::episode::{EpisodeSpec, Runner, TaskRef, planner_config};
+use coordinator::planner::PlannerConfig;
+use harness::episode::{EpisodeSpec, Runner, TaskRef};
 use harness::launch::locate_binaries;
 use shared_types::bus::RunId;
 use shared_types::task::Suite;
@@ -143,7 +144,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         robots: args.robots,
         seed: args.seed,
         trial: 0,
-        planner: planner_config(args.planner),
+        planner: PlannerConfig::for_mode(args.planner),
         clock: args.clock,
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),
@@ -181,7 +182,7 @@ async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         run: RunId::new(&args.run_id)?,
         clock: args.clock,
-        planner: planner_config(args.planner),
+        planner: PlannerConfig::for_mode(args.planner),
         brief_timeout: Duration::from_secs(120),
         silence_timeout: Duration::from_secs(120),
     };

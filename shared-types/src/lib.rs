@@ -5,6 +5,8 @@
 //! Dependency rule: every other crate depends on this one; this one depends
 //! on none of them. That is what lets a hardware bridge replace `sim`.
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod action;
 pub mod bus;
 pub mod catalog;

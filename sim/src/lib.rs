@@ -4,6 +4,8 @@
 //! pictures, and the server that offers all of it as the robot HAL over
 //! iceoryx2 (lockstep or realtime).
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod error;
 pub mod goals;
 pub mod grid;

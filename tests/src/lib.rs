@@ -134,7 +134,7 @@ pub fn spec(
         robots,
         seed: None,
         trial: 0,
-        planner: harness::episode::planner_config(mode),
+        planner: coordinator::planner::PlannerConfig::for_mode(mode),
         clock: coordinator::runtime::ClockMode::Lockstep,
         out_dir: out.to_path_buf(),
         timeout: Duration::from_secs(240),

@@ -5,7 +5,7 @@
 
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, MockLlmServer, Reply, RequestTap};
-use coordinator::memory::CaseLibrary;
+use coordinator::prompt::CaseLibrary;
 use coordinator::planner::PlannerMode;
 use coordinator::reasoner::{Reasoner, Stage};
 use elhplan_tests::{binaries, scratch, spec};

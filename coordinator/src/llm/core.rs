@@ -6,7 +6,7 @@
 use super::client::ResponseSchema;
 use super::{DecodeError, Decoded, LlmConfig, LlmReasoner, PromptCodec, RenderedPrompt};
 use crate::heuristic::HeuristicReasoner;
-use crate::memory::CaseLibrary;
+use crate::prompt::CaseLibrary;
 use crate::prompt;
 use crate::reasoner::{ReasonerError, ReasonerRequest, RequestKind};
 use crate::space;

@@ -5,8 +5,5 @@
 pub mod state;
 pub mod update;
 
-/// Compatibility re-export for callers that still name `memory::CaseLibrary`
-/// (`llm/core.rs`, `main.rs`, integration tests); new code uses `prompt::`.
-pub use crate::prompt::{Case, CaseLibrary};
 pub use state::*;
 pub use update::{ReportDelta, StateError};

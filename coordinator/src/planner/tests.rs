@@ -683,15 +683,18 @@ fn planner_and_memory_do_not_import_the_prompt_side() {
     }
 }
 
-/// `PlannerConfig::for_mode` is what `episode::planner_config` gives today
-/// (episode.rs switches over to it later), and the unknown-mode message
-/// still lists every name the CLI takes.
+/// `PlannerConfig::for_mode` is the default config with the mode set (what
+/// the harness's `planner_config` gave), and the unknown-mode message still
+/// lists every name the CLI takes.
 #[test]
 fn a_mode_owns_its_config_and_its_names() {
     for m in PlannerMode::ALL {
         assert_eq!(
             PlannerConfig::for_mode(m),
-            crate::episode::planner_config(m)
+            PlannerConfig {
+                mode: m,
+                ..PlannerConfig::default()
+            }
         );
         assert_eq!(m.config(), PlannerConfig::for_mode(m));
     }

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, StructuredOutput};
-use coordinator::memory::CaseLibrary;
+use coordinator::prompt::CaseLibrary;
 use coordinator::memory::{
     FixtureBelief, GoalBelief, ObjectBelief, RobotBelief, RoomBelief, StateEstimate,
 };
