@@ -2,17 +2,23 @@
 //! capsules moved by a character controller, held and contained objects
 //! carried virtually. [`World::step`] is the whole per-tick update without
 //! any bus, so benches and tests drive it directly.
+//!
+//! Here: the world's state, its accessors and the step; [`build`] makes the
+//! bodies of a house, [`motion`] applies commands and moves robots.
+//! Perception, skills and goal checks are `impl World` blocks of their own
+//! modules (`crate::perception`, `crate::skills`, `crate::goals`).
+
+mod build;
+mod motion;
 
 use crate::grid::Rect;
-use crate::house::{House, ObjKind, Start};
+use crate::house::House;
 use glam::{Quat, Vec2, Vec3};
-use rapier3d::control::{CharacterLength, KinematicCharacterController};
+use rapier3d::control::KinematicCharacterController;
 use rapier3d::prelude::*;
-use shared_types::physical::{FRAME_DT_S, ROBOT_RADIUS_M, ROBOT_SPEED_MPS, ROOM_INSET_M};
-use shared_types::validate::{Limits, Validate};
-use shared_types::{
-    EpisodeStatus, Header, MAX_ROBOTS, MotionMode, MotorCommand, SensorFrame, SkillResult,
-};
+use shared_types::physical::{ROBOT_RADIUS_M, ROOM_INSET_M};
+use shared_types::validate::Limits;
+use shared_types::{EpisodeStatus, Header, MotorCommand, SensorFrame, SkillResult};
 
 /// Half height of the cylindrical part of a robot's capsule.
 pub const ROBOT_HALF_HEIGHT_M: f32 = 0.5;
@@ -177,206 +183,6 @@ impl std::fmt::Debug for World {
 }
 
 impl World {
-    /// Builds the physics of a house, places the robots and takes the first
-    /// sensor reading.
-    pub fn new(house: House, cfg: WorldConfig) -> World {
-        let mut params = IntegrationParameters::default();
-        let substeps = cfg.substeps.max(1);
-        params.dt = FRAME_DT_S / substeps as f32;
-        let mut bodies = RigidBodySet::new();
-        let mut colliders = ColliderSet::new();
-        let static_groups = InteractionGroups::new(G_STATIC, Group::ALL, InteractionTestMode::And);
-        // floor
-        let b = house.bounds;
-        let c = b.centre();
-        let h = b.half();
-        colliders.insert(
-            ColliderBuilder::cuboid(h.x, h.y, 0.1)
-                .translation(Vector::new(c.x, c.y, -0.1))
-                .friction(0.9)
-                .collision_groups(InteractionGroups::new(
-                    G_FLOOR,
-                    Group::ALL,
-                    InteractionTestMode::And,
-                )),
-        );
-        for w in &house.walls {
-            let (c, h) = (w.centre(), w.half());
-            colliders.insert(
-                ColliderBuilder::cuboid(h.x, h.y, crate::house::WALL_HEIGHT_M / 2.0)
-                    .translation(Vector::new(c.x, c.y, crate::house::WALL_HEIGHT_M / 2.0))
-                    .collision_groups(static_groups),
-            );
-        }
-        let mut objs = Vec::with_capacity(house.objects.len());
-        let object_groups = InteractionGroups::new(
-            G_OBJECT,
-            G_STATIC | G_FLOOR | G_OBJECT,
-            InteractionTestMode::And,
-        );
-        for o in &house.objects {
-            let tag = o.id as u128 + 1;
-            let shape = ColliderBuilder::cuboid(o.half.x, o.half.y, o.half.z).user_data(tag);
-            let (body, place) = match o.kind {
-                ObjKind::Furniture | ObjKind::Closed => {
-                    colliders.insert(
-                        shape
-                            .translation(Vector::new(o.pos.x, o.pos.y, o.pos.z))
-                            .collision_groups(static_groups),
-                    );
-                    (None, Place::Fixed)
-                }
-                ObjKind::Carry | ObjKind::Target => {
-                    let place = match o.start {
-                        Start::InClosed(c) => Place::InClosed(c),
-                        _ => Place::Free,
-                    };
-                    let bh = bodies.insert(
-                        RigidBodyBuilder::dynamic()
-                            .translation(Vector::new(o.pos.x, o.pos.y, o.pos.z))
-                            .linear_damping(0.5)
-                            .angular_damping(1.0)
-                            .enabled(place == Place::Free)
-                            .user_data(tag),
-                    );
-                    colliders.insert_with_parent(
-                        shape
-                            .density(300.0)
-                            .friction(0.9)
-                            .restitution(0.0)
-                            .collision_groups(object_groups),
-                        bh,
-                        &mut bodies,
-                    );
-                    (Some(bh), place)
-                }
-            };
-            objs.push(ObjState {
-                body,
-                place,
-                pos: o.pos,
-                rot: Quat::IDENTITY,
-                room: o.room,
-                on: match o.start {
-                    Start::On(f) => f,
-                    _ => u16::MAX,
-                },
-                open: false,
-                contents: [u16::MAX; shared_types::MAX_CARRIED],
-                at_goal: false,
-            });
-        }
-        let robot_filter = if cfg.robots_collide {
-            G_STATIC | G_ROBOT
-        } else {
-            G_STATIC
-        };
-        let mut robots = Vec::with_capacity(house.robot_starts.len());
-        for (r, s) in house.robot_starts.iter().enumerate() {
-            let bh = bodies.insert(
-                RigidBodyBuilder::kinematic_position_based()
-                    .translation(Vector::new(s.x, s.y, ROBOT_CENTRE_Z))
-                    .user_data(ROBOT_TAG + r as u128),
-            );
-            let ch = colliders.insert_with_parent(
-                ColliderBuilder::capsule_z(ROBOT_HALF_HEIGHT_M, ROBOT_RADIUS_M)
-                    .user_data(ROBOT_TAG + r as u128)
-                    .collision_groups(InteractionGroups::new(
-                        G_ROBOT,
-                        robot_filter,
-                        InteractionTestMode::And,
-                    )),
-                bh,
-                &mut bodies,
-            );
-            let room = house.room_at(*s, ROOM_INSET_M).unwrap_or(0);
-            let mut trail = Vec::with_capacity(house.horizon as usize / 2 + 16);
-            trail.push(*s);
-            robots.push(RobotState {
-                body: bh,
-                collider: ch,
-                pos: *s,
-                yaw: 0.0,
-                hands: [u16::MAX; 2],
-                skill_seq: 0,
-                skill_result: SkillResult::None,
-                distance: 0.0,
-                room,
-                last_room: room,
-                trail,
-                desired: Vec2::ZERO,
-            });
-        }
-        let mut room_statics = vec![Vec::new(); house.rooms.len()];
-        for o in &house.objects {
-            if o.kind == ObjKind::Furniture
-                && let Some(v) = room_statics.get_mut(o.room as usize)
-            {
-                v.push(o.id);
-            }
-        }
-        let n = house.objects.len();
-        let nr = robots.len();
-        let kcc = KinematicCharacterController {
-            up: Vector::Z,
-            offset: CharacterLength::Absolute(0.02),
-            slide: true,
-            autostep: None,
-            snap_to_ground: None,
-            ..Default::default()
-        };
-        let limits = Limits {
-            robots: nr as u8,
-            objects: n as u16,
-            rooms: house.rooms.len() as u8,
-        };
-        let mut world = World {
-            limits,
-            cfg: WorldConfig {
-                substeps,
-                perception_every: cfg.perception_every.max(1),
-                ..cfg
-            },
-            pipeline: PhysicsPipeline::new(),
-            params,
-            islands: IslandManager::new(),
-            broad: BroadPhaseBvh::new(),
-            narrow: NarrowPhase::new(),
-            bodies,
-            colliders,
-            impulse_joints: ImpulseJointSet::new(),
-            multibody_joints: MultibodyJointSet::new(),
-            soft_bodies: SoftBodySet::new(),
-            ccd: CCDSolver::new(),
-            kcc,
-            robot_shape: SharedShape::capsule_z(ROBOT_HALF_HEIGHT_M, ROBOT_RADIUS_M),
-            objs,
-            robots,
-            room_statics,
-            tick: 0,
-            frames: vec![SensorFrame::default(); nr],
-            status: EpisodeStatus {
-                finished_tick: u32::MAX,
-                ..Default::default()
-            },
-            stats: WorldStats::default(),
-            scratch_seen: Vec::with_capacity(n + MAX_ROBOTS),
-            scratch_mask: vec![false; n],
-            house,
-        };
-        // Let everything settle and fill the broad phase before the first query.
-        for _ in 0..3 {
-            world.physics_step();
-        }
-        world.after_step();
-        world.evaluate_goals(0);
-        world.status.header.tick = 0;
-        world.status.done = 0;
-        world.status.finished_tick = u32::MAX;
-        world.perceive_all();
-        world
-    }
-
     /// The house this world was built from.
     pub fn house(&self) -> &House {
         &self.house
@@ -467,132 +273,6 @@ impl World {
             self.refresh_proprioception();
         }
         &self.frames
-    }
-
-    fn apply_command(&mut self, r: usize, cmd: Option<&MotorCommand>) {
-        self.robots[r].desired = Vec2::ZERO;
-        let Some(cmd) = cmd else {
-            self.stats.missing_commands += 1;
-            return;
-        };
-        let valid = cmd.validate(&self.limits).and(if cmd.robot as usize == r {
-            Ok(())
-        } else {
-            Err(shared_types::WireError::UnknownId {
-                field: "robot",
-                id: cmd.robot as u32,
-            })
-        });
-        if let Err(e) = valid {
-            self.stats.invalid_commands += 1;
-            if self.stats.invalid_commands <= 20 || self.stats.invalid_commands.is_power_of_two() {
-                tracing::warn!(robot = r, tick = self.tick, "invalid motor command: {e}");
-            }
-            let rb = &mut self.robots[r];
-            if cmd.skill.seq > rb.skill_seq {
-                rb.skill_seq = cmd.skill.seq;
-                rb.skill_result = SkillResult::InvalidRequest;
-            }
-            return;
-        }
-        if cmd.skill.seq > self.robots[r].skill_seq
-            && let Ok(kind) = cmd.skill_kind()
-            && kind != shared_types::SkillKind::None
-        {
-            {
-                let result = self.run_skill(r, kind, cmd.skill.target, cmd.skill.object);
-                self.stats.skills_run += 1;
-                if result == SkillResult::Ok {
-                    self.stats.skills_ok += 1;
-                }
-                let rb = &mut self.robots[r];
-                rb.skill_seq = cmd.skill.seq;
-                rb.skill_result = result;
-            }
-        }
-        let rb = &mut self.robots[r];
-        let step = ROBOT_SPEED_MPS * FRAME_DT_S;
-        match cmd.mode() {
-            Ok(MotionMode::Velocity) => {
-                let v = Vec2::new(cmd.vx, cmd.vy).clamp_length_max(ROBOT_SPEED_MPS);
-                rb.desired = v * FRAME_DT_S;
-                if cmd.wz != 0.0 {
-                    rb.yaw = wrap(rb.yaw + cmd.wz * FRAME_DT_S);
-                } else if v.length_squared() > 1e-6 {
-                    rb.yaw = v.y.atan2(v.x);
-                }
-            }
-            Ok(MotionMode::Waypoint) => {
-                let d = Vec2::new(cmd.vx, cmd.vy) - rb.pos;
-                rb.desired = d.clamp_length_max(step);
-                if d.length_squared() > 1e-6 {
-                    rb.yaw = d.y.atan2(d.x);
-                }
-            }
-            _ => {}
-        }
-    }
-
-    fn move_robots(&mut self) {
-        let dt = FRAME_DT_S;
-        for r in 0..self.robots.len() {
-            let desired = self.robots[r].desired;
-            if desired.length_squared() < 1e-10 {
-                continue;
-            }
-            let (body, collider) = (self.robots[r].body, self.robots[r].collider);
-            let pos = *self.bodies[body].position();
-            let groups = if self.cfg.robots_collide {
-                G_STATIC | G_ROBOT
-            } else {
-                G_STATIC
-            };
-            let filter = QueryFilter::new()
-                .exclude_rigid_body(body)
-                .exclude_collider(collider)
-                .groups(InteractionGroups::new(
-                    G_ROBOT,
-                    groups,
-                    InteractionTestMode::And,
-                ));
-            let mv = {
-                let qp = self.broad.as_query_pipeline(
-                    self.narrow.query_dispatcher(),
-                    &self.bodies,
-                    &self.colliders,
-                    filter,
-                );
-                self.kcc.move_shape(
-                    dt,
-                    &qp,
-                    &*self.robot_shape,
-                    &pos,
-                    Vector::new(desired.x, desired.y, 0.0),
-                    |_| {},
-                )
-            };
-            let mut t = pos.translation + mv.translation;
-            t.z = ROBOT_CENTRE_Z;
-            self.bodies[body].set_next_kinematic_translation(t);
-        }
-    }
-
-    /// Moves held objects along with their robot (virtually: their bodies are disabled).
-    fn carry_along(&mut self) {
-        for r in 0..self.robots.len() {
-            let body = self.robots[r].body;
-            let next = self.bodies[body].next_position().translation.truncate();
-            for hand in 0..2 {
-                let id = self.robots[r].hands[hand];
-                if id == u16::MAX {
-                    continue;
-                }
-                let side = if hand == 0 { 0.2 } else { -0.2 };
-                let yaw = self.robots[r].yaw;
-                let off = Vec2::new(-yaw.sin(), yaw.cos()) * side;
-                self.objs[id as usize].pos = (next + off).extend(HELD_Z);
-            }
-        }
     }
 
     /// One physics step of `FRAME_DT_S` (in `substeps` parts); public for benches.
@@ -775,12 +455,42 @@ impl World {
     }
 }
 
-fn wrap(a: f32) -> f32 {
-    let mut a = a % std::f32::consts::TAU;
-    if a > std::f32::consts::PI {
-        a -= std::f32::consts::TAU;
-    } else if a < -std::f32::consts::PI {
-        a += std::f32::consts::TAU;
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use shared_types::task::Suite;
+    use shared_types::{MAX_ROBOTS, MotionMode};
+
+    /// A full team of `MAX_ROBOTS` robots: built, stepped, moving, every
+    /// command accepted, and every robot in the status.
+    #[test]
+    fn the_world_steps_with_sixteen_robots() {
+        let mut spec = crate::suite::suite_tasks(Suite::Transport).remove(0);
+        spec.robots = MAX_ROBOTS as u8;
+        let mut w = World::new(crate::house::build(&spec).unwrap(), WorldConfig::default());
+        assert_eq!(w.robot_count(), MAX_ROBOTS);
+        assert_eq!(w.frames().len(), MAX_ROBOTS);
+        for _ in 0..20 {
+            let t = w.tick();
+            let cmds: Vec<MotorCommand> = (0..MAX_ROBOTS as u8)
+                .map(|r| MotorCommand {
+                    header: Header::new(r as u32, 1, t),
+                    robot: r,
+                    mode: MotionMode::Velocity.tag(),
+                    vx: 0.3,
+                    vy: 0.2,
+                    ..Default::default()
+                })
+                .collect();
+            let frames = w.step(&cmds);
+            assert_eq!(frames.len(), MAX_ROBOTS);
+        }
+        assert_eq!(w.stats().invalid_commands, 0);
+        assert_eq!(w.stats().missing_commands, 0);
+        assert_eq!(w.status().robots as usize, MAX_ROBOTS);
+        assert!(w.robots().iter().all(|r| r.distance > 0.0 && r.pos.is_finite()));
     }
-    a
 }
