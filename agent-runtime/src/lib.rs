@@ -3,7 +3,8 @@
 //! and the coordinator. The control loop keeps its rate whatever the
 //! coordinator and the LLM are doing.
 //!
-//! Layers, innermost first: [`grid`]/[`nav`] (map, A*, follower),
+//! Layers, innermost first: [`grid`] (the shared `floorplan` grid, re-exported)
+//! and [`nav`] (A* from `floorplan`, smoothing, follower),
 //! [`executor`] (pure per-action state machine), [`agent::Agent`] (bus-free
 //! core an in-process driver calls per tick), [`runtime::AgentRuntime`] (the
 //! loop over the iceoryx2 bus, lockstep or realtime).
@@ -11,7 +12,7 @@
 pub mod agent;
 pub mod executor;
 pub mod explore;
-pub mod grid;
+pub use floorplan::grid;
 pub mod map;
 pub mod nav;
 pub mod rt;

@@ -1,11 +1,11 @@
-//! Occupancy grid of the building, built once from the latched `TaskBrief`.
+//! Occupancy grid of the building, built once from the latched `TaskBrief`
+//! (moved here from `agent-runtime`, unchanged, so the planner can share it).
 //!
 //! Walls are centred on room boundaries (`WALL_THICKNESS_M` thick) with door
 //! gaps cut out; furniture and closed-container footprints are obstacles.
 //! Every obstacle is inflated by the robot radius, so a path through free
 //! cells is a path for the robot's centre. Building allocates; queries never do.
 
-use iceoryx2_bb_container::vector::Vector;
 use shared_types::catalog;
 use shared_types::physical::{ROBOT_RADIUS_M, WALL_THICKNESS_M};
 use shared_types::{ClassId, TaskBrief};
@@ -71,7 +71,7 @@ impl Grid {
         if !(res.is_finite() && res > 0.01) {
             return Err(GridError::BadResolution(res));
         }
-        let rooms = brief.rooms.as_slice();
+        let rooms: &[shared_types::messages::RoomInfo] = &brief.rooms;
         if rooms.is_empty() {
             return Err(GridError::NoRooms);
         }
@@ -291,11 +291,11 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testkit::two_room_brief;
+    use crate::testmaps::two_rooms;
 
     #[test]
     fn walls_doors_and_inflation() {
-        let brief = two_room_brief();
+        let brief = two_rooms(true);
         let g = Grid::from_brief(&brief, 0.1, 0.02).unwrap();
         // Middle of a room is free; the shared wall at x = 5 is blocked away
         // from the door (door at y = 2).
@@ -307,5 +307,17 @@ mod tests {
         assert!(!g.is_free(g.cell_of(0.15, 2.0).unwrap()));
         // Outside the house.
         assert_eq!(g.flags_at(-5.0, -5.0), OUTSIDE);
+    }
+
+    #[test]
+    fn an_empty_brief_is_an_error_not_a_panic() {
+        assert_eq!(
+            Grid::from_brief(&TaskBrief::default(), 0.1, 0.0).unwrap_err(),
+            GridError::NoRooms
+        );
+        assert!(matches!(
+            Grid::from_brief(&two_rooms(true), f32::NAN, 0.0),
+            Err(GridError::BadResolution(_))
+        ));
     }
 }
