@@ -170,5 +170,9 @@ fn every_suite_house_hashes_as_recorded() {
             changed.push(format!("recorded `{old}`, now `{new}`"));
         }
     }
-    assert!(changed.is_empty(), "houses changed:\n{}", changed.join("\n"));
+    assert!(
+        changed.is_empty(),
+        "houses changed:\n{}",
+        changed.join("\n")
+    );
 }

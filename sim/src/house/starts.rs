@@ -150,7 +150,11 @@ mod tests {
             assert!(plan.grid.cell(*s).is_some_and(|c| plan.reach[c]));
         }
         for (i, s) in starts.iter().enumerate() {
-            assert!(starts[..i].iter().all(|t| t.distance(*s) >= START_SPACING_M));
+            assert!(
+                starts[..i]
+                    .iter()
+                    .all(|t| t.distance(*s) >= START_SPACING_M)
+            );
         }
         // More than the whole house holds: a `robots` error, not a panic.
         match robot_starts(&plan, 10_000) {

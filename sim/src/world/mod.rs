@@ -455,7 +455,6 @@ impl World {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -491,6 +490,10 @@ mod tests {
         assert_eq!(w.stats().invalid_commands, 0);
         assert_eq!(w.stats().missing_commands, 0);
         assert_eq!(w.status().robots as usize, MAX_ROBOTS);
-        assert!(w.robots().iter().all(|r| r.distance > 0.0 && r.pos.is_finite()));
+        assert!(
+            w.robots()
+                .iter()
+                .all(|r| r.distance > 0.0 && r.pos.is_finite())
+        );
     }
 }
