@@ -431,5 +431,3 @@ impl Drop for AbortOnDrop {
         self.0.abort();
     }
 }
-
-}

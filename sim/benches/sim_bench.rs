@@ -46,7 +46,7 @@ fn wander(world: &World, t: u64, out: &mut Vec<MotorCommand>) {
 
 fn main() {
     let n = 3000;
-    for robots in [2u8, 5] {
+    for robots in [2u8, 5, 16] {
         let mut w = big_world(robots);
         let objects = w.objects().len();
         let mut times = Vec::with_capacity(n);
