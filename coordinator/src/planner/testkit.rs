@@ -8,14 +8,14 @@ use shared_types::{
 };
 
 /// Class id by name (test data only).
-pub fn cls(name: &str) -> ClassId {
+pub(crate) fn cls(name: &str) -> ClassId {
     catalog::class_id(name).expect("class in catalogue")
 }
 
 /// Three rooms in a row (livingroom 0, kitchen 1, bedroom 2, each 5x5 m);
 /// a bed (0) in the bedroom, a fridge (1) in the kitchen, a dinnertable (2)
 /// in the livingroom; goal: `apples` apples and `pens` pens on the bed.
-pub fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> TaskBrief {
+pub(crate) fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> TaskBrief {
     let rooms: Vec<RoomInfo> = [RoomKind::Livingroom, RoomKind::Kitchen, RoomKind::Bedroom]
         .iter()
         .enumerate()
@@ -76,7 +76,7 @@ pub fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> TaskBrief 
 }
 
 /// A sighting of `id` (class `class`) lying in `room` at `(x, y)`.
-pub fn seen(id: u16, class: &str, room: u8, x: f32, y: f32) -> SeenObject {
+pub(crate) fn seen(id: u16, class: &str, room: u8, x: f32, y: f32) -> SeenObject {
     SeenObject {
         id,
         class: cls(class).0,
@@ -89,11 +89,11 @@ pub fn seen(id: u16, class: &str, room: u8, x: f32, y: f32) -> SeenObject {
 
 /// A report builder.
 #[derive(Clone, Debug)]
-pub struct Rep(pub AgentReport);
+pub(crate) struct Rep(pub(crate) AgentReport);
 
 impl Rep {
     /// Robot `robot` at tick `tick`, idle at `(x, y)` in `room`.
-    pub fn new(robot: u8, tick: u64, room: u8, x: f32, y: f32) -> Rep {
+    pub(crate) fn new(robot: u8, tick: u64, room: u8, x: f32, y: f32) -> Rep {
         Rep(AgentReport {
             header: Header {
                 tick,
@@ -118,7 +118,7 @@ impl Rep {
     }
 
     /// Status of command `seq`.
-    pub fn status(mut self, seq: u32, st: ActionStatus, reason: FailReason) -> Rep {
+    pub(crate) fn status(mut self, seq: u32, st: ActionStatus, reason: FailReason) -> Rep {
         self.0.command_seq = seq;
         self.0.status = st as u8;
         self.0.reason = reason as u8;
@@ -127,20 +127,20 @@ impl Rep {
     }
 
     /// Held objects.
-    pub fn held(mut self, a: Option<u16>, b: Option<u16>) -> Rep {
+    pub(crate) fn held(mut self, a: Option<u16>, b: Option<u16>) -> Rep {
         self.0.held = [a.unwrap_or(u16::MAX), b.unwrap_or(u16::MAX)];
         self
     }
 
     /// Adds sightings.
-    pub fn sees(mut self, s: &[SeenObject]) -> Rep {
+    pub(crate) fn sees(mut self, s: &[SeenObject]) -> Rep {
         self.0.sightings = s.try_into().expect("sightings fit");
         self.0.flags |= shared_types::report_flags::SIGHTINGS;
         self
     }
 
     /// Room finished exploring.
-    pub fn explored(mut self, room: u8) -> Rep {
+    pub(crate) fn explored(mut self, room: u8) -> Rep {
         self.0.explored_room = room;
         self
     }
