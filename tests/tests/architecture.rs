@@ -116,8 +116,9 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// A source file over this many lines mixes jobs, unless its header says
-/// why it is one (a line starting `//! One job:`).
+/// A source file whose code (its unit tests aside) is over this many lines
+/// mixes jobs, unless its header says why it is one (a line starting
+/// `//! One job:`).
 const MAX_LINES: usize = 650;
 
 #[test]
@@ -138,7 +139,11 @@ fn no_source_file_outgrows_one_job() {
             continue;
         }
         let text = std::fs::read_to_string(&f).unwrap();
-        let lines = text.lines().count();
+        // unit tests beside the code do not count: the rule is about code
+        let lines = text
+            .lines()
+            .position(|l| l.trim() == "#[cfg(test)]")
+            .unwrap_or_else(|| text.lines().count());
         let justified = text.lines().take(20).any(|l| l.starts_with("//! One job:"));
         if lines > MAX_LINES && !justified {
             too_long.push(format!("{} ({lines} lines)", f.display()));
