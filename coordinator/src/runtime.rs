@@ -470,17 +470,9 @@ impl Shell {
         if r >= self.robots {
             return;
         }
-        // A robot is idle from the first report that says it needs a command
-        // until a command goes out (counted at dispatch).
-        if matches!(
-            report.status(),
-            Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
-        ) && self.idle_since[r].is_none()
-        {
-            self.idle_since[r] = Some(report.header.tick);
-        }
         match self.clock {
             ClockMode::Realtime => {
+                self.mark_idle(&report);
                 let t0 = Instant::now();
                 self.tick = self.tick.max(report.header.tick);
                 self.planner.on_report(&report);
@@ -492,6 +484,23 @@ impl Shell {
                 self.pending[r].push_back(report);
                 self.pump_lockstep();
             }
+        }
+    }
+
+    /// A robot is idle from the first report that says it needs a command
+    /// until a command goes out (counted at dispatch). In lockstep this runs
+    /// when the report is applied in tick order, not when it arrives, so the
+    /// figure does not depend on arrival order.
+    fn mark_idle(&mut self, report: &AgentReport) {
+        let r = report.robot as usize;
+        if r < self.robots
+            && matches!(
+                report.status(),
+                Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
+            )
+            && self.idle_since[r].is_none()
+        {
+            self.idle_since[r] = Some(report.header.tick);
         }
     }
 
@@ -528,6 +537,7 @@ impl Shell {
                     .is_some_and(|m| m.header.tick == next)
                 {
                     if let Some(m) = self.pending[r].pop_front() {
+                        self.mark_idle(&m);
                         self.planner.on_report(&m);
                     }
                 }
