@@ -48,11 +48,20 @@ pub struct Counters {
     pub commands_stale: u64,
     /// Commands dropped by `validate()` (or addressed to another robot).
     pub commands_invalid: u64,
+    /// Commands whose `command_seq` jumped ahead by more than
+    /// [`MAX_SEQ_STEP`]: a forged or corrupt number that, once accepted,
+    /// would make every later genuine command look stale.
+    pub commands_implausible: u64,
     /// Reports built.
     pub reports: u64,
     /// The last validation error seen, for a rate-limited log.
     pub last_error: Option<WireError>,
 }
+
+/// The largest forward step of `command_seq` an agent accepts. The planner
+/// numbers one robot's commands consecutively (re-sends repeat a number), so
+/// a genuine jump is small; a huge one would take the robot out of the team.
+pub const MAX_SEQ_STEP: u32 = 1024;
 
 /// One robot's brain without the bus.
 #[derive(Debug)]
@@ -130,6 +139,19 @@ impl Agent {
         let valid = cmd.validate(&self.map.limits()).is_ok() && cmd.robot == self.robot.0;
         if !valid {
             self.counters.commands_invalid += 1;
+            return Verdict::Invalid;
+        }
+        let current = self.exec.command_seq();
+        if cmd.command_seq > current && cmd.command_seq - current > MAX_SEQ_STEP {
+            if self.counters.commands_implausible == 0 {
+                tracing::warn!(
+                    robot = self.robot.0,
+                    current,
+                    offered = cmd.command_seq,
+                    "dropped an ActionCommand whose command_seq jumps by more than {MAX_SEQ_STEP} (logged once; counted)"
+                );
+            }
+            self.counters.commands_implausible += 1;
             return Verdict::Invalid;
         }
         let v = self.exec.offer(cmd);

@@ -30,6 +30,24 @@ struct Args {
     /// Realtime: SCHED_FIFO priority of the loop (0 keeps the default scheduler).
     #[arg(long, default_value_t = 50)]
     rt_priority: i32,
+    /// Write the receive/drop counters (JSON) here when the loop stops, so
+    /// the launcher can put every dropped message into the episode's results.
+    #[arg(long)]
+    metrics: Option<std::path::PathBuf>,
+}
+
+/// The counters as a flat JSON object (numbers only, no serde needed).
+fn counters_json(c: &agent_runtime::Counters) -> String {
+    format!(
+        "{{\n  \"frames\": {},\n  \"frames_invalid\": {},\n  \"commands_accepted\": {},\n  \"commands_stale\": {},\n  \"commands_invalid\": {},\n  \"commands_implausible\": {},\n  \"reports\": {}\n}}\n",
+        c.frames,
+        c.frames_invalid,
+        c.commands_accepted,
+        c.commands_stale,
+        c.commands_invalid,
+        c.commands_implausible,
+        c.reports
+    )
 }
 
 fn main() -> anyhow::Result<()> {
@@ -42,6 +60,8 @@ fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     // Register SIGINT/SIGTERM before anything can block.
     let _ = shared_types::bus::shutdown_flag();
+    // Started by a launcher: stop when it is gone (no orphans).
+    shared_types::bus::exit_with_parent(Duration::from_secs(1));
     let run = RunId::new(&args.run_id)?;
     let robot = RobotId(args.robot);
     let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &format!("agent{}", args.robot))
@@ -62,8 +82,14 @@ fn main() -> anyhow::Result<()> {
         frames_invalid = c.frames_invalid,
         commands = c.commands_accepted,
         stale = c.commands_stale,
+        invalid = c.commands_invalid,
+        implausible = c.commands_implausible,
         loop_counters = ?rt.counters(),
         "agent stopped cleanly"
     );
+    if let Some(path) = &args.metrics {
+        std::fs::write(path, counters_json(&c))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
 }

@@ -154,7 +154,9 @@ fn bus_thread<S: Service>(
     let fail = |e: String| {
         let _ = to_loop.blocking_send(BusIn::Failed(e));
     };
-    let bus = match Bus::<S>::join(&run, "coordinator") {
+    // One coordinator per run: a second one (even a SIGSTOPped first one is
+    // alive) would double every command.
+    let bus = match Bus::<S>::join_unique(&run, "coordinator") {
         Ok(b) => b,
         Err(e) => return fail(e.to_string()),
     };
@@ -661,8 +663,12 @@ pub async fn run_coordinator_on<S: Service>(
                     }
                 }
                 Some(BusIn::Rejected(reason)) => {
-                    tracing::warn!("dropped an invalid message: {reason}");
-                    *shell.rejected.entry(reason.to_string()).or_default() += 1;
+                    let n = shell.rejected.entry(reason.to_string()).or_default();
+                    if *n == 0 {
+                        // Once per kind: a flood of forgeries must not flood the log.
+                        tracing::warn!("dropped an invalid message: {reason} (logged once per kind; all are counted in the results)");
+                    }
+                    *n += 1;
                 }
                 Some(BusIn::Brief(_)) => {}
                 Some(BusIn::Ready) => {

@@ -143,8 +143,19 @@ pub struct EpisodeResult {
     pub commands: u64,
     /// Commands sent again because a robot never took them up (lost messages).
     pub resent_commands: u64,
-    /// Messages dropped by validation.
+    /// Messages dropped by validation or plausibility checks, in every
+    /// process of the run (the sum of `rejected`).
     pub rejected_messages: u64,
+    /// Dropped messages by `process/kind` (`coordinator/<reason>`,
+    /// `agent0/commands-implausible`, `sim/invalid-commands`, ...).
+    #[serde(default)]
+    pub rejected: std::collections::BTreeMap<String, u64>,
+    /// Set when the coordinator's final `EpisodeStatus` and the HAL
+    /// provider's own metrics disagree (a forged or lost status): the result
+    /// then takes TR/SS/finished from the HAL provider and never claims a
+    /// success the provider did not report.
+    #[serde(default)]
+    pub inconsistent: Option<Inconsistency>,
     /// Per stage: answers, HTTP calls, valid JSON, repairs, fallbacks, retries.
     pub answers: std::collections::BTreeMap<
         coordinator::reasoner::Stage,
@@ -154,6 +165,12 @@ pub struct EpisodeResult {
     pub json_validity: f64,
     /// Horizon in frames.
     pub horizon: u32,
+    /// Goal units satisfied at the end (the numerator of TR).
+    #[serde(default)]
+    pub satisfied_units: u16,
+    /// Goal units of the task (the denominator of TR).
+    #[serde(default)]
+    pub total_units: u16,
     /// Episode wall time, seconds.
     pub wall_s: f64,
     /// `elhplan-rs <version>, schema <n>`.
@@ -162,7 +179,126 @@ pub struct EpisodeResult {
     pub error: Option<String>,
 }
 
+/// The outcome one side of an episode saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct SeenOutcome {
+    /// Goal units satisfied.
+    pub satisfied: u16,
+    /// Goal units in total.
+    pub total: u16,
+    /// Frame count at which every goal first held (SS), if it did.
+    pub finished_frame: Option<u32>,
+}
+
+/// Both sides of a disagreement between the coordinator and the HAL provider.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Inconsistency {
+    /// What the coordinator's final `EpisodeStatus` said.
+    pub coordinator: SeenOutcome,
+    /// What the sim wrote into `sim-metrics.json`; `None` if it wrote nothing.
+    pub sim: Option<SeenOutcome>,
+}
+
+/// The part of the sim's `sim-metrics.json` the launcher checks and reports.
+#[derive(Clone, Debug, Default, Deserialize)]
+struct SimMetricsFile {
+    satisfied: u16,
+    total: u16,
+    finished_frame: Option<u32>,
+    #[serde(default)]
+    invalid_commands: u64,
+}
+
+/// The counters an agent writes with `--metrics`.
+#[derive(Clone, Debug, Default, Deserialize)]
+struct AgentMetricsFile {
+    #[serde(default)]
+    frames_invalid: u64,
+    #[serde(default)]
+    commands_invalid: u64,
+    #[serde(default)]
+    commands_implausible: u64,
+}
+
 impl EpisodeResult {
+    /// Cross-checks this result (built from the coordinator's final status)
+    /// against the sim's own metrics file and adds the sim's and agents'
+    /// dropped-message counters. Call only for process-mode episodes, whose
+    /// sim writes `sim-metrics.json`.
+    pub(crate) fn check_against_hal(&mut self, out_dir: &std::path::Path, robots: u8) {
+        let seen = SeenOutcome {
+            satisfied: self.satisfied_units,
+            total: self.total_units,
+            finished_frame: self.finished.then_some(self.ss as u32),
+        };
+        let sim: Option<SimMetricsFile> = std::fs::read_to_string(out_dir.join("sim-metrics.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        let sim_seen = sim.as_ref().map(|m| SeenOutcome {
+            satisfied: m.satisfied,
+            total: m.total,
+            finished_frame: m.finished_frame,
+        });
+        if let Some(m) = &sim {
+            self.count_rejected("sim/invalid-commands", m.invalid_commands);
+        }
+        for r in 0..robots {
+            let path = out_dir.join(format!("agent{r}-metrics.json"));
+            let Some(a) = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|t| serde_json::from_str::<AgentMetricsFile>(&t).ok())
+            else {
+                continue;
+            };
+            self.count_rejected(&format!("agent{r}/frames-invalid"), a.frames_invalid);
+            self.count_rejected(&format!("agent{r}/commands-invalid"), a.commands_invalid);
+            self.count_rejected(
+                &format!("agent{r}/commands-implausible"),
+                a.commands_implausible,
+            );
+        }
+        if sim_seen == Some(seen) {
+            return;
+        }
+        tracing::error!(
+            coordinator = ?seen,
+            sim = ?sim_seen,
+            "the coordinator's final status disagrees with the sim's metrics; the result takes the sim's"
+        );
+        self.inconsistent = Some(Inconsistency {
+            coordinator: seen,
+            sim: sim_seen,
+        });
+        match sim_seen {
+            Some(m) => {
+                self.tr = if m.total == 0 {
+                    0.0
+                } else {
+                    m.satisfied as f64 / m.total as f64
+                };
+                self.satisfied_units = m.satisfied;
+                self.total_units = m.total;
+                self.finished = m.finished_frame.is_some();
+                self.ss = m.finished_frame.map_or(self.horizon as u64, u64::from);
+            }
+            None => {
+                self.satisfied_units = 0;
+                self.tr = 0.0;
+                self.finished = false;
+                self.ss = self.horizon as u64;
+            }
+        }
+    }
+
+    fn count_rejected(&mut self, key: &str, n: u64) {
+        if n > 0 {
+            *self.rejected.entry(key.to_string()).or_default() += n;
+            self.rejected_messages += n;
+        }
+    }
+
     /// A result for an episode that did not complete.
     pub fn failed(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
         EpisodeResult {
@@ -229,6 +365,14 @@ impl EpisodeResult {
             commands: o.commands,
             resent_commands: o.resent_commands,
             rejected_messages: o.rejected_messages.values().sum(),
+            rejected: o
+                .rejected_messages
+                .iter()
+                .map(|(k, v)| (format!("coordinator/{k}"), *v))
+                .collect(),
+            inconsistent: None,
+            satisfied_units: s.satisfied,
+            total_units: s.total,
             answers: o.answers.clone(),
             json_validity: {
                 let (n, ok) = o
@@ -297,7 +441,11 @@ pub async fn run_episode(
 ) -> EpisodeResult {
     let name = reasoner.name();
     let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
-    let result = run_inner(spec, bins, reasoner, progress, &run).await;
+    let mut children = Children::default();
+    let result = run_inner(spec, bins, reasoner, progress, &run, &mut children).await;
+    // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
+    // the run's files go; agents write their counters on the way out.
+    children.stop_all(Duration::from_secs(2)).await;
     if result.is_err() {
         // An aborted coordinator's bus thread notices within a poll period;
         // let it drop its ports before the files go, so iceoryx2 finds what
@@ -306,7 +454,11 @@ pub async fn run_episode(
     }
     bus::remove_run_files(&run);
     match result {
-        Ok(outcome) => EpisodeResult::from_outcome(spec, &name, &outcome),
+        Ok(outcome) => {
+            let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
+            r.check_against_hal(&spec.out_dir, spec.robots);
+            r
+        }
         Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
     }
 }
@@ -317,9 +469,15 @@ async fn run_inner(
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
     run: &RunId,
+    children: &mut Children,
 ) -> anyhow::Result<EpisodeOutcome> {
     std::fs::create_dir_all(&spec.out_dir)?;
-    let mut children = Children::default();
+    // A metrics file left by an earlier episode in the same directory must
+    // not vouch for this one.
+    let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
+    for r in 0..spec.robots {
+        let _ = std::fs::remove_file(spec.out_dir.join(format!("agent{r}-metrics.json")));
+    }
     let mut sim_args = vec![
         "--run-id".to_string(),
         run.to_string(),
@@ -381,6 +539,11 @@ async fn run_inner(
             r.to_string(),
             "--clock".into(),
             spec.clock.to_string(),
+            "--metrics".into(),
+            spec.out_dir
+                .join(format!("agent{r}-metrics.json"))
+                .display()
+                .to_string(),
         ];
         let log = spec.out_dir.join(format!("agent{r}.log"));
         children.spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))?;
@@ -394,11 +557,18 @@ async fn run_inner(
     tokio::pin!(coordinator);
     let deadline = tokio::time::sleep(spec.timeout);
     tokio::pin!(deadline);
+    // iceoryx2 creates some files group/world writable; tighten this run's
+    // once its services exist (ARCHITECTURE.md, safety).
+    let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
     let outcome = loop {
         tokio::select! {
             r = &mut coordinator => break r?,
             _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
             _ = tokio::time::sleep(Duration::from_millis(200)) => {
+                if restrict_at.is_some_and(|t| std::time::Instant::now() >= t) {
+                    restrict_at = None;
+                    bus::restrict_run_files(run);
+                }
                 if let Some((name, status)) = children.first_exited()
                     && !(name == "sim" && status.success())
                 {
@@ -411,8 +581,7 @@ async fn run_inner(
         }
     };
     // The sim writes its SVG and metrics after `done`, then exits.
-    children.wait_for("sim", Duration::from_secs(10));
-    children.stop_all(Duration::from_secs(2));
+    children.wait_for("sim", Duration::from_secs(10)).await;
     Ok(outcome)
 }
 

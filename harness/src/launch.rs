@@ -118,6 +118,86 @@ fn terminate(child: &Child) {
     }
 }
 
+/// The signal a child gets when the launcher dies (it stops cleanly on it).
+const DEATH_SIGNAL: libc::c_int = libc::SIGTERM;
+
+/// One request to the spawner thread.
+struct SpawnRequest {
+    cmd: Command,
+    reply: std::sync::mpsc::SyncSender<std::io::Result<Child>>,
+}
+
+/// The one thread that forks every child. `PR_SET_PDEATHSIG` fires when the
+/// *thread* that forked the child ends, not the process, and tokio retires
+/// idle blocking threads; so children are forked from a thread that lives
+/// as long as the launcher process (it is never joined and never returns
+/// while a sender exists, and the sender is a static).
+fn spawner() -> Option<&'static std::sync::mpsc::Sender<SpawnRequest>> {
+    static SPAWNER: std::sync::OnceLock<Option<std::sync::mpsc::Sender<SpawnRequest>>> =
+        std::sync::OnceLock::new();
+    SPAWNER
+        .get_or_init(|| {
+            let (tx, rx) = std::sync::mpsc::channel::<SpawnRequest>();
+            let started = std::thread::Builder::new()
+                .name("elhplan-spawner".into())
+                .spawn(move || {
+                    for SpawnRequest { mut cmd, reply } in rx {
+                        let _ = reply.send(cmd.spawn());
+                    }
+                });
+            match started {
+                Ok(_) => Some(tx),
+                Err(e) => {
+                    tracing::error!("cannot start the spawner thread: {e}");
+                    None
+                }
+            }
+        })
+        .as_ref()
+}
+
+/// Makes `cmd` die with the launcher: `PR_SET_PDEATHSIG` in the child, and
+/// a check that the launcher did not die before the prctl took effect.
+#[allow(unsafe_code)]
+fn die_with_launcher(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let launcher = std::process::id();
+    cmd.env(shared_types::bus::PARENT_PID_ENV, launcher.to_string());
+    // SAFETY: the closure runs in the forked child before exec, where only
+    // async-signal-safe calls are allowed: prctl(2) and getppid(2) are plain
+    // system calls, and the error path builds an io::Error from a raw errno
+    // without allocating. Nothing is borrowed from the parent's memory
+    // except the copied `launcher` integer.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, DEATH_SIGNAL as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The launcher may have died between fork and prctl: then we were
+            // already re-parented and no death signal will come.
+            if u32::try_from(libc::getppid()).ok() != Some(launcher) {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Spawns `cmd` on the spawner thread, so it dies with the launcher.
+fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
+    die_with_launcher(&mut cmd);
+    let Some(spawner) = spawner() else {
+        return Err(std::io::Error::other("no spawner thread"));
+    };
+    let (reply, answer) = std::sync::mpsc::sync_channel(1);
+    spawner
+        .send(SpawnRequest { cmd, reply })
+        .map_err(|_| std::io::Error::other("the spawner thread is gone"))?;
+    answer
+        .recv()
+        .map_err(|_| std::io::Error::other("the spawner thread did not answer"))?
+}
+
 /// The children of one run, stopped on drop.
 #[derive(Default)]
 pub struct Children {
@@ -125,7 +205,9 @@ pub struct Children {
 }
 
 impl Children {
-    /// Spawns `program args` with stdout discarded and stderr to `log`.
+    /// Spawns `program args` with stdout discarded and stderr to `log`. The
+    /// child is forked by the spawner thread with `PR_SET_PDEATHSIG`, so it
+    /// gets SIGTERM when the launcher dies, however it dies.
     pub fn spawn(
         &mut self,
         name: &str,
@@ -135,16 +217,21 @@ impl Children {
     ) -> Result<(), LaunchError> {
         let mut cmd = Command::new(program);
         cmd.args(args).stdin(Stdio::null()).stdout(Stdio::null());
-        match log.and_then(|p| std::fs::File::create(p).ok()) {
+        match log.and_then(|p| create_private(p).ok()) {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
         };
-        let child = cmd.spawn().map_err(|source| LaunchError::Spawn {
+        let child = spawn_supervised(cmd).map_err(|source| LaunchError::Spawn {
             name: name.to_string(),
             source,
         })?;
         self.procs.push((name.to_string(), child));
         Ok(())
+    }
+
+    /// Process ids of the children still held, by name.
+    pub fn pids(&self) -> Vec<(String, u32)> {
+        self.procs.iter().map(|(n, c)| (n.clone(), c.id())).collect()
     }
 
     /// The first child that has exited, with its status.
@@ -157,56 +244,101 @@ impl Children {
         None
     }
 
-    /// Waits up to `timeout` for the child named `name` to exit by itself.
-    pub fn wait_for(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
+    /// Waits up to `timeout` for the child named `name` to exit by itself,
+    /// without blocking the async runtime's thread.
+    pub async fn wait_for(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
         let start = Instant::now();
         let (_, child) = self.procs.iter_mut().find(|(n, _)| n == name)?;
         while start.elapsed() < timeout {
             if let Ok(Some(s)) = child.try_wait() {
                 return Some(s);
             }
-            std::thread::sleep(Duration::from_millis(10));
+            tokio::time::sleep(Duration::from_millis(10)).await;
         }
         None
     }
 
-    /// SIGTERM to all, SIGKILL after `grace`, then reap.
-    pub fn stop_all(&mut self, grace: Duration) {
-        for (_, child) in &self.procs {
-            if let Ok(None) = child_status(child) {
+    /// SIGTERM to all, SIGKILL after `grace`, then reap; waits with
+    /// `tokio::time::sleep`, never blocking the runtime's thread.
+    pub async fn stop_all(&mut self, grace: Duration) {
+        for (_, child) in &mut self.procs {
+            if let Ok(None) = child.try_wait() {
                 terminate(child);
             }
         }
         let start = Instant::now();
-        for (_, child) in &mut self.procs {
-            while start.elapsed() < grace {
-                if let Ok(Some(_)) = child.try_wait() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if let Ok(None) = child.try_wait() {
-                let _ = child.kill();
-            }
-            let _ = child.wait();
+        while start.elapsed() < grace && !self.all_exited() {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        self.kill_rest();
+        while !self.all_exited() && start.elapsed() < grace + Duration::from_secs(2) {
+            tokio::time::sleep(Duration::from_millis(5)).await;
         }
         self.procs.clear();
     }
+
+    fn all_exited(&mut self) -> bool {
+        self.procs
+            .iter_mut()
+            .all(|(_, c)| !matches!(c.try_wait(), Ok(None)))
+    }
+
+    fn kill_rest(&mut self) {
+        for (_, child) in &mut self.procs {
+            if let Ok(None) = child.try_wait() {
+                let _ = child.kill();
+            }
+        }
+    }
 }
 
-fn child_status(child: &Child) -> std::io::Result<Option<ExitStatus>> {
-    // try_wait needs &mut; a zero-signal probe needs no reaping.
-    #[allow(unsafe_code)]
-    let alive = i32::try_from(child.id()).is_ok_and(|pid| unsafe { libc::kill(pid, 0) } == 0);
-    Ok(if alive {
-        None
-    } else {
-        Some(ExitStatus::default())
-    })
+/// Creates (truncates) a log file readable by its owner only.
+fn create_private(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)?;
+    // An existing file keeps its old mode under `mode()`; tighten it.
+    f.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+    Ok(f)
 }
 
 impl Drop for Children {
+    /// A dropped (cancelled or failed) episode: SIGTERM now, and a helper
+    /// thread kills what is left after 2 s and reaps, so the caller (often a
+    /// tokio worker) never blocks.
     fn drop(&mut self) {
-        self.stop_all(Duration::from_secs(2));
+        if self.procs.is_empty() {
+            return;
+        }
+        for (_, child) in &mut self.procs {
+            if let Ok(None) = child.try_wait() {
+                terminate(child);
+            }
+        }
+        let mut procs = std::mem::take(&mut self.procs);
+        let reaper = std::thread::Builder::new()
+            .name("elhplan-reaper".into())
+            .spawn(move || {
+                let start = Instant::now();
+                for (_, child) in &mut procs {
+                    while start.elapsed() < Duration::from_secs(2) {
+                        if !matches!(child.try_wait(), Ok(None)) {
+                            break;
+                        }
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                    if let Ok(None) = child.try_wait() {
+                        let _ = child.kill();
+                    }
+                    let _ = child.wait();
+                }
+            });
+        if let Err(e) = reaper {
+            tracing::warn!("cannot start a reaper thread ({e}); children get SIGKILL");
+        }
     }
 }

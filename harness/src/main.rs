@@ -37,6 +37,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Only the coordinator, joining a run whose sim/bridge and agents run elsewhere.
     Coordinate(CoordinateArgs),
+    /// Remove what dead runs left in /tmp/iceoryx2 and /dev/shm (`elh_*`);
+    /// a run with a live node keeps every file.
+    Clean,
 }
 
 #[derive(Args)]
@@ -201,12 +204,42 @@ async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Removes dead runs' files; says what it did when asked to (`clean`).
+fn clean_dead_runs(verbose: bool) {
+    let r = shared_types::bus::clean_dead_runs();
+    if verbose {
+        println!(
+            "removed {} files of {} dead runs; {} live runs left alone",
+            r.removed_files,
+            r.removed_runs.len(),
+            r.live_runs.len()
+        );
+        for p in &r.live_runs {
+            println!("live: {p}");
+        }
+    } else if r.removed_files > 0 {
+        tracing::info!(
+            files = r.removed_files,
+            runs = r.removed_runs.len(),
+            "removed what dead runs left"
+        );
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     init_tracing();
     // Our own SIGINT/SIGTERM handling: loops see the flag and stop cleanly,
     // children are stopped and the run's shared memory removed.
     let _ = shared_types::bus::shutdown_flag();
     let cli = Cli::parse();
+    match cli.command {
+        Command::Clean => {
+            clean_dead_runs(true);
+            return Ok(());
+        }
+        Command::Run(_) | Command::Bench(_) => clean_dead_runs(false),
+        Command::Coordinate(_) => {}
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -216,6 +249,7 @@ fn main() -> anyhow::Result<()> {
             Command::Run(a) => cmd_run(a).await,
             Command::Bench(a) => bench::cmd_bench(a).await,
             Command::Coordinate(a) => cmd_coordinate(a).await,
+            Command::Clean => Ok(()),
         }
     })
 }

@@ -136,6 +136,8 @@ fn main() -> Result<()> {
         grace: Duration::from_millis(args.grace_ms),
     };
     let shutdown = shutdown_flag();
+    // Started by a launcher: stop when it is gone (no orphans).
+    shared_types::bus::exit_with_parent(Duration::from_secs(1));
     tracing::info!(run = %run, task = %spec.name, robots = spec.robots, "serving the HAL");
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
     let metrics = server.run(&shutdown)?;

@@ -1,9 +1,15 @@
-//! A run's files on disk: dead nodes' leftovers, removal and counting.
-//! Everything a run creates carries its prefix, so it can go as a set.
+//! A run's files on disk: dead nodes' leftovers, liveness, removal, counting
+//! and permissions. Everything a run creates carries its prefix, so it can go
+//! as a set; a run is *live* while any of its nodes is alive, and nothing
+//! here removes a file of a live run.
 
 use super::{RunId, run_config};
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::{Path as StdPath, PathBuf};
+
+/// Every run's iceoryx2 prefix starts with this (see [`RunId::prefix`]).
+pub const RUN_PREFIX: &str = "elh_";
 
 /// Removes the resources of dead nodes under this config (a SIGKILLed
 /// process leaves its node and ports behind). Returns how many were removed.
@@ -28,46 +34,75 @@ pub fn remove_dead_nodes<S: Service>(config: &Config) -> usize {
     removed
 }
 
+/// The nodes of a run that are not known to be dead, by name. A node whose
+/// state cannot be read (another user's, or one half created) counts as
+/// alive: cleanup must never take a live run's files.
+pub fn live_nodes<S: Service>(config: &Config) -> Vec<LiveNode> {
+    let mut live = Vec::new();
+    let listed = Node::<S>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) => {
+                let (name, pid) = view.details().as_ref().map_or((String::new(), 0), |d| {
+                    (d.name().as_str().to_string(), d.process_id().value())
+                });
+                live.push(LiveNode {
+                    id: Some(*view.id()),
+                    name,
+                    pid,
+                    known: true,
+                });
+            }
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => live.push(LiveNode {
+                id: Some(id),
+                name: String::new(),
+                pid: 0,
+                known: false,
+            }),
+            NodeState::Dead(_) => {}
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!("cannot list nodes: {e:?}");
+        // Unknown means alive: an unreadable node directory is not ours to clear.
+        live.push(LiveNode {
+            id: None,
+            name: String::new(),
+            pid: 0,
+            known: false,
+        });
+    }
+    live
+}
+
+/// A node that is alive (or whose state could not be read).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LiveNode {
+    /// iceoryx2's id of the node, when listed.
+    pub id: Option<iceoryx2::identifiers::UniqueNodeId>,
+    /// The node's name (`coordinator`, `sim`, `agent0`, ...); empty if unknown.
+    pub name: String,
+    /// Its process id; 0 if unknown.
+    pub pid: i32,
+    /// `false` when iceoryx2 could not tell whether the node lives.
+    pub known: bool,
+}
+
+/// Whether any node of `run` is alive (the run's files are then in use).
+pub fn run_is_live(run: &RunId) -> bool {
+    !live_nodes::<ipc::Service>(&run_config(run)).is_empty()
+}
+
 /// Directories where iceoryx2 keeps a run's files.
 fn resource_dirs(config: &Config) -> Vec<PathBuf> {
     let root = PathBuf::from(config.global.root_path().to_string());
     vec![root, PathBuf::from("/dev/shm")]
 }
 
-fn remove_matching(dir: &StdPath, prefix: &str, removed: &mut usize) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let Ok(kind) = entry.file_type() else {
-            continue;
-        };
-        if kind.is_dir() {
-            remove_matching(&path, prefix, removed);
-        } else if name.starts_with(prefix) && std::fs::remove_file(&path).is_ok() {
-            *removed += 1;
-        }
-    }
-}
-
-/// Removes every file of a run (call after all its processes ended, or to
-/// clean up after a crashed run). Returns how many files were removed.
-pub fn remove_run_files(run: &RunId) -> usize {
-    let config = run_config(run);
-    remove_dead_nodes::<ipc::Service>(&config);
-    let mut removed = 0;
-    for dir in resource_dirs(&config) {
-        remove_matching(&dir, &run.prefix(), &mut removed);
-    }
-    removed
-}
-
-/// Counts the files a run still has on disk (tests use it to prove cleanup).
-pub fn count_run_files(run: &RunId) -> usize {
-    fn count(dir: &StdPath, prefix: &str, n: &mut usize) {
+/// Calls `f` on every file (recursively) under the resource dirs whose name
+/// starts with `prefix`.
+fn for_each_file(prefix: &str, f: &mut dyn FnMut(&StdPath)) {
+    fn walk(dir: &StdPath, prefix: &str, f: &mut dyn FnMut(&StdPath)) {
         let Ok(entries) = std::fs::read_dir(dir) else {
             return;
         };
@@ -75,17 +110,170 @@ pub fn count_run_files(run: &RunId) -> usize {
             let Ok(kind) = entry.file_type() else {
                 continue;
             };
+            let path = entry.path();
             if kind.is_dir() {
-                count(&entry.path(), prefix, n);
+                walk(&path, prefix, f);
             } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-                *n += 1;
+                f(&path);
             }
         }
     }
-    let config = run_config(run);
-    let mut n = 0;
-    for dir in resource_dirs(&config) {
-        count(&dir, &run.prefix(), &mut n);
+    for dir in resource_dirs(&Config::default()) {
+        walk(&dir, prefix, f);
     }
-    n
+}
+
+/// The paths of every file of a run, for tests and for `elhplan clean`.
+pub fn run_files(run: &RunId) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for_each_file(&run.prefix(), &mut |p| out.push(p.to_path_buf()));
+    out.sort();
+    out
+}
+
+/// Removes every file of a run (call after all its processes ended, or to
+/// clean up after a crashed run). Returns how many files were removed.
+/// Refuses (returns 0) while a node of the run is alive.
+pub fn remove_run_files(run: &RunId) -> usize {
+    let config = run_config(run);
+    remove_dead_nodes::<ipc::Service>(&config);
+    if !live_nodes::<ipc::Service>(&config).is_empty() {
+        tracing::debug!(run = %run, "run still has live nodes; its files stay");
+        return 0;
+    }
+    let mut removed = 0;
+    for_each_file(&run.prefix(), &mut |p| {
+        if std::fs::remove_file(p).is_ok() {
+            removed += 1;
+        }
+    });
+    removed
+}
+
+/// Counts the files a run still has on disk (tests use it to prove cleanup).
+pub fn count_run_files(run: &RunId) -> usize {
+    run_files(run).len()
+}
+
+/// What [`clean_dead_runs`] did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct CleanReport {
+    /// Prefixes whose files were removed (runs with no live node).
+    pub removed_runs: Vec<String>,
+    /// Files removed.
+    pub removed_files: usize,
+    /// Prefixes left alone because a node of theirs is alive.
+    pub live_runs: Vec<String>,
+}
+
+/// The config of a raw prefix (as found on disk), if iceoryx2 accepts it.
+fn prefix_config(prefix: &str) -> Option<Config> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(prefix.as_bytes()).ok()?;
+    Some(config)
+}
+
+/// The candidate run prefixes a file name could belong to. A run id maps
+/// `-` to `_`, so `elh_a_b_x` may be run `a` or run `a-b`; every split is a
+/// candidate and a file goes only if none of them is live.
+fn candidate_prefixes(name: &str) -> Vec<String> {
+    let Some(rest) = name.strip_prefix(RUN_PREFIX) else {
+        return Vec::new();
+    };
+    rest.char_indices()
+        .filter(|(i, c)| *c == '_' && *i > 0)
+        .map(|(i, _)| format!("{RUN_PREFIX}{}", &rest[..=i]))
+        .filter(|p| p.len() <= RUN_PREFIX.len() + 25)
+        .collect()
+}
+
+/// Removes what dead runs left behind: dead nodes' resources, then every
+/// `elh_` file none of whose candidate runs has a live node. A parallel run
+/// that is alive keeps all its files.
+pub fn clean_dead_runs() -> CleanReport {
+    use std::collections::{BTreeMap, BTreeSet};
+    let mut files: Vec<(PathBuf, Vec<String>)> = Vec::new();
+    let mut prefixes = BTreeSet::new();
+    for_each_file(RUN_PREFIX, &mut |p| {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let cands = candidate_prefixes(&name);
+        prefixes.extend(cands.iter().cloned());
+        files.push((p.to_path_buf(), cands));
+    });
+    let mut live: BTreeMap<String, bool> = BTreeMap::new();
+    for p in &prefixes {
+        let is_live = match prefix_config(p) {
+            Some(config) => {
+                remove_dead_nodes::<ipc::Service>(&config);
+                !live_nodes::<ipc::Service>(&config).is_empty()
+            }
+            None => true,
+        };
+        live.insert(p.clone(), is_live);
+    }
+    let mut report = CleanReport::default();
+    let mut removed = BTreeSet::new();
+    for (path, cands) in files {
+        let held = cands.is_empty() || cands.iter().any(|c| live.get(c) != Some(&false));
+        if held {
+            continue;
+        }
+        if std::fs::remove_file(&path).is_ok() {
+            report.removed_files += 1;
+            if let Some(c) = cands.last() {
+                removed.insert(c.clone());
+            }
+        }
+    }
+    report.removed_runs = removed.into_iter().collect();
+    report.live_runs = live
+        .into_iter()
+        .filter(|(p, l)| *l && !report.removed_runs.contains(p))
+        .map(|(p, _)| p)
+        .collect();
+    report
+}
+
+/// Tightens a live run's files to owner-only (0600 files; iceoryx2 creates
+/// some shared ones group/world accessible, see ARCHITECTURE.md's safety
+/// section). Only files of `run` owned by this user are touched. Returns how
+/// many modes were changed.
+pub fn restrict_run_files(run: &RunId) -> usize {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    // Our uid without libc: the owner of our own /proc entry.
+    let me = std::fs::metadata("/proc/self").map(|m| m.uid()).ok();
+    let mut changed = 0;
+    for_each_file(&run.prefix(), &mut |p| {
+        let Ok(meta) = std::fs::symlink_metadata(p) else {
+            return;
+        };
+        if Some(meta.uid()) != me || !meta.file_type().is_file() {
+            return;
+        }
+        let mode = meta.permissions().mode() & 0o777;
+        let tight = mode & 0o700;
+        if mode != tight
+            && std::fs::set_permissions(p, std::fs::Permissions::from_mode(tight)).is_ok()
+        {
+            changed += 1;
+        }
+    });
+    changed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn candidates_cover_every_split() {
+        assert_eq!(
+            candidate_prefixes("elh_a_b_1f2"),
+            vec!["elh_a_".to_string(), "elh_a_b_".to_string()]
+        );
+        assert!(candidate_prefixes("other_a_").is_empty());
+    }
 }

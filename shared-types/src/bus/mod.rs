@@ -15,11 +15,16 @@ mod services;
 mod signals;
 
 pub use bundles::{AgentPorts, HalPorts, PlannerPorts};
-pub use files::{count_run_files, remove_dead_nodes, remove_run_files};
+pub use files::{
+    CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes,
+    remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,
+};
 pub use ports::{Rx, Tx, WaitPoint, Waker};
 pub use run::{RunId, run_config};
 pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, TOPOLOGY, Topic, Topology};
-pub use signals::{request_shutdown, shutdown_flag, shutdown_requested};
+pub use signals::{
+    PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
+};
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -58,6 +63,29 @@ pub enum BusError {
         service: String,
         /// iceoryx2's reason.
         reason: String,
+    },
+    /// The service exists with settings other than the service table's:
+    /// someone else created it first (a squatter, or a process of another
+    /// build). Using it would break the one-writer-per-service guarantee.
+    #[error("service `{service}` was created with other settings than the table's: {mismatch}")]
+    Mismatch {
+        /// Service name.
+        service: String,
+        /// What differs, `field: found X, table says Y`.
+        mismatch: String,
+    },
+    /// A node of a singleton role (the coordinator) is already alive on the
+    /// run; a second one would double every command.
+    #[error(
+        "another `{name}` (pid {pid}) is alive on run `{run}`; stop it first (a stopped, SIGSTOPped process counts as alive)"
+    )]
+    Duplicate {
+        /// Node name.
+        name: String,
+        /// The run.
+        run: String,
+        /// The other node's pid (0 if unknown).
+        pid: i32,
     },
     /// Sending failed (no memory left to loan, or the connection broke).
     #[error("send on `{service}` failed: {reason}")]
@@ -112,6 +140,34 @@ impl<S: Service> Bus<S> {
         })
     }
 
+    /// Joins a run as its only node named `name` (the coordinator): refuses
+    /// with [`BusError::Duplicate`] when another node of that name is alive
+    /// on the run, before or right after this node is created (two starting
+    /// at once both refuse, which is safe).
+    pub fn join_unique(run: &RunId, name: &str) -> Result<Bus<S>, BusError> {
+        let config = run_config(run);
+        remove_dead_nodes::<S>(&config);
+        let other = |bus: Option<&Bus<S>>| {
+            live_nodes::<S>(&config)
+                .into_iter()
+                .find(|n| n.name == name && bus.is_none_or(|b| n.id != Some(*b.node.id())))
+        };
+        let duplicate = |n: LiveNode| BusError::Duplicate {
+            name: name.to_string(),
+            run: run.to_string(),
+            pid: n.pid,
+        };
+        if let Some(n) = other(None) {
+            return Err(duplicate(n));
+        }
+        let bus = Self::join(run, name)?;
+        // Another process may have passed the first check at the same time.
+        if let Some(n) = other(Some(&bus)) {
+            return Err(duplicate(n));
+        }
+        Ok(bus)
+    }
+
     /// The run this bus belongs to.
     pub fn run(&self) -> &RunId {
         &self.run
@@ -149,6 +205,22 @@ impl<S: Service> Bus<S> {
             .max_nodes(def.max_nodes())
             .open_or_create()
             .map_err(|e| err(format!("{e:?}")))?;
+        let sc = factory.static_config();
+        check_settings(
+            &name,
+            &[
+                ("max publishers", sc.max_publishers(), def.max_writers()),
+                ("max subscribers", sc.max_subscribers(), def.max_readers()),
+                ("max nodes", sc.max_nodes(), def.max_nodes()),
+                ("history", sc.history_size(), qos.history),
+                ("subscriber buffer", sc.subscriber_max_buffer_size(), qos.buffer),
+                (
+                    "safe overflow",
+                    usize::from(sc.has_safe_overflow()),
+                    usize::from(qos.safe_overflow),
+                ),
+            ],
+        )?;
         Ok((factory, name))
     }
 
@@ -255,6 +327,15 @@ impl<S: Service> Bus<S> {
             .max_nodes(def.max_nodes())
             .open_or_create()
             .map_err(|e| err(format!("{e:?}")))?;
+        let sc = factory.static_config();
+        check_settings(
+            &name,
+            &[
+                ("max notifiers", sc.max_notifiers(), def.max_writers()),
+                ("max listeners", sc.max_listeners(), def.max_readers()),
+                ("max nodes", sc.max_nodes(), def.max_nodes()),
+            ],
+        )?;
         Ok((factory, name))
     }
 
@@ -284,6 +365,26 @@ impl<S: Service> Bus<S> {
                 reason: format!("{e:?}"),
             })?;
         Ok(WaitPoint::new(listener, service))
+    }
+}
+
+/// Compares a service's static settings `(field, found, table)` with the
+/// table's. iceoryx2 only checks that an existing service admits *at least*
+/// what the opener asks for, so a squatter that created the service with room
+/// for more writers would otherwise go unnoticed.
+fn check_settings(service: &str, fields: &[(&str, usize, usize)]) -> Result<(), BusError> {
+    let diffs: Vec<String> = fields
+        .iter()
+        .filter(|(_, found, want)| found != want)
+        .map(|(field, found, want)| format!("{field}: found {found}, table says {want}"))
+        .collect();
+    if diffs.is_empty() {
+        Ok(())
+    } else {
+        Err(BusError::Mismatch {
+            service: service.to_string(),
+            mismatch: diffs.join("; "),
+        })
     }
 }
 
@@ -327,6 +428,47 @@ mod tests {
             assert_eq!(ticks, vec![0, 1, 2]);
             assert!(rx.latest().unwrap().is_none());
         }
+        remove_run_files(&run);
+        assert_eq!(count_run_files(&run), 0);
+    }
+
+    #[test]
+    fn a_service_created_with_other_limits_is_refused() {
+        let run = RunId::fresh("squat");
+        let bus = Bus::<local::Service>::join(&run, "squatter").unwrap();
+        let name = Topic::Status.service_name(&run);
+        let def = Topic::Status.def();
+        let qos = def.qos();
+        // The squatter creates the status service with room for 8 writers.
+        let _squat = bus
+            .node()
+            .service_builder(&ServiceName::new(&name).unwrap())
+            .publish_subscribe::<crate::EpisodeStatus>()
+            .subscriber_max_buffer_size(qos.buffer)
+            .history_size(qos.history)
+            .enable_safe_overflow(qos.safe_overflow)
+            .max_publishers(8)
+            .max_subscribers(def.max_readers())
+            .max_nodes(def.max_nodes())
+            .create()
+            .unwrap();
+        let err = bus
+            .subscriber::<crate::EpisodeStatus>(Topic::Status)
+            .unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, BusError::Mismatch { .. }), "{text}");
+        assert!(text.contains(&name) && text.contains("max publishers: found 8"), "{text}");
+    }
+
+    #[test]
+    fn a_second_coordinator_is_refused() {
+        let run = RunId::fresh("dup");
+        let first = Bus::<ipc::Service>::join_unique(&run, "coordinator").unwrap();
+        let second = Bus::<ipc::Service>::join_unique(&run, "coordinator");
+        assert!(matches!(second, Err(BusError::Duplicate { .. })), "{second:?}");
+        drop(first);
+        let third = Bus::<ipc::Service>::join_unique(&run, "coordinator").unwrap();
+        drop(third);
         remove_run_files(&run);
         assert_eq!(count_run_files(&run), 0);
     }
