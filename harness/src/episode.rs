@@ -446,11 +446,12 @@ pub async fn run_episode(
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
     // the run's files go; agents write their counters on the way out.
     children.stop_all(Duration::from_secs(2)).await;
-    if result.is_err() {
-        // An aborted coordinator's bus thread notices within a poll period;
-        // let it drop its ports before the files go, so iceoryx2 finds what
-        // it expects to remove.
-        tokio::time::sleep(Duration::from_millis(100)).await;
+    // An aborted coordinator's bus thread notices within a poll period; let
+    // it drop its node before the files go (files of a run with a live node
+    // are never removed; the next `run` or `elhplan clean` takes them).
+    let start = std::time::Instant::now();
+    while bus::run_is_live(&run) && start.elapsed() < Duration::from_secs(1) {
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
     bus::remove_run_files(&run);
     match result {

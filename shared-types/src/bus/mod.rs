@@ -452,9 +452,9 @@ mod tests {
             .max_nodes(def.max_nodes())
             .create()
             .unwrap();
-        let err = bus
-            .subscriber::<crate::EpisodeStatus>(Topic::Status)
-            .unwrap_err();
+        let Err(err) = bus.subscriber::<crate::EpisodeStatus>(Topic::Status) else {
+            panic!("a squatted service was accepted");
+        };
         let text = err.to_string();
         assert!(matches!(err, BusError::Mismatch { .. }), "{text}");
         assert!(text.contains(&name) && text.contains("max publishers: found 8"), "{text}");
