@@ -118,8 +118,12 @@ fn terminate(child: &Child) {
     }
 }
 
-/// The signal a child gets when the launcher dies (it stops cleanly on it).
-const DEATH_SIGNAL: libc::c_int = libc::SIGTERM;
+/// The signal a child gets when the launcher dies. SIGKILL, not SIGTERM: a
+/// child in the middle of something slow (a debug build symbolising an error
+/// backtrace took 3 s) must still be gone within a second; what it leaves
+/// on disk belongs to a dead run, which the next `run` or `elhplan clean`
+/// removes.
+const DEATH_SIGNAL: libc::c_int = libc::SIGKILL;
 
 /// One request to the spawner thread.
 struct SpawnRequest {
@@ -207,7 +211,7 @@ pub struct Children {
 impl Children {
     /// Spawns `program args` with stdout discarded and stderr to `log`. The
     /// child is forked by the spawner thread with `PR_SET_PDEATHSIG`, so it
-    /// gets SIGTERM when the launcher dies, however it dies.
+    /// gets SIGKILL when the launcher dies, however it dies.
     pub fn spawn(
         &mut self,
         name: &str,
@@ -338,7 +342,7 @@ impl Drop for Children {
                 }
             });
         if let Err(e) = reaper {
-            tracing::warn!("cannot start a reaper thread ({e}); children get SIGKILL");
+            tracing::warn!("cannot start a reaper thread ({e}); the children had SIGTERM");
         }
     }
 }

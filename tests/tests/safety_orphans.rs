@@ -61,6 +61,9 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
             "2",
             "--robots",
             "2",
+            // Realtime: the episode is still running when the launcher dies.
+            "--clock",
+            "realtime",
             "--quiet",
             "--timeout-s",
             "120",

@@ -123,6 +123,25 @@ fn for_each_file(prefix: &str, f: &mut dyn FnMut(&StdPath)) {
     }
 }
 
+/// Removes a file and then its directory if that is a node's directory
+/// (named by the node id, all digits) left empty: nothing else can be
+/// created in it, node ids are unique.
+fn remove_file_and_node_dir(path: &StdPath) -> bool {
+    if std::fs::remove_file(path).is_err() {
+        return false;
+    }
+    if let Some(dir) = path.parent()
+        && dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+    {
+        // Fails (and is meant to) while other files are in it.
+        let _ = std::fs::remove_dir(dir);
+    }
+    true
+}
+
 /// The paths of every file of a run, for tests and for `elhplan clean`.
 pub fn run_files(run: &RunId) -> Vec<PathBuf> {
     let mut out = Vec::new();
@@ -143,7 +162,7 @@ pub fn remove_run_files(run: &RunId) -> usize {
     }
     let mut removed = 0;
     for_each_file(&run.prefix(), &mut |p| {
-        if std::fs::remove_file(p).is_ok() {
+        if remove_file_and_node_dir(p) {
             removed += 1;
         }
     });
@@ -221,7 +240,7 @@ pub fn clean_dead_runs() -> CleanReport {
         if held {
             continue;
         }
-        if std::fs::remove_file(&path).is_ok() {
+        if remove_file_and_node_dir(&path) {
             report.removed_files += 1;
             if let Some(c) = cands.last() {
                 removed.insert(c.clone());
