@@ -9,7 +9,13 @@ use agent_runtime::{Agent, AgentConfig, Verdict};
 use shared_types::{Action, ActionCommand, Header, RobotId};
 
 fn cmd(seq: u32) -> ActionCommand {
-    ActionCommand::new(Header::new(u32::MAX, seq as u64, 0), 0, seq, 1, &Action::Wait)
+    ActionCommand::new(
+        Header::new(u32::MAX, seq as u64, 0),
+        0,
+        seq,
+        1,
+        &Action::Wait,
+    )
 }
 
 #[test]
@@ -18,10 +24,16 @@ fn a_command_seq_far_ahead_is_dropped_and_counted() {
     let mut agent = Agent::new(RobotId(0), &brief, AgentConfig::default()).unwrap();
     assert_eq!(agent.offer_command(&cmd(1)), Verdict::Accepted);
     assert_eq!(agent.offer_command(&cmd(0xFFFF_FF00)), Verdict::Invalid);
-    assert_eq!(agent.offer_command(&cmd(2 + MAX_SEQ_STEP)), Verdict::Invalid);
+    assert_eq!(
+        agent.offer_command(&cmd(2 + MAX_SEQ_STEP)),
+        Verdict::Invalid
+    );
     assert_eq!(agent.counters().commands_implausible, 2);
     // The genuine sequence goes on.
     assert_eq!(agent.offer_command(&cmd(2)), Verdict::Accepted);
-    assert_eq!(agent.offer_command(&cmd(2 + MAX_SEQ_STEP)), Verdict::Accepted);
+    assert_eq!(
+        agent.offer_command(&cmd(2 + MAX_SEQ_STEP)),
+        Verdict::Accepted
+    );
     assert_eq!(agent.executor().command_seq(), 2 + MAX_SEQ_STEP);
 }

@@ -174,7 +174,14 @@ fn die_with_launcher(cmd: &mut Command) {
     // except the copied `launcher` integer.
     unsafe {
         cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, DEATH_SIGNAL as libc::c_ulong, 0, 0, 0) != 0 {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                DEATH_SIGNAL as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
                 return Err(std::io::Error::last_os_error());
             }
             // The launcher may have died between fork and prctl: then we were
@@ -235,7 +242,10 @@ impl Children {
 
     /// Process ids of the children still held, by name.
     pub fn pids(&self) -> Vec<(String, u32)> {
-        self.procs.iter().map(|(n, c)| (n.clone(), c.id())).collect()
+        self.procs
+            .iter()
+            .map(|(n, c)| (n.clone(), c.id()))
+            .collect()
     }
 
     /// The first child that has exited, with its status.

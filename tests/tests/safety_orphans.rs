@@ -82,7 +82,10 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
     let start = Instant::now();
     let procs = loop {
         let p = run_processes(&needle);
-        let agents = p.iter().filter(|(_, prog, _)| prog == "elhplan-agent").count();
+        let agents = p
+            .iter()
+            .filter(|(_, prog, _)| prog == "elhplan-agent")
+            .count();
         if agents == 2 && p.iter().any(|(_, prog, _)| prog == "elhplan-sim") {
             break p;
         }
@@ -132,7 +135,9 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
     // A second, live run: a node of this test with a publisher.
     let live = RunId::fresh("live");
     let bus = Bus::<ipc::Service>::join(&live, "holder").unwrap();
-    let _tx = bus.publisher::<SensorFrame>(Topic::Sensor(RobotId(0))).unwrap();
+    let _tx = bus
+        .publisher::<SensorFrame>(Topic::Sensor(RobotId(0)))
+        .unwrap();
     let live_files = bus::count_run_files(&live);
     assert!(live_files > 0);
 

@@ -213,7 +213,11 @@ impl<S: Service> Bus<S> {
                 ("max subscribers", sc.max_subscribers(), def.max_readers()),
                 ("max nodes", sc.max_nodes(), def.max_nodes()),
                 ("history", sc.history_size(), qos.history),
-                ("subscriber buffer", sc.subscriber_max_buffer_size(), qos.buffer),
+                (
+                    "subscriber buffer",
+                    sc.subscriber_max_buffer_size(),
+                    qos.buffer,
+                ),
                 (
                     "safe overflow",
                     usize::from(sc.has_safe_overflow()),
@@ -457,7 +461,10 @@ mod tests {
         };
         let text = err.to_string();
         assert!(matches!(err, BusError::Mismatch { .. }), "{text}");
-        assert!(text.contains(&name) && text.contains("max publishers: found 8"), "{text}");
+        assert!(
+            text.contains(&name) && text.contains("max publishers: found 8"),
+            "{text}"
+        );
     }
 
     #[test]
@@ -465,7 +472,10 @@ mod tests {
         let run = RunId::fresh("dup");
         let first = Bus::<ipc::Service>::join_unique(&run, "coordinator").unwrap();
         let second = Bus::<ipc::Service>::join_unique(&run, "coordinator");
-        assert!(matches!(second, Err(BusError::Duplicate { .. })), "{second:?}");
+        assert!(
+            matches!(second, Err(BusError::Duplicate { .. })),
+            "{second:?}"
+        );
         drop(first);
         let third = Bus::<ipc::Service>::join_unique(&run, "coordinator").unwrap();
         drop(third);
