@@ -250,35 +250,36 @@ async fn a_forged_final_status_does_not_yield_a_success() {
         };
         let bus = Bus::<ipc::Service>::join(&run, "forger").unwrap();
         let rx = bus.subscriber::<EpisodeStatus>(Topic::Status).unwrap();
-        // The status service admits the HAL and one relay: the forger gets
-        // the relay's slot, a second forged publisher is refused.
-        let mut tx = loop {
-            if let Ok(tx) = bus.publisher::<EpisodeStatus>(Topic::Status) {
-                break tx;
+        // Wait for the sim's own statuses (its publisher exists then).
+        let mut genuine = loop {
+            if let Ok(Some(s)) = rx.latest()
+                && s.header.tick > 20
+            {
+                break s;
             }
             if stop2.load(Ordering::Relaxed) {
                 return (false, false);
             }
-            std::thread::sleep(Duration::from_millis(10));
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        // The status service admits the HAL and one relay: the forger gets
+        // the relay's slot, a second forged publisher is refused.
+        let Ok(mut tx) = bus.publisher::<EpisodeStatus>(Topic::Status) else {
+            return (false, false);
         };
         let second_refused = bus.publisher::<EpisodeStatus>(Topic::Status).is_err();
-        let wake = bus.waker(Topic::WakeCoordinator).ok();
-        while !stop2.load(Ordering::Relaxed) {
-            if let Ok(Some(mut s)) = rx.latest()
-                && s.header.tick > 20
-            {
-                s.done = 1;
-                s.satisfied = s.total;
-                s.finished_tick = s.header.tick as u32;
-                let sent = tx.send(&s).is_ok();
-                if let Some(w) = &wake {
-                    let _ = w.wake();
-                }
-                return (sent, second_refused);
-            }
-            std::thread::sleep(Duration::from_millis(2));
+        genuine.done = 1;
+        genuine.satisfied = genuine.total;
+        genuine.finished_tick = genuine.header.tick as u32;
+        let sent = tx.send(&genuine).is_ok();
+        if let Ok(w) = bus.waker(Topic::WakeCoordinator) {
+            let _ = w.wake();
         }
-        (false, second_refused)
+        // Hold the ports until the episode is over.
+        while !stop2.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        (sent, second_refused)
     });
     let out = scratch("statusforged");
     let r = run_episode(
