@@ -230,8 +230,8 @@ struct AgentMetricsFile {
 impl EpisodeResult {
     /// Cross-checks this result (built from the coordinator's final status)
     /// against the sim's own metrics file and adds the sim's and agents'
-    /// dropped-message counters. Call only for process-mode episodes, whose
-    /// sim writes `sim-metrics.json`.
+    /// dropped-message counters. Both runners' sims write `sim-metrics.json`
+    /// (agent counters exist only for agent processes).
     pub(crate) fn check_against_hal(&mut self, out_dir: &std::path::Path, robots: u8) {
         let seen = SeenOutcome {
             satisfied: self.satisfied_units,

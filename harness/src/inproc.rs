@@ -62,7 +62,12 @@ pub async fn run_episode_inproc(
     stop.store(true, Ordering::Relaxed);
     bus::remove_run_files(&run);
     match result {
-        Ok(outcome) => EpisodeResult::from_outcome(spec, &name, &outcome),
+        Ok(outcome) => {
+            let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
+            // the sim thread wrote `sim-metrics.json` as the sim process does
+            r.check_against_hal(&spec.out_dir, spec.robots);
+            r
+        }
         Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
     }
 }
@@ -124,6 +129,8 @@ async fn run_inner(
     stop: &Arc<AtomicBool>,
 ) -> anyhow::Result<EpisodeOutcome> {
     std::fs::create_dir_all(&spec.out_dir)?;
+    // a file left by an earlier episode in this folder must not be checked
+    let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
     let task = resolve_task(spec)?;
     let house = house::build(&task)?;
     let world = World::new(house, WorldConfig::default());
