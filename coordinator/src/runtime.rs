@@ -495,7 +495,17 @@ impl Shell {
     /// figure does not depend on arrival order.
     fn mark_idle(&mut self, report: &AgentReport) {
         let r = report.robot as usize;
+        // A report about an older command than the newest one sent is not
+        // idleness: that command is on its way (whether it arrived before
+        // this report was written is a race between processes).
+        let newest = self
+            .last_command
+            .get(r)
+            .copied()
+            .flatten()
+            .is_none_or(|(cmd, _)| report.command_seq >= cmd.command_seq);
         if r < self.robots
+            && newest
             && matches!(
                 report.status(),
                 Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
