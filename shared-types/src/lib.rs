@@ -52,4 +52,5 @@ const _: () = assert!(core::mem::size_of::<AgentReport>() <= 2048);
 const _: () = assert!(core::mem::size_of::<MotorCommand>() <= 64);
 const _: () = assert!(core::mem::size_of::<ActionCommand>() <= 64);
 const _: () = assert!(core::mem::size_of::<EpisodeStatus>() <= 128);
+const _: () = assert!(core::mem::size_of::<OperatorStop>() <= 128);
 const _: () = assert!(core::mem::size_of::<TaskBrief>() <= MAX_MESSAGE_BYTES);

@@ -27,3 +27,31 @@ pub const CONTAINER_CAPACITY: usize = crate::MAX_CARRIED;
 pub const SENSOR_RANGE_M: f32 = 8.0;
 /// Frames a `[wait]` action holds still before it succeeds.
 pub const WAIT_FRAMES: u32 = 20;
+
+/// Frames of the HAL provider's clock a motor command stays valid after it
+/// was received (the deadman): sim time in lockstep, wall time x `--speedup`
+/// in realtime. Agents send one command per frame or faster (100 Hz loop
+/// against 10 Hz frames), so 3 frames tolerate two lost or late commands
+/// before a robot whose agent froze is stopped.
+pub const MOTOR_COMMAND_TTL_FRAMES: u64 = 3;
+
+/// Deceleration an expired command (or an operator stop) brings the base to
+/// rest with, m/s². 2 m/s² (0.2 g) is gentle enough not to tip a carried
+/// load and stops cruise speed in 0.25 s: with the TTL, a robot whose agent
+/// froze while driving at [`ROBOT_SPEED_MPS`] travels at most
+/// `v * (TTL + 1) * dt + v² / (2 a)` = 0.2 + 0.0625 m < [`DEADMAN_STOP_BOUND_M`]
+/// (one frame more for the command that was already in flight).
+pub const DEADMAN_DECEL_MPS2: f32 = 2.0;
+
+/// Longest travel after an agent froze at cruise speed that the deadman
+/// promises, metres (the bound the TTL and the deceleration are chosen for).
+pub const DEADMAN_STOP_BOUND_M: f32 = 0.3;
+
+/// Worst-case travel after the last command at cruise speed, metres: the
+/// TTL (plus the frame in flight) at full speed, then the ramp down.
+pub const fn deadman_worst_travel_m() -> f32 {
+    let v = ROBOT_SPEED_MPS;
+    v * (MOTOR_COMMAND_TTL_FRAMES as f32 + 1.0) * FRAME_DT_S + v * v / (2.0 * DEADMAN_DECEL_MPS2)
+}
+
+const _: () = assert!(deadman_worst_travel_m() < DEADMAN_STOP_BOUND_M);

@@ -5,7 +5,9 @@
 
 use super::{Bus, BusError, Rx, Topic, Tx, WaitPoint, Waker};
 use crate::ids::RobotId;
-use crate::{ActionCommand, AgentReport, EpisodeStatus, MotorCommand, SensorFrame, TaskBrief};
+use crate::{
+    ActionCommand, AgentReport, EpisodeStatus, MotorCommand, OperatorStop, SensorFrame, TaskBrief,
+};
 use iceoryx2::prelude::Service;
 
 /// The ports of a HAL provider: frames and status out, motor commands in,
@@ -25,6 +27,8 @@ pub struct HalPorts<S: Service> {
     pub wake_coordinator: Waker<S>,
     /// The latched task brief.
     pub brief: Tx<S, TaskBrief>,
+    /// The operator stop, obeyed ahead of every motor command.
+    pub estop: Rx<S, OperatorStop>,
 }
 
 impl<S: Service> HalPorts<S> {
@@ -47,6 +51,7 @@ impl<S: Service> HalPorts<S> {
             status: bus.publisher(Topic::Status)?,
             wake_coordinator: bus.waker(Topic::WakeCoordinator)?,
             brief: bus.publisher(Topic::Brief)?,
+            estop: bus.subscriber(Topic::Estop)?,
         })
     }
 }
@@ -70,6 +75,8 @@ pub struct AgentPorts<S: Service> {
     pub wake_me: WaitPoint<S>,
     /// The latched task brief.
     pub brief: Rx<S, TaskBrief>,
+    /// Ground-truth progress: the agent exits once it says `done`.
+    pub status: Rx<S, EpisodeStatus>,
 }
 
 impl<S: Service> AgentPorts<S> {
@@ -84,6 +91,7 @@ impl<S: Service> AgentPorts<S> {
             wake_coordinator: bus.waker(Topic::WakeCoordinator)?,
             wake_me: bus.wait_point(Topic::WakeRobot(robot))?,
             brief: bus.subscriber(Topic::Brief)?,
+            status: bus.subscriber(Topic::Status)?,
         })
     }
 }
@@ -96,6 +104,8 @@ pub struct PlannerPorts<S: Service> {
     pub status: Rx<S, EpisodeStatus>,
     /// Woken by reports and statuses.
     pub wake_me: WaitPoint<S>,
+    /// The operator stop: nothing is dispatched while it is engaged.
+    pub estop: Rx<S, OperatorStop>,
     /// Per robot, once the brief says how many: reports in.
     pub reports: Vec<Rx<S, AgentReport>>,
     /// Per robot: actions out.
@@ -111,6 +121,7 @@ impl<S: Service> PlannerPorts<S> {
             brief: bus.subscriber(Topic::Brief)?,
             status: bus.subscriber(Topic::Status)?,
             wake_me: bus.wait_point(Topic::WakeCoordinator)?,
+            estop: bus.subscriber(Topic::Estop)?,
             reports: Vec::new(),
             actions: Vec::new(),
             wake_robots: Vec::new(),

@@ -23,6 +23,9 @@ pub enum Role {
     Observer,
     /// A relay that carries the service to another host or link.
     Relay,
+    /// A human operator's tool (`elhplan estop`) or a safety bridge: writes
+    /// the operator stop.
+    Operator,
 }
 
 /// How many of the open-ended roles a run admits. Fixed per build so that
@@ -33,12 +36,16 @@ pub struct Topology {
     pub observers: usize,
     /// Relays per service (each both writes and reads).
     pub relays: usize,
+    /// Operator tools at once (an engage still re-publishing while a
+    /// resume starts).
+    pub operators: usize,
 }
 
 /// The topology every run of this build declares.
 pub const TOPOLOGY: Topology = Topology {
     observers: 2,
     relays: 1,
+    operators: 2,
 };
 
 impl Topology {
@@ -51,6 +58,7 @@ impl Topology {
             Role::Agent => MAX_ROBOTS,
             Role::Observer => self.observers,
             Role::Relay => self.relays,
+            Role::Operator => self.operators,
         }
     }
 
@@ -60,9 +68,9 @@ impl Topology {
     }
 
     /// Nodes that may join a run: one HAL, every agent, the coordinator, the
-    /// launcher, the observers and the relays.
+    /// launcher, the observers, the relays and the operator tools.
     pub const fn nodes(&self) -> usize {
-        3 + MAX_ROBOTS + self.observers + self.relays
+        3 + MAX_ROBOTS + self.observers + self.relays + self.operators
     }
 }
 
@@ -144,7 +152,7 @@ impl ServiceDef {
     }
 }
 
-use Role::{Agent, Coordinator, Hal, Launcher, Observer, Relay};
+use Role::{Agent, Coordinator, Hal, Launcher, Observer, Operator, Relay};
 
 /// Frames and motor commands: the latest matters; lockstep never has more
 /// than one in flight, realtime overwrites the oldest.
@@ -262,6 +270,21 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Coordinator],
         doc: "wakes the coordinator: a report or a status arrived",
     },
+    ServiceDef {
+        name: "estop",
+        per_robot: false,
+        pattern: Pattern::PubSub {
+            message: "OperatorStop",
+            qos: Qos {
+                buffer: 8,
+                history: 1,
+                safe_overflow: true,
+            },
+        },
+        writers: &[Operator, Relay],
+        readers: &[Hal, Coordinator, Launcher, Observer, Relay],
+        doc: "operator stop: all robots come to rest and nothing is dispatched while engaged; latched",
+    },
 ];
 
 /// The services of a run, as addresses (a robot for per-robot services).
@@ -285,6 +308,8 @@ pub enum Topic {
     WakeRobot(RobotId),
     /// Event: wakes the coordinator (a report or a status arrived).
     WakeCoordinator,
+    /// Operator -> all, latched: [`crate::OperatorStop`].
+    Estop,
 }
 
 impl Topic {
@@ -301,6 +326,7 @@ impl Topic {
             Topic::WakeSim => 6,
             Topic::WakeRobot(_) => 7,
             Topic::WakeCoordinator => 8,
+            Topic::Estop => 9,
         };
         &SERVICES[index]
     }
@@ -313,7 +339,11 @@ impl Topic {
             | Topic::Report(r)
             | Topic::Action(r)
             | Topic::WakeRobot(r) => Some(*r),
-            Topic::Status | Topic::Brief | Topic::WakeSim | Topic::WakeCoordinator => None,
+            Topic::Status
+            | Topic::Brief
+            | Topic::WakeSim
+            | Topic::WakeCoordinator
+            | Topic::Estop => None,
         }
     }
 
@@ -350,6 +380,7 @@ mod tests {
             Topic::WakeSim,
             Topic::WakeRobot(r),
             Topic::WakeCoordinator,
+            Topic::Estop,
         ];
         assert_eq!(topics.len(), SERVICES.len());
         for (i, t) in topics.iter().enumerate() {

@@ -9,6 +9,7 @@
 pub mod agent_to_coordinator;
 pub mod agent_to_sim;
 pub mod coordinator_to_agent;
+pub mod operator_to_all;
 pub mod sim_to_agent;
 pub mod sim_to_all;
 
@@ -19,6 +20,7 @@ use serde::{Deserialize, Serialize};
 pub use agent_to_coordinator::*;
 pub use agent_to_sim::*;
 pub use coordinator_to_agent::*;
+pub use operator_to_all::*;
 pub use sim_to_agent::*;
 pub use sim_to_all::*;
 

@@ -36,10 +36,19 @@ wire_enum!(
     }
 );
 
+/// Flags of a [`SensorFrame`]'s `safety` field: why the HAL overrides the
+/// robot's own commands, so the agent (and an observer) can tell.
+pub mod safety_flags {
+    /// The robot's motor command expired (deadman): it is being stopped.
+    pub const DEADMAN: u8 = 1 << 0;
+    /// An operator stop is engaged: every robot stops, skills are refused.
+    pub const ESTOP: u8 = 1 << 1;
+}
+
 /// One robot's sensor reading for one tick: proprioception plus what its
 /// sensors see. Nothing beyond what is seen leaks through here.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::SensorFrame/v1")]
+#[type_name("elhplan::SensorFrame/v2")]
 #[repr(C)]
 pub struct SensorFrame {
     /// Common header; `tick` is the sim tick this frame describes.
@@ -50,8 +59,8 @@ pub struct SensorFrame {
     pub room: u8,
     /// Tag of the [`SkillResult`] of request `skill_seq`.
     pub skill_result: u8,
-    /// Padding, zero.
-    pub _pad: u8,
+    /// [`safety_flags`] bits in force this tick.
+    pub safety: u8,
     /// Sequence number of the last skill request the sim processed.
     pub skill_seq: u32,
     /// Base pose.
@@ -64,6 +73,11 @@ pub struct SensorFrame {
     pub _pad2: u16,
     /// Cumulative planar distance the base moved this episode, metres.
     pub distance_m: f32,
+    /// Times this episode the robot's motor command expired and the HAL
+    /// stopped it (deadman), counted per robot.
+    pub deadman_stops: u32,
+    /// Padding, zero.
+    pub _pad3: u32,
     /// What the sensors see this tick.
     pub visible: StaticVec<SeenObject, MAX_SEEN>,
 }

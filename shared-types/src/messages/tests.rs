@@ -50,7 +50,8 @@ fn sizes_and_layouts_are_fixed() {
     assert_eq!(size_of::<SkillRequest>(), 12);
     assert_eq!(size_of::<MotorCommand>(), 64);
     assert_eq!(size_of::<ActionCommand>(), 56);
-    assert_eq!(size_of::<SensorFrame>(), 1232);
+    assert_eq!(size_of::<SensorFrame>(), 1240);
+    assert_eq!(size_of::<OperatorStop>(), 72);
     assert_eq!(size_of::<AgentReport>(), 1240);
     assert_eq!(size_of::<EpisodeStatus>(), 32 + 16 + 4 * crate::MAX_ROBOTS);
     assert!(size_of::<TaskBrief>() <= crate::MAX_MESSAGE_BYTES);
@@ -69,6 +70,7 @@ fn type_names_are_versioned() {
             AgentReport::type_name(),
             EpisodeStatus::type_name(),
             TaskBrief::type_name(),
+            OperatorStop::type_name(),
         ]
     };
     for n in names {

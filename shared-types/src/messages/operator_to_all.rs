@@ -1,0 +1,86 @@
+//! What a human operator (or a safety PLC bridge) tells every participant:
+//! the operator stop. Latched: a late joiner must see an engaged stop.
+
+use crate::header::Header;
+use crate::validate::{self, Limits, Validate, WireError};
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+/// Bytes of the free-text reason an operator gives.
+pub const STOP_REASON_BYTES: usize = 32;
+
+/// Operator stop: while `engaged == 1` every HAL provider brings all robots
+/// to rest within [`crate::physical::DEADMAN_DECEL_MPS2`] and refuses
+/// skills, and the planner dispatches nothing. `engaged == 0` resumes. The
+/// state holds until the next message says otherwise (receivers latch it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[type_name("elhplan::OperatorStop/v1")]
+#[repr(C)]
+pub struct OperatorStop {
+    /// Common header; `source` is the operator's process id.
+    pub header: Header,
+    /// 1: stop engaged; 0: released (resume).
+    pub engaged: u8,
+    /// Bytes of `reason` in use.
+    pub reason_len: u8,
+    /// Padding, zero.
+    pub _pad: [u8; 6],
+    /// Why, UTF-8, for the logs (truncated at a character boundary).
+    pub reason: [u8; STOP_REASON_BYTES],
+}
+
+impl OperatorStop {
+    /// A stop (`engaged`) or a release with `reason` (truncated to fit).
+    pub fn new(header: Header, engaged: bool, reason: &str) -> OperatorStop {
+        let mut end = reason.len().min(STOP_REASON_BYTES);
+        while !reason.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut bytes = [0u8; STOP_REASON_BYTES];
+        bytes[..end].copy_from_slice(&reason.as_bytes()[..end]);
+        OperatorStop {
+            header,
+            engaged: engaged as u8,
+            reason_len: end as u8,
+            _pad: [0; 6],
+            reason: bytes,
+        }
+    }
+
+    /// Whether the stop is engaged.
+    pub fn is_engaged(&self) -> bool {
+        self.engaged == 1
+    }
+
+    /// The reason text (lossy: a bad byte from another process is replaced).
+    pub fn reason(&self) -> String {
+        let n = (self.reason_len as usize).min(STOP_REASON_BYTES);
+        String::from_utf8_lossy(&self.reason[..n]).into_owned()
+    }
+}
+
+impl Validate for OperatorStop {
+    fn validate(&self, _limits: &Limits) -> Result<(), WireError> {
+        validate::header(&self.header)?;
+        validate::tag("engaged", self.engaged, 2)?;
+        validate::capacity("reason", self.reason_len as usize, STOP_REASON_BYTES)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_keeps_its_reason_and_rejects_bad_tags() {
+        let s = OperatorStop::new(Header::new(1, 1, 0), true, "bumper hit in kitchen");
+        assert!(s.is_engaged());
+        assert_eq!(s.reason(), "bumper hit in kitchen");
+        assert!(s.validate(&Limits::MAX).is_ok());
+        let long = OperatorStop::new(Header::new(1, 1, 0), false, &"é".repeat(40));
+        assert_eq!(long.reason().chars().count(), 16);
+        let mut bad = s;
+        bad.engaged = 2;
+        assert!(bad.validate(&Limits::MAX).is_err());
+    }
+}
