@@ -4,6 +4,7 @@
 //! pictures, and the server that offers all of it as the robot HAL over
 //! iceoryx2 (lockstep or realtime).
 
+pub mod deadman;
 pub mod error;
 pub mod goals;
 pub mod grid;

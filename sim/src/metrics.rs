@@ -43,6 +43,11 @@ pub struct EpisodeMetrics {
     pub stalls: u64,
     /// Commands dropped because they were for an older tick (server only).
     pub stale_commands: u64,
+    /// Motor commands that expired and stopped their robot (deadman), all
+    /// robots (server only; zero in a healthy lockstep episode).
+    pub deadman_stops: u64,
+    /// Ticks simulated while an operator stop was engaged (server only).
+    pub estop_ticks: u64,
     /// Wall-clock seconds of the episode.
     pub wall_s: f64,
 }
@@ -80,6 +85,8 @@ impl EpisodeMetrics {
             missing_commands: stats.missing_commands,
             stalls: 0,
             stale_commands: 0,
+            deadman_stops: 0,
+            estop_ticks: 0,
             wall_s,
         }
     }

@@ -1,8 +1,10 @@
 //! Serving the robot HAL over iceoryx2: the task brief (latched), a sensor
 //! frame per robot per tick, motor commands back, the episode status.
 //! Follows the lockstep protocol of ARCHITECTURE.md exactly, or ticks on
-//! the wall clock in realtime mode.
+//! the wall clock in realtime mode. Every command passes the safety layer
+//! (`deadman`) first: expired commands and the operator stop ramp robots down.
 
+use crate::deadman::Guard;
 use crate::error::SimError;
 use crate::metrics::EpisodeMetrics;
 use crate::world::World;
@@ -10,7 +12,7 @@ use iceoryx2::prelude::Service;
 use shared_types::bus::{Bus, HalPorts, RunId};
 use shared_types::physical::FRAME_DT_S;
 use shared_types::validate::Validate;
-use shared_types::{MotorCommand, TaskBrief, monotonic_ns};
+use shared_types::{MotorCommand, OperatorStop, TaskBrief, monotonic_ns};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -54,6 +56,10 @@ pub struct ServerStats {
     pub rejected_commands: u64,
     /// Publish or wake failures (logged, never fatal).
     pub send_errors: u64,
+    /// Ticks simulated with the operator stop engaged.
+    pub estop_ticks: u64,
+    /// Operator-stop messages dropped by `validate()`.
+    pub rejected_estops: u64,
 }
 
 /// The simulator as a HAL server on one run's bus.
@@ -65,6 +71,10 @@ pub struct SimServer<S: Service> {
     brief: TaskBrief,
     brief_at: Instant,
     commands: Vec<MotorCommand>,
+    /// What the world is given this tick: `commands` after the deadman and
+    /// the operator stop (presized, so the tick allocates nothing).
+    applied: Vec<MotorCommand>,
+    guard: Guard,
     have: Vec<bool>,
     absent: Vec<bool>,
     /// Last time anything (a keepalive included) came from a robot; `None`
@@ -113,6 +123,8 @@ impl<S: Service> SimServer<S> {
         })?;
         Ok(SimServer {
             commands: (0..n).map(|r| hold_still(r as u8, 0)).collect(),
+            applied: (0..n).map(|r| hold_still(r as u8, 0)).collect(),
+            guard: Guard::new(n),
             have: vec![false; n],
             absent: vec![false; n],
             last_heard: vec![None; n],
@@ -136,6 +148,11 @@ impl<S: Service> SimServer<S> {
     /// Bus counters.
     pub fn stats(&self) -> ServerStats {
         self.stats
+    }
+
+    /// The deadman and operator-stop state.
+    pub fn guard(&self) -> &Guard {
+        &self.guard
     }
 
     /// The run this server belongs to.
@@ -170,8 +187,11 @@ impl<S: Service> SimServer<S> {
         }
         for r in 0..self.ports.sensors.len() {
             let frame = &self.world.frames()[r];
+            let (safety, stops) = (self.guard.flags(r), self.guard.stops(r));
             let sent = self.ports.sensors[r].publish(|slot, seq| {
                 slot.clone_from(frame);
+                slot.safety = safety;
+                slot.deadman_stops = stops;
                 slot.header.seq = seq;
                 slot.header.stamp_ns = monotonic_ns();
             });
@@ -194,8 +214,11 @@ impl<S: Service> SimServer<S> {
                 continue;
             }
             let frame = &self.world.frames()[r];
+            let (safety, stops) = (self.guard.flags(r), self.guard.stops(r));
             let sent = self.ports.sensors[r].publish(|slot, seq| {
                 slot.clone_from(frame);
+                slot.safety = safety;
+                slot.deadman_stops = stops;
                 slot.header.seq = seq;
                 slot.header.stamp_ns = monotonic_ns();
             });
@@ -227,8 +250,9 @@ impl<S: Service> SimServer<S> {
             let mut heard = false;
             let res = self.ports.motors[r].drain(|c| {
                 heard = true;
-                if c.flags & shared_types::motor_flags::KEEPALIVE != 0 {
+                if c.flags & shared_types::motor_flags::KEEPALIVE != 0 && !realtime {
                     // alive, still waiting for its planner: not a command
+                    // for this tick (in realtime it is what it says: a stop)
                 } else if c.header.tick < t && !realtime {
                     stale += 1;
                 } else if c.header.tick > t && !realtime {
@@ -253,6 +277,7 @@ impl<S: Service> SimServer<S> {
                     tracing::debug!(robot = r, "received an invalid motor command");
                 }
                 self.commands[r] = c;
+                self.guard.received(r, t);
                 self.have[r] = true;
                 self.absent[r] = false;
             }
@@ -299,15 +324,52 @@ impl<S: Service> SimServer<S> {
         self.finish_tick()
     }
 
+    /// Latches the newest valid operator stop; logs every change.
+    fn poll_estop(&mut self) {
+        let mut newest: Option<OperatorStop> = None;
+        let mut rejected = 0;
+        let res = self.ports.estop.drain(|m| match m.validate(&shared_types::Limits::MAX) {
+            Ok(()) => newest = Some(*m),
+            Err(_) => rejected += 1,
+        });
+        if let Err(e) = res {
+            self.send_error(&e);
+        }
+        self.stats.rejected_estops += rejected;
+        if let Some(m) = newest
+            && m.is_engaged() != self.guard.estop()
+        {
+            if m.is_engaged() {
+                tracing::warn!(tick = self.world.tick(), reason = %m.reason(), "operator stop engaged: all robots stop");
+            } else {
+                tracing::info!(tick = self.world.tick(), reason = %m.reason(), "operator stop released");
+            }
+            self.guard.set_estop(m.is_engaged());
+        }
+    }
+
     fn finish_tick(&mut self) -> TickOutcome {
+        self.poll_estop();
+        let tick = self.world.tick();
+        if self.guard.estop() {
+            self.stats.estop_ticks += 1;
+        }
         for r in 0..self.commands.len() {
             if !self.have[r] {
                 // hold still: an unknown-robot command would count as invalid,
                 // so send an explicit stop for this robot.
-                self.commands[r] = hold_still(r as u8, self.world.tick());
+                self.commands[r] = hold_still(r as u8, tick);
             }
+            // The safety layer comes first: an expired command or an engaged
+            // operator stop ramps the robot down instead.
+            self.applied[r] = self.commands[r];
+            let pos = self.world.robots()[r].pos;
+            self.guard.filter(r, tick, pos, &mut self.applied[r]);
         }
-        self.world.step(&self.commands);
+        self.world.step(&self.applied);
+        for r in 0..self.applied.len() {
+            self.guard.moved(r, self.world.robots()[r].pos);
+        }
         let status = *self.world.status();
         if let Err(e) = self
             .ports
@@ -424,6 +486,8 @@ impl<S: Service> SimServer<S> {
         let mut m = EpisodeMetrics::from_world(&self.world, self.started.elapsed().as_secs_f64());
         m.stalls = self.stats.stalls;
         m.stale_commands = self.stats.stale_commands;
+        m.deadman_stops = self.guard.expirations();
+        m.estop_ticks = self.stats.estop_ticks;
         m
     }
 }
