@@ -172,10 +172,16 @@ mod tests {
         }
         assert_eq!(&speeds[..4], &[0.5; 4]);
         for w in speeds.windows(2) {
-            assert!(w[0] - w[1] <= DEADMAN_DECEL_MPS2 * FRAME_DT_S + 1e-5, "{speeds:?}");
+            assert!(
+                w[0] - w[1] <= DEADMAN_DECEL_MPS2 * FRAME_DT_S + 1e-5,
+                "{speeds:?}"
+            );
         }
         assert_eq!(speeds[11], 0.0);
-        assert!(pos.x < shared_types::physical::DEADMAN_STOP_BOUND_M, "{pos}");
+        assert!(
+            pos.x < shared_types::physical::DEADMAN_STOP_BOUND_M,
+            "{pos}"
+        );
         assert_eq!(g.stops(0), 1);
         assert_eq!(g.flags(0), safety_flags::DEADMAN);
         // a new command clears it

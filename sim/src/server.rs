@@ -328,10 +328,13 @@ impl<S: Service> SimServer<S> {
     fn poll_estop(&mut self) {
         let mut newest: Option<OperatorStop> = None;
         let mut rejected = 0;
-        let res = self.ports.estop.drain(|m| match m.validate(&shared_types::Limits::MAX) {
-            Ok(()) => newest = Some(*m),
-            Err(_) => rejected += 1,
-        });
+        let res = self
+            .ports
+            .estop
+            .drain(|m| match m.validate(&shared_types::Limits::MAX) {
+                Ok(()) => newest = Some(*m),
+                Err(_) => rejected += 1,
+            });
         if let Err(e) = res {
             self.send_error(&e);
         }

@@ -56,8 +56,12 @@ fn a_robot_whose_agent_falls_silent_ramps_down_and_stops_within_the_bound() {
     // The fake agent.
     let bus = Bus::<local::Service>::join(&run, "fake-agent").unwrap();
     let brief_rx = bus.subscriber::<TaskBrief>(Topic::Brief).unwrap();
-    let sensor = bus.subscriber::<SensorFrame>(Topic::Sensor(RobotId(0))).unwrap();
-    let mut motor = bus.publisher::<MotorCommand>(Topic::Motor(RobotId(0))).unwrap();
+    let sensor = bus
+        .subscriber::<SensorFrame>(Topic::Sensor(RobotId(0)))
+        .unwrap();
+    let mut motor = bus
+        .publisher::<MotorCommand>(Topic::Motor(RobotId(0)))
+        .unwrap();
     let first = wait_frame(&sensor);
     let brief = loop {
         if let Some(b) = brief_rx.latest().unwrap() {
@@ -72,7 +76,10 @@ fn a_robot_whose_agent_falls_silent_ramps_down_and_stops_within_the_bound() {
         .find(|r| r.id == first.room)
         .copied()
         .unwrap_or(brief.rooms[0]);
-    let (cx, cy) = ((room.min_x + room.max_x) / 2.0, (room.min_y + room.max_y) / 2.0);
+    let (cx, cy) = (
+        (room.min_x + room.max_x) / 2.0,
+        (room.min_y + room.max_y) / 2.0,
+    );
     let (dx, dy) = (cx - first.pose.x, cy - first.pose.y);
     let n = dx.hypot(dy).max(1e-3);
     let (vx, vy) = (dx / n * ROBOT_SPEED_MPS, dy / n * ROBOT_SPEED_MPS);
