@@ -8,6 +8,12 @@
 //!   latest frame; never waits on the coordinator; reports on change plus a
 //!   heartbeat; holds still when frames stop.
 //!
+//! Safe by construction: the robot is sent a hold-still before every
+//! blocking wait (the brief, a lockstep command wait) and on every way out
+//! (shutdown, the end of the episode, an error, a panic: `Drop`), and it
+//! holds still while the HAL reports an operator stop. The HAL's deadman
+//! stops it anyway if this process freezes.
+//!
 //! Steady-state iterations do not allocate and make no blocking call: the
 //! report publisher discards instead of waiting when the coordinator lags.
 
@@ -16,7 +22,7 @@ use crate::map::MapError;
 use crate::stats::{PeriodStats, Summary};
 use iceoryx2::prelude::*;
 use shared_types::bus::{AgentPorts, Bus, BusError};
-use shared_types::{MotorCommand, RobotId, SensorFrame};
+use shared_types::{Limits, MotionMode, MotorCommand, RobotId, SensorFrame, Validate};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -55,6 +61,10 @@ pub struct RuntimeConfig {
 
 /// Keepalive period while a lockstep robot waits for its next command.
 const KEEPALIVE: Duration = Duration::from_millis(100);
+
+/// How long an agent stays after the episode ended: the coordinator and the
+/// launcher read the final status first, so this exit is never "early".
+const EXIT_LINGER: Duration = Duration::from_millis(300);
 
 impl Default for RuntimeConfig {
     fn default() -> Self {
@@ -118,6 +128,8 @@ pub enum StepOutcome {
     NoFrame,
     /// Shutdown was requested; a Stop was sent.
     Shutdown,
+    /// The HAL's status says the episode is over; a Stop was sent.
+    EpisodeOver,
 }
 
 /// Send-side counters of the loop.
@@ -135,6 +147,8 @@ pub struct LoopCounters {
     pub stale_frame_stops: u64,
     /// Lockstep waits for a command that ran out.
     pub command_wait_timeouts: u64,
+    /// Iterations that held still because an operator stop is engaged.
+    pub estop_holds: u64,
 }
 
 /// One robot's runtime on the bus.
@@ -149,6 +163,8 @@ pub struct AgentRuntime<S: Service> {
     stats: PeriodStats,
     counters: LoopCounters,
     shutdown: Arc<AtomicBool>,
+    /// The last motor command sent was a hold-still (nothing to undo on exit).
+    holding: bool,
 }
 
 impl<S: Service> std::fmt::Debug for AgentRuntime<S> {
@@ -183,7 +199,27 @@ impl<S: Service> AgentRuntime<S> {
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
             return Err(RuntimeError::BadRate(config.rate_hz));
         }
-        let ports = AgentPorts::open(&bus, robot)?;
+        let mut ports = AgentPorts::open(&bus, robot)?;
+        if config.clock == ClockMode::Realtime {
+            // A restarted agent's robot may still run its predecessor's last
+            // command: hold it still while the brief comes (the HAL takes a
+            // keepalive as a stop in realtime; a lockstep HAL does not step
+            // without this robot, so nothing needs sending there).
+            let mut stop = MotorCommand {
+                header: shared_types::Header::new(robot.0 as u32, 1, 0),
+                robot: robot.0,
+                mode: MotionMode::Stop.tag(),
+                ..MotorCommand::default()
+            };
+            stop.flags |= shared_types::motor_flags::KEEPALIVE;
+            let sent = ports.motor.publish(|slot, seq| {
+                *slot = stop;
+                slot.header.seq = seq;
+            });
+            if sent.is_err() {
+                tracing::warn!(robot = robot.0, "could not send the stop before the brief");
+            }
+        }
         let t0 = Instant::now();
         let brief = loop {
             if let Some(b) = ports.brief.latest()? {
@@ -226,6 +262,7 @@ impl<S: Service> AgentRuntime<S> {
             stats: PeriodStats::new(),
             counters: LoopCounters::default(),
             shutdown,
+            holding: false,
         })
     }
 
@@ -298,6 +335,7 @@ impl<S: Service> AgentRuntime<S> {
             })
             .is_ok();
         if ok {
+            self.holding = cmd.mode == MotionMode::Stop.tag();
             self.counters.motor_sent += 1;
         } else {
             self.counters.send_errors += 1;
@@ -331,6 +369,40 @@ impl<S: Service> AgentRuntime<S> {
         self.send_report(tick);
     }
 
+    /// Whether the HAL's status says the episode is over (a status that
+    /// fails validation is ignored).
+    fn episode_over(&mut self) -> bool {
+        match self.ports.status.latest() {
+            Ok(Some(s)) => s.done == 1 && s.validate(&Limits::MAX).is_ok(),
+            Ok(None) => false,
+            Err(_) => {
+                self.counters.receive_errors += 1;
+                false
+            }
+        }
+    }
+
+    /// At the end of the episode: hold still, then linger briefly so the
+    /// planner and the launcher act on the final status before this
+    /// process is gone.
+    fn finish_episode(&mut self) {
+        self.stop_robot();
+        tracing::info!(robot = self.robot.0, "episode over: robot stopped, exiting");
+        std::thread::sleep(EXIT_LINGER);
+    }
+
+    /// The motor command for the current frame: the executor's, or a
+    /// hold-still while the HAL reports an operator stop (the executor is
+    /// not stepped, so its action resumes where it was).
+    fn drive(&mut self, tick: u64) -> MotorCommand {
+        if self.frame.safety & shared_types::safety_flags::ESTOP != 0 {
+            self.counters.estop_holds += 1;
+            self.agent.stop_command(tick)
+        } else {
+            self.agent.step()
+        }
+    }
+
     /// One lockstep iteration: waits (one poll interval at most) for the next
     /// frame, steps, reports, waits for a command if idle, sends the motor
     /// command for that tick and wakes the sim.
@@ -344,6 +416,10 @@ impl<S: Service> AgentRuntime<S> {
                 self.counters.receive_errors += 1;
             }
             if !self.poll_frame() {
+                if self.episode_over() {
+                    self.finish_episode();
+                    return Ok(StepOutcome::EpisodeOver);
+                }
                 return Ok(StepOutcome::NoFrame);
             }
         }
@@ -357,10 +433,15 @@ impl<S: Service> AgentRuntime<S> {
             self.send_motor(&stop, true);
             return Ok(StepOutcome::Dropped { tick });
         }
-        let mut motor = self.agent.step();
+        let mut motor = self.drive(tick);
         self.send_report(tick);
         if self.agent.needs_command() {
             let t0 = Instant::now();
+            // A hold-still (keepalive-flagged: not this tick's command) goes
+            // out before the wait; the report was just sent.
+            let mut alive = self.agent.stop_command(tick);
+            alive.flags |= shared_types::motor_flags::KEEPALIVE;
+            self.send_motor(&alive, false);
             let mut keepalive_at = Instant::now();
             loop {
                 // While the planner thinks: tell the sim we are alive (a
@@ -378,8 +459,12 @@ impl<S: Service> AgentRuntime<S> {
                     return Ok(StepOutcome::Shutdown);
                 }
                 if self.poll_actions() && !self.agent.needs_command() {
-                    motor = self.agent.step();
+                    motor = self.drive(tick);
                     break;
+                }
+                if self.episode_over() {
+                    self.finish_episode();
+                    return Ok(StepOutcome::EpisodeOver);
                 }
                 if t0.elapsed() > self.config.command_wait_timeout {
                     self.counters.command_wait_timeouts += 1;
@@ -414,7 +499,7 @@ impl<S: Service> AgentRuntime<S> {
             last_frame_at.is_some_and(|t| now.duration_since(t) <= self.config.frame_timeout);
         let tick = self.last_tick.unwrap_or(0);
         let motor = if fresh {
-            self.agent.step()
+            self.drive(tick)
         } else {
             self.counters.stale_frame_stops += 1;
             self.agent.stop_command(tick)
@@ -429,7 +514,12 @@ impl<S: Service> AgentRuntime<S> {
 
     /// The realtime loop until shutdown or until `stop()` says so; records
     /// period statistics (start error against the schedule, overruns).
-    pub fn run_realtime_until(&mut self, mut stop: impl FnMut() -> bool) {
+    pub fn run_realtime_until(&mut self, stop: impl FnMut() -> bool) {
+        self.run_realtime_inner(stop);
+    }
+
+    /// The realtime loop; `true` when it ended because the episode is over.
+    fn run_realtime_inner(&mut self, mut stop: impl FnMut() -> bool) -> bool {
         if let Some(priority) = self.config.realtime_priority {
             match crate::rt::enter_realtime(priority) {
                 Ok(()) => {
@@ -456,23 +546,41 @@ impl<S: Service> AgentRuntime<S> {
                 next += period;
             }
             self.tick_realtime(now, &mut last_frame_at, &mut last_report_at);
+            if self.episode_over() {
+                self.finish_episode();
+                return true;
+            }
         }
         self.stop_robot();
+        false
     }
 
     /// Runs in the configured clock mode until shutdown.
     pub fn run(&mut self) -> Result<(), RuntimeError> {
         match self.config.clock {
             ClockMode::Realtime => {
-                self.run_realtime_until(|| false);
+                self.run_realtime_inner(|| false);
                 tracing::info!(robot = self.robot.0, stats = %self.stats.summary(), "realtime loop stopped");
                 Ok(())
             }
             ClockMode::Lockstep => loop {
-                if self.step_lockstep()? == StepOutcome::Shutdown {
+                if matches!(
+                    self.step_lockstep()?,
+                    StepOutcome::Shutdown | StepOutcome::EpisodeOver
+                ) {
                     return Ok(());
                 }
             },
+        }
+    }
+}
+
+impl<S: Service> Drop for AgentRuntime<S> {
+    /// Every way out (an error, a panic, a caller that just drops the
+    /// runtime) leaves the robot told to hold still.
+    fn drop(&mut self) {
+        if !self.holding {
+            self.stop_robot();
         }
     }
 }

@@ -141,7 +141,7 @@ fn lockstep_over_local_service() {
     loop {
         match rt.step_lockstep().unwrap() {
             StepOutcome::Stepped { .. } => stepped += 1,
-            StepOutcome::Shutdown => break,
+            StepOutcome::Shutdown | StepOutcome::EpisodeOver => break,
             StepOutcome::NoFrame | StepOutcome::Dropped { .. } => {}
         }
     }
