@@ -2,6 +2,8 @@
 //! (they are `!Send`), one tokio event loop with one handler per event kind,
 //! and reasoner calls as spawned tasks whose answers come back as events.
 //! Nothing slow is awaited inline, and no iceoryx2 call waits for an LLM.
+//! While an operator stop is engaged the shell still takes in reports and
+//! answers, but asks no reasoner and sends no command; it resumes on release.
 
 use crate::metrics::PlannerMetrics;
 use crate::planner::{Planner, PlannerConfig, PlannerOutput};
@@ -133,6 +135,8 @@ enum BusIn {
     Ready,
     Report(Box<AgentReport>),
     Status(EpisodeStatus),
+    /// The operator stop changed: engaged (`true`) or released, and why.
+    Estop(bool, String),
     Rejected(&'static str),
     Failed(String),
 }
@@ -208,12 +212,42 @@ fn bus_thread<S: Service>(
         ClockMode::Lockstep => Duration::from_micros(200),
         ClockMode::Realtime => Duration::from_millis(1),
     };
+    let mut estop = false;
     loop {
         if bus::shutdown_requested() {
             return;
         }
         if let Err(e) = ports.wake_me.wait(poll) {
             return fail(e.to_string());
+        }
+        // The operator stop first: it is latched here and passed on on change.
+        let mut newest = None;
+        let mut bad = 0u32;
+        let drained = ports.estop.drain(|m| match m.validate(&Limits::MAX) {
+            Ok(()) => newest = Some((m.is_engaged(), m.reason())),
+            Err(_) => bad += 1,
+        });
+        if let Err(e) = drained {
+            return fail(e.to_string());
+        }
+        for _ in 0..bad {
+            if to_loop
+                .blocking_send(BusIn::Rejected("operator stop"))
+                .is_err()
+            {
+                return;
+            }
+        }
+        if let Some((engaged, reason)) = newest
+            && engaged != estop
+        {
+            estop = engaged;
+            if to_loop
+                .blocking_send(BusIn::Estop(engaged, reason))
+                .is_err()
+            {
+                return;
+            }
         }
         for rx in &ports.reports {
             let mut out = Vec::new();
@@ -300,6 +334,8 @@ struct Shell {
     resent: u64,
     rejected: BTreeMap<String, u64>,
     status: EpisodeStatus,
+    /// An operator stop is engaged: nothing is asked or dispatched.
+    estop: bool,
 }
 
 impl Shell {
@@ -378,6 +414,9 @@ impl Shell {
     }
 
     fn poll(&mut self) {
+        if self.estop {
+            return;
+        }
         let outputs = self.planner.poll(self.tick);
         self.handle_outputs(outputs);
     }
@@ -386,6 +425,9 @@ impl Shell {
     /// and is not busy with it, never received it: send it again (same
     /// `command_seq`, so a robot that did get it ignores the copy).
     fn resend_lost_command(&mut self, report: &AgentReport) {
+        if self.estop {
+            return;
+        }
         let r = report.robot as usize;
         let Some(Some((cmd, sent_at))) = self.last_command.get(r).copied() else {
             return;
@@ -524,6 +566,28 @@ impl Shell {
         }
     }
 
+    /// The operator stop changed: hold every dispatch, or resume planning.
+    fn on_estop(&mut self, engaged: bool, reason: &str) {
+        self.estop = engaged;
+        if engaged {
+            tracing::warn!(
+                tick = self.tick,
+                reason,
+                "operator stop engaged: dispatching nothing"
+            );
+        } else {
+            tracing::info!(
+                tick = self.tick,
+                reason,
+                "operator stop released: planning resumes"
+            );
+            if self.clock == ClockMode::Lockstep {
+                self.pump_lockstep();
+            }
+            self.poll();
+        }
+    }
+
     fn on_answer(&mut self, id: u64, result: Result<ReasonerAnswer, ReasonerError>) {
         let Some((_, asked)) = self.in_flight.remove(&id) else {
             return; // cancelled meanwhile
@@ -641,6 +705,7 @@ pub async fn run_coordinator_on<S: Service>(
         resent: 0,
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
+        estop: false,
     };
     let mut shown = Progress {
         horizon: brief.horizon,
@@ -660,6 +725,7 @@ pub async fn run_coordinator_on<S: Service>(
                         break Ok(());
                     }
                 }
+                Some(BusIn::Estop(engaged, reason)) => shell.on_estop(engaged, &reason),
                 Some(BusIn::Rejected(reason)) => {
                     tracing::warn!("dropped an invalid message: {reason}");
                     *shell.rejected.entry(reason.to_string()).or_default() += 1;
