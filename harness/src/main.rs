@@ -1,6 +1,6 @@
 //! `elhplan`: run an episode (`run`), benchmark planners (`bench`), or serve
 //! as the coordinator of a run started elsewhere (`coordinate`, e.g. with a
-//! hardware bridge).
+//! hardware bridge), or stop every robot of a run (`estop`).
 
 use clap::{Args, Parser, Subcommand};
 use coordinator::planner::PlannerMode;
@@ -37,6 +37,27 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Only the coordinator, joining a run whose sim/bridge and agents run elsewhere.
     Coordinate(CoordinateArgs),
+    /// Operator stop: every robot of the run comes to rest and the planner
+    /// dispatches nothing until `--resume`. Latched: the stop holds after
+    /// this command exits; it re-publishes for `--hold-s` so that every
+    /// participant (a late joiner too) reads it.
+    Estop(EstopArgs),
+}
+
+#[derive(Args)]
+struct EstopArgs {
+    /// Run id of the run to stop.
+    #[arg(long)]
+    run_id: String,
+    /// Release the stop instead of engaging it.
+    #[arg(long)]
+    resume: bool,
+    /// Why, for the logs (at most 32 bytes are sent).
+    #[arg(long, default_value = "operator")]
+    reason: String,
+    /// Seconds to keep re-publishing before exiting.
+    #[arg(long, default_value_t = 2.0)]
+    hold_s: f64,
 }
 
 #[derive(Args)]
@@ -201,12 +222,56 @@ async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Publishes the operator stop (or its release) every 50 ms for `hold_s`.
+/// iceoryx2 hands its history to a late subscriber only when the publisher
+/// sends again, so one sample would not reach a participant that joins
+/// later; receivers latch the state, so exiting afterwards releases nothing.
+fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    use shared_types::bus::{Bus, Topic};
+    use shared_types::{Header, OperatorStop};
+    let run = RunId::new(&args.run_id)?;
+    let node = format!("operator{}", std::process::id());
+    let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node)
+        .context("joining the run's bus")?;
+    let mut tx = bus
+        .publisher::<OperatorStop>(Topic::Estop)
+        .context("opening the operator-stop service")?;
+    let engaged = !args.resume;
+    let stop = OperatorStop::new(Header::new(std::process::id(), 0, 0), engaged, &args.reason);
+    let end = std::time::Instant::now() + Duration::from_secs_f64(args.hold_s.max(0.0));
+    let mut first = true;
+    loop {
+        tx.publish(|slot, seq| {
+            *slot = stop;
+            slot.header.seq = seq;
+            slot.header.stamp_ns = shared_types::monotonic_ns();
+        })
+        .context("publishing the operator stop")?;
+        if first {
+            first = false;
+            println!(
+                "estop {} on run {run}: {}",
+                if engaged { "engaged" } else { "released" },
+                stop.reason()
+            );
+        }
+        if std::time::Instant::now() >= end || shared_types::bus::shutdown_requested() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     init_tracing();
     // Our own SIGINT/SIGTERM handling: loops see the flag and stop cleanly,
     // children are stopped and the run's shared memory removed.
     let _ = shared_types::bus::shutdown_flag();
     let cli = Cli::parse();
+    if let Command::Estop(a) = cli.command {
+        return cmd_estop(a);
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -216,6 +281,7 @@ fn main() -> anyhow::Result<()> {
             Command::Run(a) => cmd_run(a).await,
             Command::Bench(a) => bench::cmd_bench(a).await,
             Command::Coordinate(a) => cmd_coordinate(a).await,
+            Command::Estop(a) => cmd_estop(a),
         }
     })
 }
