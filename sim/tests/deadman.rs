@@ -69,20 +69,35 @@ fn a_robot_whose_agent_falls_silent_ramps_down_and_stops_within_the_bound() {
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    // Drive towards the centre of the robot's room: free floor.
+    // Drive where the floor is free for 0.6 m: clear of furniture and walls.
     let room = brief
         .rooms
         .iter()
         .find(|r| r.id == first.room)
         .copied()
         .unwrap_or(brief.rooms[0]);
-    let (cx, cy) = (
-        (room.min_x + room.max_x) / 2.0,
-        (room.min_y + room.max_y) / 2.0,
-    );
-    let (dx, dy) = (cx - first.pose.x, cy - first.pose.y);
-    let n = dx.hypot(dy).max(1e-3);
-    let (vx, vy) = (dx / n * ROBOT_SPEED_MPS, dy / n * ROBOT_SPEED_MPS);
+    let clear = |x: f32, y: f32| {
+        let m = 0.27;
+        let in_room =
+            x > room.min_x + m && x < room.max_x - m && y > room.min_y + m && y < room.max_y - m;
+        in_room
+            && brief.furniture.iter().all(|f| {
+                let dx = (f.min_x - x).max(x - f.max_x).max(0.0);
+                let dy = (f.min_y - y).max(y - f.max_y).max(0.0);
+                dx.hypot(dy) > m
+            })
+    };
+    let (dx, dy) = (0..16)
+        .map(|i| (i as f32 * std::f32::consts::TAU / 16.0).sin_cos())
+        .find(|(s, c)| {
+            (1..=6).all(|k| {
+                let d = k as f32 * 0.1;
+                clear(first.pose.x + c * d, first.pose.y + s * d)
+            })
+        })
+        .map(|(s, c)| (c, s))
+        .expect("no free direction around the robot");
+    let (vx, vy) = (dx * ROBOT_SPEED_MPS, dy * ROBOT_SPEED_MPS);
     motor
         .publish(|c, seq| {
             *c = MotorCommand {
@@ -126,7 +141,7 @@ fn a_robot_whose_agent_falls_silent_ramps_down_and_stops_within_the_bound() {
     let peak = speeds
         .iter()
         .position(|v| *v > ROBOT_SPEED_MPS * 0.9)
-        .expect("the robot drove");
+        .unwrap_or_else(|| panic!("the robot never drove: {speeds:?}"));
     let last = track.last().unwrap();
     eprintln!("deadman: travel after silence {travel:.3} m, speeds {speeds:.2?}");
     assert!(travel > 0.05, "the robot never moved: {travel}");
