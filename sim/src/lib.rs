@@ -6,6 +6,7 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod deadman;
 pub mod error;
 pub mod goals;
 pub mod grid;
@@ -16,11 +17,12 @@ pub mod world;
 
 pub use error::{SimError, TaskError};
 pub use house::House;
-pub use world::{World, WorldConfig};
 pub mod metrics;
 pub mod server;
 pub mod suite;
 pub mod svg;
+
+pub use world::{World, WorldConfig};
 
 pub use metrics::EpisodeMetrics;
 pub use server::{ClockMode, ServerConfig, SimServer};
