@@ -3,10 +3,10 @@
 //! hardware bridge), or stop every robot of a run (`estop`).
 
 use clap::{Args, Parser, Subcommand};
+use coordinator::planner::PlannerConfig;
 use coordinator::planner::PlannerMode;
 use coordinator::runtime::{ClockMode, CoordinatorConfig, Progress, run_coordinator};
 use coordinator::setup::ReasonerArgs;
-use coordinator::planner::PlannerConfig;
 use harness::episode::{EpisodeSpec, Runner, TaskRef};
 use harness::launch::locate_binaries;
 use shared_types::bus::RunId;

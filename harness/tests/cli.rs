@@ -43,6 +43,10 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
         let (code, text) = elhplan(args);
         assert_ne!(code, 0, "{args:?} accepted: {text}");
         assert!(text.contains(flag), "{args:?}: {text}");
-        assert!(t0.elapsed() < Duration::from_secs(5), "{args:?} took {:?}", t0.elapsed());
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "{args:?} took {:?}",
+            t0.elapsed()
+        );
     }
 }

@@ -5,8 +5,8 @@
 
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, MockLlmServer, Reply, RequestTap};
-use coordinator::prompt::CaseLibrary;
 use coordinator::planner::PlannerMode;
+use coordinator::prompt::CaseLibrary;
 use coordinator::reasoner::{Reasoner, Stage};
 use elhplan_tests::{binaries, scratch, spec};
 use harness::episode::run_episode;

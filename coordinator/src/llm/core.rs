@@ -6,8 +6,8 @@
 use super::client::ResponseSchema;
 use super::{DecodeError, Decoded, LlmConfig, LlmReasoner, PromptCodec, RenderedPrompt};
 use crate::heuristic::HeuristicReasoner;
-use crate::prompt::CaseLibrary;
 use crate::prompt;
+use crate::prompt::CaseLibrary;
 use crate::reasoner::{ReasonerError, ReasonerRequest, RequestKind};
 use crate::space;
 use serde_json::Value;

@@ -3,10 +3,10 @@
 #![allow(dead_code)]
 
 use coordinator::llm::{CoreCodec, LlmConfig, LlmReasoner, StructuredOutput};
-use coordinator::prompt::CaseLibrary;
 use coordinator::memory::{
     FixtureBelief, GoalBelief, ObjectBelief, RobotBelief, RoomBelief, StateEstimate,
 };
+use coordinator::prompt::CaseLibrary;
 use coordinator::reasoner::{
     BoxFuture, ChainProposal, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest,
     RequestKind, Usage,

@@ -1,0 +1,351 @@
+//! The coordinator's I/O shell: one iceoryx2 thread that owns every port
+//! (they are `!Send`), one tokio event loop with one handler per event kind,
+//! and reasoner calls as spawned tasks whose answers come back as events.
+//! Nothing slow is awaited inline, and no iceoryx2 call waits for an LLM.
+//! While an operator stop is engaged the shell still takes in reports and
+//! answers, but asks no reasoner and sends no command; it resumes on release.
+
+use crate::metrics::PlannerMetrics;
+use crate::planner::{Planner, PlannerConfig, PlannerOutput};
+use crate::reasoner::{Reasoner, ReasonerAnswer, ReasonerError};
+use iceoryx2::prelude::{Service, ipc};
+use serde::{Deserialize, Serialize};
+use shared_types::bus::{self, Bus, BusError, PlannerPorts, RunId};
+use shared_types::{
+    ActionCommand, ActionStatus, AgentReport, EpisodeStatus, Header, Limits, RobotId, TaskBrief,
+    Validate,
+};
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use tokio::sync::mpsc;
+use tokio::task::AbortHandle;
+
+pub use shared_types::ClockMode;
+
+mod ports;
+mod shell;
+
+use ports::{BusIn, BusOut, bus_thread};
+use shell::Shell;
+
+/// Settings of one coordinator instance.
+#[derive(Clone, Debug)]
+pub struct CoordinatorConfig {
+    /// The run to join.
+    pub run: RunId,
+    /// Clock mode (must match the sim's).
+    pub clock: ClockMode,
+    /// Planner settings (mode, chain length...).
+    pub planner: PlannerConfig,
+    /// How long to wait for the task brief.
+    pub brief_timeout: Duration,
+    /// Give up when nothing at all arrives for this long.
+    pub silence_timeout: Duration,
+}
+
+/// Why the coordinator stopped without a finished episode.
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    /// The bus could not be opened.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// No task brief arrived.
+    #[error("no task brief within {0:?}: is the simulator (or bridge) running on this run id?")]
+    NoBrief(Duration),
+    /// The brief failed validation.
+    #[error("invalid task brief: {0}")]
+    BadBrief(String),
+    /// The planner refused the task.
+    #[error("planner: {0}")]
+    Planner(String),
+    /// Nothing arrived for too long.
+    #[error("no message for {0:?}: a process died or stalled")]
+    Silence(Duration),
+    /// Shutdown was requested (SIGINT/SIGTERM).
+    #[error("interrupted")]
+    Interrupted,
+    /// The bus thread ended unexpectedly.
+    #[error("bus thread: {0}")]
+    BusThread(String),
+}
+
+/// Live numbers for a progress display.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// Latest sim tick seen.
+    pub tick: u64,
+    /// Horizon.
+    pub horizon: u32,
+    /// Goal units satisfied (ground truth, from EpisodeStatus).
+    pub satisfied: u16,
+    /// Goal units in total.
+    pub total: u16,
+    /// Reasoner calls so far.
+    pub calls: u64,
+}
+
+/// What the reasoner reported about its answers for one stage: how often
+/// the LLM's JSON was valid, needed a repair, or fell back to the heuristic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct AnswerTotals {
+    /// Answers received.
+    pub answers: u64,
+    /// HTTP calls made for them (retries and repairs included).
+    pub http_calls: u64,
+    /// Answers whose first JSON was valid and of the right shape.
+    pub json_valid: u64,
+    /// Answers that needed a repair call.
+    pub repaired: u64,
+    /// Answers the heuristic gave instead of the LLM.
+    pub fell_back: u64,
+    /// Transport retries.
+    pub retries: u64,
+    /// Requests that ended in an error.
+    pub errors: u64,
+}
+
+/// Everything the coordinator measured in one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeOutcome {
+    /// The task as briefed.
+    pub brief: TaskBrief,
+    /// The final ground-truth status.
+    pub status: EpisodeStatus,
+    /// Planner counters (calls, tokens, rejections per stage).
+    pub metrics: PlannerMetrics,
+    /// Sum of reasoner call latencies.
+    pub it_sum: Duration,
+    /// Wall time with at least one reasoner call in flight.
+    pub it_wall: Duration,
+    /// Wall time of the episode.
+    pub wall: Duration,
+    /// Frames each robot spent waiting for a command: zero in lockstep (the
+    /// sim waits), robot time lost to planning latency in realtime.
+    pub idle_frames: Vec<u64>,
+    /// Messages dropped by validate(), by reason.
+    pub rejected_messages: BTreeMap<String, u64>,
+    /// Commands published.
+    pub commands: u64,
+    /// Commands sent again because the robot never took them up.
+    pub resent_commands: u64,
+    /// Answer bookkeeping per stage (LLM validity, repairs, fallbacks).
+    pub answers: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
+    /// Coordinator CPU time per handled tick (lockstep) or report (realtime):
+    /// applying reports, validating and dispatching, reasoner calls excluded.
+    pub tick_cost: Percentiles,
+    /// Latency of one reasoner request as seen from the event loop.
+    pub call_latency: Percentiles,
+}
+
+/// Median, tail and maximum of a set of durations, in microseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct Percentiles {
+    /// How many samples.
+    pub samples: u64,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Largest, µs.
+    pub max_us: f64,
+}
+
+impl Percentiles {
+    /// From raw samples in nanoseconds (sorted in place).
+    pub fn of(samples: &mut [u64]) -> Percentiles {
+        if samples.is_empty() {
+            return Percentiles::default();
+        }
+        samples.sort_unstable();
+        let at = |q: f64| {
+            let i = ((samples.len() - 1) as f64 * q).round() as usize;
+            samples[i.min(samples.len() - 1)] as f64 / 1000.0
+        };
+        Percentiles {
+            samples: samples.len() as u64,
+            p50_us: at(0.5),
+            p99_us: at(0.99),
+            max_us: at(1.0),
+        }
+    }
+}
+
+/// Runs the coordinator of one episode until the sim reports `done`.
+///
+/// `ready` fires once the coordinator listens on every robot's services: a
+/// launcher starts the agents after it, so no early report is lost.
+pub async fn run_coordinator(
+    config: CoordinatorConfig,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<EpisodeOutcome, RuntimeError> {
+    run_coordinator_on::<ipc::Service>(config, reasoner, progress, ready).await
+}
+
+/// [`run_coordinator`] on any iceoryx2 service type: `ipc::Service` between
+/// processes, `local::Service` when the HAL provider and the agents are
+/// threads of this process (the harness's in-process runner).
+pub async fn run_coordinator_on<S: Service>(
+    config: CoordinatorConfig,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<EpisodeOutcome, RuntimeError> {
+    let mut ready = ready;
+    let started = Instant::now();
+    let (to_loop, mut from_bus) = mpsc::channel::<BusIn>(4096);
+    let (out_tx, out_rx) = std::sync::mpsc::channel::<BusOut>();
+    let run = config.run.clone();
+    let clock = config.clock;
+    let brief_timeout = config.brief_timeout;
+    let bus = std::thread::Builder::new()
+        .name("coordinator-bus".into())
+        .spawn(move || bus_thread::<S>(run, clock, brief_timeout, to_loop, out_rx))
+        .map_err(|e| RuntimeError::BusThread(e.to_string()))?;
+
+    // Wait for the brief.
+    let brief = loop {
+        match tokio::time::timeout(
+            config.brief_timeout + Duration::from_secs(1),
+            from_bus.recv(),
+        )
+        .await
+        {
+            Ok(Some(BusIn::Brief(b))) => break *b,
+            Ok(Some(BusIn::Failed(e))) => {
+                return Err(if e.starts_with("no task brief") {
+                    RuntimeError::NoBrief(config.brief_timeout)
+                } else {
+                    RuntimeError::BadBrief(e)
+                });
+            }
+            Ok(Some(_)) => continue,
+            Ok(None) => return Err(RuntimeError::BusThread("ended before the brief".into())),
+            Err(_) => return Err(RuntimeError::NoBrief(config.brief_timeout)),
+        }
+    };
+    let planner = Planner::new(&brief, config.planner.clone())
+        .map_err(|e| RuntimeError::Planner(e.to_string()))?;
+    let robots = brief.robots as usize;
+    let (answers_tx, mut answers_rx) = mpsc::channel(256);
+    let mut shell = Shell {
+        clock: config.clock,
+        planner,
+        reasoner,
+        robots,
+        out: out_tx,
+        answers_tx,
+        in_flight: BTreeMap::new(),
+        answered: BTreeMap::new(),
+        answer_totals: BTreeMap::new(),
+        inflight_since: None,
+        it_wall: Duration::ZERO,
+        it_sum: Duration::ZERO,
+        pending: vec![VecDeque::new(); robots],
+        last_tick: vec![None; robots],
+        tick: 0,
+        commands: 0,
+        idle_frames: vec![0; robots],
+        idle_since: vec![None; robots],
+        waiting_since: vec![None; robots],
+        last_command: vec![None; robots],
+        resent: 0,
+        rejected: BTreeMap::new(),
+        status: EpisodeStatus::default(),
+        tick_ns: Vec::with_capacity(4096),
+        call_ns: Vec::new(),
+        estop: false,
+    };
+    let mut shown = Progress {
+        horizon: brief.horizon,
+        ..Progress::default()
+    };
+    let mut last_event = Instant::now();
+    let result = loop {
+        if bus::shutdown_requested() {
+            break Err(RuntimeError::Interrupted);
+        }
+        tokio::select! {
+            ev = from_bus.recv() => { last_event = Instant::now(); match ev {
+                Some(BusIn::Report(r)) => shell.on_report(*r),
+                Some(BusIn::Status(s)) => {
+                    shell.status = s;
+                    if s.done == 1 {
+                        break Ok(());
+                    }
+                }
+                Some(BusIn::Estop(engaged, reason)) => shell.on_estop(engaged, &reason),
+                Some(BusIn::Rejected(reason)) => {
+                    let n = shell.rejected.entry(reason.to_string()).or_default();
+                    if *n == 0 {
+                        // Once per kind: a flood of forgeries must not flood the log.
+                        tracing::warn!("dropped an invalid message: {reason} (logged once per kind; all are counted in the results)");
+                    }
+                    *n += 1;
+                }
+                Some(BusIn::Brief(_)) => {}
+                Some(BusIn::Ready) => {
+                    if let Some(tx) = ready.take() {
+                        let _ = tx.send(());
+                    }
+                }
+                Some(BusIn::Failed(e)) => break Err(RuntimeError::BusThread(e)),
+                None if bus::shutdown_requested() => break Err(RuntimeError::Interrupted),
+                None => break Err(RuntimeError::BusThread("ended".into())),
+            }},
+            Some((id, result)) = answers_rx.recv() => {
+                last_event = Instant::now();
+                shell.on_answer(id, result);
+            }
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+                // Silence only counts while no reasoner call is pending: a
+                // slow LLM is not a dead process.
+                if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
+                    break Err(RuntimeError::Silence(config.silence_timeout));
+                }
+                shell.watchdog();
+            }
+        }
+        if let Some(tx) = &progress {
+            let p = Progress {
+                tick: shell.status.header.tick,
+                horizon: brief.horizon,
+                satisfied: shell.status.satisfied,
+                total: shell.status.total,
+                calls: shell.planner.metrics().total_calls(),
+            };
+            if p != shown {
+                shown = p;
+                let _ = tx.send(p);
+            }
+        }
+    };
+    for (_, (h, _)) in std::mem::take(&mut shell.in_flight) {
+        h.abort();
+    }
+    shell.close_inflight_window();
+    drop(shell.out);
+    drop(from_bus);
+    let _ = tokio::task::spawn_blocking(move || bus.join()).await;
+    result?;
+    Ok(EpisodeOutcome {
+        brief,
+        status: shell.status,
+        metrics: shell.planner.metrics().clone(),
+        it_sum: shell.it_sum,
+        it_wall: shell.it_wall,
+        wall: started.elapsed(),
+        idle_frames: shell.idle_frames,
+        rejected_messages: shell.rejected,
+        commands: shell.commands,
+        resent_commands: shell.resent,
+        answers: shell.answer_totals,
+        tick_cost: Percentiles::of(&mut shell.tick_ns),
+        call_latency: Percentiles::of(&mut shell.call_ns),
+    })
+}

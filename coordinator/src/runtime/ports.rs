@@ -1,0 +1,181 @@
+//! The iceoryx2 side of the coordinator: one thread owns every port (they
+//! are `!Send`), forwards validated reports and statuses to the event loop
+//! and publishes the commands it gets back.
+
+use super::*;
+
+pub(super) enum BusIn {
+    Brief(Box<TaskBrief>),
+    /// Every per-robot port exists: agents may start now without losing a report.
+    Ready,
+    Report(Box<AgentReport>),
+    Status(EpisodeStatus),
+    /// The operator stop changed: engaged (`true`) or released, and why.
+    Estop(bool, String),
+    Rejected(&'static str),
+    Failed(String),
+}
+
+pub(super) enum BusOut {
+    Command(ActionCommand),
+}
+
+/// The iceoryx2 side: joins the run, waits for the brief, then forwards
+/// validated reports and statuses and publishes commands. Runs until the
+/// outgoing channel closes or a shutdown is requested.
+pub(super) fn bus_thread<S: Service>(
+    run: RunId,
+    clock: ClockMode,
+    brief_timeout: Duration,
+    to_loop: mpsc::Sender<BusIn>,
+    from_loop: std::sync::mpsc::Receiver<BusOut>,
+) {
+    let fail = |e: String| {
+        let _ = to_loop.blocking_send(BusIn::Failed(e));
+    };
+    // One coordinator per run: a second one (even a SIGSTOPped first one is
+    // alive) would double every command.
+    let bus = match Bus::<S>::join_unique(&run, "coordinator") {
+        Ok(b) => b,
+        Err(e) => return fail(e.to_string()),
+    };
+    let mut ports = match PlannerPorts::open(&bus) {
+        Ok(p) => p,
+        Err(e) => return fail(e.to_string()),
+    };
+    // 1. The brief (latched: a late subscriber still gets it).
+    let start = Instant::now();
+    let brief = loop {
+        match ports.brief.latest() {
+            Ok(Some(b)) => break b,
+            Ok(None) => {}
+            Err(e) => return fail(e.to_string()),
+        }
+        if start.elapsed() > brief_timeout || bus::shutdown_requested() {
+            return fail(format!("no task brief within {brief_timeout:?}"));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    if let Err(e) = brief.validate(&Limits::MAX) {
+        return fail(format!("invalid task brief: {e}"));
+    }
+    match brief.clock() {
+        Ok(c) if c == clock => {}
+        Ok(c) => {
+            return fail(format!(
+                "the run's clock is {c} (announced in the task brief), this coordinator was started for {clock}"
+            ));
+        }
+        Err(e) => return fail(format!("invalid task brief: {e}")),
+    }
+    let limits = brief.limits();
+    let robots = brief.robots;
+    tracing::debug!(robots, rooms = brief.rooms.len(), "task brief received");
+    if to_loop
+        .blocking_send(BusIn::Brief(Box::new(brief)))
+        .is_err()
+    {
+        return;
+    }
+    // 2. Per-robot ports.
+    if let Err(e) = ports.open_team(&bus, robots as usize) {
+        return fail(e.to_string());
+    }
+    if to_loop.blocking_send(BusIn::Ready).is_err() {
+        return;
+    }
+    // Outgoing commands are picked up at least this often.
+    let poll = match clock {
+        ClockMode::Lockstep => Duration::from_micros(200),
+        ClockMode::Realtime => Duration::from_millis(1),
+    };
+    let mut estop = false;
+    loop {
+        if bus::shutdown_requested() {
+            return;
+        }
+        if let Err(e) = ports.wake_me.wait(poll) {
+            return fail(e.to_string());
+        }
+        // The operator stop first: it is latched here and passed on on change.
+        let mut newest = None;
+        let mut bad = 0u32;
+        let drained = ports.estop.drain(|m| match m.validate(&Limits::MAX) {
+            Ok(()) => newest = Some((m.is_engaged(), m.reason())),
+            Err(_) => bad += 1,
+        });
+        if let Err(e) = drained {
+            return fail(e.to_string());
+        }
+        for _ in 0..bad {
+            if to_loop
+                .blocking_send(BusIn::Rejected("operator stop"))
+                .is_err()
+            {
+                return;
+            }
+        }
+        if let Some((engaged, reason)) = newest
+            && engaged != estop
+        {
+            estop = engaged;
+            if to_loop
+                .blocking_send(BusIn::Estop(engaged, reason))
+                .is_err()
+            {
+                return;
+            }
+        }
+        for rx in &ports.reports {
+            let mut out = Vec::new();
+            let drained = rx.drain(|m| match m.validate(&limits) {
+                Ok(()) => out.push(BusIn::Report(Box::new(m.clone()))),
+                Err(e) => out.push(BusIn::Rejected(e.label())),
+            });
+            if let Err(e) = drained {
+                return fail(e.to_string());
+            }
+            for ev in out {
+                if to_loop.blocking_send(ev).is_err() {
+                    return;
+                }
+            }
+        }
+        let mut statuses = Vec::new();
+        let drained = ports.status.drain(|s| match s.validate(&limits) {
+            Ok(()) => statuses.push(BusIn::Status(*s)),
+            Err(e) => statuses.push(BusIn::Rejected(e.label())),
+        });
+        if let Err(e) = drained {
+            return fail(e.to_string());
+        }
+        for ev in statuses {
+            if to_loop.blocking_send(ev).is_err() {
+                return;
+            }
+        }
+        loop {
+            match from_loop.try_recv() {
+                Ok(BusOut::Command(cmd)) => {
+                    let r = cmd.robot as usize;
+                    let (Some(tx), Some(waker)) =
+                        (ports.actions.get_mut(r), ports.wake_robots.get(r))
+                    else {
+                        continue;
+                    };
+                    if let Err(e) = tx.publish(|slot, seq| {
+                        *slot = cmd;
+                        slot.header.seq = seq;
+                    }) {
+                        return fail(e.to_string());
+                    }
+                    if let Err(e) = waker.wake() {
+                        tracing::warn!("cannot wake robot {r}: {e}");
+                    }
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => return,
+            }
+        }
+    }
+}

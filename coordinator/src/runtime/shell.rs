@@ -1,0 +1,354 @@
+//! The event loop's state and one handler per event kind: reports, reasoner
+//! answers, the operator stop, the watchdog; reasoner calls go out as
+//! spawned tasks.
+
+use super::ports::BusOut;
+use super::*;
+
+/// The event loop's state.
+pub(super) struct Shell {
+    pub(super) clock: ClockMode,
+    pub(super) planner: Planner,
+    pub(super) reasoner: Arc<dyn Reasoner>,
+    pub(super) robots: usize,
+    pub(super) out: std::sync::mpsc::Sender<BusOut>,
+    pub(super) answers_tx: mpsc::Sender<(u64, Result<ReasonerAnswer, ReasonerError>)>,
+    pub(super) in_flight: BTreeMap<u64, (AbortHandle, Instant)>,
+    /// Lockstep: answers held until every call of the tick is back, then
+    /// applied in request order, so arrival order cannot change the episode.
+    pub(super) answered: BTreeMap<u64, Result<ReasonerAnswer, ReasonerError>>,
+    pub(super) answer_totals: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
+    pub(super) inflight_since: Option<Instant>,
+    pub(super) it_wall: Duration,
+    pub(super) it_sum: Duration,
+    /// Lockstep: reports not yet handled, per robot, in arrival (= tick) order.
+    pub(super) pending: Vec<VecDeque<AgentReport>>,
+    pub(super) last_tick: Vec<Option<u64>>,
+    pub(super) tick: u64,
+    pub(super) commands: u64,
+    pub(super) idle_frames: Vec<u64>,
+    pub(super) idle_since: Vec<Option<u64>>,
+    pub(super) waiting_since: Vec<Option<Instant>>,
+    /// The newest command sent to each robot, and when: re-sent while the
+    /// robot's reports show it never took it up.
+    pub(super) last_command: Vec<Option<(ActionCommand, Instant)>>,
+    /// Commands re-sent because a robot kept reporting an older one.
+    pub(super) resent: u64,
+    pub(super) rejected: BTreeMap<String, u64>,
+    pub(super) status: EpisodeStatus,
+    /// Nanoseconds spent per handled tick (see [`EpisodeOutcome::tick_cost`]).
+    pub(super) tick_ns: Vec<u64>,
+    /// Nanoseconds per reasoner request.
+    pub(super) call_ns: Vec<u64>,
+    /// An operator stop is engaged: nothing is asked or dispatched.
+    pub(super) estop: bool,
+}
+
+impl Shell {
+    pub(super) fn handle_outputs(&mut self, outputs: Vec<PlannerOutput>) {
+        for out in outputs {
+            match out {
+                PlannerOutput::Dispatch {
+                    robot,
+                    action,
+                    chain_iteration,
+                    hint,
+                    command_seq,
+                } => {
+                    let r = robot.index();
+                    if let Some(since) = self.idle_since.get_mut(r).and_then(Option::take) {
+                        self.idle_frames[r] += self.tick.saturating_sub(since);
+                    }
+                    let mut cmd = ActionCommand::new(
+                        Header::new(u32::MAX, 0, self.tick),
+                        robot.0,
+                        command_seq,
+                        chain_iteration,
+                        &action,
+                    );
+                    if let Some((room, x, y)) = hint {
+                        cmd = cmd.with_hint(room.0, x, y);
+                    }
+                    tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
+                    self.commands += 1;
+                    let _ = self.out.send(BusOut::Command(cmd));
+                    if let Some(last) = self.last_command.get_mut(r) {
+                        *last = Some((cmd, Instant::now()));
+                    }
+                }
+                PlannerOutput::Ask(req) => {
+                    let id = req.id;
+                    let fut = self.reasoner.call(req);
+                    let tx = self.answers_tx.clone();
+                    // The call runs in its own task; a supervisor turns a panic
+                    // into an error answer, so a broken reasoner can never
+                    // leave a request in flight forever (lockstep would stall).
+                    let call = tokio::spawn(fut);
+                    let abort = call.abort_handle();
+                    tokio::spawn(async move {
+                        let result = match call.await {
+                            Ok(r) => r,
+                            Err(e) if e.is_cancelled() => return,
+                            Err(e) => Err(ReasonerError::Unusable(format!(
+                                "reasoner task failed: {e}"
+                            ))),
+                        };
+                        let _ = tx.send((id, result)).await;
+                    });
+
+                    if self.in_flight.is_empty() {
+                        self.inflight_since = Some(Instant::now());
+                    }
+                    self.in_flight.insert(id, (abort, Instant::now()));
+                }
+                PlannerOutput::Cancel(id) => {
+                    if let Some((h, _)) = self.in_flight.remove(&id) {
+                        h.abort();
+                        self.close_inflight_window();
+                    }
+                }
+            }
+        }
+    }
+
+    pub(super) fn close_inflight_window(&mut self) {
+        if self.in_flight.is_empty()
+            && let Some(since) = self.inflight_since.take()
+        {
+            self.it_wall += since.elapsed();
+        }
+    }
+
+    pub(super) fn poll(&mut self) {
+        if self.estop {
+            return;
+        }
+        let outputs = self.planner.poll(self.tick);
+        self.handle_outputs(outputs);
+    }
+
+    /// A robot that reports an older command than the newest one sent to it,
+    /// and is not busy with it, never received it: send it again (same
+    /// `command_seq`, so a robot that did get it ignores the copy).
+    pub(super) fn resend_lost_command(&mut self, report: &AgentReport) {
+        if self.estop {
+            return;
+        }
+        let r = report.robot as usize;
+        let Some(Some((cmd, sent_at))) = self.last_command.get(r).copied() else {
+            return;
+        };
+        let idle = matches!(
+            report.status(),
+            Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
+        );
+        if idle
+            && report.command_seq < cmd.command_seq
+            && sent_at.elapsed() > Duration::from_millis(500)
+        {
+            tracing::warn!(
+                robot = r,
+                sent = cmd.command_seq,
+                reported = report.command_seq,
+                "robot never took up its command: sending it again"
+            );
+            self.resent += 1;
+            let _ = self.out.send(BusOut::Command(cmd));
+            self.last_command[r] = Some((cmd, Instant::now()));
+        }
+    }
+
+    pub(super) fn on_report(&mut self, report: AgentReport) {
+        let r = report.robot as usize;
+        if r < self.robots {
+            self.resend_lost_command(&report);
+        }
+        tracing::trace!(
+            robot = r,
+            tick = report.header.tick,
+            status = report.status,
+            "report"
+        );
+        if report.status == ActionStatus::Failed as u8 {
+            tracing::debug!(robot = r, tick = report.header.tick, reason = ?report.reason(), seq = report.command_seq, "action failed");
+        }
+        if r >= self.robots {
+            return;
+        }
+        match self.clock {
+            ClockMode::Realtime => {
+                self.mark_idle(&report);
+                let t0 = Instant::now();
+                self.tick = self.tick.max(report.header.tick);
+                self.planner.on_report(&report);
+                self.poll();
+                self.tick_ns.push(t0.elapsed().as_nanos() as u64);
+            }
+            ClockMode::Lockstep => {
+                self.last_tick[r] = Some(report.header.tick);
+                self.pending[r].push_back(report);
+                self.pump_lockstep();
+            }
+        }
+    }
+
+    /// A robot is idle from the first report that says it needs a command
+    /// until a command goes out (counted at dispatch). In lockstep this runs
+    /// when the report is applied in tick order, not when it arrives, so the
+    /// figure does not depend on arrival order.
+    pub(super) fn mark_idle(&mut self, report: &AgentReport) {
+        let r = report.robot as usize;
+        // A report about an older command than the newest one sent is not
+        // idleness: that command is on its way (whether it arrived before
+        // this report was written is a race between processes).
+        let newest = self
+            .last_command
+            .get(r)
+            .copied()
+            .flatten()
+            .is_none_or(|(cmd, _)| report.command_seq >= cmd.command_seq);
+        if r < self.robots
+            && newest
+            && matches!(
+                report.status(),
+                Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
+            )
+            && self.idle_since[r].is_none()
+        {
+            self.idle_since[r] = Some(report.header.tick);
+        }
+    }
+
+    /// Handles complete ticks in order, robot by robot, never while a
+    /// reasoner call is in flight: that is what makes lockstep deterministic.
+    pub(super) fn pump_lockstep(&mut self) {
+        while self.in_flight.is_empty() {
+            if !self.answered.is_empty() {
+                for (id, result) in std::mem::take(&mut self.answered) {
+                    self.planner.on_answer(id, result);
+                }
+                self.poll();
+                continue;
+            }
+            let Some(complete) = self.last_tick.iter().copied().min().flatten() else {
+                return;
+            };
+            let Some(next) = self
+                .pending
+                .iter()
+                .filter_map(|q| q.front().map(|m| m.header.tick))
+                .min()
+            else {
+                return;
+            };
+            if next > complete {
+                return;
+            }
+            let t0 = Instant::now();
+            self.tick = next;
+            for r in 0..self.robots {
+                while self.pending[r]
+                    .front()
+                    .is_some_and(|m| m.header.tick == next)
+                {
+                    if let Some(m) = self.pending[r].pop_front() {
+                        self.mark_idle(&m);
+                        self.planner.on_report(&m);
+                    }
+                }
+            }
+            self.poll();
+            self.tick_ns.push(t0.elapsed().as_nanos() as u64);
+        }
+    }
+
+    /// Runs on the idle timer: finishes any lockstep work that is ready
+    /// (nothing should be, but a stalled sim costs more than a re-check) and
+    /// reports a robot that has waited for a command for a long time.
+    pub(super) fn watchdog(&mut self) {
+        if self.clock == ClockMode::Lockstep {
+            self.pump_lockstep();
+        } else {
+            self.poll();
+        }
+        let now = Instant::now();
+        for r in 0..self.robots {
+            // Waiting = the robot says it needs a command, whatever the
+            // planner believes; the log line tells which side is stuck.
+            let waiting = self.idle_since[r].is_some();
+            match (waiting, self.waiting_since[r]) {
+                (true, None) => self.waiting_since[r] = Some(now),
+                (true, Some(t)) if now.duration_since(t) > Duration::from_secs(10) => {
+                    tracing::warn!(
+                        robot = r,
+                        tick = self.tick,
+                        in_flight = self.in_flight.len(),
+                        pending = self.pending.get(r).map_or(0, VecDeque::len),
+                        planner_needs_action = self.planner.needs_action(RobotId(r as u8)),
+                        last_sent = self.last_command[r].map_or(0, |(c, _)| c.command_seq),
+                        "robot has waited 10 s for a command"
+                    );
+                    self.waiting_since[r] = Some(now);
+                }
+                (false, _) => self.waiting_since[r] = None,
+                _ => {}
+            }
+        }
+    }
+
+    /// The operator stop changed: hold every dispatch, or resume planning.
+    pub(super) fn on_estop(&mut self, engaged: bool, reason: &str) {
+        self.estop = engaged;
+        if engaged {
+            tracing::warn!(
+                tick = self.tick,
+                reason,
+                "operator stop engaged: dispatching nothing"
+            );
+        } else {
+            tracing::info!(
+                tick = self.tick,
+                reason,
+                "operator stop released: planning resumes"
+            );
+            if self.clock == ClockMode::Lockstep {
+                self.pump_lockstep();
+            }
+            self.poll();
+        }
+    }
+
+    pub(super) fn on_answer(&mut self, id: u64, result: Result<ReasonerAnswer, ReasonerError>) {
+        let Some((_, asked)) = self.in_flight.remove(&id) else {
+            return; // cancelled meanwhile
+        };
+        // IT counts what the call cost as seen from here, for every reasoner.
+        self.it_sum += asked.elapsed();
+        self.call_ns.push(asked.elapsed().as_nanos() as u64);
+        if let Some(stage) = self.planner.pending_stage(id) {
+            let t = self.answer_totals.entry(stage).or_default();
+            match &result {
+                Ok(a) => {
+                    t.answers += 1;
+                    t.http_calls += a.notes.calls as u64;
+                    t.json_valid += a.notes.json_valid as u64;
+                    t.repaired += a.notes.repaired as u64;
+                    t.fell_back += a.notes.fell_back as u64;
+                    t.retries += a.notes.retries as u64;
+                }
+                Err(_) => t.errors += 1,
+            }
+        }
+        self.close_inflight_window();
+        match self.clock {
+            ClockMode::Realtime => {
+                self.planner.on_answer(id, result);
+                self.poll();
+            }
+            ClockMode::Lockstep => {
+                self.answered.insert(id, result);
+                self.pump_lockstep();
+            }
+        }
+    }
+}
