@@ -6,8 +6,11 @@ use crate::wire_enum;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-/// Fastest base speed the HAL accepts, m/s; faster commands are rejected.
-pub const MAX_SPEED: f32 = 3.0;
+/// Fastest base speed the HAL accepts, m/s: the robot's physical limit
+/// (`physical::ROBOT_SPEED_MPS`); a faster command (beyond 1 % for rounding)
+/// is rejected as implausible, not clamped, so a foreign or broken writer
+/// shows up in the rejection counters.
+pub const MAX_SPEED: f32 = crate::physical::ROBOT_SPEED_MPS;
 
 wire_enum!(
     /// How `MotorCommand`'s motion fields are read.

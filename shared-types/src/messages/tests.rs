@@ -90,10 +90,17 @@ fn valid_messages_pass() {
         header: hdr(),
         robot: 1,
         mode: MotionMode::Velocity as u8,
-        vx: 1.0,
+        vx: crate::physical::ROBOT_SPEED_MPS,
         ..MotorCommand::default()
     };
     cmd.validate(&l).unwrap();
+    // faster than the robot can drive: implausible, rejected (a foreign
+    // writer's 1 m/s once reached the sim, which only clamped it)
+    let fast = MotorCommand { vx: 1.0, ..cmd };
+    assert_eq!(
+        fast.validate(&l),
+        Err(crate::WireError::OutOfRange("velocity"))
+    );
     let grab = Action::Grab {
         object: ObjectId(4),
         class: ClassId(3),
