@@ -132,8 +132,6 @@ async fn run_inner(
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
     let task = resolve_task(spec)?;
-    let house = house::build(&task)?;
-    let world = World::new(house, WorldConfig::default());
     let mut threads = Threads {
         stop: Arc::clone(stop),
         handles: Vec::new(),
@@ -151,6 +149,16 @@ async fn run_inner(
         let svg = spec.out_dir.join("trajectories.svg");
         let metrics_path = spec.out_dir.join("sim-metrics.json");
         threads.spawn("sim".into(), move || {
+            // building the house and the physics world is blocking work: it
+            // runs here, not on a tokio worker another episode needs
+            let world = match house::build(&task) {
+                Ok(house) => World::new(house, WorldConfig::default()),
+                Err(e) => {
+                    let msg = e.to_string();
+                    let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
+                    anyhow::bail!("{msg}");
+                }
+            };
             let mut server = match SimServer::<local::Service>::new(&run, world, server_cfg) {
                 Ok(s) => {
                     let _ = sim_ready_tx.send(Ok(()));
