@@ -63,16 +63,6 @@ async fn coordinate(args: Args) -> anyhow::Result<()> {
     let outcome = run_coordinator(config, reasoner, None, None)
         .await
         .context("coordinating the run")?;
-    let usage = outcome.metrics.total_usage();
-    println!(
-        "episode done at tick {}: {}/{} goal units, {} reasoner calls, {} tokens{}, {} commands",
-        outcome.status.header.tick,
-        outcome.status.satisfied,
-        outcome.status.total,
-        outcome.metrics.total_calls(),
-        usage.total(),
-        if usage.estimated { " (estimated)" } else { "" },
-        outcome.commands
-    );
+    println!("{}", outcome.summary());
     Ok(())
 }

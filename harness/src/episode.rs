@@ -7,7 +7,7 @@ use coordinator::metrics::PlannerMetrics;
 use coordinator::planner::PlannerConfig;
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{
-    ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator,
+    ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, RuntimeError, run_coordinator,
 };
 use serde::{Deserialize, Serialize};
 use shared_types::bus::{self, RunId};
@@ -523,22 +523,16 @@ async fn run_inner(
         silence_timeout: Duration::from_secs(30),
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
-    let coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
+    let mut coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
     let abort = coordinator.abort_handle();
     let _abort_on_exit = AbortOnDrop(abort);
     // Agents start once the coordinator listens on every robot's services.
-    match tokio::time::timeout(Duration::from_secs(40), ready_rx).await {
-        Ok(Ok(())) => {}
-        _ => {
-            if coordinator.is_finished() {
-                return match coordinator.await {
-                    Ok(Err(e)) => Err(e.into()),
-                    _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
-                };
-            }
-            anyhow::bail!("coordinator not ready within 40 s (did the sim start? see sim.log)");
-        }
-    }
+    coordinator_ready(
+        &mut coordinator,
+        ready_rx,
+        " (did the sim start? see sim.log)",
+    )
+    .await?;
     for r in 0..spec.robots {
         let args = vec![
             "--run-id".to_string(),
@@ -593,8 +587,27 @@ async fn run_inner(
     Ok(outcome)
 }
 
+/// Waits until the coordinator listens on every robot's services (agents
+/// may start then); its own error if it ended first.
+pub(crate) async fn coordinator_ready(
+    coordinator: &mut tokio::task::JoinHandle<Result<EpisodeOutcome, RuntimeError>>,
+    ready: tokio::sync::oneshot::Receiver<()>,
+    hint: &str,
+) -> anyhow::Result<()> {
+    if let Ok(Ok(())) = tokio::time::timeout(Duration::from_secs(40), ready).await {
+        return Ok(());
+    }
+    if coordinator.is_finished() {
+        return match coordinator.await {
+            Ok(Err(e)) => Err(e.into()),
+            _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
+        };
+    }
+    anyhow::bail!("coordinator not ready within 40 s{hint}");
+}
+
 /// Aborts the coordinator task when the episode ends early.
-struct AbortOnDrop(tokio::task::AbortHandle);
+pub(crate) struct AbortOnDrop(pub(crate) tokio::task::AbortHandle);
 
 impl Drop for AbortOnDrop {
     fn drop(&mut self) {

@@ -5,7 +5,7 @@
 //! wake-ups, so benchmarks run faster; a test checks both give identical
 //! lockstep results.
 
-use crate::episode::{EpisodeResult, EpisodeSpec, TaskRef};
+use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, TaskRef, coordinator_ready};
 use agent_runtime::{AgentRuntime, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
@@ -192,25 +192,14 @@ async fn run_inner(
         silence_timeout: Duration::from_secs(30),
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
-    let coordinator = tokio::spawn(run_coordinator_on::<local::Service>(
+    let mut coordinator = tokio::spawn(run_coordinator_on::<local::Service>(
         config,
         reasoner,
         progress,
         Some(ready_tx),
     ));
     let _abort = AbortOnDrop(coordinator.abort_handle());
-    if tokio::time::timeout(Duration::from_secs(40), ready_rx)
-        .await
-        .map_or(true, |r| r.is_err())
-    {
-        if coordinator.is_finished() {
-            return match coordinator.await {
-                Ok(Err(e)) => Err(e.into()),
-                _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
-            };
-        }
-        anyhow::bail!("coordinator not ready within 40 s");
-    }
+    coordinator_ready(&mut coordinator, ready_rx, "").await?;
     for r in 0..spec.robots {
         let run = run.clone();
         let stop = Arc::clone(stop);
@@ -260,13 +249,4 @@ async fn run_inner(
         anyhow::bail!("sim: {e:#}");
     }
     Ok(outcome)
-}
-
-/// Aborts the coordinator task when the episode ends early.
-struct AbortOnDrop(tokio::task::AbortHandle);
-
-impl Drop for AbortOnDrop {
-    fn drop(&mut self) {
-        self.0.abort();
-    }
 }

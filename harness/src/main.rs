@@ -212,17 +212,7 @@ async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
     };
     let reasoner = args.reasoner.make_reasoner()?;
     let outcome = run_coordinator(config, reasoner, None, None).await?;
-    let usage = outcome.metrics.total_usage();
-    println!(
-        "episode done at tick {}: {}/{} goal units, {} reasoner calls, {} tokens{}, {} commands",
-        outcome.status.header.tick,
-        outcome.status.satisfied,
-        outcome.status.total,
-        outcome.metrics.total_calls(),
-        usage.total(),
-        if usage.estimated { " (estimated)" } else { "" },
-        outcome.commands
-    );
+    println!("{}", outcome.summary());
     Ok(())
 }
 

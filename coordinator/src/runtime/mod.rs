@@ -140,6 +140,23 @@ pub struct EpisodeOutcome {
     pub call_latency: Percentiles,
 }
 
+impl EpisodeOutcome {
+    /// One line for a terminal: where the episode ended and what it cost.
+    pub fn summary(&self) -> String {
+        let usage = self.metrics.total_usage();
+        format!(
+            "episode done at tick {}: {}/{} goal units, {} reasoner calls, {} tokens{}, {} commands",
+            self.status.header.tick,
+            self.status.satisfied,
+            self.status.total,
+            self.metrics.total_calls(),
+            usage.total(),
+            if usage.estimated { " (estimated)" } else { "" },
+            self.commands
+        )
+    }
+}
+
 /// Median, tail and maximum of a set of durations, in microseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, rename_all = "kebab-case")]
