@@ -107,3 +107,50 @@ impl ReasonerArgs {
         }
     }
 }
+
+/// A planner mode from its CLI name, for clap (the mode's own list of names).
+pub fn parse_mode(s: &str) -> Result<crate::planner::PlannerMode, String> {
+    s.parse::<crate::planner::PlannerMode>()
+        .map_err(|e| e.to_string())
+}
+
+/// The flags of a coordinator that joins a run started elsewhere, shared by
+/// `elhplan-coordinator` and `elhplan coordinate` so both mean the same.
+#[derive(clap::Args, Clone, Debug)]
+pub struct CoordinateArgs {
+    /// Run id the HAL provider and the agents use (`[a-z0-9-]{1,24}`).
+    #[arg(long)]
+    pub run_id: String,
+    /// Planner mode.
+    #[arg(long, default_value = "elhplan", value_parser = parse_mode)]
+    pub planner: crate::planner::PlannerMode,
+    /// The reasoner and how to reach an LLM.
+    #[command(flatten)]
+    pub reasoner: ReasonerArgs,
+    /// Clock mode of the run; must match what the HAL provider announces.
+    #[arg(long, value_enum, default_value_t = shared_types::ClockMode::Lockstep)]
+    pub clock: shared_types::ClockMode,
+    /// Seconds to wait for the task brief.
+    #[arg(long, default_value_t = 120)]
+    pub brief_timeout_s: u64,
+}
+
+impl CoordinateArgs {
+    /// Plans the run until its HAL provider reports it done; returns the
+    /// one-line summary to print.
+    pub async fn coordinate(&self) -> anyhow::Result<String> {
+        use anyhow::Context;
+        let config = crate::runtime::CoordinatorConfig {
+            run: shared_types::bus::RunId::new(&self.run_id)?,
+            clock: self.clock,
+            planner: crate::planner::PlannerConfig::for_mode(self.planner),
+            brief_timeout: std::time::Duration::from_secs(self.brief_timeout_s),
+            silence_timeout: std::time::Duration::from_secs(120),
+        };
+        let reasoner = self.reasoner.make_reasoner()?;
+        let outcome = crate::runtime::run_coordinator(config, reasoner, None, None)
+            .await
+            .context("coordinating the run")?;
+        Ok(outcome.summary())
+    }
+}

@@ -5,8 +5,8 @@
 use clap::{Args, Parser, Subcommand};
 use coordinator::planner::PlannerConfig;
 use coordinator::planner::PlannerMode;
-use coordinator::runtime::{ClockMode, CoordinatorConfig, Progress, run_coordinator};
-use coordinator::setup::ReasonerArgs;
+use coordinator::runtime::{ClockMode, Progress};
+use coordinator::setup::{CoordinateArgs, ReasonerArgs};
 use harness::episode::{EpisodeSpec, Runner, TaskRef};
 use harness::launch::locate_binaries;
 use shared_types::bus::RunId;
@@ -107,21 +107,6 @@ struct RunArgs {
     runner: RunnerArg,
 }
 
-#[derive(Args)]
-struct CoordinateArgs {
-    /// Run id the sim/bridge and agents use.
-    #[arg(long)]
-    run_id: String,
-    /// Planner mode.
-    #[arg(long, default_value = "elhplan", value_parser = parse_mode)]
-    planner: PlannerMode,
-    #[command(flatten)]
-    reasoner: ReasonerArgs,
-    /// Clock mode of the run; must match what the HAL provider announces.
-    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
-    clock: ClockMode,
-}
-
 /// How an episode's components run (see [`harness::episode::Runner`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum RunnerArg {
@@ -141,10 +126,7 @@ impl RunnerArg {
     }
 }
 
-/// A planner mode from its CLI name, for clap.
-pub(crate) fn parse_mode(s: &str) -> Result<PlannerMode, String> {
-    s.parse::<PlannerMode>().map_err(|e| e.to_string())
-}
+pub(crate) use coordinator::setup::parse_mode;
 
 fn init_tracing() {
     let filter =
@@ -203,16 +185,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
 }
 
 async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
-    let config = CoordinatorConfig {
-        run: RunId::new(&args.run_id)?,
-        clock: args.clock,
-        planner: PlannerConfig::for_mode(args.planner),
-        brief_timeout: Duration::from_secs(120),
-        silence_timeout: Duration::from_secs(120),
-    };
-    let reasoner = args.reasoner.make_reasoner()?;
-    let outcome = run_coordinator(config, reasoner, None, None).await?;
-    println!("{}", outcome.summary());
+    println!("{}", args.coordinate().await?);
     Ok(())
 }
 
