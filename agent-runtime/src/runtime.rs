@@ -388,7 +388,13 @@ impl<S: Service> AgentRuntime<S> {
     fn finish_episode(&mut self) {
         self.stop_robot();
         tracing::info!(robot = self.robot.0, "episode over: robot stopped, exiting");
-        std::thread::sleep(EXIT_LINGER);
+        // Linger, but not past a shutdown: the in-process runner joins this
+        // thread right after the final status, and a launcher's SIGTERM
+        // should not wait either.
+        let t0 = Instant::now();
+        while t0.elapsed() < EXIT_LINGER && !self.stopping() {
+            std::thread::sleep(Duration::from_millis(2));
+        }
     }
 
     /// The motor command for the current frame: the executor's, or a

@@ -128,6 +128,7 @@ async fn run_inner(
     run: &RunId,
     stop: &Arc<AtomicBool>,
 ) -> anyhow::Result<EpisodeOutcome> {
+    let t0 = std::time::Instant::now();
     std::fs::create_dir_all(&spec.out_dir)?;
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
@@ -183,6 +184,7 @@ async fn run_inner(
     tokio::task::spawn_blocking(move || sim_ready_rx.recv_timeout(Duration::from_secs(30)))
         .await?
         .map_err(|_| anyhow::anyhow!("the simulator did not start within 30 s"))??;
+    tracing::debug!(run = %run, ms = t0.elapsed().as_secs_f64() * 1e3, "phase: sim ready");
 
     let config = CoordinatorConfig {
         run: run.clone(),
@@ -200,6 +202,7 @@ async fn run_inner(
     ));
     let _abort = AbortOnDrop(coordinator.abort_handle());
     coordinator_ready(&mut coordinator, ready_rx, "").await?;
+    tracing::debug!(run = %run, ms = t0.elapsed().as_secs_f64() * 1e3, "phase: coordinator ready");
     for r in 0..spec.robots {
         let run = run.clone();
         let stop = Arc::clone(stop);
@@ -238,13 +241,25 @@ async fn run_inner(
             }
         }
     };
+    tracing::debug!(run = %run, ms = t0.elapsed().as_secs_f64() * 1e3, "phase: episode over");
     // The sim writes its SVG and metrics after `done`, then returns.
+    // The coordinator has read the final status, so nobody needs the sim's
+    // grace period or the agents' linger: stop them now.
+    threads.stop.store(true, Ordering::Relaxed);
     let joined = tokio::task::spawn_blocking(move || {
         let sim = threads.join("sim");
+        let sim_at = t0.elapsed();
         drop(threads);
-        sim
+        (sim, sim_at)
     })
     .await?;
+    let (joined, sim_at) = joined;
+    tracing::debug!(
+        run = %run,
+        sim_ms = sim_at.as_secs_f64() * 1e3,
+        ms = t0.elapsed().as_secs_f64() * 1e3,
+        "phase: threads joined"
+    );
     if let Some(Err(e)) = joined {
         anyhow::bail!("sim: {e:#}");
     }

@@ -35,6 +35,7 @@ pub(super) fn bus_thread<S: Service>(
     };
     // One coordinator per run: a second one (even a SIGSTOPped first one is
     // alive) would double every command.
+    let t0 = Instant::now();
     let bus = match Bus::<S>::join_unique(&run, "coordinator") {
         Ok(b) => b,
         Err(e) => return fail(e.to_string()),
@@ -43,6 +44,10 @@ pub(super) fn bus_thread<S: Service>(
         Ok(p) => p,
         Err(e) => return fail(e.to_string()),
     };
+    tracing::debug!(
+        ms = t0.elapsed().as_secs_f64() * 1e3,
+        "bus joined, planner ports open"
+    );
     // 1. The brief (latched: a late subscriber still gets it).
     let start = Instant::now();
     let brief = loop {
@@ -81,6 +86,7 @@ pub(super) fn bus_thread<S: Service>(
     if let Err(e) = ports.open_team(&bus, robots as usize) {
         return fail(e.to_string());
     }
+    tracing::debug!(ms = t0.elapsed().as_secs_f64() * 1e3, "team ports open");
     if to_loop.blocking_send(BusIn::Ready).is_err() {
         return;
     }
