@@ -180,6 +180,9 @@ pub struct EpisodeResult {
     pub coordinator_tick: coordinator::runtime::Percentiles,
     /// Latency of one reasoner request, µs.
     pub reasoner_call: coordinator::runtime::Percentiles,
+    /// From the event deciding a dispatch (an answer, a report) reaching the
+    /// coordinator's event loop to the command on the bus, µs.
+    pub dispatch: coordinator::runtime::Percentiles,
     /// Why the episode failed, if it did.
     pub error: Option<String>,
 }
@@ -391,6 +394,7 @@ impl EpisodeResult {
             version: version(),
             coordinator_tick: o.tick_cost,
             reasoner_call: o.call_latency,
+            dispatch: o.dispatch_latency,
             error: None,
         }
     }

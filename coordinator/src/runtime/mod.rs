@@ -10,7 +10,7 @@ use crate::planner::{Planner, PlannerConfig, PlannerOutput};
 use crate::reasoner::{Reasoner, ReasonerAnswer, ReasonerError};
 use iceoryx2::prelude::{Service, ipc};
 use serde::{Deserialize, Serialize};
-use shared_types::bus::{self, Bus, BusError, PlannerPorts, RunId};
+use shared_types::bus::{self, Bus, BusError, CommandPorts, PlannerPorts, RunId};
 use shared_types::{
     ActionCommand, ActionStatus, AgentReport, EpisodeStatus, Header, Limits, RobotId, TaskBrief,
     Validate,
@@ -138,6 +138,10 @@ pub struct EpisodeOutcome {
     pub tick_cost: Percentiles,
     /// Latency of one reasoner request as seen from the event loop.
     pub call_latency: Percentiles,
+    /// From the event that decided a dispatch (a reasoner answer, a report)
+    /// arriving in the event loop to its `ActionCommand` being on the bus and
+    /// the robot woken: validation, queueing and the outbound thread.
+    pub dispatch_latency: Percentiles,
 }
 
 impl EpisodeOutcome {
@@ -276,6 +280,8 @@ pub async fn run_coordinator_on<S: Service>(
         status: EpisodeStatus::default(),
         tick_ns: Vec::with_capacity(4096),
         call_ns: Vec::new(),
+        dispatch_ns: Vec::with_capacity(256),
+        event_at: Instant::now(),
         estop: false,
     };
     let mut shown = Progress {
@@ -288,7 +294,7 @@ pub async fn run_coordinator_on<S: Service>(
             break Err(RuntimeError::Interrupted);
         }
         tokio::select! {
-            ev = from_bus.recv() => { last_event = Instant::now(); match ev {
+            ev = from_bus.recv() => { last_event = Instant::now(); shell.event_at = last_event; match ev {
                 Some(BusIn::Report(r)) => shell.on_report(*r),
                 Some(BusIn::Status(s)) => {
                     shell.status = s;
@@ -297,6 +303,7 @@ pub async fn run_coordinator_on<S: Service>(
                     }
                 }
                 Some(BusIn::Estop(engaged, reason)) => shell.on_estop(engaged, &reason),
+                Some(BusIn::Published(ns)) => shell.dispatch_ns.push(ns),
                 Some(BusIn::Rejected(reason)) => {
                     let n = shell.rejected.entry(reason.to_string()).or_default();
                     if *n == 0 {
@@ -317,6 +324,7 @@ pub async fn run_coordinator_on<S: Service>(
             }},
             Some((id, result)) = answers_rx.recv() => {
                 last_event = Instant::now();
+                shell.event_at = last_event;
                 shell.on_answer(id, result);
             }
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
@@ -364,5 +372,6 @@ pub async fn run_coordinator_on<S: Service>(
         answers: shell.answer_totals,
         tick_cost: Percentiles::of(&mut shell.tick_ns),
         call_latency: Percentiles::of(&mut shell.call_ns),
+        dispatch_latency: Percentiles::of(&mut shell.dispatch_ns),
     })
 }

@@ -1,6 +1,8 @@
-//! The iceoryx2 side of the coordinator: one thread owns every port (they
-//! are `!Send`), forwards validated reports and statuses to the event loop
-//! and publishes the commands it gets back.
+//! The iceoryx2 side of the coordinator. Ports are `!Send`, so two threads
+//! own them, each on a node of its own: the inbound thread forwards
+//! validated reports and statuses to the event loop; the outbound thread
+//! blocks on the event loop's queue and publishes each command the moment
+//! it is queued (no poll between a validated answer and the robot).
 
 use super::*;
 
@@ -14,10 +16,13 @@ pub(super) enum BusIn {
     Estop(bool, String),
     Rejected(&'static str),
     Failed(String),
+    /// A command is on the bus: nanoseconds since its deciding event.
+    Published(u64),
 }
 
 pub(super) enum BusOut {
-    Command(ActionCommand),
+    /// A command, and when the event that decided it arrived.
+    Command(ActionCommand, Instant),
 }
 
 /// The iceoryx2 side: joins the run, waits for the brief, then forwards
@@ -33,6 +38,7 @@ pub(super) fn bus_thread<S: Service>(
     let fail = |e: String| {
         let _ = to_loop.blocking_send(BusIn::Failed(e));
     };
+    let fail = &fail;
     // One coordinator per run: a second one (even a SIGSTOPped first one is
     // alive) would double every command.
     let t0 = Instant::now();
@@ -86,18 +92,61 @@ pub(super) fn bus_thread<S: Service>(
     if let Err(e) = ports.open_team(&bus, robots as usize) {
         return fail(e.to_string());
     }
+    // 3. The outbound thread on its own node: commands go out the moment
+    // the event loop queues them.
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
+    let out_run = run.clone();
+    let out_fail = to_loop.clone();
+    let out = std::thread::Builder::new()
+        .name("coordinator-out".into())
+        .spawn(move || {
+            let opened = Bus::<S>::join(&out_run, "coordinator-out")
+                .and_then(|b| CommandPorts::open(&b, robots as usize).map(|p| (b, p)));
+            match opened {
+                Ok((_bus, ports)) => {
+                    let _ = ready_tx.send(Ok(()));
+                    command_thread(ports, from_loop, &out_fail, |e| {
+                        let _ = out_fail.blocking_send(BusIn::Failed(e));
+                    });
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e.to_string()));
+                }
+            }
+        });
+    let out = match out {
+        Ok(h) => h,
+        Err(e) => return fail(format!("cannot start the outbound thread: {e}")),
+    };
+    match ready_rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return fail(e),
+        Err(_) => return fail("the outbound thread ended before it was ready".into()),
+    }
     tracing::debug!(ms = t0.elapsed().as_secs_f64() * 1e3, "team ports open");
     if to_loop.blocking_send(BusIn::Ready).is_err() {
         return;
     }
-    // Outgoing commands are picked up at least this often.
-    let poll = match clock {
-        ClockMode::Lockstep => Duration::from_micros(200),
-        ClockMode::Realtime => Duration::from_millis(1),
-    };
+    inbound_loop(&ports, &limits, &to_loop, fail);
+    // The event loop has dropped its command sender by now (or will, as it
+    // ends): the outbound thread then returns.
+    let _ = out.join();
+}
+
+/// Reports, statuses and the operator stop, as they arrive. Every inbound
+/// message comes with a wake-up; the timeout only bounds how late a
+/// shutdown or an operator stop (whose tool wakes nobody) is noticed.
+fn inbound_loop<S: Service>(
+    ports: &PlannerPorts<S>,
+    limits: &Limits,
+    to_loop: &mpsc::Sender<BusIn>,
+    fail: impl Fn(String),
+) {
+    let limits = *limits;
+    let poll = Duration::from_millis(2);
     let mut estop = false;
     loop {
-        if bus::shutdown_requested() {
+        if bus::shutdown_requested() || to_loop.is_closed() {
             return;
         }
         if let Err(e) = ports.wake_me.wait(poll) {
@@ -160,28 +209,33 @@ pub(super) fn bus_thread<S: Service>(
                 return;
             }
         }
-        loop {
-            match from_loop.try_recv() {
-                Ok(BusOut::Command(cmd)) => {
-                    let r = cmd.robot as usize;
-                    let (Some(tx), Some(waker)) =
-                        (ports.actions.get_mut(r), ports.wake_robots.get(r))
-                    else {
-                        continue;
-                    };
-                    if let Err(e) = tx.publish(|slot, seq| {
-                        *slot = cmd;
-                        slot.header.seq = seq;
-                    }) {
-                        return fail(e.to_string());
-                    }
-                    if let Err(e) = waker.wake() {
-                        tracing::warn!("cannot wake robot {r}: {e}");
-                    }
-                }
-                Err(std::sync::mpsc::TryRecvError::Empty) => break,
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => return,
-            }
+    }
+}
+
+/// The outbound side: publishes each queued command at once and wakes its
+/// robot. Ends when the event loop drops its sender.
+fn command_thread<S: Service>(
+    mut ports: CommandPorts<S>,
+    from_loop: std::sync::mpsc::Receiver<BusOut>,
+    to_loop: &mpsc::Sender<BusIn>,
+    fail: impl Fn(String),
+) {
+    while let Ok(BusOut::Command(cmd, decided_at)) = from_loop.recv() {
+        let r = cmd.robot as usize;
+        let (Some(tx), Some(waker)) = (ports.actions.get_mut(r), ports.wake_robots.get(r)) else {
+            continue;
+        };
+        if let Err(e) = tx.publish(|slot, seq| {
+            *slot = cmd;
+            slot.header.seq = seq;
+        }) {
+            return fail(e.to_string());
         }
+        if let Err(e) = waker.wake() {
+            tracing::warn!("cannot wake robot {r}: {e}");
+        }
+        let ns = decided_at.elapsed().as_nanos() as u64;
+        // off the critical path: the robot is already woken
+        let _ = to_loop.try_send(BusIn::Published(ns));
     }
 }

@@ -42,6 +42,10 @@ pub(super) struct Shell {
     pub(super) call_ns: Vec<u64>,
     /// An operator stop is engaged: nothing is asked or dispatched.
     pub(super) estop: bool,
+    /// Nanoseconds from a deciding event to its command on the bus.
+    pub(super) dispatch_ns: Vec<u64>,
+    /// When the event being handled arrived in the event loop.
+    pub(super) event_at: Instant,
 }
 
 impl Shell {
@@ -71,7 +75,7 @@ impl Shell {
                     }
                     tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
                     self.commands += 1;
-                    let _ = self.out.send(BusOut::Command(cmd));
+                    let _ = self.out.send(BusOut::Command(cmd, self.event_at));
                     if let Some(last) = self.last_command.get_mut(r) {
                         *last = Some((cmd, Instant::now()));
                     }
@@ -153,7 +157,7 @@ impl Shell {
                 "robot never took up its command: sending it again"
             );
             self.resent += 1;
-            let _ = self.out.send(BusOut::Command(cmd));
+            let _ = self.out.send(BusOut::Command(cmd, Instant::now()));
             self.last_command[r] = Some((cmd, Instant::now()));
         }
     }

@@ -108,10 +108,32 @@ pub struct PlannerPorts<S: Service> {
     pub estop: Rx<S, OperatorStop>,
     /// Per robot, once the brief says how many: reports in.
     pub reports: Vec<Rx<S, AgentReport>>,
+}
+
+/// The planner's outgoing side, on a node of its own: its thread blocks on
+/// the planner's queue and publishes a command the moment it is queued,
+/// instead of waiting for the inbound thread's next wake-up.
+pub struct CommandPorts<S: Service> {
     /// Per robot: actions out.
     pub actions: Vec<Tx<S, ActionCommand>>,
     /// Per robot: wakes its agent after an action.
     pub wake_robots: Vec<Waker<S>>,
+}
+
+impl<S: Service> CommandPorts<S> {
+    /// Opens every robot's action service and wake-up for a team of `robots`.
+    pub fn open(bus: &Bus<S>, robots: usize) -> Result<CommandPorts<S>, BusError> {
+        let mut ports = CommandPorts {
+            actions: Vec::with_capacity(robots),
+            wake_robots: Vec::with_capacity(robots),
+        };
+        for r in 0..robots {
+            let id = RobotId(r as u8);
+            ports.actions.push(bus.publisher(Topic::Action(id))?);
+            ports.wake_robots.push(bus.waker(Topic::WakeRobot(id))?);
+        }
+        Ok(ports)
+    }
 }
 
 impl<S: Service> PlannerPorts<S> {
@@ -123,8 +145,6 @@ impl<S: Service> PlannerPorts<S> {
             wake_me: bus.wait_point(Topic::WakeCoordinator)?,
             estop: bus.subscriber(Topic::Estop)?,
             reports: Vec::new(),
-            actions: Vec::new(),
-            wake_robots: Vec::new(),
         })
     }
 
@@ -133,8 +153,6 @@ impl<S: Service> PlannerPorts<S> {
         for r in self.reports.len()..robots {
             let id = RobotId(r as u8);
             self.reports.push(bus.subscriber(Topic::Report(id))?);
-            self.actions.push(bus.publisher(Topic::Action(id))?);
-            self.wake_robots.push(bus.waker(Topic::WakeRobot(id))?);
         }
         Ok(())
     }

@@ -14,7 +14,7 @@ mod run;
 mod services;
 mod signals;
 
-pub use bundles::{AgentPorts, HalPorts, PlannerPorts};
+pub use bundles::{AgentPorts, CommandPorts, HalPorts, PlannerPorts};
 pub use files::{
     CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes,
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,

@@ -67,10 +67,11 @@ impl Topology {
         roles.iter().map(|r| self.count(*r, per_robot)).sum()
     }
 
-    /// Nodes that may join a run: one HAL, every agent, the coordinator, the
-    /// launcher, the observers, the relays and the operator tools.
+    /// Nodes that may join a run: one HAL, every agent, the coordinator's
+    /// two (inbound and outbound threads), the launcher, the observers, the
+    /// relays and the operator tools.
     pub const fn nodes(&self) -> usize {
-        3 + MAX_ROBOTS + self.observers + self.relays + self.operators
+        4 + MAX_ROBOTS + self.observers + self.relays + self.operators
     }
 }
 
