@@ -58,6 +58,24 @@ pub struct Counters {
     pub last_error: Option<WireError>,
 }
 
+impl Counters {
+    /// The counters as the flat JSON object an agent writes with
+    /// `--metrics` (and the in-process runner per agent thread), so the
+    /// launcher puts every dropped message into the episode's results.
+    pub fn to_json(&self) -> String {
+        format!(
+            "{{\n  \"frames\": {},\n  \"frames_invalid\": {},\n  \"commands_accepted\": {},\n  \"commands_stale\": {},\n  \"commands_invalid\": {},\n  \"commands_implausible\": {},\n  \"reports\": {}\n}}\n",
+            self.frames,
+            self.frames_invalid,
+            self.commands_accepted,
+            self.commands_stale,
+            self.commands_invalid,
+            self.commands_implausible,
+            self.reports
+        )
+    }
+}
+
 /// The largest forward step of `command_seq` an agent accepts. The planner
 /// numbers one robot's commands consecutively (re-sends repeat a number), so
 /// a genuine jump is small; a huge one would take the robot out of the team.

@@ -36,20 +36,6 @@ struct Args {
     metrics: Option<std::path::PathBuf>,
 }
 
-/// The counters as a flat JSON object (numbers only, no serde needed).
-fn counters_json(c: &agent_runtime::Counters) -> String {
-    format!(
-        "{{\n  \"frames\": {},\n  \"frames_invalid\": {},\n  \"commands_accepted\": {},\n  \"commands_stale\": {},\n  \"commands_invalid\": {},\n  \"commands_implausible\": {},\n  \"reports\": {}\n}}\n",
-        c.frames,
-        c.frames_invalid,
-        c.commands_accepted,
-        c.commands_stale,
-        c.commands_invalid,
-        c.commands_implausible,
-        c.reports
-    )
-}
-
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -63,6 +49,14 @@ fn main() -> anyhow::Result<()> {
     // Started by a launcher: stop when it is gone (no orphans).
     shared_types::bus::exit_with_parent(Duration::from_secs(1));
     let run = RunId::new(&args.run_id)?;
+    // Started by hand or not: stop (after a hold-still) once the HAL
+    // provider this robot runs on is gone.
+    shared_types::bus::exit_when_gone(
+        &run,
+        "the HAL provider",
+        shared_types::bus::is_hal_node,
+        Duration::from_secs(1),
+    );
     let robot = RobotId(args.robot);
     let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &format!("agent{}", args.robot))
         .context("joining the run's bus")?;
@@ -98,8 +92,7 @@ fn main() -> anyhow::Result<()> {
         "agent stopped cleanly"
     );
     if let Some(path) = &args.metrics {
-        std::fs::write(path, counters_json(&c))
-            .with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, c.to_json()).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

@@ -131,6 +131,9 @@ async fn run_inner(
     std::fs::create_dir_all(&spec.out_dir)?;
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
+    for r in 0..spec.robots {
+        let _ = std::fs::remove_file(spec.out_dir.join(format!("agent{r}-metrics.json")));
+    }
     let task = resolve_task(spec)?;
     let mut threads = Threads {
         stop: Arc::clone(stop),
@@ -204,6 +207,7 @@ async fn run_inner(
         let run = run.clone();
         let stop = Arc::clone(stop);
         let clock = spec.clock;
+        let metrics_path = spec.out_dir.join(format!("agent{r}-metrics.json"));
         threads.spawn(format!("agent{r}"), move || {
             let bus = Bus::<local::Service>::join(&run, &format!("agent{r}"))?;
             let config = RuntimeConfig {
@@ -214,6 +218,8 @@ async fn run_inner(
             };
             let mut rt = AgentRuntime::with_shutdown(bus, RobotId(r), config, stop)?;
             rt.run()?;
+            // the counters an agent process writes with `--metrics`
+            std::fs::write(&metrics_path, rt.agent().counters().to_json())?;
             Ok(())
         })?;
     }

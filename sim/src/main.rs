@@ -138,6 +138,16 @@ fn main() -> Result<()> {
     let shutdown = shutdown_flag();
     // Started by a launcher: stop when it is gone (no orphans).
     shared_types::bus::exit_with_parent(Duration::from_secs(1));
+    // Started by hand or not: stop once every agent and the coordinator that
+    // joined are gone (nobody is left to serve).
+    shared_types::bus::exit_when_gone(
+        &run,
+        "every agent and the coordinator",
+        |name| {
+            name == shared_types::bus::COORDINATOR_NODE || shared_types::bus::is_agent_node(name)
+        },
+        Duration::from_secs(1),
+    );
     tracing::info!(run = %run, task = %spec.name, robots = spec.robots, "serving the HAL");
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
     let metrics = server.run(&shutdown)?;

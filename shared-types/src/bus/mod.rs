@@ -13,6 +13,7 @@ mod ports;
 mod run;
 mod services;
 mod signals;
+mod watch;
 
 pub use bundles::{AgentPorts, HalPorts, PlannerPorts};
 pub use files::{
@@ -24,6 +25,10 @@ pub use run::{RunId, run_config};
 pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, TOPOLOGY, Topic, Topology};
 pub use signals::{
     PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
+};
+pub use watch::{
+    AGENT_NODE_PREFIX, COORDINATOR_NODE, HAL_NODE, WATCH_PERIOD, exit_when_gone, is_agent_node,
+    is_hal_node,
 };
 
 use iceoryx2::prelude::*;
@@ -73,6 +78,20 @@ pub enum BusError {
         service: String,
         /// What differs, `field: found X, table says Y`.
         mismatch: String,
+    },
+    /// An owned service (one declared writer, see `ServiceDef::owned`)
+    /// already has a live writer when its owner attaches: a stray process
+    /// took the one writer slot (maybe after creating the service with the
+    /// table's own settings), or a second copy of the owner runs.
+    #[error(
+        "service `{service}` already has a writer ({holder}) and admits only its owner: \
+         stop that process, then start this one again (`elhplan clean` removes what dead runs left)"
+    )]
+    Squatted {
+        /// Service name.
+        service: String,
+        /// Who holds the slot: `node <name>, pid <pid>` where known.
+        holder: String,
     },
     /// A node of a singleton role (the coordinator) is already alive on the
     /// run; a second one would double every command.
@@ -265,18 +284,93 @@ impl<S: Service> Bus<S> {
         T: Debug + ZeroCopySend + Default + 'static,
     {
         let (factory, service) = self.pubsub::<T>(topic, qos)?;
+        let owned = topic.def().owned();
+        if owned {
+            self.check_no_writer(&factory, &service)?;
+        }
         let mut builder = factory.publisher_builder().max_loaned_samples(2);
         builder = builder.backpressure_strategy(if blocking {
             BackpressureStrategy::RetryUntilDelivered
         } else {
             BackpressureStrategy::DiscardData
         });
-        let publisher = builder.create().map_err(|e| BusError::Port {
-            port: "publisher",
-            service: service.clone(),
-            reason: format!("{e:?}"),
+        let publisher = builder.create().map_err(|e| {
+            if owned
+                && matches!(
+                    e,
+                    iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers
+                )
+            {
+                // a squatter attached between the check and here
+                BusError::Squatted {
+                    holder: self.writers_of(&factory),
+                    service: service.clone(),
+                }
+            } else {
+                BusError::Port {
+                    port: "publisher",
+                    service: service.clone(),
+                    reason: format!("{e:?}"),
+                }
+            }
         })?;
         Ok(Tx::new(publisher, service))
+    }
+
+    /// The owner's check before it takes the one writer slot of an owned
+    /// service: whoever created the service (a reader that started first, as
+    /// the coordinator does for reports, or a squatter with the table's own
+    /// settings), no other process may hold the slot. Dead writers do not
+    /// count: [`Bus::join`] removed dead nodes' ports, so a restarted owner
+    /// takes its service back even while readers kept it alive.
+    fn check_no_writer<T>(
+        &self,
+        factory: &PubSubFactory<S, T, ()>,
+        service: &str,
+    ) -> Result<(), BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        if factory.dynamic_config().number_of_publishers() == 0 {
+            return Ok(());
+        }
+        // A writer that died since this node joined: clear it and look again.
+        if remove_dead_nodes::<S>(&run_config(&self.run)) > 0
+            && factory.dynamic_config().number_of_publishers() == 0
+        {
+            return Ok(());
+        }
+        Err(BusError::Squatted {
+            service: service.to_string(),
+            holder: self.writers_of(factory),
+        })
+    }
+
+    /// `node <name>, pid <pid>` of every publisher of a service, for messages.
+    fn writers_of<T>(&self, factory: &PubSubFactory<S, T, ()>) -> String
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        let mut ids = Vec::new();
+        factory.dynamic_config().list_publishers(|p| {
+            ids.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        let nodes = live_nodes::<S>(&run_config(&self.run));
+        let text: Vec<String> = ids
+            .iter()
+            .map(
+                |id| match nodes.iter().find(|n| n.id.as_ref() == Some(id)) {
+                    Some(n) if n.known => format!("node `{}`, pid {}", n.name, n.pid),
+                    _ => "a node of unknown name".to_string(),
+                },
+            )
+            .collect();
+        if text.is_empty() {
+            "a process that just attached".to_string()
+        } else {
+            text.join("; ")
+        }
     }
 
     /// A subscriber of `T` on `topic`, with the topic's QoS.

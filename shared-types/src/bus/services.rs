@@ -42,9 +42,16 @@ pub struct Topology {
 }
 
 /// The topology every run of this build declares.
+///
+/// **No relays yet** (`relays: 0`): a relay slot is a spare writer on every
+/// service, and until relays authenticate (issue 16) any stray local process
+/// could take it and, say, publish a `MotorCommand` within the speed limit
+/// that the HAL would apply. With no relay every service admits exactly its
+/// declared owner(s); [`Role::Relay`] stays in the table so that turning
+/// relays on is this one number.
 pub const TOPOLOGY: Topology = Topology {
     observers: 2,
-    relays: 1,
+    relays: 0,
     operators: 2,
 };
 
@@ -129,6 +136,11 @@ pub struct ServiceDef {
 
 impl ServiceDef {
     /// Publishers (or notifiers) the service admits.
+    ///
+    /// A service with exactly one is *owned*: its one declared writer (the
+    /// HAL for frames, status and brief, an agent for its motor and report
+    /// services, the coordinator for actions) must find the slot empty when
+    /// it attaches, or it refuses with [`super::BusError::Squatted`].
     pub fn max_writers(&self) -> usize {
         TOPOLOGY.sum(self.writers, self.per_robot).max(1)
     }
@@ -136,6 +148,12 @@ impl ServiceDef {
     /// Subscribers (or listeners) the service admits.
     pub fn max_readers(&self) -> usize {
         TOPOLOGY.sum(self.readers, self.per_robot).max(1)
+    }
+
+    /// Whether the service has one declared writer, which then owns it (see
+    /// [`ServiceDef::max_writers`]).
+    pub fn owned(&self) -> bool {
+        self.max_writers() == 1
     }
 
     /// Nodes that may attach to the service.
@@ -419,5 +437,19 @@ mod tests {
         let motor = Topic::Motor(RobotId(0)).def();
         assert_eq!(motor.max_writers(), 1 + TOPOLOGY.relays);
         assert!(TOPOLOGY.nodes() >= MAX_ROBOTS + 3);
+    }
+
+    #[test]
+    fn every_sample_service_but_the_estop_has_exactly_its_owner_as_writer() {
+        // no spare (relay) writer slot until relays authenticate
+        assert_eq!(TOPOLOGY.relays, 0);
+        for def in SERVICES {
+            if matches!(def.pattern, Pattern::PubSub { .. }) && def.name != "estop" {
+                assert_eq!(def.max_writers(), 1, "{}", def.name);
+                assert!(def.owned(), "{}", def.name);
+            }
+        }
+        assert_eq!(Topic::Estop.def().max_writers(), TOPOLOGY.operators);
+        assert_eq!(Topic::WakeSim.def().max_writers(), MAX_ROBOTS);
     }
 }

@@ -1,0 +1,127 @@
+//! Processes that exit when the run's nodes they depend on are gone, not
+//! only when their launcher dies: an agent or a sim started by hand (under
+//! `elhplan-coordinator`, by a script, on a robot) has no launcher to watch.
+//!
+//! A low-rate thread ([`WATCH_PERIOD`], off the control loop, so the loop
+//! itself allocates nothing for it) lists the run's nodes. Once it has seen a
+//! node it depends on alive, and later sees none, it asks the process's
+//! loops to stop (an agent then sends its robot a hold-still) and exits the
+//! process if they have not stopped within a grace time.
+
+use super::{RunId, request_shutdown, run_config};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use std::time::Duration;
+
+/// Node name of a run's HAL provider (the simulator; a hardware bridge joins
+/// under the same name, so agents watch it the same way).
+pub const HAL_NODE: &str = "sim";
+
+/// Node name of a run's coordinator (one per run, see `Bus::join_unique`).
+pub const COORDINATOR_NODE: &str = "coordinator";
+
+/// Node names of agents: `agent<N>` for robot N.
+pub const AGENT_NODE_PREFIX: &str = "agent";
+
+/// How often [`exit_when_gone`] looks at the run's nodes.
+pub const WATCH_PERIOD: Duration = Duration::from_secs(1);
+
+/// Whether `name` is the HAL provider's node (what an agent depends on).
+pub fn is_hal_node(name: &str) -> bool {
+    name == HAL_NODE
+}
+
+/// Whether `name` is an agent's node (`agent<digits>`).
+pub fn is_agent_node(name: &str) -> bool {
+    name.strip_prefix(AGENT_NODE_PREFIX)
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Starts a thread that checks the run's nodes every [`WATCH_PERIOD`]: once
+/// a node for which `depends_on(name)` holds was seen alive, and then none
+/// is, it logs why, requests a shutdown and exits the process with 143 if
+/// it is still running `grace` later. A node whose state cannot be read
+/// counts as alive (never stop on doubt). `what` names the dependency in the
+/// log (`the HAL provider`). Returns whether the thread started.
+pub fn exit_when_gone(
+    run: &RunId,
+    what: &'static str,
+    depends_on: fn(&str) -> bool,
+    grace: Duration,
+) -> bool {
+    let config = run_config(run);
+    let run = run.clone();
+    std::thread::Builder::new()
+        .name("run-watch".into())
+        .spawn(move || {
+            let mut seen = false;
+            loop {
+                let alive = any_alive(&config, depends_on);
+                if alive && !seen {
+                    tracing::debug!(run = %run, "watching {what}");
+                }
+                seen |= alive;
+                if seen && !alive {
+                    tracing::warn!(run = %run, "{what} is gone; stopping");
+                    request_shutdown();
+                    std::thread::sleep(grace);
+                    std::process::exit(143);
+                }
+                std::thread::sleep(WATCH_PERIOD);
+            }
+        })
+        .is_ok()
+}
+
+/// Whether a node of the run for which `depends_on(name)` holds is alive.
+/// A node iceoryx2 calls dead counts as alive while its process runs:
+/// iceoryx2 caches a node's state per process, and a node that this process
+/// once saw half created (and so "dead", at a dead-node cleanup in
+/// `Bus::join` racing the other's start) stays dead in its eyes; the
+/// process table is the second opinion. Unreadable nodes count as alive.
+fn any_alive(config: &Config, depends_on: fn(&str) -> bool) -> bool {
+    let mut alive = false;
+    let listed = Node::<ipc::Service>::list(config, |state| {
+        alive |= match &state {
+            NodeState::Alive(view) => view
+                .details()
+                .as_ref()
+                .is_none_or(|d| depends_on(d.name().as_str())),
+            NodeState::Dead(view) => view.details().as_ref().is_some_and(|d| {
+                depends_on(d.name().as_str()) && process_runs(d.process_id().value())
+            }),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => true,
+        };
+        CallbackProgression::Continue
+    });
+    alive || listed.is_err()
+}
+
+/// Whether process `pid` exists and is not a zombie (from `/proc`).
+fn process_runs(pid: i32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // the state letter follows the parenthesised command name
+    stat.rsplit_once(')')
+        .and_then(|(_, rest)| rest.split_whitespace().next())
+        .is_some_and(|state| state != "Z" && state != "X")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn node_names() {
+        assert!(is_agent_node("agent0") && is_agent_node("agent15"));
+        assert!(!is_agent_node("agent") && !is_agent_node("agentx") && !is_agent_node("sim"));
+        assert!(is_hal_node("sim") && !is_hal_node("sim2"));
+    }
+
+    #[test]
+    fn this_process_runs() {
+        assert!(process_runs(std::process::id() as i32));
+        assert!(!process_runs(i32::MAX));
+    }
+}
