@@ -73,6 +73,11 @@ pub struct PlannerMetrics {
     pub waits: u64,
     /// Robot action failures reported.
     pub action_failures: u64,
+    /// Frames during which every robot waited while ŝ_t knew work (the stall
+    /// detector: a livelock shows here).
+    pub stalled_frames: u64,
+    /// The longest such stretch, frames.
+    pub longest_stall_frames: u64,
     /// Reports that could not be merged (bad robot id, bad tags).
     pub bad_reports: u64,
     /// Some token numbers are estimates (tokenizer, not server).

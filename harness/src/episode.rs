@@ -140,6 +140,13 @@ pub struct EpisodeResult {
     pub metrics: PlannerMetrics,
     /// Robot idle time waiting for a command, seconds of sim time, summed.
     pub idle_s: f64,
+    /// Frames during which every robot waited while work was known (the
+    /// planner's stall detector; a livelock shows here).
+    #[serde(default)]
+    pub stalled_frames: u64,
+    /// The longest such stretch, frames.
+    #[serde(default)]
+    pub longest_stall_frames: u64,
     /// Commands published.
     pub commands: u64,
     /// Commands sent again because a robot never took them up (lost messages).
@@ -367,6 +374,8 @@ impl EpisodeResult {
             metrics: o.metrics.clone(),
             idle_s: o.idle_frames.iter().sum::<u64>() as f64
                 * shared_types::physical::FRAME_DT_S as f64,
+            stalled_frames: o.metrics.stalled_frames,
+            longest_stall_frames: o.metrics.longest_stall_frames,
             commands: o.commands,
             resent_commands: o.resent_commands,
             rejected_messages: o.rejected_messages.values().sum(),

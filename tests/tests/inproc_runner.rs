@@ -21,6 +21,7 @@ fn key(r: &EpisodeResult) -> impl PartialEq + std::fmt::Debug {
         r.calls,
         r.commands,
         r.idle_s,
+        r.stalled_frames,
         r.metrics.stages.clone(),
     )
 }

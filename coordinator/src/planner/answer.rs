@@ -168,7 +168,11 @@ impl Planner {
         let props = self.fallback.propose(&req, self.config.max_chain_len);
         let texts = props.into_iter().next().map(|p| (p.intention, p.actions));
         let (intention, texts) = texts.unwrap_or_default();
-        let (actions, _) = space::resolve_lenient(&self.state, &texts);
+        let (mut actions, _) = space::resolve_lenient(&self.state, &texts);
+        if self.config.mode.stepwise() {
+            // The stepwise baseline keeps no chains: the rules decide one step.
+            actions.truncate(1);
+        }
         let actions = if actions.is_empty() {
             vec![Action::Wait]
         } else {

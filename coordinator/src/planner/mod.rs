@@ -14,13 +14,15 @@
 //! `free_work` (snapshots of unclaimed work), `effects` (what a report
 //! does), `answer` (what an answer does, and the fallback), `validate` (the
 //! checks before a dispatch), `proactive` (background re-validation, search
-//! rounds). This file holds the state, requests and dispatches, and `poll`.
+//! rounds), `stall` (frames the whole team waited while work was known).
+//! This file holds the state, requests and dispatches, and `poll`.
 
 mod answer;
 mod effects;
 mod free_work;
 pub mod mode;
 mod proactive;
+mod stall;
 mod validate;
 
 pub use mode::{PlannerConfig, PlannerMode, UnknownMode};
@@ -137,6 +139,8 @@ pub struct Planner {
     outbox: Vec<PlannerOutput>,
     metrics: PlannerMetrics,
     search_round_at: u64,
+    /// The team's current stall, if every robot waits while work is known.
+    stall: stall::Stall,
     /// Decides for a robot without a call (answer unusable, too many asks).
     fallback: Arc<dyn Fallback>,
 }
@@ -176,6 +180,7 @@ impl Planner {
             metrics: PlannerMetrics::default(),
             fallback: Arc::new(Rules),
             search_round_at: 0,
+            stall: None,
         })
     }
 
@@ -318,6 +323,7 @@ impl Planner {
     /// Runs the cycle: returns the commands to publish, the reasoner calls
     /// to start and the calls to cancel.
     pub fn poll(&mut self, tick: u64) -> Vec<PlannerOutput> {
+        self.account_stall(tick);
         self.tick = self.tick.max(tick);
         self.maybe_new_search_round();
         let mut out = std::mem::take(&mut self.outbox);
@@ -336,6 +342,7 @@ impl Planner {
             let robots = construct.clone();
             out.push(self.ask(RequestKind::Construct { robots }, construct, None));
         }
+        self.observe_stall(self.tick);
         out
     }
 

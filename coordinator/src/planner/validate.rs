@@ -12,10 +12,14 @@ use shared_types::{Action, RobotId, SubGoal};
 
 impl Planner {
     /// Actions another robot is committed to now: what it executes, and its
-    /// next action if it is waiting for a command.
+    /// next action if it is waiting for a command. Stepwise keeps no chains,
+    /// so there only what a robot executes commits it: two waiting robots
+    /// with the same proposal would otherwise block each other forever (the
+    /// household-06 livelock); the first one validated takes it.
     fn committed(&self, o: RobotId) -> Vec<Action> {
         let mut v: Vec<Action> = self.state.robots[o.index()].doing.into_iter().collect();
         if self.needs_action(o)
+            && !self.config.mode.stepwise()
             && let Some(a) = self.chains[o.index()].as_ref().and_then(|c| c.next())
         {
             v.push(*a);
@@ -23,10 +27,13 @@ impl Planner {
         v
     }
 
-    /// What a robot's current action and the rest of its chain bind it to.
-    fn live_binding(&self, r: RobotId) -> SubGoal {
+    /// What a robot's current action and, with `chain`, the rest of its
+    /// chain bind it to.
+    fn live_binding(&self, r: RobotId, chain: bool) -> SubGoal {
         let mut acts: Vec<Action> = self.state.robots[r.index()].doing.into_iter().collect();
-        if let Some(c) = &self.chains[r.index()] {
+        if let Some(c) = &self.chains[r.index()]
+            && chain
+        {
             acts.extend(c.remaining().iter().copied());
         }
         SubGoal::from_actions(&acts, Vec::new())
@@ -34,7 +41,7 @@ impl Planner {
 
     /// A robot `r`'s next action `a` conflicts with another robot's commitment.
     fn conflict(&self, r: RobotId, a: &Action) -> Option<(RobotId, String)> {
-        let mine = self.live_binding(r);
+        let mine = self.live_binding(r, true);
         for o in (0..self.slots.len()).map(|i| RobotId(i as u8)) {
             if o == r {
                 continue;
@@ -47,7 +54,9 @@ impl Planner {
             if !self.config.mode.with_intention() {
                 continue;
             }
-            let theirs = self.live_binding(o);
+            // Stepwise: a teammate's unsent proposal binds nothing (see
+            // `committed`).
+            let theirs = self.live_binding(o, !self.config.mode.stepwise());
             if let Some(x) = mine.objects.iter().find(|x| theirs.objects.contains(x)) {
                 return Some((o, format!("both chains claim object ({x})")));
             }

@@ -283,13 +283,23 @@ struct Outcome {
 
 /// Runs one lockstep episode with the heuristic reasoner; asserts that
 /// every dispatched action was feasible and no robot is left without a command.
-fn run(mut world: World, mode: PlannerMode, horizon: u64) -> Outcome {
+fn run(world: World, mode: PlannerMode, horizon: u64) -> Outcome {
+    let reasoner = HeuristicReasoner::new();
+    run_with(world, mode, horizon, &|req| reasoner.answer_now(req))
+}
+
+/// [`run`] with any synchronous answerer in place of the heuristic.
+fn run_with(
+    mut world: World,
+    mode: PlannerMode,
+    horizon: u64,
+    answer: &dyn Fn(&crate::reasoner::ReasonerRequest) -> crate::reasoner::ReasonerAnswer,
+) -> Outcome {
     let config = PlannerConfig {
         mode,
         ..PlannerConfig::default()
     };
     let mut p = Planner::new(&world.brief, config).expect("planner");
-    let reasoner = HeuristicReasoner::new();
     let n = world.robots.len();
     let mut ticks = horizon;
     for tick in 0..horizon {
@@ -317,7 +327,7 @@ fn run(mut world: World, mode: PlannerMode, horizon: u64) -> Outcome {
                         );
                         world.command(robot.index(), action, command_seq, tick);
                     }
-                    PlannerOutput::Ask(req) => answers.push((req.id, reasoner.answer_now(&req))),
+                    PlannerOutput::Ask(req) => answers.push((req.id, answer(&req))),
                     PlannerOutput::Cancel(_) => {}
                 }
             }
@@ -423,6 +433,7 @@ fn every_mode_completes_and_stepwise_asks_once_per_action() {
     for mode in PlannerMode::ALL {
         let out = run(transport_world(2), mode, 4000);
         assert_eq!(out.done, out.total, "{mode}: {}/{}", out.done, out.total);
+        assert_eq!(out.metrics.stalled_frames, 0, "{mode}: stalled");
         if mode == PlannerMode::Stepwise {
             // Parallel asks may pick the same target once in a while: re-asked.
             assert!(out.metrics.next_actions >= out.metrics.dispatched);
@@ -495,6 +506,44 @@ fn grab_one_robot_cannot_reach_goes_to_the_other() {
     );
 }
 
+/// The stall detector on a scripted livelock: a reasoner that tells every
+/// robot `[wait]` whatever it is asked, while targets lie in plain sight.
+/// Every frame after the first answers is a stalled frame, in every mode.
+#[test]
+fn stall_detector_fires_on_a_scripted_livelock() {
+    use crate::reasoner::{ChainProposal, ReasonerAnswer, RequestKind};
+    let wait_forever = |req: &crate::reasoner::ReasonerRequest| {
+        let robots: Vec<RobotId> = match &req.kind {
+            RequestKind::Construct { robots } => robots.clone(),
+            RequestKind::Resolve { robots, .. } => robots.to_vec(),
+            RequestKind::Refine { robot, .. }
+            | RequestKind::Insert { robot, .. }
+            | RequestKind::NextAction { robot } => vec![*robot],
+        };
+        ReasonerAnswer {
+            proposals: robots
+                .into_iter()
+                .map(|robot| ChainProposal {
+                    robot,
+                    intention: "wait".into(),
+                    actions: vec!["[wait]".into()],
+                })
+                .collect(),
+            ..ReasonerAnswer::default()
+        }
+    };
+    for mode in PlannerMode::ALL {
+        let out = run_with(transport_world(2), mode, 600, &wait_forever);
+        assert_eq!(out.done, 0, "{mode}");
+        assert!(
+            out.metrics.stalled_frames >= 550 && out.metrics.longest_stall_frames >= 550,
+            "{mode}: {} stalled, longest {}",
+            out.metrics.stalled_frames,
+            out.metrics.longest_stall_frames
+        );
+    }
+}
+
 /// FNV-1a, 64 bit: a hash that no Rust release changes.
 fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
@@ -505,7 +554,9 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// The scripted-world episodes of every mode, seed for seed: ticks, goals
 /// done and every planner counter (calls, tokens, rejections, fallbacks).
 /// Recorded before the planner was split into files by job; change it only
-/// for a planner or prompt change made on purpose.
+/// for a planner or prompt change made on purpose. Re-recorded for the
+/// stall counters and the stepwise livelock fix (stepwise only: 767 -> 412
+/// ticks, 32 -> 18 calls; every other mode's line is unchanged).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -518,7 +569,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (9_559_557_290_762_202_367, 3006),
+        (2_576_178_629_212_612_423, 3225),
         "episodes changed:\n{all}"
     );
 }

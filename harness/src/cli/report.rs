@@ -80,4 +80,10 @@ pub fn print_episode(r: &EpisodeResult) {
         r.idle_s,
         r.wall_s
     );
+    if r.stalled_frames > 0 {
+        println!(
+            "  STALLED {} frames (every robot waiting while work was known; longest {})",
+            r.stalled_frames, r.longest_stall_frames
+        );
+    }
 }
