@@ -16,4 +16,5 @@ pub mod reasoner;
 pub mod runtime;
 pub mod setup;
 pub mod space;
+pub mod synthetic;
 pub mod tokens;

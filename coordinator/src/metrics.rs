@@ -71,6 +71,9 @@ pub struct PlannerMetrics {
     pub dispatched: u64,
     /// Of those, `[wait]`.
     pub waits: u64,
+    /// Of those, actions that failed `space::feasible` when sent: must stay
+    /// 0 (nothing a reasoner says reaches a robot unchecked).
+    pub dispatched_infeasible: u64,
     /// Robot action failures reported.
     pub action_failures: u64,
     /// Frames during which every robot waited while ŝ_t knew work (the stall

@@ -17,6 +17,9 @@ pub enum ReasonerKind {
     Heuristic,
     /// An OpenAI-compatible chat-completions server.
     Llm,
+    /// The heuristic with a seeded mistake model (`--mistakes`), its answers
+    /// sent through the LLM path's codec, repair and fallback.
+    Synthetic,
 }
 
 /// Which reasoner answers planning requests, and how to reach an LLM.
@@ -41,6 +44,20 @@ pub struct ReasonerArgs {
     /// Most completion tokens per call.
     #[arg(long)]
     pub llm_max_tokens: Option<u32>,
+    /// Mistakes of `--reasoner synthetic`: none, low, medium, high (rates
+    /// and sources in coordinator/src/synthetic/MISTAKES.md) or
+    /// kind=rate pairs (`invalid-id=0.1,infeasible=0.15`).
+    #[arg(long, default_value = "none", value_parser = parse_mistakes)]
+    pub mistakes: crate::synthetic::MistakeRates,
+    /// Seed of the synthetic reasoner's mistakes.
+    #[arg(long, default_value_t = 0)]
+    pub mistake_seed: u64,
+}
+
+/// `--mistakes` for clap.
+fn parse_mistakes(s: &str) -> Result<crate::synthetic::MistakeRates, String> {
+    s.parse()
+        .map_err(|e: crate::synthetic::MistakeSpecError| e.to_string())
 }
 
 /// Why the flags do not make a reasoner.
@@ -93,8 +110,21 @@ impl ReasonerArgs {
     /// Builds the reasoner the flags ask for (the LLM one falls back to the
     /// heuristic when configured to).
     pub fn make_reasoner(&self) -> Result<Arc<dyn Reasoner>, SetupError> {
+        if self.mistakes.any() && self.reasoner != ReasonerKind::Synthetic {
+            return Err(SetupError::Flag {
+                flag: "mistakes",
+                reason: format!(
+                    "`{}` needs --reasoner synthetic (the heuristic and an LLM make their own)",
+                    self.mistakes
+                ),
+            });
+        }
         match self.reasoner {
             ReasonerKind::Heuristic => Ok(Arc::new(HeuristicReasoner::new())),
+            ReasonerKind::Synthetic => Ok(Arc::new(crate::synthetic::SyntheticReasoner::new(
+                self.mistakes.clone(),
+                self.mistake_seed,
+            ))),
             ReasonerKind::Llm => {
                 let cfg = self.llm_config()?;
                 let cases = Arc::new(CaseLibrary::load());

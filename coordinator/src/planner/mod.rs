@@ -293,7 +293,10 @@ impl Planner {
     /// Sends a validated action: advances the chain past it, numbers the
     /// command and marks the robot busy.
     fn dispatch(&mut self, r: RobotId, action: Action, out: &mut Vec<PlannerOutput>) {
-        debug_assert!(feasible(&self.state, r, &action).is_ok());
+        if feasible(&self.state, r, &action).is_err() {
+            debug_assert!(false, "dispatching infeasible {action}");
+            self.metrics.dispatched_infeasible += 1;
+        }
         let iteration = match self.chains[r.index()].as_mut() {
             Some(c) if c.next() == Some(&action) => {
                 c.advance();

@@ -544,6 +544,27 @@ fn stall_detector_fires_on_a_scripted_livelock() {
     }
 }
 
+/// With the synthetic reasoner at `high`, every mode still finishes the
+/// scripted world's episode without error, and no corrupted action reaches
+/// a robot (`run_with` asserts `feasible` on every dispatch; the planner's
+/// own counter agrees), while the mechanisms get work to do.
+#[test]
+fn every_mode_survives_high_mistakes_and_nothing_infeasible_is_dispatched() {
+    use crate::synthetic::{MistakeRates, SyntheticReasoner};
+    let mut refinements = 0;
+    for mode in PlannerMode::ALL {
+        let syn = SyntheticReasoner::new(MistakeRates::preset("high").expect("preset"), 11);
+        let out = run_with(transport_world(2), mode, 4000, &|req| syn.answer_now(req));
+        assert_eq!(out.metrics.dispatched_infeasible, 0, "{mode}");
+        assert!(out.done > 0, "{mode}: {}/{}", out.done, out.total);
+        refinements += out.metrics.refinements;
+    }
+    assert!(
+        refinements > 0,
+        "mistakes caught at validation go to refinement"
+    );
+}
+
 /// FNV-1a, 64 bit: a hash that no Rust release changes.
 fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
@@ -556,7 +577,8 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// Recorded before the planner was split into files by job; change it only
 /// for a planner or prompt change made on purpose. Re-recorded for the
 /// stall counters and the stepwise livelock fix (stepwise only: 767 -> 412
-/// ticks, 32 -> 18 calls; every other mode's line is unchanged).
+/// ticks, 32 -> 18 calls; every other mode's line is unchanged), and
+/// again for the `dispatched-infeasible` counter (all 0, nothing else moved).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -569,7 +591,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (2_576_178_629_212_612_423, 3225),
+        (1_717_081_863_936_802_919, 3355),
         "episodes changed:\n{all}"
     );
 }
