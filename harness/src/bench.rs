@@ -86,7 +86,11 @@ pub async fn run_bench(
     for (i, spec) in plan.episodes().into_iter().enumerate() {
         let sem = Arc::clone(&sem);
         let runner = runner.clone();
-        let reasoner = Arc::clone(&reasoner);
+        // Per-episode state (the synthetic reasoner's) must not leak
+        // between episodes running side by side.
+        let reasoner = reasoner
+            .for_episode()
+            .unwrap_or_else(|| Arc::clone(&reasoner));
         let file = Arc::clone(&file);
         let on_done = Arc::clone(&on_done);
         handles.push(tokio::spawn(async move {

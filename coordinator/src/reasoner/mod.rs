@@ -230,6 +230,13 @@ pub trait Reasoner: Send + Sync {
 
     /// Starts answering `req`.
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>>;
+
+    /// A fresh copy for another episode, for a reasoner that keeps
+    /// per-episode state (the synthetic reasoner's stale-view history);
+    /// `None`: episodes share this one (an LLM client and its limits).
+    fn for_episode(&self) -> Option<Arc<dyn Reasoner>> {
+        None
+    }
 }
 
 /// Decides for a robot at once, without a call: the planner's last resort,

@@ -90,7 +90,12 @@ impl SyntheticReasoner {
 
     /// The answer text the "model" writes for `req` (mistakes applied), and
     /// the clean text it writes when asked to repair.
-    fn texts(&self, req: &ReasonerRequest, clean: &ReasonerAnswer) -> (String, String) {
+    fn texts(
+        &self,
+        req: &ReasonerRequest,
+        clean: &ReasonerAnswer,
+        stale: Option<Arc<StateEstimate>>,
+    ) -> (String, String) {
         let stage = req.kind.stage();
         let clean_text = prompt::answer_json(stage, &clean.proposals, &clean.reason).to_string();
         if !self.rates.any() {
@@ -100,18 +105,6 @@ impl SyntheticReasoner {
             self.seed ^ req.id.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17),
         );
         let mut c = MistakeCounts::default();
-        let stale = {
-            let mut h = match self.history.lock() {
-                Ok(h) => h,
-                Err(p) => p.into_inner(),
-            };
-            let old = (h.len() >= STALE_BY).then(|| h[h.len() - STALE_BY].clone());
-            h.push_back(req.state.clone());
-            while h.len() > STALE_BY {
-                h.pop_front();
-            }
-            old
-        };
         let mut proposals = clean.proposals.clone();
         if self.draw(MistakeKind::StaleView, &mut rng, &mut c)
             && let Some(old) = stale
@@ -183,10 +176,35 @@ impl SyntheticReasoner {
         self.codec.decode(req, &value)
     }
 
-    /// Answers synchronously (what `call` does; also for tests).
+    /// Records `req`'s ŝ_t in the call-order history and returns the view
+    /// `STALE_BY` requests back (cheap: done in `call`, so the order is
+    /// the planner's).
+    fn remember(&self, req: &ReasonerRequest) -> Option<Arc<StateEstimate>> {
+        let mut h = match self.history.lock() {
+            Ok(h) => h,
+            Err(p) => p.into_inner(),
+        };
+        let old = (h.len() >= STALE_BY).then(|| h[h.len() - STALE_BY].clone());
+        h.push_back(req.state.clone());
+        while h.len() > STALE_BY {
+            h.pop_front();
+        }
+        old
+    }
+
+    /// Answers synchronously (what `call`'s future does; also for tests).
     pub fn answer_now(&self, req: &ReasonerRequest) -> ReasonerAnswer {
+        let stale = self.remember(req);
+        self.answer_with(req, stale)
+    }
+
+    fn answer_with(
+        &self,
+        req: &ReasonerRequest,
+        stale: Option<Arc<StateEstimate>>,
+    ) -> ReasonerAnswer {
         let clean = self.inner.answer_now(req);
-        let (text, clean_text) = self.texts(req, &clean);
+        let (text, clean_text) = self.texts(req, &clean, stale);
         let mut usage = clean.usage;
         let mut notes = clean.notes;
         notes.calls = 1;
@@ -247,9 +265,19 @@ impl Reasoner for SyntheticReasoner {
     }
 
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
-        // Drawn now, in call order, so lockstep episodes repeat.
-        let ans = self.answer_now(&req);
-        Box::pin(async move { Ok(ans) })
+        // The history is kept in call order, so lockstep episodes repeat;
+        // the draws depend on (seed, request id) only; the work runs in the
+        // future, as the heuristic's does.
+        let stale = self.remember(&req);
+        let me = self.clone();
+        Box::pin(async move { Ok(me.answer_with(&req, stale)) })
+    }
+
+    fn for_episode(&self) -> Option<Arc<dyn Reasoner>> {
+        let mut fresh = self.clone();
+        fresh.history = Arc::new(Mutex::new(VecDeque::new()));
+        fresh.counts = Arc::new(Mutex::new(MistakeCounts::default()));
+        Some(Arc::new(fresh))
     }
 }
 
