@@ -38,16 +38,30 @@ impl BenchPlan {
     /// Every episode of the plan, in a stable order.
     pub fn episodes(&self) -> Vec<EpisodeSpec> {
         let mut v = Vec::new();
+        // Two task files with the same name (`a/t.json`, `b/t.json`) must
+        // not share a folder: a repeated label gets the task's position.
+        let labels: Vec<String> = self
+            .tasks
+            .iter()
+            .enumerate()
+            .map(|(ti, t)| {
+                let l = t.label();
+                if self.tasks.iter().filter(|o| o.label() == l).count() > 1 {
+                    format!("{l}-{ti}")
+                } else {
+                    l
+                }
+            })
+            .collect();
         for &mode in &self.planners {
             for &robots in &self.robots {
                 for (ti, task) in self.tasks.iter().enumerate() {
                     for trial in 0..self.trials {
                         let seed = (trial > 0).then(|| 1_000_003 * trial as u64 + 7919 * ti as u64);
-                        let dir = self.out.join("episodes").join(format!(
-                            "{}-{}-r{robots}-t{trial}",
-                            mode,
-                            task.label()
-                        ));
+                        let dir = self
+                            .out
+                            .join("episodes")
+                            .join(format!("{}-{}-r{robots}-t{trial}", mode, labels[ti]));
                         v.push(EpisodeSpec {
                             task: task.clone(),
                             robots,
@@ -77,9 +91,13 @@ pub async fn run_bench(
     reasoner: Arc<dyn Reasoner>,
     on_done: impl Fn(&EpisodeResult) + Send + Sync + 'static,
 ) -> std::io::Result<Vec<EpisodeResult>> {
-    std::fs::create_dir_all(&plan.out)?;
     let path = plan.out.join("results.jsonl");
-    let file = Arc::new(std::sync::Mutex::new(std::fs::File::create(&path)?));
+    let named =
+        |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+    std::fs::create_dir_all(&plan.out).map_err(named)?;
+    let file = Arc::new(std::sync::Mutex::new(
+        std::fs::File::create(&path).map_err(named)?,
+    ));
     let sem = Arc::new(tokio::sync::Semaphore::new(plan.jobs.max(1)));
     let on_done = Arc::new(on_done);
     let mut handles = Vec::new();
@@ -88,14 +106,17 @@ pub async fn run_bench(
         let runner = runner.clone();
         let reasoner = Arc::clone(&reasoner);
         let file = Arc::clone(&file);
+        let results_path = path.clone();
         let on_done = Arc::clone(&on_done);
         handles.push(tokio::spawn(async move {
             let _permit = sem.acquire_owned().await;
             let result = runner.run(&spec, reasoner, None).await;
+            // one write per line, so parallel episodes never interleave
             if let Ok(line) = serde_json::to_string(&result)
                 && let Ok(mut f) = file.lock()
+                && let Err(e) = f.write_all(format!("{line}\n").as_bytes())
             {
-                let _ = writeln!(f, "{line}");
+                tracing::error!("appending to {}: {e}", results_path.display());
             }
             on_done(&result);
             (i, result)
@@ -376,5 +397,27 @@ mod tests {
         assert!(eps[1].seed.is_some());
         let dirs: std::collections::BTreeSet<_> = eps.iter().map(|e| e.out_dir.clone()).collect();
         assert_eq!(dirs.len(), 8);
+    }
+
+    #[test]
+    fn task_files_with_the_same_name_get_their_own_folders() {
+        let plan = BenchPlan {
+            tasks: vec![
+                TaskRef::File(PathBuf::from("a/tea.json")),
+                TaskRef::File(PathBuf::from("b/tea.json")),
+                TaskRef::File(PathBuf::from("c/other.json")),
+            ],
+            planners: vec![PlannerMode::Elhplan],
+            robots: vec![2],
+            trials: 1,
+            jobs: 1,
+            out: PathBuf::from("/tmp/x"),
+            clock: ClockMode::Lockstep,
+            timeout: Duration::from_secs(1),
+        };
+        let dirs: std::collections::BTreeSet<_> =
+            plan.episodes().iter().map(|e| e.out_dir.clone()).collect();
+        assert_eq!(dirs.len(), 3, "{dirs:?}");
+        assert!(dirs.contains(&PathBuf::from("/tmp/x/episodes/elhplan-other-r2-t0")));
     }
 }

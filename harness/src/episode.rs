@@ -180,7 +180,15 @@ pub struct EpisodeResult {
     pub coordinator_tick: coordinator::runtime::Percentiles,
     /// Latency of one reasoner request, µs.
     pub reasoner_call: coordinator::runtime::Percentiles,
-    /// Why the episode failed, if it did.
+    /// The run id (the prefix of its shared memory, named in its logs).
+    pub run_id: String,
+    /// Wall seconds from the episode's start until every robot had
+    /// reported once (processes started, brief read, team working).
+    pub startup_s: f64,
+    /// The episode did not complete: `error` says why, and TR/SS/MD are the
+    /// partial progress the simulator recorded (`sim-metrics.json`), if any.
+    pub failed: bool,
+    /// Why the episode failed, if it did (plain text, no ANSI codes).
     pub error: Option<String>,
 }
 
@@ -214,6 +222,12 @@ struct SimMetricsFile {
     finished_frame: Option<u32>,
     #[serde(default)]
     invalid_commands: u64,
+    #[serde(default)]
+    horizon: u32,
+    #[serde(default)]
+    total_distance_m: f32,
+    #[serde(default)]
+    seed: u64,
 }
 
 /// The counters an agent writes with `--metrics`.
@@ -304,9 +318,36 @@ impl EpisodeResult {
         }
     }
 
+    /// A result for an episode that did not complete, with the partial
+    /// progress the simulator wrote into `out_dir/sim-metrics.json` (when
+    /// it got that far; a sim stopped by the launcher still writes it).
+    pub fn failed_with_partial(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
+        let mut r = EpisodeResult::failed(spec, reasoner, error);
+        let sim: Option<SimMetricsFile> =
+            std::fs::read_to_string(spec.out_dir.join("sim-metrics.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
+        if let Some(m) = sim {
+            r.satisfied_units = m.satisfied;
+            r.total_units = m.total;
+            r.tr = if m.total == 0 {
+                0.0
+            } else {
+                m.satisfied as f64 / m.total as f64
+            };
+            r.finished = m.finished_frame.is_some();
+            r.horizon = m.horizon;
+            r.ss = m.finished_frame.map_or(m.horizon as u64, u64::from);
+            r.md = m.total_distance_m as f64;
+            r.seed = m.seed;
+        }
+        r
+    }
+
     /// A result for an episode that did not complete.
     pub fn failed(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
         EpisodeResult {
+            failed: true,
             task: spec.task.label(),
             suite: suite_of(&spec.task),
             planner: spec.planner.mode.to_string(),
@@ -316,7 +357,7 @@ impl EpisodeResult {
             seed: spec.seed.unwrap_or_default(),
             clock: spec.clock.to_string(),
             version: version(),
-            error: Some(error),
+            error: Some(shared_types::outfile::strip_ansi(&error)),
             ..EpisodeResult::default()
         }
     }
@@ -391,6 +432,9 @@ impl EpisodeResult {
             version: version(),
             coordinator_tick: o.tick_cost,
             reasoner_call: o.call_latency,
+            run_id: String::new(),
+            startup_s: o.startup.map_or(0.0, |d| d.as_secs_f64()),
+            failed: false,
             error: None,
         }
     }
@@ -424,18 +468,37 @@ pub enum Runner {
 }
 
 impl Runner {
-    /// Runs one episode with this runner.
+    /// Runs one episode with this runner on a fresh run id.
     pub async fn run(
         &self,
         spec: &EpisodeSpec,
         reasoner: Arc<dyn Reasoner>,
         progress: Option<tokio::sync::watch::Sender<Progress>>,
     ) -> EpisodeResult {
+        self.run_as(spec, fresh_run_id(spec), reasoner, progress)
+            .await
+    }
+
+    /// Runs one episode on the run id given (a caller that prints it first).
+    pub async fn run_as(
+        &self,
+        spec: &EpisodeSpec,
+        run: RunId,
+        reasoner: Arc<dyn Reasoner>,
+        progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ) -> EpisodeResult {
         match self {
-            Runner::Processes(bins) => run_episode(spec, bins, reasoner, progress).await,
-            Runner::InProcess => crate::inproc::run_episode_inproc(spec, reasoner, progress).await,
+            Runner::Processes(bins) => run_episode_as(spec, bins, &run, reasoner, progress).await,
+            Runner::InProcess => {
+                crate::inproc::run_episode_inproc(spec, &run, reasoner, progress).await
+            }
         }
     }
+}
+
+/// A new run id for an episode of `spec` (its task label as the prefix).
+pub fn fresh_run_id(spec: &EpisodeSpec) -> RunId {
+    RunId::fresh(&spec.task.label().replace(['-', '_'], ""))
 }
 
 /// Runs one episode; failures come back as a result with `error` set, so a
@@ -446,8 +509,29 @@ pub async fn run_episode(
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
+    run_episode_as(spec, bins, &fresh_run_id(spec), reasoner, progress).await
+}
+
+/// [`run_episode`] on a given run id.
+pub async fn run_episode_as(
+    spec: &EpisodeSpec,
+    bins: &Binaries,
+    run: &RunId,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+) -> EpisodeResult {
     let name = reasoner.name();
-    let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
+    let run = run.clone();
+    // Nothing starts (and nothing is written) for a task the sim would refuse.
+    let checked = {
+        let spec = spec.clone();
+        tokio::task::spawn_blocking(move || crate::prepare::check_spec(&spec)).await
+    };
+    match checked {
+        Ok(Ok(_)) => {}
+        Ok(Err(e)) => return EpisodeResult::failed(spec, &name, e.to_string()),
+        Err(e) => return EpisodeResult::failed(spec, &name, format!("checking the task: {e}")),
+    }
     let mut children = Children::default();
     let result = run_inner(spec, bins, reasoner, progress, &run, &mut children).await;
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
@@ -461,14 +545,16 @@ pub async fn run_episode(
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     bus::remove_run_files(&run);
-    match result {
+    let mut r = match result {
         Ok(outcome) => {
             let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
             r.check_against_hal(&spec.out_dir, spec.robots);
             r
         }
-        Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
-    }
+        Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
+    };
+    r.run_id = run.to_string();
+    r
 }
 
 async fn run_inner(
@@ -479,7 +565,7 @@ async fn run_inner(
     run: &RunId,
     children: &mut Children,
 ) -> anyhow::Result<EpisodeOutcome> {
-    std::fs::create_dir_all(&spec.out_dir)?;
+    crate::prepare::check_writable(&spec.out_dir)?;
     // A metrics file left by an earlier episode in the same directory must
     // not vouch for this one.
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
@@ -526,13 +612,27 @@ async fn run_inner(
     let mut coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
     let abort = coordinator.abort_handle();
     let _abort_on_exit = AbortOnDrop(abort);
-    // Agents start once the coordinator listens on every robot's services.
-    coordinator_ready(
-        &mut coordinator,
-        ready_rx,
-        " (did the sim start? see sim.log)",
-    )
-    .await?;
+    // Agents start once the coordinator listens on every robot's services;
+    // a sim that dies first is reported at once, in its own words.
+    {
+        let ready = coordinator_ready(
+            &mut coordinator,
+            ready_rx,
+            " (did the sim start? see sim.log)",
+        );
+        tokio::pin!(ready);
+        let mut poll = tokio::time::interval(Duration::from_millis(50));
+        loop {
+            tokio::select! {
+                r = &mut ready => break r?,
+                _ = poll.tick() => {
+                    if let Some(msg) = children.exited_early(&spec.out_dir, false) {
+                        anyhow::bail!("{msg}");
+                    }
+                }
+            }
+        }
+    }
     for r in 0..spec.robots {
         let args = vec![
             "--run-id".to_string(),
@@ -562,22 +662,18 @@ async fn run_inner(
     // iceoryx2 creates some files group/world writable; tighten this run's
     // once its services exist (ARCHITECTURE.md, safety).
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
+    let mut poll = tokio::time::interval(Duration::from_millis(100));
     let outcome = loop {
         tokio::select! {
             r = &mut coordinator => break r?,
             _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {
+            _ = poll.tick() => {
                 if restrict_at.is_some_and(|t| std::time::Instant::now() >= t) {
                     restrict_at = None;
                     bus::restrict_run_files(run);
                 }
-                if let Some((name, status)) = children.first_exited()
-                    && !(name == "sim" && status.success())
-                {
-                    let log = spec.out_dir.join(format!("{name}.log"));
-                    let tail = std::fs::read_to_string(&log).unwrap_or_default();
-                    let tail: String = tail.lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join(" | ");
-                    anyhow::bail!("{name} exited early ({status}): {tail}");
+                if let Some(msg) = children.exited_early(&spec.out_dir, true) {
+                    anyhow::bail!("{msg}");
                 }
             }
         }

@@ -5,7 +5,7 @@
 //! wake-ups, so benchmarks run faster; a test checks both give identical
 //! lockstep results.
 
-use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, TaskRef, coordinator_ready};
+use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, coordinator_ready};
 use agent_runtime::{AgentRuntime, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
@@ -14,7 +14,7 @@ use shared_types::RobotId;
 use shared_types::bus::{self, Bus, RunId};
 use shared_types::task::TaskSpec;
 use sim::server::{ServerConfig, SimServer};
-use sim::{World, WorldConfig, house};
+use sim::{World, WorldConfig};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -25,51 +25,35 @@ use std::time::Duration;
 const GRACE: Duration = Duration::from_millis(50);
 
 /// The task file or suite entry of a spec, with the spec's overrides applied
-/// exactly as `elhplan-sim` applies its flags.
+/// exactly as `elhplan-sim` applies its flags (the same validator).
 pub fn resolve_task(spec: &EpisodeSpec) -> anyhow::Result<TaskSpec> {
-    let mut task = match &spec.task {
-        TaskRef::File(path) => sim::load_task(path)?,
-        TaskRef::Suite { suite, index } => {
-            let tasks = sim::suite_tasks(*suite);
-            let n = tasks.len();
-            tasks.into_iter().nth(*index).ok_or_else(|| {
-                anyhow::anyhow!(
-                    "suite {} has {n} tasks (index 0-{})",
-                    suite.name(),
-                    n.saturating_sub(1)
-                )
-            })?
-        }
-    };
-    task.robots = spec.robots;
-    if let Some(seed) = spec.seed {
-        task.house.seed = seed;
-    }
-    Ok(task)
+    Ok(crate::prepare::check_spec(spec)?.0)
 }
 
 /// Runs one episode in this process; failures come back as a result with
 /// `error` set, as from [`crate::episode::run_episode`].
 pub async fn run_episode_inproc(
     spec: &EpisodeSpec,
+    run: &RunId,
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
     let name = reasoner.name();
-    let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
     let stop = Arc::new(AtomicBool::new(false));
-    let result = run_inner(spec, reasoner, progress, &run, &stop).await;
+    let result = run_inner(spec, reasoner, progress, run, &stop).await;
     stop.store(true, Ordering::Relaxed);
-    bus::remove_run_files(&run);
-    match result {
+    bus::remove_run_files(run);
+    let mut r = match result {
         Ok(outcome) => {
             let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
             // the sim thread wrote `sim-metrics.json` as the sim process does
             r.check_against_hal(&spec.out_dir, spec.robots);
             r
         }
-        Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
-    }
+        Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
+    };
+    r.run_id = run.to_string();
+    r
 }
 
 /// Threads of one episode; on drop every loop is told to stop and joined.
@@ -128,10 +112,14 @@ async fn run_inner(
     run: &RunId,
     stop: &Arc<AtomicBool>,
 ) -> anyhow::Result<EpisodeOutcome> {
-    std::fs::create_dir_all(&spec.out_dir)?;
+    // the sim's validator, on a blocking thread (it generates the house),
+    // before anything is written
+    let checked = spec.clone();
+    let (_, house) =
+        tokio::task::spawn_blocking(move || crate::prepare::check_spec(&checked)).await??;
+    crate::prepare::check_writable(&spec.out_dir)?;
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
-    let task = resolve_task(spec)?;
     let mut threads = Threads {
         stop: Arc::clone(stop),
         handles: Vec::new(),
@@ -149,16 +137,9 @@ async fn run_inner(
         let svg = spec.out_dir.join("trajectories.svg");
         let metrics_path = spec.out_dir.join("sim-metrics.json");
         threads.spawn("sim".into(), move || {
-            // building the house and the physics world is blocking work: it
-            // runs here, not on a tokio worker another episode needs
-            let world = match house::build(&task) {
-                Ok(house) => World::new(house, WorldConfig::default()),
-                Err(e) => {
-                    let msg = e.to_string();
-                    let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
-                    anyhow::bail!("{msg}");
-                }
-            };
+            // building the physics world is blocking work: it runs here,
+            // not on a tokio worker another episode needs
+            let world = World::new(house, WorldConfig::default());
             let mut server = match SimServer::<local::Service>::new(&run, world, server_cfg) {
                 Ok(s) => {
                     let _ = sim_ready_tx.send(Ok(()));
@@ -171,9 +152,9 @@ async fn run_inner(
                 }
             };
             let metrics = server.run(&stop)?;
-            std::fs::write(
+            shared_types::outfile::write_atomic(
                 &metrics_path,
-                serde_json::to_string_pretty(&metrics)? + "\n",
+                (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
             )?;
             sim::svg::write_svg(server.world(), &svg)?;
             Ok(())

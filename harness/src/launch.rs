@@ -227,7 +227,11 @@ impl Children {
         log: Option<&Path>,
     ) -> Result<(), LaunchError> {
         let mut cmd = Command::new(program);
-        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::null());
+        // logs are files: no colour codes in them (tracing-subscriber reads NO_COLOR)
+        cmd.args(args)
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
         match log.and_then(|p| create_private(p).ok()) {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
@@ -256,6 +260,33 @@ impl Children {
             }
         }
         None
+    }
+
+    /// The first child that has exited and should not have, with its own
+    /// words: the last lines of its log (`<dir>/<name>.log`), ANSI removed.
+    /// `sim_may_end`: the simulator ends by itself once the episode is over.
+    pub fn exited_early(&mut self, dir: &Path, sim_may_end: bool) -> Option<String> {
+        let (name, status) = self.first_exited()?;
+        if sim_may_end && name == "sim" && status.success() {
+            return None;
+        }
+        let log = dir.join(format!("{name}.log"));
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        let text = shared_types::outfile::strip_ansi(&text);
+        let lines: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
+        let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
+        Some(if tail.is_empty() {
+            format!(
+                "{name} exited early ({status}); its log {} is empty",
+                log.display()
+            )
+        } else {
+            format!("{name} exited early ({status}): {tail}")
+        })
     }
 
     /// Waits up to `timeout` for the child named `name` to exit by itself,

@@ -10,3 +10,4 @@ pub mod episode;
 pub mod figures;
 pub mod inproc;
 pub mod launch;
+pub mod prepare;

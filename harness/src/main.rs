@@ -7,8 +7,9 @@ use coordinator::planner::PlannerConfig;
 use coordinator::planner::PlannerMode;
 use coordinator::runtime::{ClockMode, Progress};
 use coordinator::setup::{CoordinateArgs, ReasonerArgs};
-use harness::episode::{EpisodeSpec, Runner, TaskRef};
+use harness::episode::{EpisodeSpec, Runner, TaskRef, fresh_run_id};
 use harness::launch::locate_binaries;
+use harness::prepare::{BadInput, OutLock};
 use shared_types::bus::RunId;
 use shared_types::task::Suite;
 use std::path::PathBuf;
@@ -75,9 +76,9 @@ struct RunArgs {
     /// Task index in the suite.
     #[arg(long, default_value_t = 0)]
     index: usize,
-    /// Team size.
-    #[arg(long, default_value_t = 2)]
-    robots: u8,
+    /// Team size (default: the task file's `robots`; 2 for the built-in suites).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=shared_types::MAX_ROBOTS as i64))]
+    robots: Option<u8>,
     /// Planner mode: elhplan, stepwise, no-intention, single-action-refine, no-proactive.
     #[arg(long, default_value = "elhplan", value_parser = parse_mode)]
     planner: PlannerMode,
@@ -86,8 +87,8 @@ struct RunArgs {
     /// lockstep (deterministic, as fast as possible) or realtime (wall clock).
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     clock: ClockMode,
-    /// Realtime speed-up factor.
-    #[arg(long, default_value_t = 1.0)]
+    /// Realtime speed-up factor (finite, above 0; 0.25 runs at quarter speed).
+    #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
     speedup: f32,
     /// Seed override for the house.
     #[arg(long)]
@@ -145,9 +146,18 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
             index: args.index,
         },
     };
+    // The sim's own validator, before anything starts or is written: the
+    // task file's `robots` holds unless --robots is given.
+    let overrides = sim::TaskOverrides {
+        robots: args.robots,
+        seed: args.seed,
+        horizon: None,
+    };
+    let checked = sim::prepare_task(&task.source(), overrides)
+        .map_err(|e| harness::prepare::bad_task(&task, e))?;
     let spec = EpisodeSpec {
         task,
-        robots: args.robots,
+        robots: checked.0.robots,
         seed: args.seed,
         trial: 0,
         planner: PlannerConfig::for_mode(args.planner),
@@ -159,15 +169,18 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
     };
     let reasoner = args.reasoner.make_reasoner()?;
     let runner = args.runner.runner()?;
+    // Another live run writing here would mix results: refused.
+    let _lock = OutLock::acquire(&args.out)?;
+    let run = fresh_run_id(&spec);
+    println!("run id: {run}  (output: {})", args.out.display());
     let (tx, rx) = tokio::sync::watch::channel(Progress::default());
     let bar = (!args.quiet).then(|| report::progress_bar(rx));
-    let result = runner.run(&spec, reasoner, Some(tx)).await;
+    let result = runner.run_as(&spec, run, reasoner, Some(tx)).await;
     if let Some(bar) = bar {
         bar.await.ok();
     }
-    std::fs::create_dir_all(&args.out)?;
     let path = args.out.join("metrics.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&result)?)?;
+    shared_types::outfile::write_atomic(&path, serde_json::to_string_pretty(&result)?.as_bytes())?;
     report::print_episode(&result);
     println!("metrics: {}", path.display());
     let svg = args.out.join("trajectories.svg");
@@ -271,12 +284,21 @@ fn main() -> anyhow::Result<()> {
         .worker_threads(2)
         .enable_all()
         .build()?;
-    rt.block_on(async {
+    let result = rt.block_on(async {
         match cli.command {
             Command::Run(a) => cmd_run(a).await,
             Command::Bench(a) => bench::cmd_bench(a).await,
             Command::Coordinate(a) => cmd_coordinate(a).await,
             Command::Clean | Command::Estop(_) => Ok(()),
         }
-    })
+    });
+    // A bad task file, flag value or output path: usage error, exit 2 (as
+    // clap's own refusals), nothing started.
+    if let Err(e) = &result
+        && let Some(bad) = e.downcast_ref::<BadInput>()
+    {
+        eprintln!("error: {bad}");
+        std::process::exit(2);
+    }
+    result
 }

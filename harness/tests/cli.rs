@@ -50,3 +50,117 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
         );
     }
 }
+
+/// A fresh scratch folder for one test.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("elh-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The README's task example, exactly as written there.
+fn readme_task() -> String {
+    let readme = include_str!("../../README.md");
+    let start = readme.find("```json\n{\n  \"name\": \"my-tea\"").unwrap() + "```json\n".len();
+    let len = readme[start..].find("```").unwrap();
+    readme[start..start + len].to_string()
+}
+
+#[test]
+fn bad_task_files_and_values_exit_2_at_once_naming_the_field_leaving_nothing() {
+    let dir = scratch("bad");
+    let task = readme_task();
+    let write = |name: &str, text: String| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let class = write("class.json", task.replace("\"cupcake\"", "\"spaceship\""));
+    let room = write("room.json", task.replace("\"bedroom\"", "\"garage\""));
+    let robots = write(
+        "robots.json",
+        task.replace("\"robots\": 2", "\"robots\": 0"),
+    );
+    let count = write("count.json", task.replace("\"count\": 2", "\"count\": 0"));
+    let json = write("json.json", task.replace("\"goal\"", "\"gaol\""));
+    let missing = dir.join("missing.json").display().to_string();
+    let out = dir.join("out");
+    let out_s = out.display().to_string();
+    for (args, needle) in [
+        (vec!["--task", &class], "goal[0].class"),
+        (vec!["--task", &room], "house.rooms[2]"),
+        (vec!["--task", &robots], "robots"),
+        (vec!["--task", &count], "goal[0].count"),
+        (vec!["--task", &json], "gaol"),
+        (vec!["--task", &missing], "missing.json"),
+        (vec!["--index", "99"], "--index"),
+        (vec!["--speedup=-1"], "--speedup"),
+        (vec!["--speedup=inf"], "--speedup"),
+        (vec!["--speedup=0"], "--speedup"),
+        (vec!["--robots", "17"], "--robots"),
+        (vec!["--task", &class, "--robots", "3"], "goal[0].class"),
+    ] {
+        let mut all = vec!["run", "--quiet", "--out", &out_s];
+        all.extend(args.iter().copied());
+        let t0 = Instant::now();
+        let (code, text) = elhplan(&all);
+        let took = t0.elapsed();
+        assert_eq!(code, 2, "{args:?}: {text}");
+        assert!(
+            text.contains(needle),
+            "{args:?} should name {needle}: {text}"
+        );
+        assert!(took < Duration::from_secs(3), "{args:?} took {took:?}");
+        assert!(!out.exists(), "{args:?} left {}", out.display());
+        assert!(!text.contains('\u{1b}'), "{args:?}: ANSI in {text:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_readme_task_runs_as_written_with_its_own_team_size() {
+    let dir = scratch("readme");
+    // the example as written (lower-case room kinds), with 3 robots to show
+    // the file's value holds without --robots
+    let task = readme_task().replace("\"robots\": 2", "\"robots\": 3");
+    let path = dir.join("my-tea.json");
+    std::fs::write(&path, task).unwrap();
+    let out = dir.join("out/run");
+    let (p, o) = (path.display().to_string(), out.display().to_string());
+    let args = [
+        "run",
+        "--task",
+        &p,
+        "--out",
+        &o,
+        "--quiet",
+        "--runner",
+        "in-process",
+    ];
+    let (code, text) = elhplan(&args);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("run id: "), "{text}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["robots"], 3, "{m}");
+    assert_eq!(m["failed"], false, "{m}");
+    assert!(m["startup-s"].as_f64().unwrap() > 0.0, "{m}");
+    assert!(text.contains(m["run-id"].as_str().unwrap()), "{text}");
+    // the lock is gone, so the same command runs again into the same folder
+    assert!(!out.join(".elhplan.lock").exists());
+    let (code, text) = elhplan(&args);
+    assert_eq!(code, 0, "{text}");
+    // a live run's lock (pid 1 always lives) is refused, naming the folder
+    std::fs::write(out.join(".elhplan.lock"), "1\n").unwrap();
+    let t0 = Instant::now();
+    let (code, text) = elhplan(&args);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("in use") && text.contains(&o), "{text}");
+    assert!(t0.elapsed() < Duration::from_secs(3));
+    // a dead run's lock is taken over
+    std::fs::write(out.join(".elhplan.lock"), format!("{}\n", u32::MAX - 1)).unwrap();
+    let (code, text) = elhplan(&args);
+    assert_eq!(code, 0, "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

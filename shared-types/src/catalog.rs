@@ -132,8 +132,9 @@ pub fn normalize_name(name: &str) -> String {
         .collect()
 }
 
-/// Kinds of room. The numeric value is the wire tag.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+/// Kinds of room. The numeric value is the wire tag. In a task file a kind
+/// is read case-insensitively (`kitchen`, `Kitchen`, `living room`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 #[repr(u8)]
 pub enum RoomKind {
     /// A living room (sofa, coffee table, cabinets).
@@ -185,6 +186,39 @@ impl RoomKind {
     }
 }
 
+impl<'de> Deserialize<'de> for RoomKind {
+    /// Human-readable formats (task files) take any spelling
+    /// [`RoomKind::from_name`] takes; binary formats the variant as derived.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(rename = "RoomKind")]
+        enum Derived {
+            Livingroom,
+            Bedroom,
+            Office,
+            Kitchen,
+            Bathroom,
+            Diningroom,
+        }
+        if d.is_human_readable() {
+            let name = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+            return RoomKind::from_name(&name).ok_or_else(|| {
+                serde::de::Error::custom(format!(
+                    "unknown room kind `{name}` (one of livingroom, bedroom, office, kitchen, bathroom, diningroom)"
+                ))
+            });
+        }
+        Ok(match Derived::deserialize(d)? {
+            Derived::Livingroom => RoomKind::Livingroom,
+            Derived::Bedroom => RoomKind::Bedroom,
+            Derived::Office => RoomKind::Office,
+            Derived::Kitchen => RoomKind::Kitchen,
+            Derived::Bathroom => RoomKind::Bathroom,
+            Derived::Diningroom => RoomKind::Diningroom,
+        })
+    }
+}
+
 impl core::fmt::Display for RoomKind {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.name())
@@ -216,5 +250,22 @@ mod tests {
             Some(RoomKind::Livingroom)
         );
         assert_eq!(RoomKind::from_tag(6), None);
+    }
+
+    #[test]
+    fn room_kinds_read_case_insensitively_from_json() {
+        for text in ["\"kitchen\"", "\"Kitchen\"", "\"KITCHEN\""] {
+            let k: RoomKind = serde_json::from_str(text).unwrap();
+            assert_eq!(k, RoomKind::Kitchen, "{text}");
+        }
+        let k: RoomKind = serde_json::from_str("\"living room\"").unwrap();
+        assert_eq!(k, RoomKind::Livingroom);
+        let e = serde_json::from_str::<RoomKind>("\"garage\"").unwrap_err();
+        assert!(e.to_string().contains("garage"), "{e}");
+        // written as before, so committed suite files stay byte-equal
+        assert_eq!(
+            serde_json::to_string(&RoomKind::Kitchen).unwrap(),
+            "\"Kitchen\""
+        );
     }
 }

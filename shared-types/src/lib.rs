@@ -16,6 +16,7 @@ pub mod codec;
 pub mod header;
 pub mod ids;
 pub mod messages;
+pub mod outfile;
 pub mod physical;
 pub mod task;
 pub mod validate;

@@ -66,6 +66,14 @@ pub enum TaskError {
         /// What fits.
         capacity: usize,
     },
+    /// A command-line value the task cannot take (`--index 99`).
+    #[error("`{flag}`: {reason}")]
+    Flag {
+        /// The flag, e.g. `--index`.
+        flag: &'static str,
+        /// What is allowed.
+        reason: String,
+    },
     /// A number outside its allowed range.
     #[error("field `{field}`: {reason}")]
     OutOfRange {

@@ -26,6 +26,6 @@ pub use world::{World, WorldConfig};
 
 pub use metrics::EpisodeMetrics;
 pub use server::{ClockMode, ServerConfig, SimServer};
-pub use suite::{load_task, suite_tasks};
+pub use suite::{TaskOverrides, TaskSource, load_task, parse_speedup, prepare_task, suite_tasks};
 #[cfg(any(test, feature = "testing"))]
 pub mod scripted;

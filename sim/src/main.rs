@@ -6,9 +6,9 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{RunId, shutdown_flag};
-use shared_types::task::{Suite, TaskSpec};
+use shared_types::task::Suite;
 use sim::server::{ClockMode, ServerConfig, SimServer};
-use sim::{World, WorldConfig, house, suite};
+use sim::{World, WorldConfig, suite};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -40,8 +40,8 @@ struct Args {
     /// Clock mode.
     #[arg(long, value_enum, default_value = "lockstep")]
     clock: ClockMode,
-    /// Realtime speed-up factor.
-    #[arg(long, default_value_t = 1.0)]
+    /// Realtime speed-up factor (finite, above 0).
+    #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
     speedup: f32,
     /// Seconds a silent robot is waited for in lockstep.
     #[arg(long, default_value_t = 10.0)]
@@ -96,28 +96,18 @@ fn main() -> Result<()> {
         }
         return Ok(());
     }
-    let mut spec: TaskSpec = match (&args.task, args.suite) {
-        (Some(path), _) => suite::load_task(path)?,
-        (None, Some(s)) => {
-            let tasks = suite::suite_tasks(s);
-            let n = tasks.len();
-            tasks
-                .into_iter()
-                .nth(args.index)
-                .with_context(|| format!("suite {} has {n} tasks", s.name()))?
-        }
+    let source = match (&args.task, args.suite) {
+        (Some(path), _) => suite::TaskSource::File(path),
+        (None, Some(s)) => suite::TaskSource::Suite(s, args.index),
         (None, None) => bail!("give --task FILE or --suite NAME --index N"),
     };
-    if let Some(r) = args.robots {
-        spec.robots = r;
-    }
-    if let Some(s) = args.seed {
-        spec.house.seed = s;
-    }
-    if let Some(h) = args.horizon {
-        spec.horizon = h;
-    }
-    let house = house::build(&spec).context("building the task")?;
+    let overrides = suite::TaskOverrides {
+        robots: args.robots,
+        seed: args.seed,
+        horizon: args.horizon,
+    };
+    // The launcher ran this same check before starting us.
+    let (spec, house) = suite::prepare_task(&source, overrides).context("checking the task")?;
     let world = World::new(
         house,
         WorldConfig {
@@ -149,7 +139,7 @@ fn main() -> Result<()> {
     );
     if let Some(path) = &args.metrics {
         let text = serde_json::to_string_pretty(&metrics)?;
-        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+        shared_types::outfile::write_atomic(path, (text + "\n").as_bytes())?;
     }
     if let Some(path) = &args.svg {
         sim::svg::write_svg(server.world(), path)?;

@@ -303,6 +303,103 @@ fn check_room_names(value: &serde_json::Value) -> Result<(), TaskError> {
     Ok(())
 }
 
+/// Where a task comes from: a file or an entry of a built-in suite.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum TaskSource<'a> {
+    /// A task file (JSON).
+    File(&'a Path),
+    /// Task `index` of a built-in suite.
+    Suite(Suite, usize),
+}
+
+/// Command-line overrides of a task's own values (`None` keeps the task's).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TaskOverrides {
+    /// Team size (`--robots`).
+    pub robots: Option<u8>,
+    /// House seed (`--seed`).
+    pub seed: Option<u64>,
+    /// Horizon in frames (`--horizon`).
+    pub horizon: Option<u32>,
+}
+
+/// The one validator of a task as a run will use it: loads the file or the
+/// suite entry, applies the overrides, and builds the house (which checks
+/// every field). The simulator and the launcher both call it, so a launcher
+/// refuses before starting anything exactly what the sim would refuse.
+pub fn prepare_task(
+    source: &TaskSource<'_>,
+    overrides: TaskOverrides,
+) -> Result<(TaskSpec, house::House), TaskError> {
+    let mut spec = match source {
+        TaskSource::File(path) => read_task(path)?,
+        TaskSource::Suite(suite, index) => {
+            let tasks = suite_tasks(*suite);
+            let n = tasks.len();
+            tasks
+                .into_iter()
+                .nth(*index)
+                .ok_or_else(|| TaskError::Flag {
+                    flag: "--index",
+                    reason: format!(
+                        "{index} is out of range: suite {} has {n} tasks (0-{})",
+                        suite.name(),
+                        n.saturating_sub(1)
+                    ),
+                })?
+        }
+    };
+    if let Some(r) = overrides.robots {
+        if r == 0 || r as usize > shared_types::MAX_ROBOTS {
+            return Err(TaskError::Flag {
+                flag: "--robots",
+                reason: format!("{r} robots; a team has 1-{}", shared_types::MAX_ROBOTS),
+            });
+        }
+        spec.robots = r;
+    }
+    if let Some(s) = overrides.seed {
+        spec.house.seed = s;
+    }
+    if let Some(h) = overrides.horizon {
+        spec.horizon = h;
+    }
+    let built = house::build(&spec)?;
+    Ok((spec, built))
+}
+
+/// Parses a realtime speed-up factor (`--speedup`): finite and above 0.
+pub fn parse_speedup(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !v.is_finite() || v <= 0.0 {
+        return Err(format!(
+            "`{s}`: must be a finite factor above 0 (e.g. 0.25, 1, 4)"
+        ));
+    }
+    Ok(v)
+}
+
+fn read_task(path: &Path) -> Result<TaskSpec, TaskError> {
+    let text = std::fs::read_to_string(path).map_err(|source| TaskError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let origin = path.display().to_string();
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|source| TaskError::Json {
+            path: origin.clone(),
+            source,
+        })?;
+    check_room_names(&value)?;
+    serde_json::from_value(value).map_err(|source| TaskError::Json {
+        path: origin,
+        source,
+    })
+}
+
 /// Reads and checks a task file.
 pub fn load_task(path: &Path) -> Result<TaskSpec, TaskError> {
     let text = std::fs::read_to_string(path).map_err(|source| TaskError::Io {

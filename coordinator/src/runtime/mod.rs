@@ -138,6 +138,9 @@ pub struct EpisodeOutcome {
     pub tick_cost: Percentiles,
     /// Latency of one reasoner request as seen from the event loop.
     pub call_latency: Percentiles,
+    /// Wall time from the coordinator's start until every robot had
+    /// reported once (the team at work); `None` if one never did.
+    pub startup: Option<Duration>,
 }
 
 impl EpisodeOutcome {
@@ -283,13 +286,25 @@ pub async fn run_coordinator_on<S: Service>(
         ..Progress::default()
     };
     let mut last_event = Instant::now();
+    let mut reported = vec![false; robots];
+    let mut startup = None;
     let result = loop {
         if bus::shutdown_requested() {
             break Err(RuntimeError::Interrupted);
         }
         tokio::select! {
             ev = from_bus.recv() => { last_event = Instant::now(); match ev {
-                Some(BusIn::Report(r)) => shell.on_report(*r),
+                Some(BusIn::Report(r)) => {
+                    if startup.is_none() {
+                        if let Some(seen) = reported.get_mut(r.robot as usize) {
+                            *seen = true;
+                        }
+                        if reported.iter().all(|s| *s) {
+                            startup = Some(started.elapsed());
+                        }
+                    }
+                    shell.on_report(*r)
+                }
                 Some(BusIn::Status(s)) => {
                     shell.status = s;
                     if s.done == 1 {
@@ -364,5 +379,6 @@ pub async fn run_coordinator_on<S: Service>(
         answers: shell.answer_totals,
         tick_cost: Percentiles::of(&mut shell.tick_ns),
         call_latency: Percentiles::of(&mut shell.call_ns),
+        startup,
     })
 }

@@ -121,6 +121,8 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         clock: args.clock,
         timeout: Duration::from_secs(args.timeout_s),
     };
+    // Another live run writing here would mix results: refused.
+    let _lock = harness::prepare::OutLock::acquire(&args.out)?;
     let started = Instant::now();
     let results = if args.summarize_only {
         let (r, bad) = read_results(&args.out.join("results.jsonl"))?;
@@ -167,8 +169,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         plan.jobs,
         std::env::args().skip(2).collect::<Vec<_>>().join(" ")
     ));
-    std::fs::create_dir_all(&args.out)?;
-    std::fs::write(args.out.join("summary.md"), &md)?;
+    shared_types::outfile::write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     println!("{md}");
     let figs = args.out.join("figures");
     std::fs::create_dir_all(&figs)?;
