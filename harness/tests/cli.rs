@@ -164,3 +164,35 @@ fn the_readme_task_runs_as_written_with_its_own_team_size() {
     assert_eq!(code, 0, "{text}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn realtime_starts_without_the_brief_gap_even_at_quarter_speed() {
+    let dir = scratch("rt");
+    // 20 frames at 0.25: 8 s of wall time; the brief used to come every 100
+    // ticks (40 s here), so the robots never started
+    let task = readme_task().replace("\"horizon\": 1500", "\"horizon\": 20");
+    let path = dir.join("short.json");
+    std::fs::write(&path, task).unwrap();
+    let out = dir.join("out");
+    let (p, o) = (path.display().to_string(), out.display().to_string());
+    let (code, text) = elhplan(&[
+        "run",
+        "--task",
+        &p,
+        "--out",
+        &o,
+        "--quiet",
+        "--runner",
+        "in-process",
+        "--clock",
+        "realtime",
+        "--speedup",
+        "0.25",
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let startup = m["startup-s"].as_f64().unwrap();
+    assert!(startup > 0.0 && startup < 3.0, "start-up {startup} s: {m}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

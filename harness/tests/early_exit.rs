@@ -28,7 +28,7 @@ async fn a_child_that_dies_before_ready_is_reported_at_once_with_its_message() {
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
     let bins = Binaries {
         sim: fake.clone(),
-        agent: fake,
+        agent: fake.clone(),
     };
     let spec = EpisodeSpec {
         task: TaskRef::Suite {

@@ -14,6 +14,11 @@ use shared_types::physical::FRAME_DT_S;
 use shared_types::validate::Validate;
 use shared_types::{MotorCommand, OperatorStop, TaskBrief, monotonic_ns};
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How often a realtime server repeats the brief in wall time, so a robot
+/// or planner that joins late waits at most this long for it, whatever the
+/// speed-up.
+pub const BRIEF_PERIOD: std::time::Duration = std::time::Duration::from_millis(200);
 use std::time::{Duration, Instant};
 
 pub use shared_types::ClockMode;
@@ -162,7 +167,9 @@ impl<S: Service> SimServer<S> {
 
     /// Publishes the brief again. iceoryx2 hands its history to a late
     /// subscriber only when the publisher next sends, so the server repeats
-    /// the brief at tick 0, every 100 ticks and while it waits for robots.
+    /// the brief at tick 0, every 100 ticks, while it waits for robots
+    /// (lockstep), and every [`BRIEF_PERIOD`] of wall time (realtime, where
+    /// 100 ticks are 10 s at speed-up 1 and 40 s at 0.25).
     pub fn republish_brief(&mut self) {
         let brief = &self.brief;
         let sent = self.ports.brief.publish(|slot, seq| {
@@ -182,7 +189,9 @@ impl<S: Service> SimServer<S> {
         if self.frames_out_at.is_some() {
             return;
         }
-        if self.world.tick().is_multiple_of(100) {
+        if self.world.tick().is_multiple_of(100)
+            || (self.cfg.clock == ClockMode::Realtime && self.brief_at.elapsed() >= BRIEF_PERIOD)
+        {
             self.republish_brief();
         }
         for r in 0..self.ports.sensors.len() {
@@ -459,6 +468,9 @@ impl<S: Service> SimServer<S> {
                 while !shutdown.load(Ordering::Relaxed) {
                     let now = Instant::now();
                     if now < next {
+                        if self.brief_at.elapsed() >= BRIEF_PERIOD {
+                            self.republish_brief();
+                        }
                         std::thread::sleep((next - now).min(Duration::from_millis(20)));
                         continue;
                     }
