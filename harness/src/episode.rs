@@ -595,12 +595,14 @@ async fn run_inner(
     if spec.clock == ClockMode::Realtime {
         sim_args.extend(["--speedup".into(), spec.speedup.to_string()]);
     }
-    children.spawn(
-        "sim",
-        &bins.sim,
-        &sim_args,
-        Some(&spec.out_dir.join("sim.log")),
-    )?;
+    children
+        .spawn(
+            "sim",
+            &bins.sim,
+            &sim_args,
+            Some(&spec.out_dir.join("sim.log")),
+        )
+        .await?;
     let config = CoordinatorConfig {
         run: run.clone(),
         clock: spec.clock,
@@ -648,7 +650,9 @@ async fn run_inner(
                 .to_string(),
         ];
         let log = spec.out_dir.join(format!("agent{r}.log"));
-        children.spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))?;
+        children
+            .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))
+            .await?;
     }
     let coordinator = async {
         match coordinator.await {

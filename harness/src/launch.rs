@@ -128,7 +128,7 @@ const DEATH_SIGNAL: libc::c_int = libc::SIGKILL;
 /// One request to the spawner thread.
 struct SpawnRequest {
     cmd: Command,
-    reply: std::sync::mpsc::SyncSender<std::io::Result<Child>>,
+    reply: tokio::sync::oneshot::Sender<std::io::Result<Child>>,
 }
 
 /// The one thread that forks every child. `PR_SET_PDEATHSIG` fires when the
@@ -194,18 +194,19 @@ fn die_with_launcher(cmd: &mut Command) {
     }
 }
 
-/// Spawns `cmd` on the spawner thread, so it dies with the launcher.
-fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
+/// Spawns `cmd` on the spawner thread, so it dies with the launcher; the
+/// answer is awaited, so the fork never blocks a tokio worker.
+async fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
     die_with_launcher(&mut cmd);
     let Some(spawner) = spawner() else {
         return Err(std::io::Error::other("no spawner thread"));
     };
-    let (reply, answer) = std::sync::mpsc::sync_channel(1);
+    let (reply, answer) = tokio::sync::oneshot::channel();
     spawner
         .send(SpawnRequest { cmd, reply })
         .map_err(|_| std::io::Error::other("the spawner thread is gone"))?;
     answer
-        .recv()
+        .await
         .map_err(|_| std::io::Error::other("the spawner thread did not answer"))?
 }
 
@@ -219,7 +220,7 @@ impl Children {
     /// Spawns `program args` with stdout discarded and stderr to `log`. The
     /// child is forked by the spawner thread with `PR_SET_PDEATHSIG`, so it
     /// gets SIGKILL when the launcher dies, however it dies.
-    pub fn spawn(
+    pub async fn spawn(
         &mut self,
         name: &str,
         program: &Path,
@@ -236,10 +237,12 @@ impl Children {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
         };
-        let child = spawn_supervised(cmd).map_err(|source| LaunchError::Spawn {
-            name: name.to_string(),
-            source,
-        })?;
+        let child = spawn_supervised(cmd)
+            .await
+            .map_err(|source| LaunchError::Spawn {
+                name: name.to_string(),
+                source,
+            })?;
         self.procs.push((name.to_string(), child));
         Ok(())
     }

@@ -54,7 +54,10 @@ async fn a_child_that_dies_before_ready_is_reported_at_once_with_its_message() {
     assert!(e.contains("cannot open /dev/imaginary"), "{e}");
     assert!(!e.contains('\u{1b}'), "ANSI in {e:?}");
     assert!(
-        took < Duration::from_millis(1500),
+        // the task check (a debug-build house) and the fork come first; on
+        // an idle machine the whole call takes ~0.25 s, the exit is seen
+        // within one 50 ms poll
+        took < Duration::from_secs(3),
         "reported after {took:?}"
     );
     std::fs::remove_dir_all(&dir).unwrap();

@@ -287,6 +287,11 @@ pub async fn run_coordinator_on<S: Service>(
     };
     let mut last_event = Instant::now();
     let mut reported = vec![false; robots];
+    // The watchdog (re-sends, silence) on its own clock: a `sleep` arm of the
+    // select would be re-armed by every event and never fire while reports
+    // flow.
+    let mut watchdog = tokio::time::interval(Duration::from_millis(250));
+    watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut startup = None;
     let result = loop {
         if bus::shutdown_requested() {
@@ -334,7 +339,7 @@ pub async fn run_coordinator_on<S: Service>(
                 last_event = Instant::now();
                 shell.on_answer(id, result);
             }
-            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+            _ = watchdog.tick() => {
                 // Silence only counts while no reasoner call is pending: a
                 // slow LLM is not a dead process.
                 if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
