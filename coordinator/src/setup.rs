@@ -41,6 +41,19 @@ pub struct ReasonerArgs {
     /// Most completion tokens per call.
     #[arg(long)]
     pub llm_max_tokens: Option<u32>,
+    /// What to do when the LLM server refuses the configuration (HTTP
+    /// 401/403/404): by default the episode fails at once naming the URL and
+    /// model; `heuristic` answers with the rules instead (a warning per
+    /// episode, and `llm-never-answered` in its results).
+    #[arg(long, value_enum)]
+    pub llm_fallback: Option<LlmFallback>,
+}
+
+/// The explicit fallback for an LLM server that refuses the configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LlmFallback {
+    /// Answer with the built-in rules and go on.
+    Heuristic,
 }
 
 /// Why the flags do not make a reasoner.
@@ -86,6 +99,10 @@ impl ReasonerArgs {
         }
         if let Some(n) = self.llm_max_tokens {
             cfg.max_tokens = Some(n);
+        }
+        if self.llm_fallback == Some(LlmFallback::Heuristic) {
+            cfg.fallback = true;
+            cfg.fallback_on_config_error = true;
         }
         Ok(cfg)
     }

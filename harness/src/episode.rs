@@ -162,8 +162,13 @@ pub struct EpisodeResult {
         coordinator::reasoner::Stage,
         coordinator::runtime::AnswerTotals,
     >,
-    /// Share of answers whose first JSON was valid (LLM runs; 1.0 for the heuristic).
+    /// Share of requests whose first JSON was valid (LLM runs; 1.0 for the
+    /// heuristic); requests that ended in an error count as not valid.
     pub json_validity: f64,
+    /// An LLM reasoner was asked but never answered itself: every request
+    /// fell back to the heuristic or failed (a wrong key, model or URL under
+    /// `--llm-fallback heuristic`, or a dead server).
+    pub llm_never_answered: bool,
     /// Horizon in frames.
     pub horizon: u32,
     /// Goal units satisfied at the end (the numerator of TR).
@@ -421,11 +426,19 @@ impl EpisodeResult {
             total_units: s.total,
             answers: o.answers.clone(),
             json_validity: {
-                let (n, ok) = o
-                    .answers
-                    .values()
-                    .fold((0, 0), |(n, ok), t| (n + t.answers, ok + t.json_valid));
+                let (n, ok) = o.answers.values().fold((0, 0), |(n, ok), t| {
+                    (n + t.answers + t.errors, ok + t.json_valid)
+                });
                 if n == 0 { 1.0 } else { ok as f64 / n as f64 }
+            },
+            llm_never_answered: reasoner.starts_with("llm:") && {
+                let (asked, own) = o.answers.values().fold((0, 0), |(n, own), t| {
+                    (
+                        n + t.answers + t.errors,
+                        own + t.answers - t.fell_back.min(t.answers),
+                    )
+                });
+                asked > 0 && own == 0
             },
             horizon: o.brief.horizon,
             wall_s: o.wall.as_secs_f64(),

@@ -123,6 +123,17 @@ pub enum ChatError {
     /// The request could not be built (bad URL...).
     #[error("request: {0}")]
     Request(String),
+    /// The request's total deadline (retries included) passed.
+    #[error("no answer within the request deadline of {0:?} (retries included)")]
+    Deadline(Duration),
+    /// The circuit is open after consecutive failures: the server was not called.
+    #[error(
+        "circuit open after {0} consecutive failed requests; the server is not called until it cools down"
+    )]
+    CircuitOpen(u32),
+    /// The response body is larger than `max_response_bytes`.
+    #[error("response larger than {0} bytes; not read")]
+    TooLarge(usize),
 }
 
 impl ChatError {
@@ -208,6 +219,14 @@ pub struct ChatClient {
     http: reqwest::Client,
     permits: Semaphore,
     mode: AtomicU8,
+    breaker: std::sync::Mutex<Breaker>,
+}
+
+/// Consecutive failed requests, and until when the circuit stays open.
+#[derive(Default)]
+struct Breaker {
+    failures: u32,
+    open_until: Option<std::time::Instant>,
 }
 
 enum Attempt {
@@ -232,6 +251,7 @@ impl ChatClient {
             http,
             permits,
             mode,
+            breaker: std::sync::Mutex::new(Breaker::default()),
         })
     }
 
@@ -286,9 +306,78 @@ impl ChatClient {
         body
     }
 
-    /// One chat completion with retries. `stats` is updated even on error.
+    /// One chat completion with retries, within the request deadline and
+    /// behind the circuit breaker. `stats` is updated even on error.
     /// Dropping the returned future cancels the HTTP request in flight.
     pub async fn complete(
+        &self,
+        messages: &[ChatMessage],
+        schema: Option<&ResponseSchema>,
+        request_id: Option<u64>,
+        stats: &mut CallStats,
+    ) -> Result<ChatResponse, ChatError> {
+        if let Some(n) = self.circuit_open() {
+            return Err(ChatError::CircuitOpen(n));
+        }
+        let deadline = Duration::from_millis(self.cfg.deadline_ms.max(1));
+        let result = tokio::time::timeout(
+            deadline,
+            self.complete_with_retries(messages, schema, request_id, stats),
+        )
+        .await
+        .unwrap_or(Err(ChatError::Deadline(deadline)));
+        self.record(&result);
+        result
+    }
+
+    /// `Some(failures)` while the circuit is open. Once the cool-down has
+    /// passed one request goes through (half-open); if it fails the circuit
+    /// opens again at once.
+    fn circuit_open(&self) -> Option<u32> {
+        let mut b = self.breaker.lock().unwrap_or_else(|p| p.into_inner());
+        match b.open_until {
+            Some(t) if std::time::Instant::now() < t => Some(b.failures),
+            Some(_) => {
+                // half-open: let this one try; a failure re-opens at once
+                b.open_until = None;
+                b.failures = self.cfg.breaker_failures.saturating_sub(1);
+                None
+            }
+            None => None,
+        }
+    }
+
+    /// Counts a request's outcome towards the breaker. Configuration errors
+    /// (the caller stops or falls back for good) and answers count as the
+    /// server being reachable.
+    fn record(&self, result: &Result<ChatResponse, ChatError>) {
+        let mut b = self.breaker.lock().unwrap_or_else(|p| p.into_inner());
+        match result {
+            Ok(_) => *b = Breaker::default(),
+            Err(e) if e.is_config() => *b = Breaker::default(),
+            Err(ChatError::CircuitOpen(_)) => {}
+            Err(e) => {
+                b.failures += 1;
+                if self.cfg.breaker_failures > 0 && b.failures >= self.cfg.breaker_failures {
+                    if b.open_until.is_none() {
+                        tracing::warn!(
+                            failures = b.failures,
+                            url = %self.cfg.chat_url(),
+                            error = %e,
+                            cooldown_ms = self.cfg.breaker_cooldown_ms,
+                            "LLM circuit open: requests fall back without calling the server"
+                        );
+                    }
+                    b.open_until = Some(
+                        std::time::Instant::now()
+                            + Duration::from_millis(self.cfg.breaker_cooldown_ms),
+                    );
+                }
+            }
+        }
+    }
+
+    async fn complete_with_retries(
         &self,
         messages: &[ChatMessage],
         schema: Option<&ResponseSchema>,
@@ -389,9 +478,10 @@ impl ChatClient {
                 Duration::from_secs_f64(s)
                     .min(Duration::from_millis(self.cfg.backoff_cap_ms.max(1000)))
             });
-        let text = match resp.text().await {
+        let text = match self.read_capped(resp).await {
             Ok(t) => t,
-            Err(e) => return self.classify_transport(e),
+            Err(Ok(e)) => return Attempt::Fail(e),
+            Err(Err(e)) => return self.classify_transport(e),
         };
         match status {
             200..=299 => match parse_completion(&text) {
@@ -423,6 +513,26 @@ impl ChatClient {
                 body: snippet(&text),
             }),
         }
+    }
+
+    /// The body, read chunk by chunk up to `max_response_bytes` (a larger
+    /// one is refused as soon as it is known to be larger, never held whole).
+    async fn read_capped(
+        &self,
+        mut resp: reqwest::Response,
+    ) -> Result<String, Result<ChatError, reqwest::Error>> {
+        let cap = self.cfg.max_response_bytes;
+        if resp.content_length().is_some_and(|n| n > cap as u64) {
+            return Err(Ok(ChatError::TooLarge(cap)));
+        }
+        let mut body = Vec::new();
+        while let Some(chunk) = resp.chunk().await.map_err(Err)? {
+            if body.len() + chunk.len() > cap {
+                return Err(Ok(ChatError::TooLarge(cap)));
+            }
+            body.extend_from_slice(&chunk);
+        }
+        Ok(String::from_utf8_lossy(&body).into_owned())
     }
 
     fn classify_transport(&self, e: reqwest::Error) -> Attempt {

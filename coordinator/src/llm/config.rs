@@ -94,6 +94,23 @@ pub struct LlmConfig {
     pub max_repairs: u32,
     /// Answer with the heuristic when the LLM fails, so the episode goes on.
     pub fallback: bool,
+    /// Also answer with the heuristic when the server refuses the
+    /// configuration (HTTP 401/403/404: key, model or URL wrong). Off by
+    /// default: such a run fails fast naming the URL and model
+    /// (`--llm-fallback heuristic` turns it on).
+    pub fallback_on_config_error: bool,
+    /// Wall-clock limit of one request, every retry and backoff included,
+    /// milliseconds (a hung server costs at most this per request).
+    pub deadline_ms: u64,
+    /// Consecutive failed requests after which the circuit opens: requests
+    /// fail at once (and fall back) without calling the server.
+    pub breaker_failures: u32,
+    /// How long an open circuit stays open before one request may try the
+    /// server again, milliseconds.
+    pub breaker_cooldown_ms: u64,
+    /// Largest response body read, bytes; a larger one is an error, never
+    /// read whole.
+    pub max_response_bytes: usize,
 }
 
 fn env_nonempty(key: &str) -> Option<String> {
@@ -119,6 +136,11 @@ impl Default for LlmConfig {
             cache_prompt: None,
             max_repairs: 1,
             fallback: true,
+            fallback_on_config_error: false,
+            deadline_ms: 90_000,
+            breaker_failures: 3,
+            breaker_cooldown_ms: 30_000,
+            max_response_bytes: 1 << 20,
         }
     }
 }

@@ -182,7 +182,17 @@ impl LlmReasoner {
             {
                 Ok(r) => r,
                 Err(e) if e.is_config() => {
-                    return Err(ReasonerError::Config(e.to_string()));
+                    let cfg = self.client.config();
+                    let msg = format!(
+                        "the LLM server refused the configuration: {e} (POST {}, model `{}`; check --llm-base-url (with /v1), --llm-model and OPENAI_API_KEY, or pass --llm-fallback heuristic)",
+                        cfg.chat_url(),
+                        cfg.model
+                    );
+                    if !cfg.fallback_on_config_error {
+                        return Err(ReasonerError::Config(msg));
+                    }
+                    failure = ReasonerError::Config(msg);
+                    break;
                 }
                 Err(e) => {
                     tracing::warn!(request = req.id, error = %e, "LLM call failed");
@@ -217,7 +227,11 @@ impl LlmReasoner {
                     }
                     attempt += 1;
                     notes.repaired = true;
-                    messages.push(ChatMessage::assistant(resp.content.clone()));
+                    // a bounded excerpt of the answer, never the whole of it
+                    messages.push(ChatMessage::assistant(excerpt(
+                        &resp.content,
+                        REPAIR_EXCERPT_CHARS,
+                    )));
                     messages.push(ChatMessage::user(repair_message(&e)));
                 }
             }
@@ -265,13 +279,33 @@ impl LlmReasoner {
     }
 }
 
-/// The user message of a repair call: the errors, quoted, and what to do.
+/// Most characters of the unusable answer quoted back in a repair call.
+pub const REPAIR_EXCERPT_CHARS: usize = 2000;
+/// Most error sentences quoted in a repair call, and characters of each.
+const REPAIR_ERRORS: usize = 8;
+const REPAIR_ERROR_CHARS: usize = 300;
+
+/// The first `max` characters of `text`, marked when cut.
+pub fn excerpt(text: &str, max: usize) -> String {
+    let mut out: String = text.chars().take(max).collect();
+    if out.len() < text.len() {
+        out.push_str(" …[cut]");
+    }
+    out
+}
+
+/// The user message of a repair call: the errors (at most
+/// `REPAIR_ERRORS`, each bounded), quoted, and what to do.
 pub fn repair_message(err: &DecodeError) -> String {
     let mut s = String::from("Your previous answer cannot be used:\n");
-    for m in err.messages() {
+    let all = err.messages();
+    for m in all.iter().take(REPAIR_ERRORS) {
         s.push_str("- ");
-        s.push_str(m);
+        s.push_str(&excerpt(m, REPAIR_ERROR_CHARS));
         s.push('\n');
+    }
+    if all.len() > REPAIR_ERRORS {
+        s.push_str(&format!("- ... and {} more\n", all.len() - REPAIR_ERRORS));
     }
     s.push_str(
         "Answer again with only the JSON object in the required format. \

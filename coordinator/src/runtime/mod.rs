@@ -69,6 +69,10 @@ pub enum RuntimeError {
     /// The bus thread ended unexpectedly.
     #[error("bus thread: {0}")]
     BusThread(String),
+    /// The reasoner cannot work as configured (an LLM server refusing the
+    /// key, model or URL): failing fast beats a silent heuristic-only run.
+    #[error("reasoner: {0}")]
+    Reasoner(String),
 }
 
 /// Live numbers for a progress display.
@@ -280,6 +284,7 @@ pub async fn run_coordinator_on<S: Service>(
         tick_ns: Vec::with_capacity(4096),
         call_ns: Vec::new(),
         estop: false,
+        fatal: None,
     };
     let mut shown = Progress {
         horizon: brief.horizon,
@@ -338,6 +343,9 @@ pub async fn run_coordinator_on<S: Service>(
             Some((id, result)) = answers_rx.recv() => {
                 last_event = Instant::now();
                 shell.on_answer(id, result);
+                if let Some(e) = shell.fatal.take() {
+                    break Err(RuntimeError::Reasoner(e));
+                }
             }
             _ = watchdog.tick() => {
                 // Silence only counts while no reasoner call is pending: a

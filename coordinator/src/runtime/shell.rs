@@ -42,6 +42,9 @@ pub(super) struct Shell {
     pub(super) call_ns: Vec<u64>,
     /// An operator stop is engaged: nothing is asked or dispatched.
     pub(super) estop: bool,
+    /// A reasoner error that makes going on pointless (the LLM server
+    /// refused the key, model or URL): the episode ends with it.
+    pub(super) fatal: Option<String>,
 }
 
 impl Shell {
@@ -338,6 +341,9 @@ impl Shell {
                 }
                 Err(_) => t.errors += 1,
             }
+        }
+        if let Err(ReasonerError::Config(msg)) = &result {
+            self.fatal.get_or_insert_with(|| msg.clone());
         }
         self.close_inflight_window();
         match self.clock {

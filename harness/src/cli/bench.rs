@@ -142,6 +142,12 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         let b = bar.clone();
         let results = run_bench(&plan, &runner, reasoner, move |r| {
             b.inc(1);
+            if r.llm_never_answered {
+                b.println(format!(
+                    "warning: {} {} r{} t{}: the LLM never answered; every decision came from the heuristic",
+                    r.planner, r.task, r.robots, r.trial
+                ));
+            }
             if let Some(e) = &r.error {
                 b.println(format!(
                     "FAILED {} {} r{} t{}: {e}",

@@ -65,13 +65,19 @@ pub fn print_episode(r: &EpisodeResult) {
             m.completion_tokens
         );
     }
-    let (repaired, fell_back, retries) = r.answers.values().fold((0, 0, 0), |(a, b, c), t| {
-        (a + t.repaired, b + t.fell_back, c + t.retries)
-    });
+    let (repaired, fell_back, retries, errors) =
+        r.answers.values().fold((0, 0, 0, 0), |(a, b, c, d), t| {
+            (a + t.repaired, b + t.fell_back, c + t.retries, d + t.errors)
+        });
     println!(
-        "  answers: JSON valid {:.0} %, {repaired} repaired, {fell_back} fell back to the heuristic, {retries} retries",
+        "  answers: JSON valid {:.0} %, {repaired} repaired, {fell_back} fell back to the heuristic, {errors} errors, {retries} retries",
         r.json_validity * 100.0
     );
+    if r.llm_never_answered {
+        eprintln!(
+            "warning: the LLM never answered in this episode; every decision came from the heuristic"
+        );
+    }
     println!(
         "  rejected actions {}, rejected messages {}, commands {}, idle {:.1} s, wall {:.2} s",
         r.metrics.rejected_total(),
