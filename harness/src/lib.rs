@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod episode;
 pub mod figures;
+mod hal_check;
 pub mod inproc;
 pub mod launch;
 pub mod prepare;

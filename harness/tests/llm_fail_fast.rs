@@ -56,7 +56,9 @@ async fn a_refused_key_fails_fast_or_falls_back_when_asked() {
     };
     let t0 = Instant::now();
     let args = base(&[]);
-    let (code, text) = tokio::task::spawn_blocking(move || elhplan(args)).await.unwrap();
+    let (code, text) = tokio::task::spawn_blocking(move || elhplan(args))
+        .await
+        .unwrap();
     assert_ne!(code, 0, "{text}");
     assert!(text.contains("401"), "{text}");
     assert!(text.contains("no-such-model"), "{text}");
@@ -67,7 +69,9 @@ async fn a_refused_key_fails_fast_or_falls_back_when_asked() {
     assert_eq!(r["failed"], true, "{r}");
 
     let args = base(&["--llm-fallback", "heuristic"]);
-    let (code, text) = tokio::task::spawn_blocking(move || elhplan(args)).await.unwrap();
+    let (code, text) = tokio::task::spawn_blocking(move || elhplan(args))
+        .await
+        .unwrap();
     assert_eq!(code, 0, "{text}");
     assert!(text.contains("warning: the LLM never answered"), "{text}");
     let r: serde_json::Value =

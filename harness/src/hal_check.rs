@@ -1,0 +1,160 @@
+//! What a finished or failed episode's result takes from the HAL
+//! provider's own files: the cross-check of the coordinator's final status
+//! against `sim-metrics.json`, the sim's and agents' dropped-message
+//! counters, and the partial progress of an episode that failed.
+
+use crate::episode::{EpisodeResult, EpisodeSpec};
+use serde::{Deserialize, Serialize};
+
+/// The outcome one side of an episode saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct SeenOutcome {
+    /// Goal units satisfied.
+    pub satisfied: u16,
+    /// Goal units in total.
+    pub total: u16,
+    /// Frame count at which every goal first held (SS), if it did.
+    pub finished_frame: Option<u32>,
+}
+
+/// Both sides of a disagreement between the coordinator and the HAL provider.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Inconsistency {
+    /// What the coordinator's final `EpisodeStatus` said.
+    pub coordinator: SeenOutcome,
+    /// What the sim wrote into `sim-metrics.json`; `None` if it wrote nothing.
+    pub sim: Option<SeenOutcome>,
+}
+
+/// The part of the sim's `sim-metrics.json` the launcher checks and reports.
+#[derive(Clone, Debug, Default, Deserialize)]
+struct SimMetricsFile {
+    satisfied: u16,
+    total: u16,
+    finished_frame: Option<u32>,
+    #[serde(default)]
+    invalid_commands: u64,
+    #[serde(default)]
+    horizon: u32,
+    #[serde(default)]
+    total_distance_m: f32,
+    #[serde(default)]
+    seed: u64,
+}
+
+/// The counters an agent writes with `--metrics`.
+#[derive(Clone, Debug, Default, Deserialize)]
+struct AgentMetricsFile {
+    #[serde(default)]
+    frames_invalid: u64,
+    #[serde(default)]
+    commands_invalid: u64,
+    #[serde(default)]
+    commands_implausible: u64,
+}
+
+impl EpisodeResult {
+    /// Cross-checks this result (built from the coordinator's final status)
+    /// against the sim's own metrics file and adds the sim's and agents'
+    /// dropped-message counters. Both runners' sims write `sim-metrics.json`
+    /// (agent counters exist only for agent processes).
+    pub(crate) fn check_against_hal(&mut self, out_dir: &std::path::Path, robots: u8) {
+        let seen = SeenOutcome {
+            satisfied: self.satisfied_units,
+            total: self.total_units,
+            finished_frame: self.finished.then_some(self.ss as u32),
+        };
+        let sim: Option<SimMetricsFile> = std::fs::read_to_string(out_dir.join("sim-metrics.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        let sim_seen = sim.as_ref().map(|m| SeenOutcome {
+            satisfied: m.satisfied,
+            total: m.total,
+            finished_frame: m.finished_frame,
+        });
+        if let Some(m) = &sim {
+            self.count_rejected("sim/invalid-commands", m.invalid_commands);
+        }
+        for r in 0..robots {
+            let path = out_dir.join(format!("agent{r}-metrics.json"));
+            let Some(a) = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|t| serde_json::from_str::<AgentMetricsFile>(&t).ok())
+            else {
+                continue;
+            };
+            self.count_rejected(&format!("agent{r}/frames-invalid"), a.frames_invalid);
+            self.count_rejected(&format!("agent{r}/commands-invalid"), a.commands_invalid);
+            self.count_rejected(
+                &format!("agent{r}/commands-implausible"),
+                a.commands_implausible,
+            );
+        }
+        if sim_seen == Some(seen) {
+            return;
+        }
+        tracing::error!(
+            coordinator = ?seen,
+            sim = ?sim_seen,
+            "the coordinator's final status disagrees with the sim's metrics; the result takes the sim's"
+        );
+        self.inconsistent = Some(Inconsistency {
+            coordinator: seen,
+            sim: sim_seen,
+        });
+        match sim_seen {
+            Some(m) => {
+                self.tr = if m.total == 0 {
+                    0.0
+                } else {
+                    m.satisfied as f64 / m.total as f64
+                };
+                self.satisfied_units = m.satisfied;
+                self.total_units = m.total;
+                self.finished = m.finished_frame.is_some();
+                self.ss = m.finished_frame.map_or(self.horizon as u64, u64::from);
+            }
+            None => {
+                self.satisfied_units = 0;
+                self.tr = 0.0;
+                self.finished = false;
+                self.ss = self.horizon as u64;
+            }
+        }
+    }
+
+    fn count_rejected(&mut self, key: &str, n: u64) {
+        if n > 0 {
+            *self.rejected.entry(key.to_string()).or_default() += n;
+            self.rejected_messages += n;
+        }
+    }
+
+    /// A result for an episode that did not complete, with the partial
+    /// progress the simulator wrote into `out_dir/sim-metrics.json` (when
+    /// it got that far; a sim stopped by the launcher still writes it).
+    pub fn failed_with_partial(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
+        let mut r = EpisodeResult::failed(spec, reasoner, error);
+        let sim: Option<SimMetricsFile> =
+            std::fs::read_to_string(spec.out_dir.join("sim-metrics.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok());
+        if let Some(m) = sim {
+            r.satisfied_units = m.satisfied;
+            r.total_units = m.total;
+            r.tr = if m.total == 0 {
+                0.0
+            } else {
+                m.satisfied as f64 / m.total as f64
+            };
+            r.finished = m.finished_frame.is_some();
+            r.horizon = m.horizon;
+            r.ss = m.finished_frame.map_or(m.horizon as u64, u64::from);
+            r.md = m.total_distance_m as f64;
+            r.seed = m.seed;
+        }
+        r
+    }
+}
