@@ -16,6 +16,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
+pub use crate::hal_check::{Inconsistency, SeenOutcome};
+
 /// Which task to run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -169,8 +171,13 @@ pub struct EpisodeResult {
         coordinator::reasoner::Stage,
         coordinator::runtime::AnswerTotals,
     >,
-    /// Share of answers whose first JSON was valid (LLM runs; 1.0 for the heuristic).
+    /// Share of requests whose first JSON was valid (LLM runs; 1.0 for the
+    /// heuristic); requests that ended in an error count as not valid.
     pub json_validity: f64,
+    /// An LLM reasoner was asked but never answered itself: every request
+    /// fell back to the heuristic or failed (a wrong key, model or URL under
+    /// `--llm-fallback heuristic`, or a dead server).
+    pub llm_never_answered: bool,
     /// Horizon in frames.
     pub horizon: u32,
     /// Goal units satisfied at the end (the numerator of TR).
@@ -190,133 +197,23 @@ pub struct EpisodeResult {
     /// From the event deciding a dispatch (an answer, a report) reaching the
     /// coordinator's event loop to the command on the bus, µs.
     pub dispatch: coordinator::runtime::Percentiles,
-    /// Why the episode failed, if it did.
+    /// The run id (the prefix of its shared memory, named in its logs).
+    pub run_id: String,
+    /// Wall seconds from the episode's start until every robot had
+    /// reported once (processes started, brief read, team working).
+    pub startup_s: f64,
+    /// The episode did not complete: `error` says why, and TR/SS/MD are the
+    /// partial progress the simulator recorded (`sim-metrics.json`), if any.
+    pub failed: bool,
+    /// Why the episode failed, if it did (plain text, no ANSI codes).
     pub error: Option<String>,
 }
 
-/// The outcome one side of an episode saw.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct SeenOutcome {
-    /// Goal units satisfied.
-    pub satisfied: u16,
-    /// Goal units in total.
-    pub total: u16,
-    /// Frame count at which every goal first held (SS), if it did.
-    pub finished_frame: Option<u32>,
-}
-
-/// Both sides of a disagreement between the coordinator and the HAL provider.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct Inconsistency {
-    /// What the coordinator's final `EpisodeStatus` said.
-    pub coordinator: SeenOutcome,
-    /// What the sim wrote into `sim-metrics.json`; `None` if it wrote nothing.
-    pub sim: Option<SeenOutcome>,
-}
-
-/// The part of the sim's `sim-metrics.json` the launcher checks and reports.
-#[derive(Clone, Debug, Default, Deserialize)]
-struct SimMetricsFile {
-    satisfied: u16,
-    total: u16,
-    finished_frame: Option<u32>,
-    #[serde(default)]
-    invalid_commands: u64,
-}
-
-/// The counters an agent writes with `--metrics`.
-#[derive(Clone, Debug, Default, Deserialize)]
-struct AgentMetricsFile {
-    #[serde(default)]
-    frames_invalid: u64,
-    #[serde(default)]
-    commands_invalid: u64,
-    #[serde(default)]
-    commands_implausible: u64,
-}
-
 impl EpisodeResult {
-    /// Cross-checks this result (built from the coordinator's final status)
-    /// against the sim's own metrics file and adds the sim's and agents'
-    /// dropped-message counters. Both runners' sims write `sim-metrics.json`
-    /// (agent counters exist only for agent processes).
-    pub(crate) fn check_against_hal(&mut self, out_dir: &std::path::Path, robots: u8) {
-        let seen = SeenOutcome {
-            satisfied: self.satisfied_units,
-            total: self.total_units,
-            finished_frame: self.finished.then_some(self.ss as u32),
-        };
-        let sim: Option<SimMetricsFile> = std::fs::read_to_string(out_dir.join("sim-metrics.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
-        let sim_seen = sim.as_ref().map(|m| SeenOutcome {
-            satisfied: m.satisfied,
-            total: m.total,
-            finished_frame: m.finished_frame,
-        });
-        if let Some(m) = &sim {
-            self.count_rejected("sim/invalid-commands", m.invalid_commands);
-        }
-        for r in 0..robots {
-            let path = out_dir.join(format!("agent{r}-metrics.json"));
-            let Some(a) = std::fs::read_to_string(&path)
-                .ok()
-                .and_then(|t| serde_json::from_str::<AgentMetricsFile>(&t).ok())
-            else {
-                continue;
-            };
-            self.count_rejected(&format!("agent{r}/frames-invalid"), a.frames_invalid);
-            self.count_rejected(&format!("agent{r}/commands-invalid"), a.commands_invalid);
-            self.count_rejected(
-                &format!("agent{r}/commands-implausible"),
-                a.commands_implausible,
-            );
-        }
-        if sim_seen == Some(seen) {
-            return;
-        }
-        tracing::error!(
-            coordinator = ?seen,
-            sim = ?sim_seen,
-            "the coordinator's final status disagrees with the sim's metrics; the result takes the sim's"
-        );
-        self.inconsistent = Some(Inconsistency {
-            coordinator: seen,
-            sim: sim_seen,
-        });
-        match sim_seen {
-            Some(m) => {
-                self.tr = if m.total == 0 {
-                    0.0
-                } else {
-                    m.satisfied as f64 / m.total as f64
-                };
-                self.satisfied_units = m.satisfied;
-                self.total_units = m.total;
-                self.finished = m.finished_frame.is_some();
-                self.ss = m.finished_frame.map_or(self.horizon as u64, u64::from);
-            }
-            None => {
-                self.satisfied_units = 0;
-                self.tr = 0.0;
-                self.finished = false;
-                self.ss = self.horizon as u64;
-            }
-        }
-    }
-
-    fn count_rejected(&mut self, key: &str, n: u64) {
-        if n > 0 {
-            *self.rejected.entry(key.to_string()).or_default() += n;
-            self.rejected_messages += n;
-        }
-    }
-
     /// A result for an episode that did not complete.
     pub fn failed(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
         EpisodeResult {
+            failed: true,
             task: spec.task.label(),
             suite: suite_of(&spec.task),
             planner: spec.planner.mode.to_string(),
@@ -326,7 +223,7 @@ impl EpisodeResult {
             seed: spec.seed.unwrap_or_default(),
             clock: spec.clock.to_string(),
             version: version(),
-            error: Some(error),
+            error: Some(shared_types::outfile::strip_ansi(&error)),
             ..EpisodeResult::default()
         }
     }
@@ -392,11 +289,19 @@ impl EpisodeResult {
             total_units: s.total,
             answers: o.answers.clone(),
             json_validity: {
-                let (n, ok) = o
-                    .answers
-                    .values()
-                    .fold((0, 0), |(n, ok), t| (n + t.answers, ok + t.json_valid));
+                let (n, ok) = o.answers.values().fold((0, 0), |(n, ok), t| {
+                    (n + t.answers + t.errors, ok + t.json_valid)
+                });
                 if n == 0 { 1.0 } else { ok as f64 / n as f64 }
+            },
+            llm_never_answered: reasoner.starts_with("llm:") && {
+                let (asked, own) = o.answers.values().fold((0, 0), |(n, own), t| {
+                    (
+                        n + t.answers + t.errors,
+                        own + t.answers - t.fell_back.min(t.answers),
+                    )
+                });
+                asked > 0 && own == 0
             },
             horizon: o.brief.horizon,
             wall_s: o.wall.as_secs_f64(),
@@ -404,6 +309,9 @@ impl EpisodeResult {
             coordinator_tick: o.tick_cost,
             reasoner_call: o.call_latency,
             dispatch: o.dispatch_latency,
+            run_id: String::new(),
+            startup_s: o.startup.map_or(0.0, |d| d.as_secs_f64()),
+            failed: false,
             error: None,
         }
     }
@@ -437,18 +345,37 @@ pub enum Runner {
 }
 
 impl Runner {
-    /// Runs one episode with this runner.
+    /// Runs one episode with this runner on a fresh run id.
     pub async fn run(
         &self,
         spec: &EpisodeSpec,
         reasoner: Arc<dyn Reasoner>,
         progress: Option<tokio::sync::watch::Sender<Progress>>,
     ) -> EpisodeResult {
+        self.run_as(spec, fresh_run_id(spec), reasoner, progress)
+            .await
+    }
+
+    /// Runs one episode on the run id given (a caller that prints it first).
+    pub async fn run_as(
+        &self,
+        spec: &EpisodeSpec,
+        run: RunId,
+        reasoner: Arc<dyn Reasoner>,
+        progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ) -> EpisodeResult {
         match self {
-            Runner::Processes(bins) => run_episode(spec, bins, reasoner, progress).await,
-            Runner::InProcess => crate::inproc::run_episode_inproc(spec, reasoner, progress).await,
+            Runner::Processes(bins) => run_episode_as(spec, bins, &run, reasoner, progress).await,
+            Runner::InProcess => {
+                crate::inproc::run_episode_inproc(spec, &run, reasoner, progress).await
+            }
         }
     }
+}
+
+/// A new run id for an episode of `spec` (its task label as the prefix).
+pub fn fresh_run_id(spec: &EpisodeSpec) -> RunId {
+    RunId::fresh(&spec.task.label().replace(['-', '_'], ""))
 }
 
 /// Runs one episode; failures come back as a result with `error` set, so a
@@ -459,8 +386,29 @@ pub async fn run_episode(
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
+    run_episode_as(spec, bins, &fresh_run_id(spec), reasoner, progress).await
+}
+
+/// [`run_episode`] on a given run id.
+pub async fn run_episode_as(
+    spec: &EpisodeSpec,
+    bins: &Binaries,
+    run: &RunId,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+) -> EpisodeResult {
     let name = reasoner.name();
-    let run = RunId::fresh(&spec.task.label().replace(['-', '_'], ""));
+    let run = run.clone();
+    // Nothing starts (and nothing is written) for a task the sim would refuse.
+    let checked = {
+        let spec = spec.clone();
+        tokio::task::spawn_blocking(move || crate::prepare::check_spec(&spec)).await
+    };
+    match checked {
+        Ok(Ok(_)) => {}
+        Ok(Err(e)) => return EpisodeResult::failed(spec, &name, e.to_string()),
+        Err(e) => return EpisodeResult::failed(spec, &name, format!("checking the task: {e}")),
+    }
     let mut children = Children::default();
     let result = run_inner(spec, bins, reasoner, progress, &run, &mut children).await;
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
@@ -474,14 +422,16 @@ pub async fn run_episode(
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     bus::remove_run_files(&run);
-    match result {
+    let mut r = match result {
         Ok(outcome) => {
             let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
             r.check_against_hal(&spec.out_dir, spec.robots);
             r
         }
-        Err(e) => EpisodeResult::failed(spec, &name, format!("{e:#}")),
-    }
+        Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
+    };
+    r.run_id = run.to_string();
+    r
 }
 
 async fn run_inner(
@@ -492,7 +442,7 @@ async fn run_inner(
     run: &RunId,
     children: &mut Children,
 ) -> anyhow::Result<EpisodeOutcome> {
-    std::fs::create_dir_all(&spec.out_dir)?;
+    crate::prepare::check_writable(&spec.out_dir)?;
     // A metrics file left by an earlier episode in the same directory must
     // not vouch for this one.
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
@@ -522,12 +472,14 @@ async fn run_inner(
     if spec.clock == ClockMode::Realtime {
         sim_args.extend(["--speedup".into(), spec.speedup.to_string()]);
     }
-    children.spawn(
-        "sim",
-        &bins.sim,
-        &sim_args,
-        Some(&spec.out_dir.join("sim.log")),
-    )?;
+    children
+        .spawn(
+            "sim",
+            &bins.sim,
+            &sim_args,
+            Some(&spec.out_dir.join("sim.log")),
+        )
+        .await?;
     let config = CoordinatorConfig {
         run: run.clone(),
         clock: spec.clock,
@@ -539,13 +491,27 @@ async fn run_inner(
     let mut coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
     let abort = coordinator.abort_handle();
     let _abort_on_exit = AbortOnDrop(abort);
-    // Agents start once the coordinator listens on every robot's services.
-    coordinator_ready(
-        &mut coordinator,
-        ready_rx,
-        " (did the sim start? see sim.log)",
-    )
-    .await?;
+    // Agents start once the coordinator listens on every robot's services;
+    // a sim that dies first is reported at once, in its own words.
+    {
+        let ready = coordinator_ready(
+            &mut coordinator,
+            ready_rx,
+            " (did the sim start? see sim.log)",
+        );
+        tokio::pin!(ready);
+        let mut poll = tokio::time::interval(Duration::from_millis(50));
+        loop {
+            tokio::select! {
+                r = &mut ready => break r?,
+                _ = poll.tick() => {
+                    if let Some(msg) = children.exited_early(&spec.out_dir, false) {
+                        anyhow::bail!("{msg}");
+                    }
+                }
+            }
+        }
+    }
     for r in 0..spec.robots {
         let args = vec![
             "--run-id".to_string(),
@@ -561,7 +527,9 @@ async fn run_inner(
                 .to_string(),
         ];
         let log = spec.out_dir.join(format!("agent{r}.log"));
-        children.spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))?;
+        children
+            .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))
+            .await?;
     }
     let coordinator = async {
         match coordinator.await {
@@ -575,22 +543,18 @@ async fn run_inner(
     // iceoryx2 creates some files group/world writable; tighten this run's
     // once its services exist (ARCHITECTURE.md, safety).
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
+    let mut poll = tokio::time::interval(Duration::from_millis(100));
     let outcome = loop {
         tokio::select! {
             r = &mut coordinator => break r?,
             _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {
+            _ = poll.tick() => {
                 if restrict_at.is_some_and(|t| std::time::Instant::now() >= t) {
                     restrict_at = None;
                     bus::restrict_run_files(run);
                 }
-                if let Some((name, status)) = children.first_exited()
-                    && !(name == "sim" && status.success())
-                {
-                    let log = spec.out_dir.join(format!("{name}.log"));
-                    let tail = std::fs::read_to_string(&log).unwrap_or_default();
-                    let tail: String = tail.lines().rev().take(5).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join(" | ");
-                    anyhow::bail!("{name} exited early ({status}): {tail}");
+                if let Some(msg) = children.exited_early(&spec.out_dir, true) {
+                    anyhow::bail!("{msg}");
                 }
             }
         }

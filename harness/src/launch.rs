@@ -128,7 +128,7 @@ const DEATH_SIGNAL: libc::c_int = libc::SIGKILL;
 /// One request to the spawner thread.
 struct SpawnRequest {
     cmd: Command,
-    reply: std::sync::mpsc::SyncSender<std::io::Result<Child>>,
+    reply: tokio::sync::oneshot::Sender<std::io::Result<Child>>,
 }
 
 /// The one thread that forks every child. `PR_SET_PDEATHSIG` fires when the
@@ -194,18 +194,19 @@ fn die_with_launcher(cmd: &mut Command) {
     }
 }
 
-/// Spawns `cmd` on the spawner thread, so it dies with the launcher.
-fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
+/// Spawns `cmd` on the spawner thread, so it dies with the launcher; the
+/// answer is awaited, so the fork never blocks a tokio worker.
+async fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
     die_with_launcher(&mut cmd);
     let Some(spawner) = spawner() else {
         return Err(std::io::Error::other("no spawner thread"));
     };
-    let (reply, answer) = std::sync::mpsc::sync_channel(1);
+    let (reply, answer) = tokio::sync::oneshot::channel();
     spawner
         .send(SpawnRequest { cmd, reply })
         .map_err(|_| std::io::Error::other("the spawner thread is gone"))?;
     answer
-        .recv()
+        .await
         .map_err(|_| std::io::Error::other("the spawner thread did not answer"))?
 }
 
@@ -219,7 +220,7 @@ impl Children {
     /// Spawns `program args` with stdout discarded and stderr to `log`. The
     /// child is forked by the spawner thread with `PR_SET_PDEATHSIG`, so it
     /// gets SIGKILL when the launcher dies, however it dies.
-    pub fn spawn(
+    pub async fn spawn(
         &mut self,
         name: &str,
         program: &Path,
@@ -227,15 +228,21 @@ impl Children {
         log: Option<&Path>,
     ) -> Result<(), LaunchError> {
         let mut cmd = Command::new(program);
-        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::null());
+        // logs are files: no colour codes in them (tracing-subscriber reads NO_COLOR)
+        cmd.args(args)
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
         match log.and_then(|p| create_private(p).ok()) {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
         };
-        let child = spawn_supervised(cmd).map_err(|source| LaunchError::Spawn {
-            name: name.to_string(),
-            source,
-        })?;
+        let child = spawn_supervised(cmd)
+            .await
+            .map_err(|source| LaunchError::Spawn {
+                name: name.to_string(),
+                source,
+            })?;
         self.procs.push((name.to_string(), child));
         Ok(())
     }
@@ -256,6 +263,33 @@ impl Children {
             }
         }
         None
+    }
+
+    /// The first child that has exited and should not have, with its own
+    /// words: the last lines of its log (`<dir>/<name>.log`), ANSI removed.
+    /// `sim_may_end`: the simulator ends by itself once the episode is over.
+    pub fn exited_early(&mut self, dir: &Path, sim_may_end: bool) -> Option<String> {
+        let (name, status) = self.first_exited()?;
+        if sim_may_end && name == "sim" && status.success() {
+            return None;
+        }
+        let log = dir.join(format!("{name}.log"));
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        let text = shared_types::outfile::strip_ansi(&text);
+        let lines: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
+        let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
+        Some(if tail.is_empty() {
+            format!(
+                "{name} exited early ({status}); its log {} is empty",
+                log.display()
+            )
+        } else {
+            format!("{name} exited early ({status}): {tail}")
+        })
     }
 
     /// Waits up to `timeout` for the child named `name` to exit by itself,

@@ -69,6 +69,10 @@ pub enum RuntimeError {
     /// The bus thread ended unexpectedly.
     #[error("bus thread: {0}")]
     BusThread(String),
+    /// The reasoner cannot work as configured (an LLM server refusing the
+    /// key, model or URL): failing fast beats a silent heuristic-only run.
+    #[error("reasoner: {0}")]
+    Reasoner(String),
 }
 
 /// Live numbers for a progress display.
@@ -142,6 +146,9 @@ pub struct EpisodeOutcome {
     /// arriving in the event loop to its `ActionCommand` being on the bus and
     /// the robot woken: validation, queueing and the outbound thread.
     pub dispatch_latency: Percentiles,
+    /// Wall time from the coordinator's start until every robot had
+    /// reported once (the team at work); `None` if one never did.
+    pub startup: Option<Duration>,
 }
 
 impl EpisodeOutcome {
@@ -283,19 +290,37 @@ pub async fn run_coordinator_on<S: Service>(
         dispatch_ns: Vec::with_capacity(256),
         event_at: Instant::now(),
         estop: false,
+        fatal: None,
     };
     let mut shown = Progress {
         horizon: brief.horizon,
         ..Progress::default()
     };
     let mut last_event = Instant::now();
+    let mut reported = vec![false; robots];
+    // The watchdog (re-sends, silence) on its own clock: a `sleep` arm of the
+    // select would be re-armed by every event and never fire while reports
+    // flow.
+    let mut watchdog = tokio::time::interval(Duration::from_millis(250));
+    watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut startup = None;
     let result = loop {
         if bus::shutdown_requested() {
             break Err(RuntimeError::Interrupted);
         }
         tokio::select! {
             ev = from_bus.recv() => { last_event = Instant::now(); shell.event_at = last_event; match ev {
-                Some(BusIn::Report(r)) => shell.on_report(*r),
+                Some(BusIn::Report(r)) => {
+                    if startup.is_none() {
+                        if let Some(seen) = reported.get_mut(r.robot as usize) {
+                            *seen = true;
+                        }
+                        if reported.iter().all(|s| *s) {
+                            startup = Some(started.elapsed());
+                        }
+                    }
+                    shell.on_report(*r)
+                }
                 Some(BusIn::Status(s)) => {
                     shell.status = s;
                     if s.done == 1 {
@@ -326,8 +351,11 @@ pub async fn run_coordinator_on<S: Service>(
                 last_event = Instant::now();
                 shell.event_at = last_event;
                 shell.on_answer(id, result);
+                if let Some(e) = shell.fatal.take() {
+                    break Err(RuntimeError::Reasoner(e));
+                }
             }
-            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+            _ = watchdog.tick() => {
                 // Silence only counts while no reasoner call is pending: a
                 // slow LLM is not a dead process.
                 if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
@@ -373,5 +401,6 @@ pub async fn run_coordinator_on<S: Service>(
         tick_cost: Percentiles::of(&mut shell.tick_ns),
         call_latency: Percentiles::of(&mut shell.call_ns),
         dispatch_latency: Percentiles::of(&mut shell.dispatch_ns),
+        startup,
     })
 }

@@ -46,6 +46,9 @@ pub(super) struct Shell {
     pub(super) dispatch_ns: Vec<u64>,
     /// When the event being handled arrived in the event loop.
     pub(super) event_at: Instant,
+    /// A reasoner error that makes going on pointless (the LLM server
+    /// refused the key, model or URL): the episode ends with it.
+    pub(super) fatal: Option<String>,
 }
 
 impl Shell {
@@ -342,6 +345,9 @@ impl Shell {
                 }
                 Err(_) => t.errors += 1,
             }
+        }
+        if let Err(ReasonerError::Config(msg)) = &result {
+            self.fatal.get_or_insert_with(|| msg.clone());
         }
         self.close_inflight_window();
         match self.clock {
