@@ -75,6 +75,10 @@ pub struct PlannerMetrics {
     pub action_failures: u64,
     /// Reports that could not be merged (bad robot id, bad tags).
     pub bad_reports: u64,
+    /// Target grabs dispatched to a robot with empty hands while the trip
+    /// model said a known carry-container would save travel (goal: 0; see
+    /// `reasoner::trips`).
+    pub containers_missed: u64,
     /// Some token numbers are estimates (tokenizer, not server).
     pub estimated: bool,
 }

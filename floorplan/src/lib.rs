@@ -5,7 +5,9 @@
 //! * [`grid`]: the inflated occupancy grid (walls with door gaps, furniture),
 //! * [`astar`]: grid A* from a point into a goal region,
 //! * [`distance`]: metres a robot travels between two points or rooms,
-//!   through doors, with a cache for the planner's path costs.
+//!   through doors, with a cache for the planner's path costs,
+//! * [`doors`]: the planner's path costs between any two points, from
+//!   door-to-door legs measured once per map.
 //!
 //! It depends on `shared-types` only, never on the simulator: a hardware
 //! bridge that publishes the same brief gives the same floor plan.
@@ -14,10 +16,12 @@
 
 pub mod astar;
 pub mod distance;
+pub mod doors;
 pub mod grid;
 
 pub use astar::{GoalRegion, NavError, plan};
 pub use distance::{TravelCache, travel_distance};
+pub use doors::DoorGraph;
 pub use grid::{Grid, GridError};
 
 #[cfg(test)]

@@ -37,3 +37,27 @@ pub(crate) fn two_rooms(door: bool) -> TaskBrief {
     }
     b
 }
+
+/// Three empty 5 x 4 m rooms in a row (x 0..5, 5..10, 10..15), joined by
+/// 1.2 m doors at (5, 2) and (10, 2).
+pub(crate) fn three_rooms() -> TaskBrief {
+    let mut b = two_rooms(true);
+    let _ = b.rooms.push(RoomInfo {
+        id: 2,
+        kind: 2,
+        min_x: 10.0,
+        min_y: 0.0,
+        max_x: 15.0,
+        max_y: 4.0,
+        ..RoomInfo::default()
+    });
+    let _ = b.doors.push(DoorInfo {
+        rooms: [1, 2],
+        axis: 1,
+        x: 10.0,
+        y: 2.0,
+        width: 1.2,
+        ..DoorInfo::default()
+    });
+    b
+}

@@ -8,10 +8,12 @@ use shared_types::catalog::{self, RoomKind, role};
 use shared_types::task::{GoalPredicateSpec, HouseSpec, RelationSpec, Suite, TaskSpec};
 use std::path::{Path, PathBuf};
 
-/// Horizon of transport tasks, frames (120 s at `FRAME_DT_S`). Calibrated
-/// with `ROBOT_SPEED_MPS` = 0.5 so that the 2-robot heuristic ELHPlan team
-/// reaches a mean TR of about 0.85 and leaves most tasks unfinished (the
-/// paper's planners reach 55-88 %); 3000 let it finish every task by ~2300.
+/// Horizon of transport tasks, frames (120 s at `FRAME_DT_S`). Kept as it
+/// was set (not refitted to any planner since): chosen with
+/// `ROBOT_SPEED_MPS` = 0.5 so that the then 2-robot heuristic team reached a
+/// mean TR of about 0.85 and left most tasks unfinished (the paper's planners
+/// reach 55-88 %), i.e. a budget in which the task cannot be finished by
+/// walking alone; 3000 let that heuristic finish every task by ~2300.
 pub const TRANSPORT_HORIZON: u32 = 1200;
 /// Horizon of household tasks, frames (the heuristic team finishes 9 of 10
 /// at 0.5 m/s, mean SS ~950).
@@ -219,6 +221,116 @@ fn household_task(index: usize) -> TaskSpec {
     }
 }
 
+/// Tasks in the variety suite (`sim/suites/variety/`).
+pub const VARIETY_TASKS: usize = 100;
+/// Name of the variety suite's directory and of the harness's `--suite variety`.
+pub const VARIETY: &str = "variety";
+
+/// Room kinds for a variety house: `needed` first, then random kinds up to
+/// 4-8 rooms, shuffled (`choose_rooms` stays as it is for the built-in
+/// suites, whose houses are frozen; it draws 5-8).
+fn variety_rooms(rng: &mut fastrand::Rng, needed: &[RoomKind]) -> Vec<RoomKind> {
+    let n = rng.usize(4..=8);
+    let mut rooms: Vec<RoomKind> = Vec::new();
+    for k in needed {
+        if !rooms.contains(k) {
+            rooms.push(*k);
+        }
+    }
+    while rooms.len() < n {
+        rooms.push(RoomKind::ALL[rng.usize(..RoomKind::ALL.len())]);
+    }
+    rng.shuffle(&mut rooms);
+    rooms
+}
+
+/// Task `index` of the variety suite, a pure function of the index: the
+/// family alternates (even 0, odd 1); three of every four pairs are transport
+/// tasks (food or stuff, 8-12 targets, 2 or 5 carry-containers), the fourth a
+/// household task of one of the five types; 4-8 rooms; house seeds of their
+/// own (50 000 + index), none shared with the built-in suites.
+pub fn variety_task(index: usize) -> TaskSpec {
+    let family = (index % 2) as u8;
+    let seed = 50_000 + index as u64;
+    let mut rng = fastrand::Rng::with_seed(seed ^ 0x5eed_7a51);
+    let household = (index / 2) % 4 == 3;
+    if household {
+        let mut t = household_task(rng.usize(..10));
+        let needed: Vec<RoomKind> = t
+            .goal
+            .iter()
+            .filter_map(|g| house::room_holding(&g.location))
+            .chain([RoomKind::Kitchen, RoomKind::Diningroom])
+            .collect();
+        let rooms = variety_rooms(&mut rng, &needed);
+        let title = t
+            .name
+            .splitn(3, '-')
+            .nth(2)
+            .unwrap_or("household")
+            .to_string();
+        t.name = format!("variety-{index:03}-f{family}-r{}-{title}", rooms.len());
+        t.house = HouseSpec {
+            seed,
+            rooms: Some(rooms),
+            family,
+        };
+        return t;
+    }
+    let stuff = rng.bool();
+    let rare = rng.bool();
+    let rooms = variety_rooms(&mut rng, &[RoomKind::Bedroom]);
+    let targets = rng.u16(8..=12);
+    let pool = classes_with(if stuff { role::STUFF } else { role::FOOD });
+    let mut counts = vec![0u16; pool.len()];
+    for _ in 0..targets {
+        counts[rng.usize(..pool.len())] += 1;
+    }
+    let goal = pool
+        .iter()
+        .zip(&counts)
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, n)| on(c, *n, "bed"))
+        .collect();
+    let mut carry = classes_with(role::CARRY);
+    rng.shuffle(&mut carry);
+    let n_carry = if rare { 2 } else { 5 };
+    TaskSpec {
+        name: format!(
+            "variety-{index:03}-f{family}-r{}-{}-{}",
+            rooms.len(),
+            if rare { "rare" } else { "enough" },
+            if stuff { "stuff" } else { "food" }
+        ),
+        suite: Suite::Transport,
+        house: HouseSpec {
+            seed,
+            rooms: Some(rooms),
+            family,
+        },
+        goal,
+        distractors: Vec::new(),
+        carry_containers: carry.into_iter().take(n_carry).map(String::from).collect(),
+        placement: None,
+        inside_closed: 0.0,
+        robots: SUITE_ROBOTS,
+        horizon: TRANSPORT_HORIZON,
+    }
+}
+
+/// The variety suite: [`VARIETY_TASKS`] tasks from [`variety_task`]; the
+/// committed files under `sim/suites/variety/` are exactly this (a test checks).
+pub fn variety_tasks() -> Vec<TaskSpec> {
+    (0..VARIETY_TASKS).map(variety_task).collect()
+}
+
+/// Where the variety suite's committed files live in this source tree.
+pub fn variety_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("suites")
+        .join(VARIETY)
+}
+
 /// Every task of a suite, generated from fixed seeds: the committed files
 /// under [`suite_dir`] are exactly this (a test checks it).
 pub fn suite_tasks(suite: Suite) -> Vec<TaskSpec> {
@@ -239,16 +351,22 @@ pub fn task_file_name(spec: &TaskSpec) -> String {
     format!("{}.json", spec.name)
 }
 
-/// Writes every suite's task files under `dir/<suite>/`, returning the paths.
+/// Writes every suite's task files under `dir/<suite>/` (and the variety
+/// suite's under `dir/variety/`), returning the paths.
 pub fn write_suites(dir: &Path) -> Result<Vec<PathBuf>, SimError> {
     let mut out = Vec::new();
-    for suite in [Suite::Transport, Suite::Household] {
-        let sdir = dir.join(suite.name());
+    let suites = [
+        (Suite::Transport.name(), suite_tasks(Suite::Transport)),
+        (Suite::Household.name(), suite_tasks(Suite::Household)),
+        (VARIETY, variety_tasks()),
+    ];
+    for (name, tasks) in suites {
+        let sdir = dir.join(name);
         std::fs::create_dir_all(&sdir).map_err(|source| SimError::Io {
             path: sdir.display().to_string(),
             source,
         })?;
-        for spec in suite_tasks(suite) {
+        for spec in tasks {
             let path = sdir.join(task_file_name(&spec));
             std::fs::write(&path, task_json(&spec)).map_err(|source| SimError::Io {
                 path: path.display().to_string(),

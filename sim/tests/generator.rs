@@ -36,7 +36,68 @@ fn suites_have_the_promised_shape() {
 #[test]
 fn houses_respect_every_invariant() {
     for spec in all_tasks() {
-        let h = house::build(&spec).unwrap_or_else(|e| panic!("{}: {e}", spec.name));
+        check_house(&spec);
+    }
+}
+
+#[test]
+fn variety_houses_respect_every_invariant() {
+    // The first 40 in full (reachability of every object from every start);
+    // the files test builds all of them.
+    let tasks = suite::variety_tasks();
+    for spec in tasks.iter().take(40) {
+        check_house(spec);
+    }
+    for fam in 0..2u8 {
+        assert!(tasks.iter().any(|t| t.house.family == fam));
+    }
+    let rooms: Vec<usize> = tasks
+        .iter()
+        .map(|t| t.house.rooms.as_ref().map_or(0, Vec::len))
+        .collect();
+    for n in 4..=8 {
+        assert!(rooms.contains(&n), "no variety house with {n} rooms");
+    }
+    assert!(rooms.iter().all(|n| (4..=8).contains(n)));
+    let household = tasks.iter().filter(|t| t.suite == Suite::Household).count();
+    assert!((15..=35).contains(&household), "{household}");
+    for want in [2usize, 5] {
+        assert!(
+            tasks
+                .iter()
+                .any(|t| t.suite == Suite::Transport && t.carry_containers.len() == want)
+        );
+    }
+}
+
+#[test]
+fn variety_files_equal_generator_output() {
+    let dir = suite::variety_dir();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    files.sort();
+    let tasks = suite::variety_tasks();
+    let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
+    names.sort();
+    assert_eq!(
+        files, names,
+        "regenerate with elhplan-sim --write-suites sim/suites"
+    );
+    for t in &tasks {
+        let path = dir.join(task_file_name(t));
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
+        // Loading validates the task and builds its house.
+        let loaded = suite::load_task(&path).unwrap_or_else(|e| panic!("{}: {e}", t.name));
+        assert_eq!(&loaded, t);
+    }
+}
+
+fn check_house(spec: &shared_types::task::TaskSpec) {
+    {
+        let h = house::build(spec).unwrap_or_else(|e| panic!("{}: {e}", spec.name));
         let name = &spec.name;
         assert!((4..=8).contains(&h.rooms.len()), "{name}");
         let across = (h.bounds.max - h.bounds.min).max_element() - 1.0;

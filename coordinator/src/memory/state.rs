@@ -2,10 +2,12 @@
 //! reports. Built from the `TaskBrief` (map, goal) and updated by reports;
 //! never from ground truth.
 
+use floorplan::DoorGraph;
 use serde::{Deserialize, Serialize};
 use shared_types::catalog::RoomKind;
 use shared_types::{Action, ClassId, ObjectId, Pose, RobotId, RoomId};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// One room of the plan.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -130,6 +132,11 @@ pub struct StateEstimate {
     /// other robots may still try them).
     #[serde(default)]
     pub barred: Vec<Barred>,
+    /// Door-aware path costs of the floor plan, built once from the brief
+    /// and shared by every copy (`None` for a state not built from a
+    /// brief: straight lines then).
+    #[serde(skip)]
+    pub travel: Option<Arc<DoorGraph>>,
 }
 
 /// An action one robot failed at: how often, and until when it is barred.
@@ -157,6 +164,15 @@ pub fn bar_ticks(failures: u32) -> u64 {
 }
 
 impl StateEstimate {
+    /// Metres a robot walks from `a` to `b`: through the doors on the floor
+    /// plan, or the straight line without one.
+    pub fn travel_m(&self, a: (f32, f32), b: (f32, f32)) -> f32 {
+        match &self.travel {
+            Some(g) => g.distance(a, b),
+            None => (a.0 - b.0).hypot(a.1 - b.1),
+        }
+    }
+
     /// Whether `robot` is barred from `action` now.
     pub fn is_barred(&self, robot: RobotId, action: &Action) -> bool {
         self.barred

@@ -8,6 +8,7 @@ use shared_types::{
     ActionStatus, AgentReport, FailReason, NameTable, ObjectId, Relation, RobotId, RoomId,
     SuiteKind, TaskBrief, report_flags, seen_flags,
 };
+use std::sync::Arc;
 use thiserror::Error;
 
 /// Observations kept per robot.
@@ -104,6 +105,8 @@ impl StateEstimate {
             })
             .collect();
         s.history = vec![Vec::new(); brief.robots as usize];
+        // A brief whose rooms make no grid still plans, on straight lines.
+        s.travel = floorplan::DoorGraph::from_brief(brief).ok().map(Arc::new);
         Ok(s)
     }
 

@@ -297,6 +297,9 @@ impl Planner {
             Some(c) => c.iteration,
             None => 0,
         };
+        if crate::reasoner::rules::container_missed(&self.state, &self.chains, r, &action) {
+            self.metrics.containers_missed += 1;
+        }
         let slot = &mut self.slots[r.index()];
         slot.seq += 1;
         slot.phase = Phase::Busy;

@@ -505,7 +505,8 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// The scripted-world episodes of every mode, seed for seed: ticks, goals
 /// done and every planner counter (calls, tokens, rejections, fallbacks).
 /// Recorded before the planner was split into files by job; change it only
-/// for a planner or prompt change made on purpose.
+/// for a planner or prompt change made on purpose (last: the
+/// `containers-missed` counter and the longer common prompt).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -518,7 +519,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (9_559_557_290_762_202_367, 3006),
+        (13_413_952_981_758_903_404, 3122),
         "episodes changed:\n{all}"
     );
 }

@@ -19,6 +19,17 @@ pub(super) fn prompt_text(rel: &str, embedded: &'static str) -> String {
         .unwrap_or_else(|| embedded.to_string())
 }
 
+/// Fills the common prompt's physical placeholders from
+/// `shared_types::physical` (what the HAL enforces), so the prompt cannot
+/// drift from the robots: `{speed_mps}`, `{reach_m}`, `{container_capacity}`.
+/// The same text for every stage and planner mode.
+pub(super) fn physical_facts(text: &str) -> String {
+    use shared_types::physical::{CONTAINER_CAPACITY, REACH_M, ROBOT_SPEED_MPS};
+    text.replace("{speed_mps}", &format!("{ROBOT_SPEED_MPS}"))
+        .replace("{reach_m}", &format!("{REACH_M}"))
+        .replace("{container_capacity}", &CONTAINER_CAPACITY.to_string())
+}
+
 struct Templates {
     common: String,
     stages: [String; 5],
@@ -27,7 +38,10 @@ struct Templates {
 fn templates() -> &'static Templates {
     static T: OnceLock<Templates> = OnceLock::new();
     T.get_or_init(|| Templates {
-        common: prompt_text("common.txt", include_str!("../../../prompts/common.txt")),
+        common: physical_facts(&prompt_text(
+            "common.txt",
+            include_str!("../../../prompts/common.txt"),
+        )),
         stages: [
             prompt_text(
                 "construction.txt",
@@ -51,6 +65,23 @@ fn templates() -> &'static Templates {
             ),
         ],
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_common_prompt_states_the_physical_constants() {
+        let t = system_text(Stage::ALL[0]);
+        assert!(t.contains("Robots move at 0.5 m/s"), "{t}");
+        assert!(t.contains("within 1.2 m"), "{t}");
+        assert!(t.contains("up to 3 more objects"), "{t}");
+        assert!(!t.contains('{') || !t.contains("{speed_mps}"), "{t}");
+        for stage in Stage::ALL {
+            assert!(system_text(stage).starts_with(&templates().common.trim_end().to_string()));
+        }
+    }
 }
 
 fn stage_index(stage: Stage) -> usize {

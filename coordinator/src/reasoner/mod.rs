@@ -12,6 +12,7 @@
 //! core of the heuristic reasoner.
 
 pub mod rules;
+pub mod trips;
 
 use crate::memory::StateEstimate;
 use serde::{Deserialize, Serialize};

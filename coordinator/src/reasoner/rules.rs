@@ -12,26 +12,27 @@
 //!
 //! [`HeuristicReasoner`]: crate::heuristic::HeuristicReasoner
 
+use super::trips::{self, TripEstimate};
 use super::{ChainProposal, Fallback, ReasonerRequest, RequestKind};
 use crate::memory::StateEstimate;
 use crate::space::{self, feasible};
 use shared_types::catalog::{self, role};
 use shared_types::physical::CONTAINER_CAPACITY;
-use shared_types::{Action, ClassId, ObjectId, RobotId, RoomId};
+use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
 
-/// A carry-container is fetched only if it is at most this much farther
-/// than the nearest target (metres).
-const CONTAINER_DETOUR_M: f32 = 6.0;
-
 /// Most closed containers one chain checks in a row (each followed by
-/// `replan`), within the robot's share of the places left to search.
-/// 2 saved ~4 insertion calls per household episode but cost search time
-/// (mean SS 955 -> 970 at 2 robots, 666 -> 728 at 5, one trial), so one.
+/// `replan`): one, by the rule every planner follows (prompt rule 2: plan
+/// what to do after a check once its contents are seen), not a fitted number.
 const MAX_CHECKS_IN_A_ROW: usize = 1;
+
+/// Extra metres charged to checking a closed container in a room nobody has
+/// explored yet, so the room's open surfaces (covered on the way in) come
+/// first. Not derived from physics: a ranking preference kept as it was.
+const UNEXPLORED_CHECK_PENALTY_M: f32 = 4.0;
 
 /// What other robots' chains already claim (their remaining actions and the
 /// action they are executing).
@@ -72,25 +73,29 @@ impl Claims {
     }
 
     fn of_others(req: &ReasonerRequest, exclude: &[RobotId]) -> Claims {
+        Claims::of_chains(&req.state, &req.chains, exclude)
+    }
+
+    fn of_chains(
+        state: &StateEstimate,
+        chains: &[Option<ActionChain>],
+        exclude: &[RobotId],
+    ) -> Claims {
         let mut c = Claims::default();
-        for (i, ch) in req.chains.iter().enumerate() {
+        for (i, ch) in chains.iter().enumerate() {
             let r = RobotId(i as u8);
             if exclude.contains(&r) {
                 continue;
             }
             if let Some(ch) = ch {
-                c.add_actions(&req.state, ch.remaining().iter());
+                c.add_actions(state, ch.remaining().iter());
             }
-            if let Some(d) = req.state.robots.get(i).and_then(|rb| rb.doing) {
-                c.add_actions(&req.state, std::iter::once(&d));
+            if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing) {
+                c.add_actions(state, std::iter::once(&d));
             }
         }
         c
     }
-}
-
-fn dist(a: (f32, f32), b: (f32, f32)) -> f32 {
-    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
 }
 
 fn has_role(class: ClassId, r: u8) -> bool {
@@ -188,32 +193,27 @@ fn plan_robot(
                 && !claims.objects.contains(&o.id)
                 && (dest.is_none() || location_for(&s, o.class) == dest)
         });
-        if can_take && let Some(&(d0, id, class)) = avail.first() {
-            // Fetch a carry-container first when the trip pays for it.
-            if s.transport && hands.is_empty() && container.is_none() && avail.len() >= 3 {
-                let boxes = grabbable_nearest_first(&s, robot, here, |o| {
-                    has_role(o.class, role::CARRY)
-                        && !is_target(&s, o.id)
-                        && !claims.objects.contains(&o.id)
-                });
-                if let Some(&(db, bid, bclass)) = boxes.first()
-                    && db <= d0 + CONTAINER_DETOUR_M
-                {
-                    intention.push(format!(
-                        "carry several targets in {} ({bid})",
-                        catalog::class_name(bclass)
-                    ));
-                    push(
-                        &mut s,
-                        robot,
-                        &mut actions,
-                        Action::Grab {
-                            object: bid,
-                            class: bclass,
-                        },
-                    );
-                    continue;
-                }
+        if can_take && let Some(&(_, id, class)) = avail.first() {
+            // Fetch a carry-container first when the trip model says it pays.
+            if s.transport
+                && hands.is_empty()
+                && container.is_none()
+                && let Some((bid, bclass, _)) = container_worth(&s, robot, here, claims, &avail)
+            {
+                intention.push(format!(
+                    "carry several targets in {} ({bid})",
+                    catalog::class_name(bclass)
+                ));
+                push(
+                    &mut s,
+                    robot,
+                    &mut actions,
+                    Action::Grab {
+                        object: bid,
+                        class: bclass,
+                    },
+                );
+                continue;
             }
             let a = Action::Grab { object: id, class };
             if feasible(&s, robot, &a).is_ok() {
@@ -273,7 +273,7 @@ fn plan_robot(
             }
             if let Some(c) = s.room_center(r.id) {
                 options.push((
-                    dist(here, c),
+                    s.travel_m(here, c),
                     Action::Explore {
                         room: r.id,
                         kind: r.kind,
@@ -296,9 +296,13 @@ fn plan_robot(
             }
             if let Some((_, x, y)) = s.locate(f.id) {
                 let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
-                let penalty = if room_unexplored { 4.0 } else { 0.0 };
+                let penalty = if room_unexplored {
+                    UNEXPLORED_CHECK_PENALTY_M
+                } else {
+                    0.0
+                };
                 options.push((
-                    dist(here, (x, y)) + penalty,
+                    s.travel_m(here, (x, y)) + penalty,
                     Action::Check {
                         object: f.id,
                         class: f.class,
@@ -480,11 +484,83 @@ fn grabbable_nearest_first(
         })
         .filter_map(|o| {
             let (_, x, y) = s.locate(o.id)?;
-            Some((dist(here, (x, y)), o.id, o.class))
+            Some((s.travel_m(here, (x, y)), o.id, o.class))
         })
         .collect();
     v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     v
+}
+
+/// The carry-container worth fetching now, by the trip model: the targets
+/// `avail` (nearest first) still needed and bound for the nearest one's goal
+/// location, against each grabbable unclaimed container; the one with the
+/// least travel if it saves travel over carrying in the hands.
+fn container_worth(
+    s: &StateEstimate,
+    robot: RobotId,
+    here: (f32, f32),
+    claims: &Claims,
+    avail: &[(f32, ObjectId, ClassId)],
+) -> Option<(ObjectId, ClassId, TripEstimate)> {
+    let &(_, _, first_class) = avail.first()?;
+    let dest = location_for(s, first_class)?;
+    let (_, gx, gy) = s.locate(dest)?;
+    let mut left = need(s, claims);
+    let mut targets = Vec::new();
+    for &(_, id, class) in avail {
+        if location_for(s, class) != Some(dest) {
+            continue;
+        }
+        if let Some(n) = left.get_mut(&class).filter(|n| **n > 0)
+            && let Some((_, x, y)) = s.locate(id)
+        {
+            *n -= 1;
+            targets.push((x, y));
+        }
+    }
+    if targets.len() <= trips::HANDS {
+        return None;
+    }
+    let boxes = grabbable_nearest_first(s, robot, here, |o| {
+        has_role(o.class, role::CARRY) && !is_target(s, o.id) && !claims.objects.contains(&o.id)
+    });
+    boxes
+        .iter()
+        .filter_map(|&(_, bid, bclass)| {
+            let (_, bx, by) = s.locate(bid)?;
+            let e = trips::estimate(|a, b| s.travel_m(a, b), here, (bx, by), &targets, (gx, gy));
+            Some((bid, bclass, e))
+        })
+        .filter(|(_, _, e)| e.pays())
+        .min_by(|a, b| a.2.with_m.total_cmp(&b.2.with_m).then(a.0.cmp(&b.0)))
+}
+
+/// Whether sending `robot` to grab a target now ignores a carry-container
+/// the trip model says would save travel (the results' missed-container
+/// count): a transport task, empty hands, the action a target grab, and a
+/// known container worth fetching given what the other chains claim.
+pub fn container_missed(
+    state: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+    action: &Action,
+) -> bool {
+    let Action::Grab { class, .. } = *action else {
+        return false;
+    };
+    let Some(rb) = state.robots.get(robot.index()) else {
+        return false;
+    };
+    if !state.transport || rb.held.iter().any(Option::is_some) || has_role(class, role::CARRY) {
+        return false;
+    }
+    let claims = Claims::of_chains(state, chains, &[robot]);
+    let here = (rb.pose.x, rb.pose.y);
+    let n = need(state, &claims);
+    let avail = grabbable_nearest_first(state, robot, here, |o| {
+        n.get(&o.class).copied().unwrap_or(0) > 0 && !claims.objects.contains(&o.id)
+    });
+    container_worth(state, robot, here, &claims, &avail).is_some()
 }
 
 #[cfg(test)]

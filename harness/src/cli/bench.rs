@@ -18,7 +18,8 @@ use std::time::{Duration, Instant};
 /// Flags of `bench`.
 #[derive(Args)]
 pub struct BenchArgs {
-    /// `transport`, `household`, or a task file (repeatable, comma-separated).
+    /// `transport`, `household`, `variety` (100 generated tasks, both
+    /// floor-plan families), or a task file (repeatable, comma-separated).
     #[arg(long, default_value = "transport")]
     pub suite: String,
     /// Only these task indices of the suite, e.g. `0,3,5` or `0-3`.
@@ -92,6 +93,21 @@ fn suite_len(suite: Suite) -> usize {
 fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
     let mut out = Vec::new();
     for item in args.suite.split(',').map(str::trim) {
+        if item.eq_ignore_ascii_case(sim::suite::VARIETY) {
+            // The committed files (equal to the generator's output; a test
+            // checks), so any binary can run the same tasks by path.
+            let n = sim::suite::VARIETY_TASKS;
+            let idx = match &args.tasks {
+                Some(t) => parse_indices(t, n)?,
+                None => (0..n).collect(),
+            };
+            let dir = sim::suite::variety_dir();
+            for i in idx {
+                let spec = sim::suite::variety_task(i);
+                out.push(TaskRef::File(dir.join(sim::suite::task_file_name(&spec))));
+            }
+            continue;
+        }
         match <Suite as clap::ValueEnum>::from_str(item, true) {
             Ok(suite) => {
                 let n = suite_len(suite);
