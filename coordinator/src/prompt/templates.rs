@@ -67,6 +67,20 @@ fn templates() -> &'static Templates {
     })
 }
 
+fn stage_index(stage: Stage) -> usize {
+    Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0)
+}
+
+/// The static system message of a stage.
+pub fn system_text(stage: Stage) -> String {
+    let t = templates();
+    format!(
+        "{}\n{}",
+        t.common.trim_end(),
+        t.stages[stage_index(stage)].trim_end()
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,18 +96,4 @@ mod tests {
             assert!(system_text(stage).starts_with(&templates().common.trim_end().to_string()));
         }
     }
-}
-
-fn stage_index(stage: Stage) -> usize {
-    Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0)
-}
-
-/// The static system message of a stage.
-pub fn system_text(stage: Stage) -> String {
-    let t = templates();
-    format!(
-        "{}\n{}",
-        t.common.trim_end(),
-        t.stages[stage_index(stage)].trim_end()
-    )
 }
