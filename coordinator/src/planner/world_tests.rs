@@ -578,7 +578,9 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// for a planner or prompt change made on purpose. Re-recorded for the
 /// stall counters and the stepwise livelock fix (stepwise only: 767 -> 412
 /// ticks, 32 -> 18 calls; every other mode's line is unchanged), and
-/// again for the `dispatched-infeasible` counter (all 0, nothing else moved).
+/// again for the `dispatched-infeasible` counter (all 0, nothing else moved),
+/// and for path costs with the trip model, the `containers-missed` counter
+/// and the longer common prompt (every mode moves: merged fingerprint).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -591,7 +593,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (1_717_081_863_936_802_919, 3355),
+        (1_629_027_674_863_757_140, 3472),
         "episodes changed:\n{all}"
     );
 }
