@@ -559,6 +559,17 @@ fn every_mode_survives_high_mistakes_and_nothing_infeasible_is_dispatched() {
         assert!(out.done > 0, "{mode}: {}/{}", out.done, out.total);
         refinements += out.metrics.refinements;
     }
+    // Whether one seed's few chain requests draw a false precondition (the
+    // kind decoding cannot catch, so it reaches validation) is chance: the
+    // mechanism must run over a handful of seeds, not on one.
+    for seed in 12..=17 {
+        let syn = SyntheticReasoner::new(MistakeRates::preset("high").expect("preset"), seed);
+        let out = run_with(transport_world(2), PlannerMode::Elhplan, 4000, &|req| {
+            syn.answer_now(req)
+        });
+        assert_eq!(out.metrics.dispatched_infeasible, 0, "seed {seed}");
+        refinements += out.metrics.refinements;
+    }
     assert!(
         refinements > 0,
         "mistakes caught at validation go to refinement"
