@@ -158,3 +158,73 @@ impl EpisodeResult {
         r
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn dir(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("elh-halcheck-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    /// What a forged `done = 1` with every goal met would make the
+    /// coordinator report.
+    fn claimed_success() -> EpisodeResult {
+        EpisodeResult {
+            satisfied_units: 4,
+            total_units: 4,
+            tr: 1.0,
+            finished: true,
+            ss: 6,
+            horizon: 1500,
+            ..EpisodeResult::default()
+        }
+    }
+
+    #[test]
+    fn a_success_the_sim_did_not_see_is_marked_and_replaced_by_the_sims_numbers() {
+        let d = dir("forged");
+        std::fs::write(
+            d.join("sim-metrics.json"),
+            r#"{"satisfied": 0, "total": 4, "finished_frame": null, "invalid_commands": 2}"#,
+        )
+        .unwrap();
+        let mut r = claimed_success();
+        r.check_against_hal(&d, 2);
+        let inc = r.inconsistent.expect("marked inconsistent");
+        assert_eq!(inc.coordinator.satisfied, 4);
+        assert_eq!(inc.sim.map(|s| s.satisfied), Some(0));
+        assert_eq!((r.tr, r.finished, r.ss), (0.0, false, 1500));
+        assert_eq!(r.rejected.get("sim/invalid-commands"), Some(&2));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn an_outcome_no_simulator_vouches_for_claims_no_success() {
+        let d = dir("nosim");
+        let mut r = claimed_success();
+        r.check_against_hal(&d, 2);
+        assert!(r.inconsistent.is_some_and(|i| i.sim.is_none()));
+        assert_eq!((r.tr, r.finished, r.satisfied_units), (0.0, false, 0));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn agreeing_sides_leave_the_result_as_it_is() {
+        let d = dir("agree");
+        std::fs::write(
+            d.join("sim-metrics.json"),
+            r#"{"satisfied": 4, "total": 4, "finished_frame": 6}"#,
+        )
+        .unwrap();
+        let mut r = claimed_success();
+        r.check_against_hal(&d, 2);
+        assert_eq!(r.inconsistent, None);
+        assert_eq!((r.tr, r.finished, r.ss), (1.0, true, 6));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
