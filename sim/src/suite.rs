@@ -54,6 +54,22 @@ fn inside(class: &str, count: u16, location: &str) -> GoalPredicateSpec {
     }
 }
 
+/// A transport goal: `n` targets drawn from the food or the stuff classes,
+/// all to the bed. Draws `n` numbers from `rng`, in this order, so every
+/// suite built on it keeps its houses for its seeds.
+fn targets_to_bed(rng: &mut fastrand::Rng, stuff: bool, n: u16) -> Vec<GoalPredicateSpec> {
+    let pool = classes_with(if stuff { role::STUFF } else { role::FOOD });
+    let mut counts = vec![0u16; pool.len()];
+    for _ in 0..n {
+        counts[rng.usize(..pool.len())] += 1;
+    }
+    pool.iter()
+        .zip(&counts)
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, n)| on(c, *n, "bed"))
+        .collect()
+}
+
 fn transport_task(index: usize) -> TaskSpec {
     // index bits: family (2) x layout seed (3) x containers (2) x targets (2)
     let stuff = index % 2 == 1;
@@ -64,17 +80,7 @@ fn transport_task(index: usize) -> TaskSpec {
     let mut rng = fastrand::Rng::with_seed(seed);
     let rooms = house::choose_rooms(&mut rng, &[RoomKind::Bedroom]);
     let mut trng = fastrand::Rng::with_seed(seed * 7 + stuff as u64);
-    let pool = classes_with(if stuff { role::STUFF } else { role::FOOD });
-    let mut counts = vec![0u16; pool.len()];
-    for _ in 0..TRANSPORT_TARGETS {
-        counts[trng.usize(..pool.len())] += 1;
-    }
-    let goal = pool
-        .iter()
-        .zip(&counts)
-        .filter(|(_, n)| **n > 0)
-        .map(|(c, n)| on(c, *n, "bed"))
-        .collect();
+    let goal = targets_to_bed(&mut trng, stuff, TRANSPORT_TARGETS);
     let mut carry = classes_with(role::CARRY);
     trng.shuffle(&mut carry);
     let n_carry = if rare { 2 } else { 5 };
@@ -281,17 +287,7 @@ pub fn variety_task(index: usize) -> TaskSpec {
     let rare = rng.bool();
     let rooms = variety_rooms(&mut rng, &[RoomKind::Bedroom]);
     let targets = rng.u16(8..=12);
-    let pool = classes_with(if stuff { role::STUFF } else { role::FOOD });
-    let mut counts = vec![0u16; pool.len()];
-    for _ in 0..targets {
-        counts[rng.usize(..pool.len())] += 1;
-    }
-    let goal = pool
-        .iter()
-        .zip(&counts)
-        .filter(|(_, n)| **n > 0)
-        .map(|(c, n)| on(c, *n, "bed"))
-        .collect();
+    let goal = targets_to_bed(&mut rng, stuff, targets);
     let mut carry = classes_with(role::CARRY);
     rng.shuffle(&mut carry);
     let n_carry = if rare { 2 } else { 5 };
