@@ -296,7 +296,6 @@ pub async fn run_coordinator_on<S: Service>(
         horizon: brief.horizon,
         ..Progress::default()
     };
-    let mut last_event = Instant::now();
     let mut reported = vec![false; robots];
     // The watchdog (re-sends, silence) on its own clock: a `sleep` arm of the
     // select would be re-armed by every event and never fire while reports
@@ -309,7 +308,7 @@ pub async fn run_coordinator_on<S: Service>(
             break Err(RuntimeError::Interrupted);
         }
         tokio::select! {
-            ev = from_bus.recv() => { last_event = Instant::now(); shell.event_at = last_event; match ev {
+            ev = from_bus.recv() => { shell.event_at = Instant::now(); match ev {
                 Some(BusIn::Report(r)) => {
                     if startup.is_none() {
                         if let Some(seen) = reported.get_mut(r.robot as usize) {
@@ -348,8 +347,7 @@ pub async fn run_coordinator_on<S: Service>(
                 None => break Err(RuntimeError::BusThread("ended".into())),
             }},
             Some((id, result)) = answers_rx.recv() => {
-                last_event = Instant::now();
-                shell.event_at = last_event;
+                shell.event_at = Instant::now();
                 shell.on_answer(id, result);
                 if let Some(e) = shell.fatal.take() {
                     break Err(RuntimeError::Reasoner(e));
@@ -358,7 +356,7 @@ pub async fn run_coordinator_on<S: Service>(
             _ = watchdog.tick() => {
                 // Silence only counts while no reasoner call is pending: a
                 // slow LLM is not a dead process.
-                if shell.in_flight.is_empty() && last_event.elapsed() > config.silence_timeout {
+                if shell.in_flight.is_empty() && shell.event_at.elapsed() > config.silence_timeout {
                     break Err(RuntimeError::Silence(config.silence_timeout));
                 }
                 shell.watchdog();

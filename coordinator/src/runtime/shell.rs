@@ -44,7 +44,8 @@ pub(super) struct Shell {
     pub(super) estop: bool,
     /// Nanoseconds from a deciding event to its command on the bus.
     pub(super) dispatch_ns: Vec<u64>,
-    /// When the event being handled arrived in the event loop.
+    /// When the latest event (the one being handled) arrived in the event
+    /// loop: dispatch latency starts here, and silence is counted from it.
     pub(super) event_at: Instant,
     /// A reasoner error that makes going on pointless (the LLM server
     /// refused the key, model or URL): the episode ends with it.
