@@ -152,3 +152,29 @@ pub fn scratch(name: &str) -> std::path::PathBuf {
     let _ = std::fs::create_dir_all(&dir);
     dir
 }
+
+/// One robot's frames in tick order, each with the wall time it was read.
+pub type Track = Vec<(Instant, shared_types::SensorFrame)>;
+
+/// Appends the frames waiting on `rx` that are newer than the last one kept.
+pub fn read_new(
+    rx: &bus::Rx<iceoryx2::prelude::ipc::Service, shared_types::SensorFrame>,
+    track: &mut Track,
+) -> Result<(), bus::BusError> {
+    rx.drain(|f| {
+        if track
+            .last()
+            .is_none_or(|(_, l)| f.header.tick > l.header.tick)
+        {
+            track.push((Instant::now(), f.clone()));
+        }
+    })
+    .map(|_| ())
+}
+
+/// Planar speed between two frames of one robot, m/s (from their ticks).
+pub fn speed(a: &shared_types::SensorFrame, b: &shared_types::SensorFrame) -> f32 {
+    let dt = (b.header.tick.saturating_sub(a.header.tick)).max(1) as f32
+        * shared_types::physical::FRAME_DT_S;
+    b.pose.dist_xy(a.pose.x, a.pose.y) / dt
+}

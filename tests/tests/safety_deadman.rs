@@ -4,9 +4,9 @@
 //! under `DEADMAN_STOP_BOUND_M`. SIGCONT lets the agent take over again.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use elhplan_tests::{Proc, TestRun, bin_path};
+use elhplan_tests::{Proc, TestRun, bin_path, read_new, speed};
 use iceoryx2::prelude::ipc;
-use shared_types::bus::{Bus, Rx, Topic};
+use shared_types::bus::{Bus, Topic};
 use shared_types::catalog::RoomKind;
 use shared_types::physical::{DEADMAN_DECEL_MPS2, DEADMAN_STOP_BOUND_M, FRAME_DT_S};
 use shared_types::{
@@ -24,24 +24,6 @@ fn signal(pid: u32, sig: &str) {
         .unwrap()
         .success();
     assert!(ok, "kill {sig} {pid}");
-}
-
-/// Frames of one robot in tick order, with the wall time each was read.
-fn read_new(rx: &Rx<ipc::Service, SensorFrame>, track: &mut Vec<(Instant, SensorFrame)>) {
-    rx.drain(|f| {
-        if track
-            .last()
-            .is_none_or(|(_, l)| f.header.tick > l.header.tick)
-        {
-            track.push((Instant::now(), f.clone()));
-        }
-    })
-    .unwrap();
-}
-
-fn speed(a: &SensorFrame, b: &SensorFrame) -> f32 {
-    let dt = (b.header.tick.saturating_sub(a.header.tick)).max(1) as f32 * FRAME_DT_S;
-    b.pose.dist_xy(a.pose.x, a.pose.y) / dt
 }
 
 #[test]
@@ -77,7 +59,7 @@ fn a_frozen_agents_robot_stops_within_the_deadman_bound() {
     };
     let mut track = Vec::new();
     while track.is_empty() {
-        read_new(&sensor, &mut track);
+        read_new(&sensor, &mut track).unwrap();
         assert!(start.elapsed() < Duration::from_secs(30), "no frame");
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -107,7 +89,7 @@ fn a_frozen_agents_robot_stops_within_the_deadman_bound() {
             wake.wake().unwrap();
             sent_at = Instant::now();
         }
-        read_new(&sensor, &mut track);
+        read_new(&sensor, &mut track).unwrap();
         let n = track.len();
         // Three frames in a row at cruise speed: freeze it now.
         if n >= 4 && (n - 3..n).all(|i| speed(&track[i - 1].1, &track[i].1) > 0.45) {
@@ -123,7 +105,7 @@ fn a_frozen_agents_robot_stops_within_the_deadman_bound() {
     let frozen_at = Instant::now();
     let from = track.len() - 1;
     while frozen_at.elapsed() < Duration::from_millis(2000) {
-        read_new(&sensor, &mut track);
+        read_new(&sensor, &mut track).unwrap();
         std::thread::sleep(Duration::from_millis(2));
     }
     signal(pid, "-CONT");
@@ -165,7 +147,7 @@ fn a_frozen_agents_robot_stops_within_the_deadman_bound() {
     // Thawed, the agent commands again and the deadman lets go.
     let thawed = Instant::now();
     loop {
-        read_new(&sensor, &mut track);
+        read_new(&sensor, &mut track).unwrap();
         if track.last().unwrap().1.safety & safety_flags::DEADMAN == 0 {
             break;
         }

@@ -5,9 +5,9 @@
 //! to completion.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use elhplan_tests::{Proc, TestRun, bin_path};
+use elhplan_tests::{Proc, TestRun, Track, bin_path, read_new, speed};
 use iceoryx2::prelude::ipc;
-use shared_types::bus::{Bus, Rx, Topic};
+use shared_types::bus::{Bus, Topic};
 use shared_types::physical::{DEADMAN_DECEL_MPS2, FRAME_DT_S};
 use shared_types::{ActionCommand, RobotId, SensorFrame, safety_flags};
 use std::process::Command;
@@ -15,25 +15,6 @@ use std::time::{Duration, Instant};
 
 const ROBOTS: u8 = 2;
 const SPEEDUP: f32 = 5.0;
-
-type Track = Vec<(Instant, SensorFrame)>;
-
-fn read_new(rx: &Rx<ipc::Service, SensorFrame>, track: &mut Track) {
-    rx.drain(|f| {
-        if track
-            .last()
-            .is_none_or(|(_, l)| f.header.tick > l.header.tick)
-        {
-            track.push((Instant::now(), f.clone()));
-        }
-    })
-    .unwrap();
-}
-
-fn speed(a: &SensorFrame, b: &SensorFrame) -> f32 {
-    let dt = (b.header.tick.saturating_sub(a.header.tick)).max(1) as f32 * FRAME_DT_S;
-    b.pose.dist_xy(a.pose.x, a.pose.y) / dt
-}
 
 fn estop(run: &str, args: &[&str]) {
     let mut cmd = Command::new(bin_path("elhplan"));
@@ -82,7 +63,7 @@ fn an_operator_stop_halts_every_robot_and_the_planner_until_resumed() {
     let mut tracks: Vec<Track> = vec![Vec::new(); ROBOTS as usize];
     let read_all = |tracks: &mut Vec<Track>| {
         for (rx, t) in sensors.iter().zip(tracks.iter_mut()) {
-            read_new(rx, t);
+            read_new(rx, t).unwrap();
         }
     };
     let count_actions = || {
