@@ -13,8 +13,7 @@ fn root() -> PathBuf {
         .to_path_buf()
 }
 
-/// Normal (non-dev) dependencies of every workspace package, by name.
-fn dependencies() -> BTreeMap<String, BTreeSet<String>> {
+fn metadata() -> serde_json::Value {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = std::process::Command::new(cargo)
         .args([
@@ -32,7 +31,12 @@ fn dependencies() -> BTreeMap<String, BTreeSet<String>> {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Normal (non-dev) dependencies of every workspace package, by name.
+fn dependencies() -> BTreeMap<String, BTreeSet<String>> {
+    let meta = metadata();
     let mut map = BTreeMap::new();
     for p in meta["packages"].as_array().unwrap() {
         let deps = p["dependencies"]
@@ -45,6 +49,43 @@ fn dependencies() -> BTreeMap<String, BTreeSet<String>> {
         map.insert(p["name"].as_str().unwrap().to_string(), deps);
     }
     map
+}
+
+/// The README's first command, `cargo run --release -- run` from the root,
+/// must start `elhplan`: cargo refuses to guess when the default members
+/// hold several binaries and no single package's `default-run` decides
+/// (it once did, while every test passed).
+#[test]
+fn cargo_run_from_the_root_starts_elhplan() {
+    let meta = metadata();
+    let defaults: BTreeSet<&str> = meta["workspace_default_members"]
+        .as_array()
+        .expect("cargo metadata lists the default members")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    let selected: Vec<&serde_json::Value> = meta["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["id"].as_str().is_some_and(|id| defaults.contains(id)))
+        .collect();
+    let bins: Vec<&str> = selected
+        .iter()
+        .flat_map(|p| p["targets"].as_array().unwrap().iter())
+        .filter(|t| t["kind"].as_array().unwrap().iter().any(|k| k == "bin"))
+        .filter_map(|t| t["name"].as_str())
+        .collect();
+    let picked = match selected.as_slice() {
+        [one] if one["default_run"].is_string() => one["default_run"].as_str(),
+        _ if bins.len() == 1 => Some(bins[0]),
+        _ => None,
+    };
+    assert_eq!(
+        picked,
+        Some("elhplan"),
+        "`cargo run` from the root would not start elhplan: default members {defaults:?}, binaries {bins:?}"
+    );
 }
 
 const WORKSPACE: &[&str] = &[
