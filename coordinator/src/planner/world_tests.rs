@@ -33,7 +33,7 @@ struct WRobot {
     dist: f32,
 }
 
-struct World {
+pub(super) struct World {
     brief: TaskBrief,
     objs: BTreeMap<u16, WObj>,
     open: Vec<u16>,
@@ -274,11 +274,11 @@ impl World {
     }
 }
 
-struct Outcome {
-    ticks: u64,
-    done: usize,
-    total: usize,
-    metrics: PlannerMetrics,
+pub(super) struct Outcome {
+    pub(super) ticks: u64,
+    pub(super) done: usize,
+    pub(super) total: usize,
+    pub(super) metrics: PlannerMetrics,
 }
 
 /// Runs one lockstep episode with the heuristic reasoner; asserts that
@@ -289,7 +289,7 @@ fn run(world: World, mode: PlannerMode, horizon: u64) -> Outcome {
 }
 
 /// [`run`] with any synchronous answerer in place of the heuristic.
-fn run_with(
+pub(super) fn run_with(
     mut world: World,
     mode: PlannerMode,
     horizon: u64,
@@ -370,7 +370,7 @@ fn obj(class: &'static str, room: u8, x: f32, y: f32) -> WObj {
     }
 }
 
-fn transport_world(robots: usize) -> World {
+pub(super) fn transport_world(robots: usize) -> World {
     let objs = vec![
         (10, obj("apple", 0, 1.0, 1.0)),
         (11, obj("apple", 0, 4.0, 4.0)),
