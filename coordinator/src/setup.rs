@@ -58,6 +58,22 @@ pub struct ReasonerArgs {
     /// episode, and `llm-never-answered` in its results).
     #[arg(long, value_enum)]
     pub llm_fallback: Option<LlmFallback>,
+    /// Modelled call latency for the heuristic or synthetic reasoner:
+    /// local-cpu (fitted to the committed SmolLM2 run), local-8b, hosted
+    /// (both assumed), a fixed time (`2s`) or
+    /// `overhead=S,prefill=TPS,decode=TPS,jitter=SIGMA,slots=N`. Costs IT in
+    /// lockstep and robot time in realtime.
+    #[arg(long, value_parser = parse_latency)]
+    pub reasoner_latency: Option<crate::reasoner::latency::LatencyModel>,
+    /// Seed of the latency model's jitter.
+    #[arg(long, default_value_t = 0)]
+    pub latency_seed: u64,
+}
+
+/// `--reasoner-latency` for clap.
+fn parse_latency(s: &str) -> Result<crate::reasoner::latency::LatencyModel, String> {
+    s.parse()
+        .map_err(|e: crate::reasoner::latency::LatencySpecError| e.to_string())
 }
 
 /// The explicit fallback for an LLM server that refuses the configuration.
@@ -136,12 +152,20 @@ impl ReasonerArgs {
                 ),
             });
         }
-        match self.reasoner {
-            ReasonerKind::Heuristic => Ok(Arc::new(HeuristicReasoner::new())),
-            ReasonerKind::Synthetic => Ok(Arc::new(crate::synthetic::SyntheticReasoner::new(
+        let base: Arc<dyn Reasoner> = match self.reasoner {
+            ReasonerKind::Heuristic => Arc::new(HeuristicReasoner::new()),
+            ReasonerKind::Synthetic => Arc::new(crate::synthetic::SyntheticReasoner::new(
                 self.mistakes.clone(),
                 self.mistake_seed,
-            ))),
+            )),
+            ReasonerKind::Llm if self.reasoner_latency.is_some() => {
+                return Err(SetupError::Flag {
+                    flag: "reasoner-latency",
+                    reason: "an LLM brings its own latency; the model is for --reasoner \
+                             heuristic or synthetic"
+                        .into(),
+                });
+            }
             ReasonerKind::Llm => {
                 let cfg = self.llm_config()?;
                 let cases = Arc::new(CaseLibrary::load());
@@ -149,9 +173,17 @@ impl ReasonerArgs {
                 let fallback: Arc<dyn Reasoner> = Arc::new(HeuristicReasoner::new());
                 let llm = LlmReasoner::new(cfg, codec, Some(fallback))
                     .map_err(|e| SetupError::Client(e.to_string()))?;
-                Ok(Arc::new(llm))
+                return Ok(Arc::new(llm));
             }
-        }
+        };
+        Ok(match self.reasoner_latency {
+            Some(model) => Arc::new(crate::reasoner::latency::Delayed::new(
+                base,
+                model,
+                self.latency_seed,
+            )),
+            None => base,
+        })
     }
 }
 

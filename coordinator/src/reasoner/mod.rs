@@ -11,6 +11,7 @@
 //! [`rules`] holds the built-in planning rules, the default fallback and the
 //! core of the heuristic reasoner.
 
+pub mod latency;
 pub mod rules;
 pub mod trips;
 
