@@ -108,6 +108,7 @@ pub fn class(id: ClassId) -> Option<&'static ClassInfo> {
 }
 
 /// The class id for a canonical name (case-insensitive, `-`/space as `_`).
+#[cfg(feature = "std")]
 pub fn class_id(name: &str) -> Option<ClassId> {
     let norm = normalize_name(name);
     CLASSES
@@ -122,6 +123,7 @@ pub fn class_name(id: ClassId) -> &'static str {
 }
 
 /// Lower-cases a name and folds spaces and dashes into underscores.
+#[cfg(feature = "std")]
 pub fn normalize_name(name: &str) -> String {
     name.trim()
         .chars()
@@ -181,8 +183,16 @@ impl RoomKind {
 
     /// Parses a room name (case-insensitive, `living room` and `living_room` accepted).
     pub fn from_name(name: &str) -> Option<RoomKind> {
-        let norm: String = normalize_name(name).replace('_', "");
-        RoomKind::ALL.into_iter().find(|k| k.name() == norm)
+        // Allocation-free form of `normalize_name(name).replace('_', "")`.
+        let folded = || {
+            name.trim()
+                .chars()
+                .filter(|c| !matches!(c, ' ' | '-' | '_'))
+                .map(|c| c.to_ascii_lowercase())
+        };
+        RoomKind::ALL
+            .into_iter()
+            .find(|k| folded().eq(k.name().chars()))
     }
 }
 
@@ -200,6 +210,7 @@ impl<'de> Deserialize<'de> for RoomKind {
             Bathroom,
             Diningroom,
         }
+        #[cfg(feature = "std")]
         if d.is_human_readable() {
             let name = <std::borrow::Cow<'de, str>>::deserialize(d)?;
             return RoomKind::from_name(&name).ok_or_else(|| {
@@ -226,6 +237,7 @@ impl core::fmt::Display for RoomKind {
 }
 
 #[cfg(test)]
+#[cfg(feature = "std")]
 mod tests {
     use super::*;
 

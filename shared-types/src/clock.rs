@@ -41,12 +41,13 @@ impl ClockMode {
     }
 }
 
-impl std::fmt::Display for ClockMode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl core::fmt::Display for ClockMode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.name())
     }
 }
 
+#[cfg(feature = "std")]
 impl std::str::FromStr for ClockMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -59,6 +60,7 @@ impl std::str::FromStr for ClockMode {
 }
 
 #[cfg(test)]
+#[cfg(feature = "std")]
 mod tests {
     use super::*;
 

@@ -1,5 +1,6 @@
 //! The header every wire message starts with.
 
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -7,7 +8,8 @@ use serde::{Deserialize, Serialize};
 pub const SCHEMA_VERSION: u32 = 1;
 
 /// Common first field of every message: who, which one, when.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Header {
     /// [`SCHEMA_VERSION`] of the sender.
@@ -24,19 +26,27 @@ pub struct Header {
 
 impl Header {
     /// A header stamped now.
+    #[cfg(feature = "std")]
     pub fn new(source: u32, seq: u64, tick: u64) -> Header {
+        Header::stamped(source, seq, tick, monotonic_ns())
+    }
+
+    /// A header with a stamp from the caller's own clock (firmware has no
+    /// `CLOCK_MONOTONIC`; the bridge restamps on arrival).
+    pub const fn stamped(source: u32, seq: u64, tick: u64, stamp_ns: u64) -> Header {
         Header {
             schema_version: SCHEMA_VERSION,
             source,
             seq,
             tick,
-            stamp_ns: monotonic_ns(),
+            stamp_ns,
         }
     }
 }
 
 /// `CLOCK_MONOTONIC` in ns: the same clock in every process of the host, so
 /// a receiver can subtract a sender's stamp to get one-way latency.
+#[cfg(feature = "std")]
 #[allow(unsafe_code)]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {

@@ -4,27 +4,44 @@
 //!
 //! Dependency rule: every other crate depends on this one; this one depends
 //! on none of them. That is what lets a hardware bridge replace `sim`.
+//!
+//! Without the default `std` feature the crate is `#![no_std]` and uses no
+//! heap: the wire core (messages, ids, catalog, validation, header, postcard
+//! codec into fixed buffers) is what a robot's firmware links. The bus,
+//! files, signals, task specs, the Action parser and chains need `std`.
 
+#![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod action;
+#[cfg(feature = "std")]
 pub mod bus;
 pub mod catalog;
+#[cfg(feature = "std")]
 pub mod chain;
 pub mod clock;
 pub mod codec;
+pub mod deadman;
 pub mod header;
 pub mod ids;
+pub mod link;
 pub mod messages;
+#[cfg(feature = "std")]
 pub mod outfile;
 pub mod physical;
+#[cfg(feature = "std")]
 pub mod task;
 pub mod validate;
 
-pub use action::{Action, ActionKind, NameTable, ParseError, parse_action};
+pub use action::{Action, ActionKind};
+#[cfg(feature = "std")]
+pub use action::{NameTable, ParseError, parse_action};
+#[cfg(feature = "std")]
 pub use chain::{ActionChain, SubGoal};
 pub use clock::ClockMode;
-pub use header::{Header, SCHEMA_VERSION, monotonic_ns};
+#[cfg(feature = "std")]
+pub use header::monotonic_ns;
+pub use header::{Header, SCHEMA_VERSION};
 pub use ids::{ClassId, ObjectId, RobotId, RoomId};
 pub use messages::*;
 pub use validate::{Limits, Validate, WireError};

@@ -4,6 +4,7 @@ use super::{Pose, SeenObject, check_items};
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
 use crate::{MAX_CARRIED, MAX_SEEN, wire_enum};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2_bb_container::vector::StaticVec;
 use serde::{Deserialize, Serialize};
@@ -69,8 +70,9 @@ pub mod report_flags {
 }
 
 /// A robot's status, pose, holdings and new sightings.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::AgentReport/v1")]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::AgentReport/v1"))]
 #[repr(C)]
 pub struct AgentReport {
     /// Common header; `tick` is the sim tick the report describes.

@@ -3,6 +3,7 @@
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
 use crate::wire_enum;
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -50,7 +51,8 @@ pub mod motor_flags {
 }
 
 /// A skill request: repeated every tick until the frame reports its `seq`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct SkillRequest {
     /// Increases with each new request; the sim runs a request once.
@@ -81,8 +83,9 @@ impl Default for SkillRequest {
 }
 
 /// One robot's actuator command for one tick.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::MotorCommand/v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::MotorCommand/v1"))]
 #[repr(C)]
 pub struct MotorCommand {
     /// Common header; `tick` is the sim tick this command is for.
@@ -130,7 +133,8 @@ impl Validate for MotorCommand {
         let mode = self.mode()?;
         validate::finite("velocity", &[self.vx, self.vy, self.wz])?;
         if mode == MotionMode::Velocity
-            && (self.vx.hypot(self.vy) > MAX_SPEED * 1.01 || self.wz.abs() > 10.0)
+            && (self.vx * self.vx + self.vy * self.vy > (MAX_SPEED * 1.01) * (MAX_SPEED * 1.01)
+                || self.wz.abs() > 10.0)
         {
             return Err(WireError::OutOfRange("velocity"));
         }

@@ -3,13 +3,15 @@
 use crate::action::{Action, ActionKind};
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// A validated high-level action for one robot. A higher `command_seq`
 /// pre-empts whatever the robot is doing; equal or lower ones are stale.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::ActionCommand/v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::ActionCommand/v1"))]
 #[repr(C)]
 pub struct ActionCommand {
     /// Common header; `tick` is the coordinator's view of the sim tick.

@@ -14,6 +14,7 @@ pub mod sim_to_agent;
 pub mod sim_to_all;
 
 use crate::validate::{self, Limits, Validate, WireError};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -53,7 +54,8 @@ macro_rules! wire_enum {
 }
 
 /// A planar pose on the floor plan (z up, metres, yaw in radians).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct Pose {
     /// East, metres.
@@ -74,7 +76,11 @@ impl Pose {
 
     /// Planar distance to a point.
     pub fn dist_xy(&self, x: f32, y: f32) -> f32 {
-        ((self.x - x).powi(2) + (self.y - y).powi(2)).sqrt()
+        let d2 = (self.x - x) * (self.x - x) + (self.y - y) * (self.y - y);
+        #[cfg(feature = "std")]
+        return d2.sqrt();
+        #[cfg(not(feature = "std"))]
+        return libm::sqrtf(d2);
     }
 }
 
@@ -89,7 +95,8 @@ pub mod seen_flags {
 }
 
 /// One thing a robot's sensors saw: what, where, in/on what.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct SeenObject {
     /// Which object.

@@ -3,6 +3,7 @@
 
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -13,8 +14,9 @@ pub const STOP_REASON_BYTES: usize = 32;
 /// to rest within [`crate::physical::DEADMAN_DECEL_MPS2`] and refuses
 /// skills, and the planner dispatches nothing. `engaged == 0` resumes. The
 /// state holds until the next message says otherwise (receivers latch it).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::OperatorStop/v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::OperatorStop/v1"))]
 #[repr(C)]
 pub struct OperatorStop {
     /// Common header; `source` is the operator's process id.
@@ -53,6 +55,7 @@ impl OperatorStop {
     }
 
     /// The reason text (lossy: a bad byte from another process is replaced).
+    #[cfg(feature = "std")]
     pub fn reason(&self) -> String {
         let n = (self.reason_len as usize).min(STOP_REASON_BYTES);
         String::from_utf8_lossy(&self.reason[..n]).into_owned()

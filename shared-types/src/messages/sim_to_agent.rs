@@ -4,6 +4,7 @@ use super::{Pose, SeenObject, check_items};
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
 use crate::{MAX_CARRIED, MAX_SEEN, wire_enum};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2_bb_container::vector::StaticVec;
 use serde::{Deserialize, Serialize};
@@ -47,8 +48,9 @@ pub mod safety_flags {
 
 /// One robot's sensor reading for one tick: proprioception plus what its
 /// sensors see. Nothing beyond what is seen leaks through here.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::SensorFrame/v2")]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::SensorFrame/v2"))]
 #[repr(C)]
 pub struct SensorFrame {
     /// Common header; `tick` is the sim tick this frame describes.

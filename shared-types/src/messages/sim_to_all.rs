@@ -4,6 +4,7 @@
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
 use crate::{MAX_DOORS, MAX_FURNITURE, MAX_GOALS, MAX_ROBOTS, MAX_ROOMS, wire_enum};
+#[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2_bb_container::vector::{StaticVec, Vector};
 use serde::{Deserialize, Serialize};
@@ -29,7 +30,8 @@ wire_enum!(
 );
 
 /// One room of the floor plan: an axis-aligned rectangle.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct RoomInfo {
     /// Room id (index in the plan).
@@ -49,7 +51,8 @@ pub struct RoomInfo {
 }
 
 /// A door gap between two rooms.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct DoorInfo {
     /// The two rooms it connects.
@@ -68,7 +71,8 @@ pub struct DoorInfo {
 
 /// A static piece of furniture or a closed container: part of the building
 /// map. Its contents and door state are not: those are seen, not known.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct FurnitureInfo {
     /// Object id.
@@ -92,7 +96,8 @@ pub struct FurnitureInfo {
 }
 
 /// One goal predicate: `count` objects of `class` `relation` `location`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct GoalInfo {
     /// [`Relation`] tag.
@@ -119,8 +124,9 @@ impl GoalInfo {
 
 /// The task as every participant may know it: building map, goal, horizon.
 /// Published once with history, so late subscribers get it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::TaskBrief/v2")]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::TaskBrief/v2"))]
 #[repr(C)]
 pub struct TaskBrief {
     /// Common header.
@@ -239,8 +245,9 @@ impl Validate for TaskBrief {
 }
 
 /// Ground-truth progress, for metrics only: planners never read it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::EpisodeStatus/v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "std", derive(ZeroCopySend))]
+#[cfg_attr(feature = "std", type_name("elhplan::EpisodeStatus/v2"))]
 #[repr(C)]
 pub struct EpisodeStatus {
     /// Common header; `tick` is the tick just simulated.

@@ -363,3 +363,98 @@ mod props {
         }
     }
 }
+
+/// Every message through the allocation-free codec path a firmware uses
+/// (`encode_into` / `decode` on fixed buffers, and the COBS framing of the
+/// bridge link): what goes in comes back bit for bit.
+mod fixed_buffer_codec {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Encodes into a stack buffer, plain and COBS, and decodes both back.
+    fn both_ways<T>(value: &T) -> (T, T)
+    where
+        T: serde::Serialize + serde::de::DeserializeOwned,
+    {
+        let mut buf = [0u8; crate::MAX_MESSAGE_BYTES + 64];
+        let n = codec::encode_into(value, &mut buf).unwrap().len();
+        let plain = codec::decode::<T>(&buf[..n]).unwrap();
+        let mut cobs = [0u8; crate::MAX_MESSAGE_BYTES + 128];
+        let frame = codec::encode_cobs_into(value, &mut cobs).unwrap();
+        assert_eq!(frame.last(), Some(&0), "COBS frame ends in its terminator");
+        assert!(
+            !frame[..frame.len() - 1].contains(&0),
+            "no zero inside a frame"
+        );
+        let framed = codec::decode_cobs::<T>(frame).unwrap();
+        (plain, framed)
+    }
+
+    fn header(seq: u64, tick: u64, stamp: u64) -> Header {
+        Header::stamped(3, seq, tick, stamp)
+    }
+
+    proptest! {
+        #[test]
+        fn every_message_round_trips(
+            seq in any::<u64>(), tick in any::<u64>(), stamp in any::<u64>(),
+            f in any::<f32>(), tag in any::<u8>(), id in any::<u16>(),
+            n in 0usize..=crate::MAX_SEEN,
+        ) {
+            let h = header(seq, tick, stamp);
+            let seen = SeenObject { id, x: f, ..SeenObject::default() };
+
+            let mut frame = SensorFrame { header: h, robot: tag, ..SensorFrame::default() };
+            frame.pose.x = f;
+            for _ in 0..n { frame.visible.push(seen).unwrap(); }
+            let (a, b) = both_ways(&frame);
+            prop_assert_eq!(codec::encode::<SensorFrame>(&a).unwrap(), codec::encode(&frame).unwrap());
+            prop_assert_eq!(codec::encode::<SensorFrame>(&b).unwrap(), codec::encode(&frame).unwrap());
+
+            let mut report = AgentReport { header: h, ..AgentReport::default() };
+            for _ in 0..n { report.sightings.push(seen).unwrap(); }
+            let (a, b) = both_ways(&report);
+            prop_assert_eq!(codec::encode::<AgentReport>(&a).unwrap(), codec::encode(&report).unwrap());
+            prop_assert_eq!(codec::encode::<AgentReport>(&b).unwrap(), codec::encode(&report).unwrap());
+
+            let motor = MotorCommand { header: h, robot: tag, vx: f, wz: f, ..MotorCommand::default() };
+            let (a, b) = both_ways(&motor);
+            prop_assert_eq!((a.vx.to_bits(), a.header), (motor.vx.to_bits(), motor.header));
+            prop_assert_eq!((b.wz.to_bits(), b.robot), (motor.wz.to_bits(), motor.robot));
+
+            let action = ActionCommand { header: h, kind: tag, target: id, ..ActionCommand::default() };
+            let (a, b) = both_ways(&action);
+            prop_assert_eq!(a, action);
+            prop_assert_eq!(b, action);
+
+            let mut status = EpisodeStatus { header: h, satisfied: id, total: id, ..EpisodeStatus::default() };
+            status.distance_m[0] = f;
+            let (a, b) = both_ways(&status);
+            prop_assert_eq!(a.distance_m[0].to_bits(), f.to_bits());
+            prop_assert_eq!((b.header, b.satisfied), (h, id));
+
+            let stop = OperatorStop { header: h, engaged: tag, reason_len: tag, ..OperatorStop::default() };
+            let (a, b) = both_ways(&stop);
+            prop_assert_eq!((a.header, a.engaged, a.reason), (h, tag, stop.reason));
+            prop_assert_eq!((b.reason_len, b.reason), (tag, stop.reason));
+
+            let mut brief = TaskBrief { header: h, robots: tag, objects: id, seed: seq, ..TaskBrief::default() };
+            for _ in 0..n.min(crate::MAX_ROOMS) { brief.rooms.push(RoomInfo::default()).unwrap(); }
+            for _ in 0..n.min(crate::MAX_GOALS) { brief.goals.push(GoalInfo::default()).unwrap(); }
+            for _ in 0..n { brief.furniture.push(FurnitureInfo::default()).unwrap(); }
+            let (a, b) = both_ways(&brief);
+            prop_assert_eq!(a, brief.clone());
+            prop_assert_eq!(b, brief);
+        }
+    }
+
+    #[test]
+    fn fixed_buffers_too_small_are_errors_not_panics() {
+        let frame = super::frame();
+        let mut small = [0u8; 16];
+        assert!(codec::encode_into(&frame, &mut small).is_err());
+        assert!(codec::encode_cobs_into(&frame, &mut small).is_err());
+        let mut junk = [7u8, 1, 2, 0];
+        assert!(codec::decode_cobs::<SensorFrame>(&mut junk).is_err());
+    }
+}
