@@ -96,6 +96,8 @@ const WORKSPACE: &[&str] = &[
     "coordinator",
     "harness",
     "elhplan-tests",
+    "elhplan-bridge",
+    "elhplan-fake-firmware",
 ];
 
 #[test]
@@ -128,6 +130,14 @@ fn the_dependency_rule_holds() {
         assert!(
             d.iter().all(|x| x == "shared-types" || x == "floorplan"),
             "{name} builds only on shared-types (and floorplan): {d:?}"
+        );
+    }
+    // A bridge replaces the simulator: it may know the wire, nothing else.
+    for name in ["elhplan-bridge", "elhplan-fake-firmware"] {
+        let d = local(name);
+        assert!(
+            d.iter().all(|x| x == "shared-types"),
+            "{name} builds only on shared-types: {d:?}"
         );
     }
 }
