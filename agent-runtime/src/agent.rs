@@ -54,6 +54,11 @@ pub struct Counters {
     pub commands_implausible: u64,
     /// Reports built.
     pub reports: u64,
+    /// Coordinator heartbeats received (`ActionCommand` with
+    /// `command_flags::HEARTBEAT`; never executed).
+    pub heartbeats: u64,
+    /// Full states sent (on a coordinator's `RESYNC`, or periodically).
+    pub full_states: u64,
     /// The last validation error seen, for a rate-limited log.
     pub last_error: Option<WireError>,
 }
@@ -96,6 +101,8 @@ pub struct Agent {
     last_status: (u8, u32),
     last_frame: SensorFrame,
     have_frame: bool,
+    /// A full state was asked for and its first report is not out yet.
+    full_pending: bool,
 }
 
 impl Agent {
@@ -114,6 +121,7 @@ impl Agent {
             last_status: (0, 0),
             last_frame: SensorFrame::default(),
             have_frame: false,
+            full_pending: false,
         })
     }
 
@@ -159,6 +167,14 @@ impl Agent {
             self.counters.commands_invalid += 1;
             return Verdict::Invalid;
         }
+        if cmd.is_heartbeat() {
+            // The coordinator is alive; never an action (and never stale).
+            self.counters.heartbeats += 1;
+            if cmd.wants_resync() {
+                self.request_full_state();
+            }
+            return Verdict::Stale;
+        }
         let current = self.exec.command_seq();
         if cmd.command_seq > current && cmd.command_seq - current > MAX_SEQ_STEP {
             if self.counters.commands_implausible == 0 {
@@ -180,6 +196,19 @@ impl Agent {
         }
         self.note_status();
         v
+    }
+
+    /// Queues the full known state for the next reports: every sighting,
+    /// room, holdings and status, the first report flagged
+    /// `report_flags::FULL`. Asked again before that report went out, it
+    /// does nothing more.
+    pub fn request_full_state(&mut self) {
+        if self.full_pending {
+            return;
+        }
+        self.full_pending = true;
+        self.seen.requeue_all();
+        self.pending |= report_flags::STATUS | report_flags::ROOM | report_flags::HOLDINGS;
     }
 
     /// Validates and takes in a frame without stepping (sightings, room,
@@ -283,6 +312,11 @@ impl Agent {
         out.distance_m = f.distance_m;
         self.seen.drain_into(&mut out.sightings);
         let mut flags = self.pending;
+        if self.full_pending {
+            self.full_pending = false;
+            self.counters.full_states += 1;
+            flags |= report_flags::FULL;
+        }
         if !out.sightings.is_empty() {
             flags |= report_flags::SIGHTINGS;
         }

@@ -88,6 +88,8 @@ fn main() -> anyhow::Result<()> {
         stale = c.commands_stale,
         invalid = c.commands_invalid,
         implausible = c.commands_implausible,
+        heartbeats = c.heartbeats,
+        full_states = c.full_states,
         loop_counters = ?rt.counters(),
         "agent stopped cleanly"
     );

@@ -55,6 +55,13 @@ pub struct RuntimeConfig {
     /// memory, so a loaded core cannot preempt the loop; `None` keeps the
     /// default scheduler. Refusal (no privilege) is logged, not fatal.
     pub realtime_priority: Option<i32>,
+    /// Realtime: send the full known state this often (a coordinator that
+    /// missed deltas catches up even if it never asks); `None`: only when a
+    /// coordinator asks. Lockstep never sends one unasked (determinism).
+    pub full_state_every: Option<Duration>,
+    /// Realtime: hold still while a coordinator that was heard has been
+    /// silent this long (no heartbeat, no command).
+    pub coordinator_timeout: Duration,
     /// Agent core tunables.
     pub agent: AgentConfig,
 }
@@ -79,6 +86,10 @@ impl Default for RuntimeConfig {
             spin_margin: Duration::from_micros(1500),
             wake_sim_realtime: true,
             realtime_priority: None,
+            full_state_every: Some(Duration::from_secs(10)),
+            coordinator_timeout: Duration::from_millis(
+                shared_types::command_flags::COORDINATOR_TIMEOUT_MS,
+            ),
             agent: AgentConfig::default(),
         }
     }
@@ -149,6 +160,8 @@ pub struct LoopCounters {
     pub command_wait_timeouts: u64,
     /// Iterations that held still because an operator stop is engaged.
     pub estop_holds: u64,
+    /// Iterations that held still because the coordinator fell silent (realtime).
+    pub coordinator_holds: u64,
 }
 
 /// One robot's runtime on the bus.
@@ -165,6 +178,11 @@ pub struct AgentRuntime<S: Service> {
     shutdown: Arc<AtomicBool>,
     /// The last motor command sent was a hold-still (nothing to undo on exit).
     holding: bool,
+    /// When the coordinator was last heard (a heartbeat or a command);
+    /// `None` until it is heard at all.
+    coordinator_at: Option<Instant>,
+    /// When the last unasked full state went out (realtime).
+    full_state_at: Instant,
 }
 
 impl<S: Service> std::fmt::Debug for AgentRuntime<S> {
@@ -263,6 +281,8 @@ impl<S: Service> AgentRuntime<S> {
             counters: LoopCounters::default(),
             shutdown,
             holding: false,
+            coordinator_at: None,
+            full_state_at: Instant::now(),
         })
     }
 
@@ -316,11 +336,17 @@ impl<S: Service> AgentRuntime<S> {
     fn poll_actions(&mut self) -> bool {
         let agent = &mut self.agent;
         let mut accepted = false;
+        let mut heard = false;
         let r = self.ports.actions.drain(|c| {
-            accepted |= agent.offer_command(c) == crate::executor::Verdict::Accepted;
+            let verdict = agent.offer_command(c);
+            accepted |= verdict == crate::executor::Verdict::Accepted;
+            heard |= verdict != crate::executor::Verdict::Invalid;
         });
         if r.is_err() {
             self.counters.receive_errors += 1;
+        }
+        if heard {
+            self.coordinator_at = Some(Instant::now());
         }
         accepted
     }
@@ -504,7 +530,21 @@ impl<S: Service> AgentRuntime<S> {
         let fresh =
             last_frame_at.is_some_and(|t| now.duration_since(t) <= self.config.frame_timeout);
         let tick = self.last_tick.unwrap_or(0);
-        let motor = if fresh {
+        // A coordinator that was heard and fell silent: hold still (the
+        // executor is not stepped, so the action resumes when it is back).
+        let orphaned = self
+            .coordinator_at
+            .is_some_and(|t| now.duration_since(t) > self.config.coordinator_timeout);
+        if let Some(every) = self.config.full_state_every
+            && now.duration_since(self.full_state_at) >= every
+        {
+            self.full_state_at = now;
+            self.agent.request_full_state();
+        }
+        let motor = if orphaned {
+            self.counters.coordinator_holds += 1;
+            self.agent.stop_command(tick)
+        } else if fresh {
             self.drive(tick)
         } else {
             self.counters.stale_frame_stops += 1;

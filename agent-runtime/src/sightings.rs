@@ -79,6 +79,19 @@ impl Sightings {
         self.pending.len()
     }
 
+    /// Queues every object ever seen for reporting again (a full state for a
+    /// coordinator that missed the deltas); returns how many are queued.
+    /// No allocation: the queue holds every id at most once.
+    pub fn requeue_all(&mut self) -> usize {
+        for i in 0..self.table.len() {
+            let known = self.seen_tick[i] > 0 && self.table[i].id as usize == i;
+            if known && !self.queued[i] && self.pending.push_back(i as u16).is_ok() {
+                self.queued[i] = true;
+            }
+        }
+        self.pending.len()
+    }
+
     /// Moves up to `MAX_SEEN` queued sightings into a report's vector.
     pub fn drain_into(&mut self, out: &mut StaticVec<SeenObject, MAX_SEEN>) {
         out.clear();
@@ -127,5 +140,8 @@ mod tests {
         assert_eq!(s.get(5).map(|o| o.x), Some(2.0));
         assert_eq!(s.last_seen(5), 3);
         assert!(s.get(100).is_none());
+        // A full state queues everything known once, whatever was sent.
+        assert_eq!(s.requeue_all(), 60);
+        assert_eq!(s.requeue_all(), 60, "never twice");
     }
 }

@@ -128,6 +128,12 @@ class AGENTREPORT_FLAGS:
     ROOM = 4
     HOLDINGS = 8
     HEARTBEAT = 16
+    FULL = 32
+
+class ACTIONCOMMAND_FLAGS:
+    """Bits of `ActionCommand.flags`: set by the coordinator: a heartbeat carries no action."""
+    HEARTBEAT = 1
+    RESYNC = 2
 
 class SEENOBJECT_FLAGS:
     """Bits of `SeenObject.flags`: what the sensor tells about the object."""
@@ -406,17 +412,18 @@ class ActionCommand(ctypes.Structure):
         ('chain_iteration', ctypes.c_uint16),  # Planning iteration that produced the action (chain provenance).
         ('command_seq', ctypes.c_uint32),  # Monotonic per-robot command number.
         ('hint_room', ctypes.c_uint8),  # Room where the coordinator last saw the target, or `u8::MAX`.
-        ('_pad', (ctypes.c_uint8 * 3)),  # Padding, zero.
+        ('flags', ctypes.c_uint8),  # `command_flags`: 0 for an action; `HEARTBEAT` (and `RESYNC`) for a coo
+        ('_pad', (ctypes.c_uint8 * 2)),  # Padding, zero.
         ('hint_x', ctypes.c_float),  # Last known target position x (the robot may never have seen it itself)
         ('hint_y', ctypes.c_float),  # Last known target position y.
     ]
-    OFFSETS = {'header': 0, 'robot': 32, 'kind': 33, 'target': 34, 'class': 36, 'chain_iteration': 38, 'command_seq': 40, 'hint_room': 44, '_pad': 45, 'hint_x': 48, 'hint_y': 52}
+    OFFSETS = {'header': 0, 'robot': 32, 'kind': 33, 'target': 34, 'class': 36, 'chain_iteration': 38, 'command_seq': 40, 'hint_room': 44, 'flags': 45, '_pad': 46, 'hint_x': 48, 'hint_y': 52}
     SIZE = 56
 
     @staticmethod
     def type_name():
         """The iceoryx2 type name both ends must agree on."""
-        return 'elhplan::ActionCommand/v1'
+        return 'elhplan::ActionCommand/v2'
 
 class EpisodeStatus(ctypes.Structure):
     """112 bytes, alignment 8."""

@@ -87,8 +87,26 @@ pub struct PlannerMetrics {
     /// model said a known carry-container would save travel (goal: 0; see
     /// `reasoner::trips`).
     pub containers_missed: u64,
+    /// Robots declared lost (silent past the heartbeat timeout): their
+    /// claims released, their work re-planned onto teammates.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub robots_lost: u64,
+    /// Robots that came back (a lost one that spoke again, a restarted agent)
+    /// and got a fresh chain.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub robots_rejoined: u64,
+    /// Robots found mid-episode (a late or restarted coordinator): their
+    /// command numbering adopted from their reports.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub robots_adopted: u64,
     /// Some token numbers are estimates (tokenizer, not server).
     pub estimated: bool,
+}
+
+/// Fault counters are left out of results while zero, so a fault-free
+/// episode writes the same JSON as before they existed.
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl PlannerMetrics {

@@ -73,6 +73,7 @@ impl BenchPlan {
                             timeout: self.timeout,
                             speedup: 1.0,
                             extra_sim_args: Vec::new(),
+                            supervision: Default::default(),
                         });
                     }
                 }

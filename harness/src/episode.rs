@@ -83,6 +83,9 @@ pub struct EpisodeSpec {
     pub speedup: f32,
     /// More flags for the sim (e.g. `--stall-timeout-s 0.5`).
     pub extra_sim_args: Vec<String>,
+    /// What happens to an agent (or the coordinator) that ends before the
+    /// episode does (process runner only).
+    pub supervision: crate::supervise::Supervision,
 }
 
 /// Token totals of an episode.
@@ -207,6 +210,15 @@ pub struct EpisodeResult {
     pub failed: bool,
     /// Why the episode failed, if it did (plain text, no ANSI codes).
     pub error: Option<String>,
+    /// Robots the coordinator declared lost (left out while none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lost: Vec<coordinator::runtime::RobotEvent>,
+    /// Robots that came back (left out while none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub rejoined: Vec<coordinator::runtime::RobotEvent>,
+    /// Restarts by process (`agent0`, `coordinator`; left out while none).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub restarts: std::collections::BTreeMap<String, u32>,
 }
 
 impl EpisodeResult {
@@ -313,6 +325,9 @@ impl EpisodeResult {
             startup_s: o.startup.map_or(0.0, |d| d.as_secs_f64()),
             failed: false,
             error: None,
+            lost: o.lost.clone(),
+            rejoined: o.rejoined.clone(),
+            restarts: Default::default(),
         }
     }
 }
@@ -410,7 +425,17 @@ pub async fn run_episode_as(
         Err(e) => return EpisodeResult::failed(spec, &name, format!("checking the task: {e}")),
     }
     let mut children = Children::default();
-    let result = run_inner(spec, bins, reasoner, progress, &run, &mut children).await;
+    let mut restarts = std::collections::BTreeMap::new();
+    let result = run_inner(
+        spec,
+        bins,
+        reasoner,
+        progress,
+        &run,
+        &mut children,
+        &mut restarts,
+    )
+    .await;
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
     // the run's files go; agents write their counters on the way out.
     children.stop_all(Duration::from_secs(2)).await;
@@ -431,6 +456,7 @@ pub async fn run_episode_as(
         Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
     };
     r.run_id = run.to_string();
+    r.restarts = restarts;
     r
 }
 
@@ -441,6 +467,7 @@ async fn run_inner(
     progress: Option<tokio::sync::watch::Sender<Progress>>,
     run: &RunId,
     children: &mut Children,
+    restarts: &mut std::collections::BTreeMap<String, u32>,
 ) -> anyhow::Result<EpisodeOutcome> {
     crate::prepare::check_writable(&spec.out_dir)?;
     // A metrics file left by an earlier episode in the same directory must
@@ -488,9 +515,13 @@ async fn run_inner(
         silence_timeout: Duration::from_secs(30),
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
-    let mut coordinator = tokio::spawn(run_coordinator(config, reasoner, progress, Some(ready_tx)));
-    let abort = coordinator.abort_handle();
-    let _abort_on_exit = AbortOnDrop(abort);
+    let mut coordinator = tokio::spawn(run_coordinator(
+        config.clone(),
+        reasoner.clone(),
+        progress,
+        Some(ready_tx),
+    ));
+    let mut abort_on_exit = AbortOnDrop(coordinator.abort_handle());
     // Agents start once the coordinator listens on every robot's services;
     // a sim that dies first is reported at once, in its own words.
     {
@@ -531,34 +562,57 @@ async fn run_inner(
             .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))
             .await?;
     }
-    let coordinator = async {
-        match coordinator.await {
-            Ok(r) => r.map_err(anyhow::Error::from),
-            Err(e) => Err(anyhow::anyhow!("coordinator task: {e}")),
-        }
-    };
-    tokio::pin!(coordinator);
     let deadline = tokio::time::sleep(spec.timeout);
     tokio::pin!(deadline);
     // iceoryx2 creates some files group/world writable; tighten this run's
     // once its services exist (ARCHITECTURE.md, safety).
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
-    let mut poll = tokio::time::interval(Duration::from_millis(100));
+    let mut poll = tokio::time::interval(Duration::from_millis(50));
+    let mut supervisor = crate::supervise::Supervisor::new(spec.supervision, spec.robots);
     let outcome = loop {
-        tokio::select! {
-            r = &mut coordinator => break r?,
+        let ended = tokio::select! {
+            r = &mut coordinator => Some(r),
             _ = &mut deadline => anyhow::bail!("episode exceeded {:?}", spec.timeout),
             _ = poll.tick() => {
                 if restrict_at.is_some_and(|t| std::time::Instant::now() >= t) {
                     restrict_at = None;
                     bus::restrict_run_files(run);
                 }
-                if let Some(msg) = children.exited_early(&spec.out_dir, true) {
-                    anyhow::bail!("{msg}");
+                if let Some(status) = children.status_of("sim")
+                    && !status.success()
+                {
+                    anyhow::bail!("{}", crate::launch::describe_exit(&spec.out_dir, "sim", status));
                 }
+                supervisor.tend(children, &spec.out_dir, restarts).await?;
+                None
             }
-        }
+        };
+        let Some(ended) = ended else { continue };
+        let e = match ended {
+            Ok(Ok(outcome)) => break outcome,
+            Ok(Err(e)) => e,
+            Err(e) => anyhow::bail!("coordinator task: {e}"),
+        };
+        // The coordinator failed: restart it if the policy says so.
+        let n = restarts.get("coordinator").copied().unwrap_or(0);
+        let Some(delay) = crate::supervise::restartable(&e)
+            .then(|| spec.supervision.restart_after(false, n))
+            .flatten()
+        else {
+            return Err(e.into());
+        };
+        tracing::warn!("coordinator failed ({e}); restarting it in {delay:?}");
+        tokio::time::sleep(delay).await;
+        restarts.insert("coordinator".into(), n + 1);
+        coordinator = tokio::spawn(run_coordinator(
+            config.clone(),
+            reasoner.clone(),
+            None,
+            None,
+        ));
+        abort_on_exit = AbortOnDrop(coordinator.abort_handle());
     };
+    drop(abort_on_exit);
     // The sim writes its SVG and metrics after `done`, then exits.
     children.wait_for("sim", Duration::from_secs(10)).await;
     Ok(outcome)

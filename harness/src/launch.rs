@@ -210,10 +210,19 @@ async fn spawn_supervised(mut cmd: Command) -> std::io::Result<Child> {
         .map_err(|_| std::io::Error::other("the spawner thread did not answer"))?
 }
 
+/// How a child was started, so a supervisor can start it again.
+struct SpawnSpec {
+    name: String,
+    program: PathBuf,
+    args: Vec<String>,
+    log: Option<PathBuf>,
+}
+
 /// The children of one run, stopped on drop.
 #[derive(Default)]
 pub struct Children {
     procs: Vec<(String, Child)>,
+    specs: Vec<SpawnSpec>,
 }
 
 impl Children {
@@ -227,13 +236,45 @@ impl Children {
         args: &[String],
         log: Option<&Path>,
     ) -> Result<(), LaunchError> {
+        self.specs.retain(|s| s.name != name);
+        self.specs.push(SpawnSpec {
+            name: name.to_string(),
+            program: program.to_path_buf(),
+            args: args.to_vec(),
+            log: log.map(Path::to_path_buf),
+        });
+        self.start(name, program, args, log, false).await
+    }
+
+    /// Starts the child `name` again as it was first started; its log is
+    /// appended to, so the dead one's last words stay.
+    pub async fn respawn(&mut self, name: &str) -> Result<(), LaunchError> {
+        let Some(spec) = self.specs.iter().find(|s| s.name == name) else {
+            return Err(LaunchError::Spawn {
+                name: name.to_string(),
+                source: std::io::Error::other("never started"),
+            });
+        };
+        let (program, args, log) = (spec.program.clone(), spec.args.clone(), spec.log.clone());
+        self.start(name, &program, &args, log.as_deref(), true)
+            .await
+    }
+
+    async fn start(
+        &mut self,
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: Option<&Path>,
+        append: bool,
+    ) -> Result<(), LaunchError> {
         let mut cmd = Command::new(program);
         // logs are files: no colour codes in them (tracing-subscriber reads NO_COLOR)
         cmd.args(args)
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        match log.and_then(|p| create_private(p).ok()) {
+        match log.and_then(|p| create_private(p, append).ok()) {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
         };
@@ -265,6 +306,24 @@ impl Children {
         None
     }
 
+    /// Removes and returns the first child other than `keep` that has
+    /// exited (a supervisor decides what happens to it).
+    pub fn take_exited(&mut self, keep: &str) -> Option<(String, ExitStatus)> {
+        let i = self
+            .procs
+            .iter_mut()
+            .position(|(name, child)| name != keep && matches!(child.try_wait(), Ok(Some(_))))?;
+        let (name, mut child) = self.procs.remove(i);
+        let status = child.try_wait().ok().flatten()?;
+        Some((name, status))
+    }
+
+    /// The exit status of the child named `name`, once it has exited.
+    pub fn status_of(&mut self, name: &str) -> Option<ExitStatus> {
+        let (_, child) = self.procs.iter_mut().find(|(n, _)| n == name)?;
+        child.try_wait().ok().flatten()
+    }
+
     /// The first child that has exited and should not have, with its own
     /// words: the last lines of its log (`<dir>/<name>.log`), ANSI removed.
     /// `sim_may_end`: the simulator ends by itself once the episode is over.
@@ -273,25 +332,32 @@ impl Children {
         if sim_may_end && name == "sim" && status.success() {
             return None;
         }
-        let log = dir.join(format!("{name}.log"));
-        let text = std::fs::read_to_string(&log).unwrap_or_default();
-        let text = shared_types::outfile::strip_ansi(&text);
-        let lines: Vec<&str> = text
-            .lines()
-            .map(str::trim)
-            .filter(|l| !l.is_empty())
-            .collect();
-        let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
-        Some(if tail.is_empty() {
-            format!(
-                "{name} exited early ({status}); its log {} is empty",
-                log.display()
-            )
-        } else {
-            format!("{name} exited early ({status}): {tail}")
-        })
+        Some(describe_exit(dir, &name, status))
     }
+}
 
+/// "`name` exited early (status): <last lines of its log>", ANSI removed.
+pub fn describe_exit(dir: &Path, name: &str, status: ExitStatus) -> String {
+    let log = dir.join(format!("{name}.log"));
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    let text = shared_types::outfile::strip_ansi(&text);
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
+    if tail.is_empty() {
+        format!(
+            "{name} exited early ({status}); its log {} is empty",
+            log.display()
+        )
+    } else {
+        format!("{name} exited early ({status}): {tail}")
+    }
+}
+
+impl Children {
     /// Waits up to `timeout` for the child named `name` to exit by itself,
     /// without blocking the async runtime's thread.
     pub async fn wait_for(&mut self, name: &str, timeout: Duration) -> Option<ExitStatus> {
@@ -340,13 +406,14 @@ impl Children {
     }
 }
 
-/// Creates (truncates) a log file readable by its owner only.
-fn create_private(path: &Path) -> std::io::Result<std::fs::File> {
+/// Creates (truncates, or appends to) a log file readable by its owner only.
+fn create_private(path: &Path, append: bool) -> std::io::Result<std::fs::File> {
     use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
     let f = std::fs::OpenOptions::new()
         .write(true)
         .create(true)
-        .truncate(true)
+        .truncate(!append)
+        .append(append)
         .mode(0o600)
         .open(path)?;
     // An existing file keeps its old mode under `mode()`; tighten it.

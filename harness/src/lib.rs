@@ -12,3 +12,4 @@ mod hal_check;
 pub mod inproc;
 pub mod launch;
 pub mod prepare;
+pub mod supervise;

@@ -10,6 +10,7 @@ use coordinator::setup::{CoordinateArgs, ReasonerArgs};
 use harness::episode::{EpisodeSpec, Runner, TaskRef, fresh_run_id};
 use harness::launch::locate_binaries;
 use harness::prepare::{BadInput, OutLock};
+use harness::supervise::{RestartPolicy, Supervision};
 use shared_types::bus::RunId;
 use shared_types::task::Suite;
 use std::path::PathBuf;
@@ -106,6 +107,21 @@ struct RunArgs {
     /// the deployment shape) or `in-process` (threads, as benchmarks run).
     #[arg(long, value_enum, default_value_t = RunnerArg::Process)]
     runner: RunnerArg,
+    /// When an agent (or the coordinator) that ended before the episode is
+    /// started again: never (its teammates take its robot's work),
+    /// on-failure (crashed, killed, non-zero exit) or always.
+    #[arg(long, value_enum, default_value_t = RestartPolicy::OnFailure)]
+    restart: RestartPolicy,
+    /// Restarts per process and episode before it stays down.
+    #[arg(long, default_value_t = 3)]
+    max_restarts: u32,
+    /// Milliseconds before the first restart, doubled for each next one (at most 5 s).
+    #[arg(long, default_value_t = 200)]
+    restart_backoff_ms: u64,
+    /// Lockstep: seconds the sim waits for a silent robot before it holds it
+    /// still and steps without it (the sim's default: 10).
+    #[arg(long)]
+    stall_timeout_s: Option<f64>,
 }
 
 /// How an episode's components run (see [`harness::episode::Runner`]).
@@ -165,7 +181,15 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),
         speedup: args.speedup,
-        extra_sim_args: Vec::new(),
+        extra_sim_args: args
+            .stall_timeout_s
+            .map(|s| vec!["--stall-timeout-s".to_string(), s.to_string()])
+            .unwrap_or_default(),
+        supervision: Supervision {
+            policy: args.restart,
+            max_restarts: args.max_restarts,
+            backoff: Duration::from_millis(args.restart_backoff_ms),
+        },
     };
     let reasoner = args.reasoner.make_reasoner()?;
     let runner = args.runner.runner()?;

@@ -91,7 +91,7 @@ fn layouts() -> Vec<Layout> {
         layout!(SensorFrame wire; header, robot, room, skill_result, safety, skill_seq, pose, held, carried, _pad2, distance_m, deadman_stops, _pad3, visible),
         layout!(MotorCommand wire; header, robot, mode, flags, _pad, vx, vy, wz, skill),
         layout!(AgentReport wire; header, robot, status, reason, room, command_seq, explored_room, flags, _pad, pose, held, carried, _pad2, distance_m, sightings),
-        layout!(ActionCommand wire; header, robot, kind, target, class, chain_iteration, command_seq, hint_room, _pad, hint_x, hint_y),
+        layout!(ActionCommand wire; header, robot, kind, target, class, chain_iteration, command_seq, hint_room, flags, _pad, hint_x, hint_y),
         layout!(EpisodeStatus wire; header, horizon, satisfied, total, done, robots, _pad, finished_tick, distance_m),
         layout!(TaskBrief wire; header, suite, robots, clock, _pad, objects, _pad2, horizon, _pad3, seed, rooms, doors, furniture, goals),
         layout!(OperatorStop wire; header, engaged, reason_len, _pad, reason),
@@ -245,6 +245,15 @@ fn flag_sets() -> Vec<FlagSet> {
                 ("ROOM", report_flags::ROOM),
                 ("HOLDINGS", report_flags::HOLDINGS),
                 ("HEARTBEAT", report_flags::HEARTBEAT),
+                ("FULL", report_flags::FULL),
+            ],
+        ),
+        (
+            "ActionCommand.flags",
+            "set by the coordinator: a heartbeat carries no action",
+            vec![
+                ("HEARTBEAT", command_flags::HEARTBEAT),
+                ("RESYNC", command_flags::RESYNC),
             ],
         ),
         (

@@ -140,6 +140,7 @@ pub fn spec(
         timeout: Duration::from_secs(240),
         speedup: 1.0,
         extra_sim_args: Vec::new(),
+        supervision: Default::default(),
     }
 }
 
@@ -177,4 +178,90 @@ pub fn speed(a: &shared_types::SensorFrame, b: &shared_types::SensorFrame) -> f3
     let dt = (b.header.tick.saturating_sub(a.header.tick)).max(1) as f32
         * shared_types::physical::FRAME_DT_S;
     b.pose.dist_xy(a.pose.x, a.pose.y) / dt
+}
+
+/// Wall clock in milliseconds since the Unix epoch (what the coordinator
+/// stamps on lost and rejoined robots).
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// Pids of the processes whose command line has `--run-id <run>` and every
+/// one of `args` (e.g. `["--robot", "0"]` in that order).
+pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in entries.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+            continue;
+        };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let argv: Vec<String> = raw
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let has = |seq: &[&str]| {
+            argv.windows(seq.len())
+                .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
+        };
+        let id = run.to_string();
+        if has(&["--run-id", id.as_str()]) && (args.is_empty() || has(args)) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// SIGKILL to `pid` (a process this test started, directly or through the
+/// launcher under test).
+pub fn sigkill(pid: u32) {
+    let _ = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status();
+}
+
+/// Blocks until the run's `EpisodeStatus` reaches `tick` (an observer
+/// subscriber); `false` on timeout or when the episode ended first.
+pub fn wait_for_tick(run: &RunId, tick: u64, timeout: Duration) -> bool {
+    use iceoryx2::prelude::ipc;
+    let start = Instant::now();
+    let bus = loop {
+        match bus::Bus::<ipc::Service>::join(run, "fault-probe") {
+            Ok(b) => break b,
+            Err(_) if start.elapsed() < timeout => std::thread::sleep(Duration::from_millis(20)),
+            Err(_) => return false,
+        }
+    };
+    let Ok(status) = bus.subscriber::<shared_types::EpisodeStatus>(bus::Topic::Status) else {
+        return false;
+    };
+    while start.elapsed() < timeout {
+        if let Ok(Some(s)) = status.latest() {
+            if s.done == 1 {
+                return false;
+            }
+            if s.header.tick >= tick {
+                return true;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    false
+}
+
+/// Reads `sim-metrics.json` under `dir`: (satisfied, total, finished frame).
+pub fn sim_outcome(dir: &std::path::Path) -> Option<(u64, u64, Option<u64>)> {
+    let text = std::fs::read_to_string(dir.join("sim-metrics.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some((
+        v["satisfied"].as_u64()?,
+        v["total"].as_u64()?,
+        v["finished_frame"].as_u64(),
+    ))
 }

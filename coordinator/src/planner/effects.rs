@@ -20,6 +20,9 @@ impl Planner {
         self.dirty |= delta.changed();
         let r = report.robot as usize;
         let Ok(status) = report.status() else { return };
+        if self.adopt(report) {
+            return;
+        }
         let slot = &mut self.slots[r];
         if report.command_seq != slot.seq || slot.handled == Some((slot.seq, status)) {
             return;
@@ -137,7 +140,7 @@ impl Planner {
     }
 
     /// Cancels the request a robot is part of (it is no longer needed).
-    fn cancel_for(&mut self, robot: RobotId) {
+    pub(super) fn cancel_for(&mut self, robot: RobotId) {
         if let Some(id) = self.slots[robot.index()].in_flight
             && let Some(p) = self.pending.remove(&id)
         {

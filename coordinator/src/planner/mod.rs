@@ -14,11 +14,13 @@
 //! `free_work` (snapshots of unclaimed work), `effects` (what a report
 //! does), `answer` (what an answer does, and the fallback), `validate` (the
 //! checks before a dispatch), `proactive` (background re-validation, search
-//! rounds), `stall` (frames the whole team waited while work was known).
+//! rounds), `stall` (frames the whole team waited while work was known),
+//! `faults` (lost, rejoined and adopted robots).
 //! This file holds the state, requests and dispatches, and `poll`.
 
 mod answer;
 mod effects;
+mod faults;
 mod free_work;
 pub mod mode;
 mod proactive;
@@ -85,6 +87,9 @@ enum Phase {
     Ready,
     /// Its command failed; refine with this reason.
     Failed(String),
+    /// Silent past the heartbeat timeout: no chain, no claims, planned for
+    /// by nobody until it reports again (`faults.rs`).
+    Lost,
 }
 
 /// The planner's bookkeeping for one robot.

@@ -27,7 +27,46 @@ pub use shared_types::ClockMode;
 mod ports;
 mod shell;
 
-use ports::{BusIn, BusOut, bus_thread};
+use ports::{Beat, BusIn, BusOut, bus_thread};
+
+/// Realtime: a robot silent this long (agents report at least every 200 ms)
+/// is lost: its claims are released and teammates take its work.
+pub const LOST_AFTER_REALTIME: Duration = Duration::from_millis(600);
+
+/// Lockstep: a robot silent this long while a teammate reported two ticks
+/// past it is lost. A live robot is never two ticks behind (the HAL steps
+/// only with its command), so this fires only after the HAL's stall timeout
+/// held a dead robot still (`elhplan-sim --stall-timeout-s`, 10 s by default).
+pub const LOST_AFTER_LOCKSTEP: Duration = Duration::from_secs(1);
+
+/// A robot never heard from at all is lost after this, once a teammate has
+/// worked two ticks (an agent that died while starting).
+pub const LOST_IF_NEVER_HEARD: Duration = Duration::from_secs(10);
+
+/// A robot declared lost or back, for results and fault benchmarks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct RobotEvent {
+    /// The robot.
+    pub robot: u8,
+    /// The coordinator's tick then.
+    pub tick: u64,
+    /// Wall clock, milliseconds since the Unix epoch (comparable across
+    /// processes: a test or a fault injector knows when it killed).
+    pub unix_ms: u64,
+}
+
+impl RobotEvent {
+    fn now(robot: usize, tick: u64) -> RobotEvent {
+        RobotEvent {
+            robot: robot as u8,
+            tick,
+            unix_ms: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as u64),
+        }
+    }
+}
 use shell::Shell;
 
 /// Settings of one coordinator instance.
@@ -149,6 +188,13 @@ pub struct EpisodeOutcome {
     /// Wall time from the coordinator's start until every robot had
     /// reported once (the team at work); `None` if one never did.
     pub startup: Option<Duration>,
+    /// Robots declared lost, in order.
+    pub lost: Vec<RobotEvent>,
+    /// Robots that came back (after being lost, or a restarted agent).
+    pub rejoined: Vec<RobotEvent>,
+    /// Full states received (answers to this coordinator's `RESYNC`, and
+    /// the agents' periodic ones in realtime).
+    pub full_states: u64,
 }
 
 impl EpisodeOutcome {
@@ -231,9 +277,11 @@ pub async fn run_coordinator_on<S: Service>(
     let run = config.run.clone();
     let clock = config.clock;
     let brief_timeout = config.brief_timeout;
+    let beat = Arc::new(Beat::default());
+    let beat_out = beat.clone();
     let bus = std::thread::Builder::new()
         .name("coordinator-bus".into())
-        .spawn(move || bus_thread::<S>(run, clock, brief_timeout, to_loop, out_rx))
+        .spawn(move || bus_thread::<S>(run, clock, brief_timeout, to_loop, out_rx, beat_out))
         .map_err(|e| RuntimeError::BusThread(e.to_string()))?;
 
     // Wait for the brief.
@@ -291,6 +339,15 @@ pub async fn run_coordinator_on<S: Service>(
         event_at: Instant::now(),
         estop: false,
         fatal: None,
+        beat,
+        heard_at: vec![None; robots],
+        report_seq: vec![None; robots],
+        lost: vec![false; robots],
+        lost_events: Vec::new(),
+        rejoined: Vec::new(),
+        full_states: 0,
+        started,
+        late: false,
     };
     let mut shown = Progress {
         horizon: brief.horizon,
@@ -302,6 +359,11 @@ pub async fn run_coordinator_on<S: Service>(
     // flow.
     let mut watchdog = tokio::time::interval(Duration::from_millis(250));
     watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Lost robots on a faster clock of their own: noticed within
+    // LOST_AFTER_REALTIME + 0.1 s; the check touches the planner only when
+    // a robot is declared lost.
+    let mut lost_check = tokio::time::interval(Duration::from_millis(100));
+    lost_check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut startup = None;
     let result = loop {
         if bus::shutdown_requested() {
@@ -361,6 +423,7 @@ pub async fn run_coordinator_on<S: Service>(
                 }
                 shell.watchdog();
             }
+            _ = lost_check.tick() => shell.check_lost(),
         }
         if let Some(tx) = &progress {
             let p = Progress {
@@ -400,5 +463,8 @@ pub async fn run_coordinator_on<S: Service>(
         call_latency: Percentiles::of(&mut shell.call_ns),
         dispatch_latency: Percentiles::of(&mut shell.dispatch_ns),
         startup,
+        lost: shell.lost_events,
+        rejoined: shell.rejoined,
+        full_states: shell.full_states,
     })
 }

@@ -25,6 +25,15 @@ pub(super) enum BusOut {
     Command(ActionCommand, Instant),
 }
 
+/// What the outbound thread's heartbeats carry, set by the event loop.
+#[derive(Debug, Default)]
+pub(super) struct Beat {
+    /// Bit `r`: robot `r` is asked for its full state (`RESYNC`).
+    pub(super) resync: std::sync::atomic::AtomicU32,
+    /// The coordinator's newest tick, for the heartbeat's header.
+    pub(super) tick: std::sync::atomic::AtomicU64,
+}
+
 /// The iceoryx2 side: joins the run, waits for the brief, then forwards
 /// validated reports and statuses and publishes commands. Runs until the
 /// outgoing channel closes or a shutdown is requested.
@@ -34,6 +43,7 @@ pub(super) fn bus_thread<S: Service>(
     brief_timeout: Duration,
     to_loop: mpsc::Sender<BusIn>,
     from_loop: std::sync::mpsc::Receiver<BusOut>,
+    beat: Arc<Beat>,
 ) {
     let fail = |e: String| {
         let _ = to_loop.blocking_send(BusIn::Failed(e));
@@ -105,7 +115,7 @@ pub(super) fn bus_thread<S: Service>(
             match opened {
                 Ok((_bus, ports)) => {
                     let _ = ready_tx.send(Ok(()));
-                    command_thread(ports, from_loop, &out_fail, |e| {
+                    command_thread(ports, from_loop, &beat, &out_fail, |e| {
                         let _ = out_fail.blocking_send(BusIn::Failed(e));
                     });
                 }
@@ -213,15 +223,57 @@ fn inbound_loop<S: Service>(
 }
 
 /// The outbound side: publishes each queued command at once and wakes its
-/// robot. Ends when the event loop drops its sender.
+/// robot, and every `HEARTBEAT_PERIOD_MS` a heartbeat to every robot (no
+/// wake-up: agents poll their action service anyway), so agents know the
+/// coordinator is alive and a late one can ask for full states. Ends when
+/// the event loop drops its sender.
 fn command_thread<S: Service>(
     mut ports: CommandPorts<S>,
     from_loop: std::sync::mpsc::Receiver<BusOut>,
+    beat: &Beat,
     to_loop: &mpsc::Sender<BusIn>,
     fail: impl Fn(String),
 ) {
-    while let Ok(BusOut::Command(cmd, decided_at)) = from_loop.recv() {
+    use std::sync::atomic::Ordering;
+    let period = Duration::from_millis(shared_types::command_flags::HEARTBEAT_PERIOD_MS);
+    let mut last_seq = vec![0u32; ports.actions.len()];
+    let mut beat_at: Option<Instant> = None;
+    let mut beat_failed = false;
+    loop {
+        if beat_at.is_none_or(|t| t.elapsed() >= period) {
+            beat_at = Some(Instant::now());
+            let resync = beat.resync.load(Ordering::Relaxed);
+            let tick = beat.tick.load(Ordering::Relaxed);
+            for (r, tx) in ports.actions.iter_mut().enumerate() {
+                let hb = ActionCommand::heartbeat(
+                    Header::new(u32::MAX, 0, tick),
+                    r as u8,
+                    last_seq[r],
+                    resync & (1 << r) != 0,
+                );
+                let sent = tx.publish(|slot, seq| {
+                    *slot = hb;
+                    slot.header.seq = seq;
+                });
+                if let Err(e) = sent
+                    && !beat_failed
+                {
+                    // Not fatal: commands still go out; logged once.
+                    beat_failed = true;
+                    tracing::warn!("cannot send a heartbeat to robot {r}: {e}");
+                }
+            }
+        }
+        let wait = beat_at.map_or(Duration::ZERO, |t| period.saturating_sub(t.elapsed()));
+        let (cmd, decided_at) = match from_loop.recv_timeout(wait) {
+            Ok(BusOut::Command(cmd, decided_at)) => (cmd, decided_at),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+        };
         let r = cmd.robot as usize;
+        if let Some(s) = last_seq.get_mut(r) {
+            *s = (*s).max(cmd.command_seq);
+        }
         let (Some(tx), Some(waker)) = (ports.actions.get_mut(r), ports.wake_robots.get(r)) else {
             continue;
         };

@@ -2,8 +2,10 @@
 //! answers, the operator stop, the watchdog; reasoner calls go out as
 //! spawned tasks.
 
-use super::ports::BusOut;
+use super::ports::{Beat, BusOut};
 use super::*;
+use shared_types::report_flags;
+use std::sync::atomic::Ordering;
 
 /// The event loop's state.
 pub(super) struct Shell {
@@ -50,6 +52,25 @@ pub(super) struct Shell {
     /// A reasoner error that makes going on pointless (the LLM server
     /// refused the key, model or URL): the episode ends with it.
     pub(super) fatal: Option<String>,
+    /// What the outbound thread's heartbeats carry (the resync requests).
+    pub(super) beat: Arc<Beat>,
+    /// When each robot was last heard.
+    pub(super) heard_at: Vec<Option<Instant>>,
+    /// The `header.seq` of each robot's newest report: a first one above 1
+    /// means deltas were missed (resync), a drop means its agent restarted.
+    pub(super) report_seq: Vec<Option<u64>>,
+    /// Robots declared lost and not heard since.
+    pub(super) lost: Vec<bool>,
+    pub(super) lost_events: Vec<RobotEvent>,
+    pub(super) rejoined: Vec<RobotEvent>,
+    /// Reports flagged `FULL` received.
+    pub(super) full_states: u64,
+    /// When this coordinator started.
+    pub(super) started: Instant,
+    /// This coordinator joined a team at work (a first report numbered above
+    /// 1): lockstep ticks do not wait for a robot not heard yet, which may be
+    /// mid-action and silent until the HAL steps, which waits for the others.
+    pub(super) late: bool,
 }
 
 impl Shell {
@@ -166,9 +187,110 @@ impl Shell {
         }
     }
 
+    /// Liveness and resync bookkeeping of one report: asks a robot whose
+    /// first report here is not its first ever for its full state, notices
+    /// a restarted agent (its report numbering starts again) and a lost
+    /// robot that speaks again; both get a fresh chain.
+    fn note_alive(&mut self, report: &AgentReport) {
+        let r = report.robot as usize;
+        self.heard_at[r] = Some(Instant::now());
+        let seq = report.header.seq;
+        let restarted = match self.report_seq[r] {
+            None => {
+                if seq > 1 {
+                    self.late = true;
+                    tracing::info!(
+                        robot = r,
+                        "robot was at work before this coordinator: asking for its full state"
+                    );
+                    self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
+                }
+                false
+            }
+            Some(prev) => seq < prev,
+        };
+        self.report_seq[r] = Some(seq);
+        if report.flags & report_flags::FULL != 0 {
+            tracing::info!(robot = r, seq, "full state received");
+            self.full_states += 1;
+            self.beat.resync.fetch_and(!(1 << r), Ordering::Relaxed);
+        }
+        if self.lost[r] || restarted {
+            tracing::warn!(
+                robot = r,
+                tick = self.tick,
+                restarted,
+                "robot is back: planning a fresh chain for it"
+            );
+            self.lost[r] = false;
+            self.last_command[r] = None;
+            self.rejoined.push(RobotEvent::now(r, self.tick));
+            self.planner
+                .robot_rejoined(RobotId(r as u8), report.command_seq);
+        }
+    }
+
+    /// Declares robots lost that have been silent too long (see
+    /// [`LOST_AFTER_REALTIME`], [`LOST_AFTER_LOCKSTEP`]): their claims go
+    /// back to the team and, in lockstep, ticks no longer wait for them.
+    pub(super) fn check_lost(&mut self) {
+        let mut any = false;
+        for r in 0..self.robots {
+            if self.lost[r] || !self.silent_too_long(r) {
+                continue;
+            }
+            let silent = self.heard_at[r].unwrap_or(self.started).elapsed();
+            tracing::warn!(
+                robot = r,
+                tick = self.tick,
+                silent_ms = silent.as_millis() as u64,
+                "robot lost: its work goes to its teammates"
+            );
+            self.lost[r] = true;
+            self.pending[r].clear();
+            self.idle_since[r] = None;
+            self.waiting_since[r] = None;
+            self.lost_events.push(RobotEvent::now(r, self.tick));
+            self.planner.robot_lost(RobotId(r as u8));
+            any = true;
+        }
+        if any {
+            if self.clock == ClockMode::Lockstep {
+                self.pump_lockstep();
+            } else {
+                self.poll();
+            }
+        }
+    }
+
+    fn silent_too_long(&self, r: usize) -> bool {
+        let ahead = || {
+            let newest = (0..self.robots)
+                .filter(|o| *o != r && !self.lost[*o])
+                .filter_map(|o| self.last_tick[o])
+                .max();
+            match (newest, self.last_tick[r]) {
+                (Some(n), Some(t)) => n >= t + 2,
+                (Some(n), None) => n >= 2,
+                (None, _) => false,
+            }
+        };
+        match self.heard_at[r] {
+            None => {
+                self.started.elapsed() > LOST_IF_NEVER_HEARD
+                    && (self.clock == ClockMode::Realtime || ahead())
+            }
+            Some(t) => match self.clock {
+                ClockMode::Realtime => t.elapsed() > LOST_AFTER_REALTIME,
+                ClockMode::Lockstep => t.elapsed() > LOST_AFTER_LOCKSTEP && ahead(),
+            },
+        }
+    }
+
     pub(super) fn on_report(&mut self, report: AgentReport) {
         let r = report.robot as usize;
         if r < self.robots {
+            self.note_alive(&report);
             self.resend_lost_command(&report);
         }
         tracing::trace!(
@@ -188,6 +310,7 @@ impl Shell {
                 self.mark_idle(&report);
                 let t0 = Instant::now();
                 self.tick = self.tick.max(report.header.tick);
+                self.beat.tick.store(self.tick, Ordering::Relaxed);
                 self.planner.on_report(&report);
                 self.poll();
                 self.tick_ns.push(t0.elapsed().as_nanos() as u64);
@@ -238,7 +361,15 @@ impl Shell {
                 self.poll();
                 continue;
             }
-            let Some(complete) = self.last_tick.iter().copied().min().flatten() else {
+            // Lost robots are not waited for (and their reports were dropped),
+            // nor, by a late coordinator, robots not heard yet.
+            let (lost, late, heard) = (&self.lost, self.late, &self.heard_at);
+            let Some(complete) = (0..self.robots)
+                .filter(|r| !(lost[*r] || (late && heard[*r].is_none())))
+                .map(|r| self.last_tick[r])
+                .min()
+                .flatten()
+            else {
                 return;
             };
             let Some(next) = self
@@ -254,6 +385,7 @@ impl Shell {
             }
             let t0 = Instant::now();
             self.tick = next;
+            self.beat.tick.store(next, Ordering::Relaxed);
             for r in 0..self.robots {
                 while self.pending[r]
                     .front()

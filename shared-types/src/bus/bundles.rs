@@ -129,7 +129,12 @@ impl<S: Service> CommandPorts<S> {
         };
         for r in 0..robots {
             let id = RobotId(r as u8);
-            ports.actions.push(bus.publisher(Topic::Action(id))?);
+            // Never blocks: a dead agent's full buffer (its port stays until
+            // a dead-node cleanup) must not stall the heartbeats and commands
+            // of the whole team; a lost command is re-sent by the planner.
+            ports
+                .actions
+                .push(bus.publisher_nonblocking(Topic::Action(id))?);
             ports.wake_robots.push(bus.waker(Topic::WakeRobot(id))?);
         }
         Ok(ports)

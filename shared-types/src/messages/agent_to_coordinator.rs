@@ -66,6 +66,10 @@ pub mod report_flags {
     pub const HOLDINGS: u8 = 1 << 3;
     /// Periodic heartbeat, nothing changed.
     pub const HEARTBEAT: u8 = 1 << 4;
+    /// The first report of a full state: every known sighting follows (in
+    /// this and the next reports), sent on a coordinator's `RESYNC` and
+    /// periodically in realtime.
+    pub const FULL: u8 = 1 << 5;
 }
 
 /// A robot's status, pose, holdings and new sightings.

@@ -6,10 +6,30 @@ use crate::validate::{self, Limits, Validate, WireError};
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
+/// Flags of an [`ActionCommand`] (`/v2`: the first padding byte of `/v1`).
+pub mod command_flags {
+    /// No action: the coordinator is alive (sent to every robot every
+    /// [`HEARTBEAT_PERIOD_MS`]). `command_seq` is the newest number the
+    /// coordinator sent this robot; the action fields are a `wait` and are
+    /// never executed.
+    pub const HEARTBEAT: u8 = 1 << 0;
+    /// With [`HEARTBEAT`]: send your full known state (every sighting, room,
+    /// holdings, status) in the next reports, the first flagged
+    /// `report_flags::FULL`. A coordinator that started late or restarted
+    /// asks until it sees that flag.
+    pub const RESYNC: u8 = 1 << 1;
+    /// Period of coordinator heartbeats, milliseconds.
+    pub const HEARTBEAT_PERIOD_MS: u64 = 200;
+    /// A realtime agent that saw a heartbeat and none for this long holds
+    /// its robot still until the next one, milliseconds.
+    pub const COORDINATOR_TIMEOUT_MS: u64 = 1000;
+}
+
 /// A validated high-level action for one robot. A higher `command_seq`
 /// pre-empts whatever the robot is doing; equal or lower ones are stale.
+/// With [`command_flags::HEARTBEAT`] it carries no action at all.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("elhplan::ActionCommand/v1")]
+#[type_name("elhplan::ActionCommand/v2")]
 #[repr(C)]
 pub struct ActionCommand {
     /// Common header; `tick` is the coordinator's view of the sim tick.
@@ -28,8 +48,11 @@ pub struct ActionCommand {
     pub command_seq: u32,
     /// Room where the coordinator last saw the target, or `u8::MAX`.
     pub hint_room: u8,
+    /// [`command_flags`]: 0 for an action; `HEARTBEAT` (and `RESYNC`) for a
+    /// coordinator heartbeat.
+    pub flags: u8,
     /// Padding, zero.
-    pub _pad: [u8; 3],
+    pub _pad: [u8; 2],
     /// Last known target position x (the robot may never have seen it itself).
     pub hint_x: f32,
     /// Last known target position y.
@@ -55,10 +78,32 @@ impl ActionCommand {
             chain_iteration,
             command_seq,
             hint_room: u8::MAX,
-            _pad: [0; 3],
+            flags: 0,
+            _pad: [0; 2],
             hint_x: 0.0,
             hint_y: 0.0,
         }
+    }
+
+    /// A coordinator heartbeat for `robot` (no action; see
+    /// [`command_flags::HEARTBEAT`]), asking for a full state if `resync`.
+    pub fn heartbeat(header: Header, robot: u8, command_seq: u32, resync: bool) -> Self {
+        let mut c = ActionCommand::new(header, robot, command_seq, 0, &Action::Wait);
+        c.flags = command_flags::HEARTBEAT;
+        if resync {
+            c.flags |= command_flags::RESYNC;
+        }
+        c
+    }
+
+    /// Whether this is a heartbeat (no action to execute).
+    pub fn is_heartbeat(&self) -> bool {
+        self.flags & command_flags::HEARTBEAT != 0
+    }
+
+    /// Whether this heartbeat asks for the robot's full state.
+    pub fn wants_resync(&self) -> bool {
+        self.is_heartbeat() && self.flags & command_flags::RESYNC != 0
     }
 
     /// Adds where the coordinator believes the target is.

@@ -1,0 +1,87 @@
+//! Robots that fall silent, come back, or were already at work when this
+//! planner started: a lost robot's claims (its chain and current action) are
+//! released so teammates take its work; a robot that speaks again gets a
+//! fresh chain; a robot met mid-episode keeps its command numbering.
+
+use super::{Phase, Planner};
+use shared_types::{ActionStatus, AgentReport, RobotId};
+
+impl Planner {
+    /// The shell declared `robot` lost: cancel its call, drop its chain and
+    /// current action (the claims teammates' planning respects), and plan
+    /// for it no more until it reports again. Idempotent.
+    pub fn robot_lost(&mut self, robot: RobotId) {
+        let r = robot.index();
+        if r >= self.slots.len() || self.slots[r].phase == Phase::Lost {
+            return;
+        }
+        self.cancel_for(robot);
+        self.chains[r] = None;
+        self.state.robots[r].doing = None;
+        let slot = &mut self.slots[r];
+        slot.phase = Phase::Lost;
+        slot.version += 1;
+        slot.handled = None;
+        slot.attempts = 0;
+        slot.last_proactive = None;
+        slot.known = None;
+        self.metrics.robots_lost += 1;
+        self.dirty = true;
+    }
+
+    /// `robot` speaks again after it was lost, or its agent restarted: it
+    /// needs a fresh chain. Its command numbering goes on from the newest
+    /// number sent (an agent takes any higher number), so a copy of an older
+    /// command can never pre-empt the new one.
+    /// `reported_seq`: the command number its report names (a robot met
+    /// first while lost, by a restarted coordinator, may be far ahead).
+    pub fn robot_rejoined(&mut self, robot: RobotId, reported_seq: u32) {
+        let r = robot.index();
+        if r >= self.slots.len() {
+            return;
+        }
+        self.slots[r].seq = self.slots[r].seq.max(reported_seq);
+        self.cancel_for(robot);
+        self.chains[r] = None;
+        self.state.robots[r].doing = None;
+        let slot = &mut self.slots[r];
+        slot.phase = Phase::Ready;
+        slot.version += 1;
+        slot.handled = None;
+        slot.attempts = 0;
+        slot.last_proactive = None;
+        slot.known = None;
+        self.metrics.robots_rejoined += 1;
+        self.dirty = true;
+    }
+
+    /// Whether `robot` is lost.
+    pub fn is_lost(&self, robot: RobotId) -> bool {
+        self.slots
+            .get(robot.index())
+            .is_some_and(|s| s.phase == Phase::Lost)
+    }
+
+    /// The first report of a robot already at work (a late or restarted
+    /// coordinator): adopt its command number and plan afresh for it. A
+    /// robot still at command 0 starts as usual. `true` if adopted.
+    pub(super) fn adopt(&mut self, report: &AgentReport) -> bool {
+        let r = report.robot as usize;
+        let Some(slot) = self.slots.get_mut(r) else {
+            return false;
+        };
+        if slot.phase != Phase::Starting || report.command_seq <= slot.seq {
+            return false;
+        }
+        slot.seq = report.command_seq;
+        slot.phase = Phase::Ready;
+        slot.handled = report.status().ok().map(|s| (slot.seq, s));
+        if slot.handled.is_none() {
+            slot.handled = Some((slot.seq, ActionStatus::Idle));
+        }
+        self.state.robots[r].doing = None;
+        self.metrics.robots_adopted += 1;
+        self.dirty = true;
+        true
+    }
+}

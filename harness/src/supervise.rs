@@ -1,0 +1,160 @@
+//! Restart policies for the processes `elhplan run` starts (the agents, and
+//! the coordinator task): what happens when one ends before the episode
+//! does. The simulator is never restarted: its world is the episode.
+
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// When a process that ended is started again (systemd's `Restart=` words).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Never: a dead agent's robot is held still and its teammates take its
+    /// work; a dead coordinator ends the episode.
+    Never,
+    /// When it exited unsuccessfully (a crash, a signal, a non-zero code).
+    #[default]
+    OnFailure,
+    /// Whenever it ends before the episode does, even with exit code 0.
+    Always,
+}
+
+/// A restart policy with its limits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Supervision {
+    /// When to restart.
+    pub policy: RestartPolicy,
+    /// Restarts per process and episode; then it stays down.
+    pub max_restarts: u32,
+    /// Wait before the first restart; doubled for each further one, at
+    /// most [`MAX_BACKOFF`].
+    pub backoff: Duration,
+}
+
+/// The longest wait between restarts.
+pub const MAX_BACKOFF: Duration = Duration::from_secs(5);
+
+impl Default for Supervision {
+    /// `on-failure`, 3 restarts, 200 ms backoff: nothing changes while
+    /// nothing fails, and a crashing agent is back within a second.
+    fn default() -> Self {
+        Supervision {
+            policy: RestartPolicy::OnFailure,
+            max_restarts: 3,
+            backoff: Duration::from_millis(200),
+        }
+    }
+}
+
+impl Supervision {
+    /// How long to wait before restarting a process that ended (`success`:
+    /// its exit status) after `restarts` earlier restarts; `None`: it stays
+    /// down.
+    pub fn restart_after(&self, success: bool, restarts: u32) -> Option<Duration> {
+        let wanted = match self.policy {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => !success,
+            RestartPolicy::Always => true,
+        };
+        (wanted && restarts < self.max_restarts).then(|| {
+            let factor = 1u32 << restarts.min(16);
+            self.backoff.saturating_mul(factor).min(MAX_BACKOFF)
+        })
+    }
+}
+
+/// Whether a coordinator that ended with `e` may be started again: not when
+/// it was asked to stop, nor when its setup (brief, planner, reasoner) is
+/// what failed, which a restart would only repeat.
+pub(crate) fn restartable(e: &coordinator::runtime::RuntimeError) -> bool {
+    use coordinator::runtime::RuntimeError as E;
+    matches!(e, E::Silence(_) | E::BusThread(_) | E::Bus(_))
+}
+
+/// Applies the restart policy to agents that ended: restarts them after
+/// their backoff, or leaves them down (their teammates cover); the episode
+/// fails only when no agent is left.
+pub(crate) struct Supervisor {
+    policy: Supervision,
+    robots: u8,
+    /// Agents waiting for their restart, and when it is due.
+    due: Vec<(std::time::Instant, String)>,
+    /// Agents that stay down.
+    down: Vec<String>,
+}
+
+impl Supervisor {
+    pub(crate) fn new(policy: Supervision, robots: u8) -> Supervisor {
+        Supervisor {
+            policy,
+            robots,
+            due: Vec::new(),
+            down: Vec::new(),
+        }
+    }
+
+    /// Restarts or retires agents that ended; `Err` when none is left.
+    pub(crate) async fn tend(
+        &mut self,
+        children: &mut crate::launch::Children,
+        dir: &std::path::Path,
+        restarts: &mut std::collections::BTreeMap<String, u32>,
+    ) -> anyhow::Result<()> {
+        while let Some((name, status)) = children.take_exited("sim") {
+            let n = restarts.get(&name).copied().unwrap_or(0);
+            let msg = crate::launch::describe_exit(dir, &name, status);
+            match self.policy.restart_after(status.success(), n) {
+                Some(delay) => {
+                    tracing::warn!("{msg}; restarting it in {delay:?}");
+                    self.due.push((std::time::Instant::now() + delay, name));
+                }
+                None => {
+                    self.down.push(name);
+                    if self.down.len() >= self.robots as usize {
+                        anyhow::bail!("{msg} (no agent left)");
+                    }
+                    tracing::warn!("{msg}; it stays down, its teammates take its work");
+                }
+            }
+        }
+        let now = std::time::Instant::now();
+        let (ready, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.due)
+            .into_iter()
+            .partition(|(at, _)| *at <= now);
+        self.due = later;
+        for (_, name) in ready {
+            children.respawn(&name).await?;
+            *restarts.entry(name).or_default() += 1;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn policies_and_backoff() {
+        let s = Supervision::default();
+        assert_eq!(s.restart_after(true, 0), None, "a clean exit stays down");
+        assert_eq!(s.restart_after(false, 0), Some(Duration::from_millis(200)));
+        assert_eq!(s.restart_after(false, 2), Some(Duration::from_millis(800)));
+        assert_eq!(s.restart_after(false, 3), None, "limit reached");
+        let never = Supervision {
+            policy: RestartPolicy::Never,
+            ..s
+        };
+        assert_eq!(never.restart_after(false, 0), None);
+        let always = Supervision {
+            policy: RestartPolicy::Always,
+            max_restarts: 40,
+            ..s
+        };
+        assert_eq!(
+            always.restart_after(true, 0),
+            Some(Duration::from_millis(200))
+        );
+        assert_eq!(always.restart_after(false, 30), Some(MAX_BACKOFF));
+    }
+}

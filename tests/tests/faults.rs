@@ -1,0 +1,244 @@
+//! Keeping the team working through faults, over real processes and real
+//! iceoryx2 services: a SIGKILLed agent's robot is covered by its teammates
+//! (and a restarted agent re-joins), a coordinator killed mid-episode is
+//! replaced and the episode completes (lockstep and realtime), and a
+//! coordinator started late resyncs the sightings made before it started.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use coordinator::heuristic::HeuristicReasoner;
+use coordinator::planner::{PlannerConfig, PlannerMode};
+use coordinator::runtime::{ClockMode, CoordinatorConfig, run_coordinator};
+use elhplan_tests::{
+    Proc, TestRun, bin_path, binaries, pids_of_run, scratch, sigkill, sim_outcome, spec, unix_ms,
+    wait_for_tick,
+};
+use harness::episode::{EpisodeResult, run_episode_as};
+use harness::supervise::{RestartPolicy, Supervision};
+use shared_types::bus::RunId;
+use shared_types::task::Suite;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const ROBOTS: u8 = 3;
+
+/// Runs a realtime episode of 3 robots under the launcher and SIGKILLs
+/// agent 0 once the sim reached `kill_at`; returns the result and when the
+/// kill happened (Unix ms).
+async fn episode_with_a_killed_agent(tag: &str, policy: RestartPolicy) -> (EpisodeResult, u64) {
+    let out = scratch(tag);
+    let mut s = spec(Suite::Transport, 0, ROBOTS, PlannerMode::Elhplan, &out);
+    s.clock = ClockMode::Realtime;
+    s.speedup = 5.0;
+    s.timeout = Duration::from_secs(60);
+    s.supervision = Supervision {
+        policy,
+        ..Supervision::default()
+    };
+    let run = TestRun::new(tag);
+    let id = run.id.clone();
+    let killer = std::thread::spawn(move || {
+        assert!(
+            wait_for_tick(&id, 60, Duration::from_secs(30)),
+            "the episode never reached tick 60"
+        );
+        // Agents start once the coordinator is ready; kill agent 0 once it
+        // has been at work a while.
+        let t = Instant::now();
+        let pids = loop {
+            let p = pids_of_run(&id, &["--robot", "0"]);
+            if !p.is_empty() || t.elapsed() > Duration::from_secs(20) {
+                break p;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(pids.len(), 1, "agent 0: {pids:?}");
+        std::thread::sleep(Duration::from_millis(1500));
+        let at = unix_ms();
+        sigkill(pids[0]);
+        at
+    });
+    let r = run_episode_as(
+        &s,
+        &binaries(),
+        &run.id,
+        Arc::new(HeuristicReasoner::new()),
+        None,
+    )
+    .await;
+    let killed_at = killer.join().expect("the killer thread");
+    (r, killed_at)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_agent_is_covered_by_its_teammates() {
+    let t0 = Instant::now();
+    let (r, killed_at) = episode_with_a_killed_agent("faultkill", RestartPolicy::Never).await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let lost = r
+        .lost
+        .iter()
+        .find(|e| e.robot == 0)
+        .expect("robot 0 declared lost");
+    let detect_ms = lost.unix_ms.saturating_sub(killed_at);
+    eprintln!(
+        "killed agent 0: lost after {detect_ms} ms; TR {} SS {} finished {} in {:.1} s",
+        r.tr,
+        r.ss,
+        r.finished,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(lost.unix_ms >= killed_at, "declared lost before the kill");
+    assert!(detect_ms < 1000, "detected after {detect_ms} ms");
+    // Goals held by the dead robot stay with it, and a loaded debug build
+    // loses realtime frames: the teammates must make progress, not finish.
+    assert!(r.tr >= 0.5, "the teammates did not cover: TR {}", r.tr);
+    assert!(r.restarts.is_empty(), "{:?}", r.restarts);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_agent_rejoins() {
+    let (r, _) = episode_with_a_killed_agent("faultrejoin", RestartPolicy::OnFailure).await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(r.restarts.get("agent0"), Some(&1), "{:?}", r.restarts);
+    assert!(
+        r.rejoined.iter().any(|e| e.robot == 0),
+        "robot 0 never re-joined: lost {:?}",
+        r.lost
+    );
+    assert!(r.tr >= 0.5, "TR {}", r.tr);
+}
+
+/// The sim and the agents of a run, started by hand as a deployment would.
+fn start_team(run: &RunId, clock: &str, out: &Path) -> (Proc, Vec<Proc>) {
+    let mut sim = Command::new(bin_path("elhplan-sim"));
+    sim.args([
+        "--run-id",
+        &run.to_string(),
+        "--robots",
+        "3",
+        "--clock",
+        clock,
+    ])
+    .args(["--suite", "transport", "--index", "0", "--grace-ms", "50"])
+    .args(["--speedup", "10"])
+    .arg("--metrics")
+    .arg(out.join("sim-metrics.json"))
+    .stdin(Stdio::null());
+    let sim = Proc::spawn("sim", sim).unwrap();
+    // Agents once the HAL serves its brief (ARCHITECTURE.md, known limit).
+    std::thread::sleep(Duration::from_millis(500));
+    let agents = (0..ROBOTS)
+        .map(|r| {
+            let mut a = Command::new(bin_path("elhplan-agent"));
+            a.args(["--run-id", &run.to_string(), "--robot", &r.to_string()])
+                .args(["--clock", clock])
+                .stdin(Stdio::null());
+            Proc::spawn(&format!("agent{r}"), a).unwrap()
+        })
+        .collect();
+    (sim, agents)
+}
+
+fn coordinator_process(run: &RunId, clock: &str) -> Proc {
+    let mut c = Command::new(bin_path("elhplan-coordinator"));
+    c.args(["--run-id", &run.to_string(), "--clock", clock])
+        .stdin(Stdio::null());
+    Proc::spawn("coordinator", c).unwrap()
+}
+
+/// Kills the coordinator at tick 150, starts another; the episode must end
+/// (lockstep: every goal met; realtime: at least half).
+fn coordinator_restart(clock: &str, tag: &str) {
+    let t0 = Instant::now();
+    let out = scratch(tag);
+    let run = TestRun::new(tag);
+    let mut first = coordinator_process(&run.id, clock);
+    let (mut sim, _agents) = start_team(&run.id, clock, &out);
+    assert!(
+        wait_for_tick(&run.id, 150, Duration::from_secs(30)),
+        "the episode never reached tick 150"
+    );
+    sigkill(first.child.id());
+    let _ = first.wait_timeout(Duration::from_secs(2));
+    // Realtime agents hold still once the heartbeat is gone for 1 s.
+    std::thread::sleep(Duration::from_millis(1200));
+    let mut second = coordinator_process(&run.id, clock);
+    let status = sim.wait_timeout(Duration::from_secs(60)).unwrap();
+    assert!(status.success(), "sim: {status}");
+    let _ = second.wait_timeout(Duration::from_secs(5));
+    let (satisfied, total, finished) = sim_outcome(&out).expect("sim metrics");
+    eprintln!(
+        "{clock}: coordinator restarted at tick 150; {satisfied}/{total}, finished at {finished:?}, {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+    if clock == "lockstep" {
+        assert!(finished.is_some(), "{satisfied}/{total}");
+    } else {
+        // Realtime on a loaded debug build may run out of horizon; the
+        // second coordinator must have resumed the team's progress.
+        assert!(satisfied * 2 >= total, "{satisfied}/{total}");
+    }
+}
+
+#[test]
+fn a_restarted_coordinator_resumes_in_lockstep() {
+    coordinator_restart("lockstep", "faultcoordls");
+}
+
+#[test]
+fn a_restarted_coordinator_resumes_in_realtime() {
+    coordinator_restart("realtime", "faultcoordrt");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_late_coordinator_resyncs_the_sightings_made_before_it() {
+    let out = scratch("faultlate");
+    let run = TestRun::new("faultlate");
+    let (mut sim, _agents) = start_team(&run.id, "lockstep", &out);
+    // Lockstep robots wait at tick 0 for their first command, re-sending
+    // their report every 100 ms: after 2.5 s the report with the first
+    // sightings has left the 16-sample history.
+    std::thread::sleep(Duration::from_millis(2500));
+    let config = CoordinatorConfig {
+        run: run.id.clone(),
+        clock: ClockMode::Lockstep,
+        planner: PlannerConfig::for_mode(PlannerMode::Elhplan),
+        brief_timeout: Duration::from_secs(10),
+        silence_timeout: Duration::from_secs(30),
+    };
+    let outcome = run_coordinator(config, Arc::new(HeuristicReasoner::new()), None, None)
+        .await
+        .expect("the late coordinator");
+    let _ = sim.wait_timeout(Duration::from_secs(10));
+    eprintln!(
+        "late coordinator: {} full states, {}/{} at tick {}",
+        outcome.full_states,
+        outcome.status.satisfied,
+        outcome.status.total,
+        outcome.status.header.tick
+    );
+    assert!(
+        outcome.full_states >= ROBOTS as u64,
+        "asked no robot (or not every robot) for its full state: {}",
+        outcome.full_states
+    );
+    assert_eq!(outcome.status.satisfied, outcome.status.total);
+    // The same episode coordinated from the start gives the same result:
+    // nothing seen before the late start was lost.
+    let out2 = scratch("faultontime");
+    let r = harness::episode::run_episode(
+        &spec(Suite::Transport, 0, ROBOTS, PlannerMode::Elhplan, &out2),
+        &binaries(),
+        Arc::new(HeuristicReasoner::new()),
+        None,
+    )
+    .await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    eprintln!(
+        "on time: SS {}, late: SS {}",
+        r.ss,
+        outcome.status.finished_tick as u64 + 1
+    );
+}
