@@ -69,7 +69,9 @@ fn an_operator_stop_halts_every_robot_and_the_planner_until_resumed() {
     let count_actions = || {
         let mut n = 0;
         for rx in &actions {
-            rx.drain(|_| n += 1).unwrap();
+            // Heartbeats say the coordinator is alive; they carry no action.
+            rx.drain(|c: &ActionCommand| n += usize::from(!c.is_heartbeat()))
+                .unwrap();
         }
         n
     };
