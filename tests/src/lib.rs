@@ -188,9 +188,8 @@ pub fn unix_ms() -> u64 {
         .map_or(0, |d| d.as_millis() as u64)
 }
 
-/// Pids of the processes whose command line has `--run-id <run>` and every
-/// one of `args` (e.g. `["--robot", "0"]` in that order).
-pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {
+/// `(pid, argv)` of every process this user can see, from `/proc`.
+pub fn process_cmdlines() -> Vec<(u32, Vec<String>)> {
     let mut out = Vec::new();
     let Ok(entries) = std::fs::read_dir("/proc") else {
         return out;
@@ -202,20 +201,30 @@ pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {
         let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
             continue;
         };
-        let argv: Vec<String> = raw
+        let argv = raw
             .split(|b| *b == 0)
             .map(|a| String::from_utf8_lossy(a).into_owned())
             .collect();
-        let has = |seq: &[&str]| {
-            argv.windows(seq.len())
-                .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
-        };
-        let id = run.to_string();
-        if has(&["--run-id", id.as_str()]) && (args.is_empty() || has(args)) {
-            out.push(pid);
-        }
+        out.push((pid, argv));
     }
     out
+}
+
+/// Pids of the processes whose command line has `--run-id <run>` and every
+/// one of `args` (e.g. `["--robot", "0"]` in that order).
+pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {
+    let id = run.to_string();
+    process_cmdlines()
+        .into_iter()
+        .filter(|(_, argv)| {
+            let has = |seq: &[&str]| {
+                argv.windows(seq.len())
+                    .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
+            };
+            has(&["--run-id", id.as_str()]) && (args.is_empty() || has(args))
+        })
+        .map(|(pid, _)| pid)
+        .collect()
 }
 
 /// SIGKILL to `pid` (a process this test started, directly or through the

@@ -16,30 +16,15 @@ use std::time::{Duration, Instant};
 /// `(pid, program, run id)` of every process whose command line has a
 /// `--run-id` containing `needle`.
 fn run_processes(needle: &str) -> Vec<(u32, String, String)> {
-    let mut out = Vec::new();
-    let Ok(entries) = std::fs::read_dir("/proc") else {
-        return out;
-    };
-    for e in entries.flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
-            continue;
-        };
-        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = raw
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if let Some(i) = args.iter().position(|a| a == "--run-id")
-            && let Some(id) = args.get(i + 1)
-            && id.contains(needle)
-        {
+    elhplan_tests::process_cmdlines()
+        .into_iter()
+        .filter_map(|(pid, args)| {
+            let i = args.iter().position(|a| a == "--run-id")?;
+            let id = args.get(i + 1).filter(|id| id.contains(needle))?;
             let prog = args[0].rsplit('/').next().unwrap_or_default().to_string();
-            out.push((pid, prog, id.clone()));
-        }
-    }
-    out
+            Some((pid, prog, id.clone()))
+        })
+        .collect()
 }
 
 #[test]

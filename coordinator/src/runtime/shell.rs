@@ -412,6 +412,20 @@ impl Shell {
             self.poll();
         }
         let now = Instant::now();
+        // A call that never answers stalls lockstep without a word (reports
+        // queue unprocessed, so no robot looks idle): say so once, when it
+        // crosses 10 s (the watchdog runs every 250 ms).
+        for (id, (_, asked)) in &self.in_flight {
+            let age = now.duration_since(*asked);
+            if age >= Duration::from_secs(10) && age < Duration::from_millis(10_250) {
+                tracing::warn!(
+                    call = id,
+                    stage = ?self.planner.pending_stage(*id),
+                    tick = self.tick,
+                    "a reasoner call has been in flight for 10 s"
+                );
+            }
+        }
         for r in 0..self.robots {
             // Waiting = the robot says it needs a command, whatever the
             // planner believes; the log line tells which side is stuck.
