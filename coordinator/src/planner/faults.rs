@@ -15,18 +15,8 @@ impl Planner {
         if r >= self.slots.len() || self.slots[r].phase == Phase::Lost {
             return;
         }
-        self.cancel_for(robot);
-        self.chains[r] = None;
-        self.state.robots[r].doing = None;
-        let slot = &mut self.slots[r];
-        slot.phase = Phase::Lost;
-        slot.version += 1;
-        slot.handled = None;
-        slot.attempts = 0;
-        slot.last_proactive = None;
-        slot.known = None;
+        self.forget_robot(robot, Phase::Lost);
         self.metrics.robots_lost += 1;
-        self.dirty = true;
     }
 
     /// `robot` speaks again after it was lost, or its agent restarted: it
@@ -41,17 +31,25 @@ impl Planner {
             return;
         }
         self.slots[r].seq = self.slots[r].seq.max(reported_seq);
+        self.forget_robot(robot, Phase::Ready);
+        self.metrics.robots_rejoined += 1;
+    }
+
+    /// Drops everything planned for `robot` (its call, chain, current
+    /// action and slot history) and puts its slot in `phase`; the command
+    /// numbering stays. `robot` must be in the team.
+    fn forget_robot(&mut self, robot: RobotId, phase: Phase) {
+        let r = robot.index();
         self.cancel_for(robot);
         self.chains[r] = None;
         self.state.robots[r].doing = None;
         let slot = &mut self.slots[r];
-        slot.phase = Phase::Ready;
+        slot.phase = phase;
         slot.version += 1;
         slot.handled = None;
         slot.attempts = 0;
         slot.last_proactive = None;
         slot.known = None;
-        self.metrics.robots_rejoined += 1;
         self.dirty = true;
     }
 
