@@ -344,18 +344,16 @@ fn fuzz<T: Promise + Default>(cases: u64, seed: u64) -> Tally {
             if let Err(why) = msg.accessors_hold() {
                 fail(why);
             }
-            match serde_json::to_value(&msg) {
-                Ok(v) => {
-                    if let Err(why) = no_nulls(&v, &mut String::new()) {
-                        fail(why);
-                    }
-                }
+            let json = match serde_json::to_value(&msg) {
+                Ok(v) => v,
                 Err(e) => fail(format!("does not serialise: {e}")),
+            };
+            if let Err(why) = no_nulls(&json, &mut String::new()) {
+                fail(why);
             }
             match postcard::to_slice(&msg, &mut again) {
                 Ok(re) => match postcard::from_bytes::<T>(re) {
-                    Ok(back)
-                        if serde_json::to_value(&back).ok() == serde_json::to_value(&msg).ok() => {}
+                    Ok(back) if serde_json::to_value(&back).ok().as_ref() == Some(&json) => {}
                     Ok(_) => fail("re-encodes to a different message".into()),
                     Err(e) => fail(format!("its own encoding does not decode: {e}")),
                 },

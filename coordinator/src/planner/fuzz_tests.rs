@@ -26,8 +26,7 @@ fn corpus() -> Vec<(ReasonerRequest, String)> {
     for mode in PlannerMode::ALL {
         run_with(transport_world(2), mode, 4000, &|req| {
             let a = h.answer_now(req);
-            let text =
-                crate::prompt::answer_json(req.kind.stage(), &a.proposals, &a.reason).to_string();
+            let text = answer_text(req, &a);
             let mut s = seen.borrow_mut();
             if s.len() < 400 {
                 s.push((req.clone(), text));
@@ -36,6 +35,12 @@ fn corpus() -> Vec<(ReasonerRequest, String)> {
         });
     }
     seen.into_inner()
+}
+
+/// An answer as the JSON text an LLM would send (the synthetic reasoner's
+/// rendering of it).
+fn answer_text(req: &ReasonerRequest, a: &ReasonerAnswer) -> String {
+    crate::prompt::answer_json(req.kind.stage(), &a.proposals, &a.reason).to_string()
 }
 
 const VERBS: [&str; 8] = [
@@ -234,10 +239,7 @@ fn fuzz_episodes(n: u64) {
         let rng = RefCell::new(fastrand::Rng::with_seed(fuzz_seed() ^ e));
         let out = run_with(transport_world(2), mode, 4000, &|req| {
             let clean = h.answer_now(req);
-            let text =
-                crate::prompt::answer_json(req.kind.stage(), &clean.proposals, &clean.reason)
-                    .to_string();
-            let text = garble(&mut rng.borrow_mut(), &text);
+            let text = garble(&mut rng.borrow_mut(), &answer_text(req, &clean));
             let proposals = extract_json(&text)
                 .ok()
                 .and_then(|v| codec.decode(req, &v).ok())
