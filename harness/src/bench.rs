@@ -32,6 +32,15 @@ pub struct BenchPlan {
     pub clock: ClockMode,
     /// Wall limit per episode.
     pub timeout: Duration,
+    /// Realtime speed-up factor.
+    pub speedup: f32,
+    /// Restart policy for agents and the coordinator (process runner).
+    pub supervision: crate::supervise::Supervision,
+    /// More flags for the sim.
+    pub extra_sim_args: Vec<String>,
+    /// Faults injected in every episode; each episode then also runs
+    /// without them (the baseline its losses are measured against).
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 impl BenchPlan {
@@ -58,23 +67,32 @@ impl BenchPlan {
                 for (ti, task) in self.tasks.iter().enumerate() {
                     for trial in 0..self.trials {
                         let seed = (trial > 0).then(|| 1_000_003 * trial as u64 + 7919 * ti as u64);
-                        let dir = self
-                            .out
-                            .join("episodes")
-                            .join(format!("{}-{}-r{robots}-t{trial}", mode, labels[ti]));
-                        v.push(EpisodeSpec {
-                            task: task.clone(),
-                            robots,
-                            seed,
-                            trial,
-                            planner: PlannerConfig::for_mode(mode),
-                            clock: self.clock,
-                            out_dir: dir,
-                            timeout: self.timeout,
-                            speedup: 1.0,
-                            extra_sim_args: Vec::new(),
-                            supervision: Default::default(),
-                        });
+                        let name = format!("{}-{}-r{robots}-t{trial}", mode, labels[ti]);
+                        let variants: &[(&str, bool)] = if self.faults.is_empty() {
+                            &[("", false)]
+                        } else {
+                            &[("-nofault", false), ("-fault", true)]
+                        };
+                        for (suffix, faulted) in variants {
+                            v.push(EpisodeSpec {
+                                task: task.clone(),
+                                robots,
+                                seed,
+                                trial,
+                                planner: PlannerConfig::for_mode(mode),
+                                clock: self.clock,
+                                out_dir: self.out.join("episodes").join(format!("{name}{suffix}")),
+                                timeout: self.timeout,
+                                speedup: self.speedup,
+                                extra_sim_args: self.extra_sim_args.clone(),
+                                supervision: self.supervision,
+                                faults: if *faulted {
+                                    self.faults.clone()
+                                } else {
+                                    Vec::new()
+                                },
+                            });
+                        }
                     }
                 }
             }
@@ -192,10 +210,13 @@ pub const COLUMNS: [(&str, &str); 6] = [
 pub fn summarize(results: &[EpisodeResult]) -> Vec<SummaryRow> {
     let mut groups: BTreeMap<(String, u8), Vec<&EpisodeResult>> = BTreeMap::new();
     for r in results {
-        groups
-            .entry((r.planner.clone(), r.robots))
-            .or_default()
-            .push(r);
+        // Faulted episodes are their own rows (their losses: `fault_table`).
+        let planner = if r.faults.is_empty() {
+            r.planner.clone()
+        } else {
+            format!("{} (faulted)", r.planner)
+        };
+        groups.entry((planner, r.robots)).or_default().push(r);
     }
     groups
         .into_iter()
@@ -395,6 +416,10 @@ mod tests {
             out: PathBuf::from("/tmp/x"),
             clock: ClockMode::Lockstep,
             timeout: Duration::from_secs(1),
+            speedup: 1.0,
+            supervision: Default::default(),
+            extra_sim_args: Vec::new(),
+            faults: Vec::new(),
         };
         let eps = plan.episodes();
         assert_eq!(eps.len(), 8);
@@ -419,6 +444,10 @@ mod tests {
             out: PathBuf::from("/tmp/x"),
             clock: ClockMode::Lockstep,
             timeout: Duration::from_secs(1),
+            speedup: 1.0,
+            supervision: Default::default(),
+            extra_sim_args: Vec::new(),
+            faults: Vec::new(),
         };
         let dirs: std::collections::BTreeSet<_> =
             plan.episodes().iter().map(|e| e.out_dir.clone()).collect();

@@ -86,6 +86,8 @@ pub struct EpisodeSpec {
     /// What happens to an agent (or the coordinator) that ends before the
     /// episode does (process runner only).
     pub supervision: crate::supervise::Supervision,
+    /// Faults to inject (process runner only; see [`crate::faults`]).
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 /// Token totals of an episode.
@@ -219,6 +221,9 @@ pub struct EpisodeResult {
     /// Restarts by process (`agent0`, `coordinator`; left out while none).
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub restarts: std::collections::BTreeMap<String, u32>,
+    /// Faults injected and what each cost (left out while none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::faults::FaultRecord>,
 }
 
 impl EpisodeResult {
@@ -328,6 +333,7 @@ impl EpisodeResult {
             lost: o.lost.clone(),
             rejoined: o.rejoined.clone(),
             restarts: Default::default(),
+            faults: Vec::new(),
         }
     }
 }
@@ -381,6 +387,11 @@ impl Runner {
     ) -> EpisodeResult {
         match self {
             Runner::Processes(bins) => run_episode_as(spec, bins, &run, reasoner, progress).await,
+            Runner::InProcess if !spec.faults.is_empty() => EpisodeResult::failed(
+                spec,
+                &reasoner.name(),
+                "faults need the process runner (they kill, pause and restart processes)".into(),
+            ),
             Runner::InProcess => {
                 crate::inproc::run_episode_inproc(spec, &run, reasoner, progress).await
             }
@@ -419,11 +430,20 @@ pub async fn run_episode_as(
         let spec = spec.clone();
         tokio::task::spawn_blocking(move || crate::prepare::check_spec(&spec)).await
     };
-    match checked {
-        Ok(Ok(_)) => {}
+    let (task, _) = match checked {
+        Ok(Ok(t)) => t,
         Ok(Err(e)) => return EpisodeResult::failed(spec, &name, e.to_string()),
         Err(e) => return EpisodeResult::failed(spec, &name, format!("checking the task: {e}")),
+    };
+    if let Err(e) = crate::faults::check_faults(&spec.faults, spec.robots) {
+        return EpisodeResult::failed(spec, &name, e.to_string());
     }
+    let (mut faults, reasoner) = crate::faults::FaultState::new(
+        &spec.faults,
+        fault_seed(spec, task.house.seed),
+        task.horizon,
+        reasoner,
+    );
     let mut children = Children::default();
     let mut restarts = std::collections::BTreeMap::new();
     let result = run_inner(
@@ -434,8 +454,11 @@ pub async fn run_episode_as(
         &run,
         &mut children,
         &mut restarts,
+        &mut faults,
     )
     .await;
+    // A paused agent is continued first, so it can stop as the others do.
+    faults.resume_due(&mut children, true);
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
     // the run's files go; agents write their counters on the way out.
     children.stop_all(Duration::from_secs(2)).await;
@@ -449,17 +472,29 @@ pub async fn run_episode_as(
     bus::remove_run_files(&run);
     let mut r = match result {
         Ok(outcome) => {
+            faults.finish(&outcome.lost, &outcome.rejoined);
             let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
             r.check_against_hal(&spec.out_dir, spec.robots);
             r
         }
-        Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
+        Err(e) => {
+            faults.finish(&[], &[]);
+            EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}"))
+        }
     };
     r.run_id = run.to_string();
     r.restarts = restarts;
+    r.faults = faults.records;
     r
 }
 
+/// The seed random fault ticks are drawn from: the house seed and the
+/// trial, so the same episode gets the same faults and trials differ.
+fn fault_seed(spec: &EpisodeSpec, house_seed: u64) -> u64 {
+    house_seed ^ (u64::from(spec.trial) << 32) ^ u64::from(spec.robots)
+}
+
+#[allow(clippy::too_many_arguments)]
 async fn run_inner(
     spec: &EpisodeSpec,
     bins: &Binaries,
@@ -468,6 +503,7 @@ async fn run_inner(
     run: &RunId,
     children: &mut Children,
     restarts: &mut std::collections::BTreeMap<String, u32>,
+    faults: &mut crate::faults::FaultState,
 ) -> anyhow::Result<EpisodeOutcome> {
     crate::prepare::check_writable(&spec.out_dir)?;
     // A metrics file left by an earlier episode in the same directory must
@@ -562,6 +598,7 @@ async fn run_inner(
             .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))
             .await?;
     }
+    faults.arm(run);
     let deadline = tokio::time::sleep(spec.timeout);
     tokio::pin!(deadline);
     // iceoryx2 creates some files group/world writable; tighten this run's
@@ -583,23 +620,35 @@ async fn run_inner(
                 {
                     anyhow::bail!("{}", crate::launch::describe_exit(&spec.out_dir, "sim", status));
                 }
+                faults.resume_due(children, false);
                 supervisor.tend(children, &spec.out_dir, restarts).await?;
+                None
+            }
+            (i, tick) = faults.next_due() => {
+                if let crate::faults::Action::AbortCoordinator = faults.fire(i, tick, children) {
+                    coordinator.abort();
+                }
                 None
             }
         };
         let Some(ended) = ended else { continue };
         let e = match ended {
             Ok(Ok(outcome)) => break outcome,
-            Ok(Err(e)) => e,
+            Ok(Err(e)) if crate::supervise::restartable(&e) => e.to_string(),
+            Ok(Err(e)) => return Err(e.into()),
+            Err(j) if j.is_cancelled() && faults.coordinator_killed => {
+                faults.coordinator_killed = false;
+                "killed by an injected fault".to_string()
+            }
             Err(e) => anyhow::bail!("coordinator task: {e}"),
         };
         // The coordinator failed: restart it if the policy says so.
         let n = restarts.get("coordinator").copied().unwrap_or(0);
-        let Some(delay) = crate::supervise::restartable(&e)
-            .then(|| spec.supervision.restart_after(false, n))
-            .flatten()
-        else {
-            return Err(e.into());
+        let Some(delay) = spec.supervision.restart_after(false, n) else {
+            anyhow::bail!(
+                "coordinator failed ({e}); the restart policy ({:?}, {n} restarts so far) keeps it down",
+                spec.supervision.policy
+            );
         };
         tracing::warn!("coordinator failed ({e}); restarting it in {delay:?}");
         tokio::time::sleep(delay).await;

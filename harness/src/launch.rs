@@ -296,6 +296,21 @@ impl Children {
             .collect()
     }
 
+    /// Sends `signal` to the child `name` if it is still running (fault
+    /// injection); its pid, or `None` when there is no such live child.
+    #[allow(unsafe_code)]
+    pub fn signal(&mut self, name: &str, signal: i32) -> Option<u32> {
+        let (_, child) = self.procs.iter_mut().find(|(n, _)| n == name)?;
+        if !matches!(child.try_wait(), Ok(None)) {
+            return None;
+        }
+        let pid = i32::try_from(child.id()).ok()?;
+        // SAFETY: kill(2) on a child we own and have not reaped; no memory
+        // is touched.
+        let rc = unsafe { libc::kill(pid, signal) };
+        (rc == 0).then_some(child.id())
+    }
+
     /// The first child that has exited, with its status.
     pub fn first_exited(&mut self) -> Option<(String, ExitStatus)> {
         for (name, child) in &mut self.procs {

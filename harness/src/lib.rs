@@ -7,6 +7,8 @@
 
 pub mod bench;
 pub mod episode;
+pub mod fault_table;
+pub mod faults;
 pub mod figures;
 mod hal_check;
 pub mod inproc;

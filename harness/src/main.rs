@@ -107,6 +107,18 @@ struct RunArgs {
     /// the deployment shape) or `in-process` (threads, as benchmarks run).
     #[arg(long, value_enum, default_value_t = RunnerArg::Process)]
     runner: RunnerArg,
+    #[command(flatten)]
+    supervision: SupervisionArgs,
+    /// Inject a fault (repeatable; process runner): `kill-agent:0@200`,
+    /// `stop-agent:1@random+2s`, `restart-coordinator@400`,
+    /// `llm-outage@300+10s`. The run exits 0 when the episode still completes.
+    #[arg(long)]
+    fault: Vec<harness::faults::Fault>,
+}
+
+/// Restart policy and stall timeout, shared by `run` and `bench`.
+#[derive(Args, Clone, Debug)]
+pub(crate) struct SupervisionArgs {
     /// When an agent (or the coordinator) that ended before the episode is
     /// started again: never (its teammates take its robot's work),
     /// on-failure (crashed, killed, non-zero exit) or always.
@@ -119,9 +131,27 @@ struct RunArgs {
     #[arg(long, default_value_t = 200)]
     restart_backoff_ms: u64,
     /// Lockstep: seconds the sim waits for a silent robot before it holds it
-    /// still and steps without it (the sim's default: 10).
+    /// still and steps without it (the sim's default: 2).
     #[arg(long)]
     stall_timeout_s: Option<f64>,
+}
+
+impl SupervisionArgs {
+    /// The launcher's policy.
+    pub(crate) fn supervision(&self) -> Supervision {
+        Supervision {
+            policy: self.restart,
+            max_restarts: self.max_restarts,
+            backoff: Duration::from_millis(self.restart_backoff_ms),
+        }
+    }
+
+    /// Flags for the sim.
+    pub(crate) fn sim_args(&self) -> Vec<String> {
+        self.stall_timeout_s
+            .map(|s| vec!["--stall-timeout-s".to_string(), s.to_string()])
+            .unwrap_or_default()
+    }
 }
 
 /// How an episode's components run (see [`harness::episode::Runner`]).
@@ -181,16 +211,18 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),
         speedup: args.speedup,
-        extra_sim_args: args
-            .stall_timeout_s
-            .map(|s| vec!["--stall-timeout-s".to_string(), s.to_string()])
-            .unwrap_or_default(),
-        supervision: Supervision {
-            policy: args.restart,
-            max_restarts: args.max_restarts,
-            backoff: Duration::from_millis(args.restart_backoff_ms),
-        },
+        extra_sim_args: args.supervision.sim_args(),
+        supervision: args.supervision.supervision(),
+        faults: args.fault.clone(),
     };
+    harness::faults::check_faults(&spec.faults, spec.robots)
+        .map_err(|e| BadInput(e.to_string()))?;
+    if !spec.faults.is_empty() && args.runner == RunnerArg::InProcess {
+        return Err(BadInput(
+            "--fault needs --runner process (faults kill, pause and restart processes)".into(),
+        )
+        .into());
+    }
     let reasoner = args.reasoner.make_reasoner()?;
     let runner = args.runner.runner()?;
     // Another live run writing here would mix results: refused.

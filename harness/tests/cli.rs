@@ -38,6 +38,36 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
         (&["bench", "--tasks", "5-2"][..], "--tasks"),
         (&["run", "--clock", "wallclock"][..], "--clock"),
         (&["run", "--suite", "kitchen"][..], "--suite"),
+        (
+            &["run", "--fault", "explode@10"][..],
+            "unknown fault `explode`",
+        ),
+        (&["run", "--fault", "kill-agent:0"][..], "--fault"),
+        (
+            &["run", "--fault", "kill-agent:5@10"][..],
+            "robot 5 is not in the team of 2",
+        ),
+        (
+            &[
+                "run",
+                "--fault",
+                "kill-agent:0@10",
+                "--runner",
+                "in-process",
+            ][..],
+            "--runner process",
+        ),
+        (&["bench", "--faults", "stop-agent:1@10+x"][..], "--fault"),
+        (
+            &[
+                "bench",
+                "--faults",
+                "kill-agent:0@10",
+                "--runner",
+                "in-process",
+            ][..],
+            "--runner process",
+        ),
     ] {
         let t0 = Instant::now();
         let (code, text) = elhplan(args);

@@ -43,8 +43,10 @@ struct Args {
     /// Realtime speed-up factor (finite, above 0).
     #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
     speedup: f32,
-    /// Seconds a silent robot is waited for in lockstep.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds a robot that sends nothing (not even a keepalive, which live
+    /// agents send every 100 ms) is waited for in lockstep before the tick
+    /// steps without it.
+    #[arg(long, default_value_t = sim::server::DEFAULT_STALL_TIMEOUT.as_secs_f64())]
     stall_timeout_s: f64,
     /// Milliseconds to stay up after the final status.
     #[arg(long, default_value_t = 500)]

@@ -39,12 +39,18 @@ pub struct ServerConfig {
     pub grace: Duration,
 }
 
+/// Lockstep: how long a robot that sends nothing at all is waited for
+/// before the tick steps without it (held still). Live agents send a
+/// keepalive every 100 ms while they wait for their command, so this is 20
+/// missed keepalives: a dead agent costs its team 2 s, not 10.
+pub const DEFAULT_STALL_TIMEOUT: Duration = Duration::from_secs(2);
+
 impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
             clock: ClockMode::Lockstep,
             speedup: 1.0,
-            stall_timeout: Duration::from_secs(10),
+            stall_timeout: DEFAULT_STALL_TIMEOUT,
             grace: Duration::from_millis(500),
         }
     }

@@ -141,6 +141,7 @@ pub fn spec(
         speedup: 1.0,
         extra_sim_args: Vec::new(),
         supervision: Default::default(),
+        faults: Vec::new(),
     }
 }
 

@@ -35,6 +35,10 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
         out: out.clone(),
         clock: ClockMode::Lockstep,
         timeout: Duration::from_secs(240),
+        speedup: 1.0,
+        supervision: Default::default(),
+        extra_sim_args: Vec::new(),
+        faults: Vec::new(),
     };
     let results = run_bench(
         &plan,

@@ -242,3 +242,110 @@ async fn a_late_coordinator_resyncs_the_sightings_made_before_it() {
         outcome.status.finished_tick as u64 + 1
     );
 }
+
+/// What `elhplan run --fault` and `bench --faults` do, one fault kind at a
+/// time, through the launcher: the fault fires at its tick, the episode
+/// completes, and the result says what the fault cost.
+async fn faulted(
+    tag: &str,
+    fault: &str,
+    clock: ClockMode,
+    policy: RestartPolicy,
+) -> harness::episode::EpisodeResult {
+    let out = scratch(tag);
+    let mut s = spec(Suite::Household, 0, ROBOTS, PlannerMode::Elhplan, &out);
+    s.clock = clock;
+    s.speedup = 5.0;
+    s.timeout = Duration::from_secs(120);
+    s.supervision = Supervision {
+        policy,
+        ..Supervision::default()
+    };
+    s.faults = vec![fault.parse().expect("a fault")];
+    let r =
+        harness::episode::run_episode(&s, &binaries(), Arc::new(HeuristicReasoner::new()), None)
+            .await;
+    eprintln!(
+        "{fault} ({clock}): TR {} finished {} faults {:?} lost {:?} rejoined {:?} restarts {:?}",
+        r.tr, r.finished, r.faults, r.lost, r.rejoined, r.restarts
+    );
+    assert!(r.error.is_none(), "{fault}: {:?}", r.error);
+    assert_eq!(r.faults.len(), 1);
+    assert!(r.faults[0].fired_tick.is_some(), "{fault} never fired");
+    r
+}
+
+#[test]
+fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
+    let out = scratch("faultcli");
+    let status = Command::new(bin_path("elhplan"))
+        .args(["run", "--suite", "household", "--robots", "3", "--quiet"])
+        .args(["--fault", "kill-agent:0@100", "--restart", "never"])
+        .arg("--out")
+        .arg(&out)
+        .env("ELHPLAN_NO_BUILD", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .status()
+        .expect("elhplan run");
+    assert!(status.success(), "{status}");
+    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
+    let r: EpisodeResult = serde_json::from_str(&text).expect("a result");
+    let f = &r.faults[0];
+    assert_eq!(f.fault, "kill-agent:0@100");
+    let fired = f.fired_tick.expect("fired");
+    assert!((100..110).contains(&fired), "fired at {fired}");
+    // Lockstep: the sim's 2 s stall timeout, then the coordinator's 1 s.
+    let detect = f.detect_ms.expect("robot 0 declared lost");
+    assert!(detect < 6000, "detected after {detect} ms");
+    assert!(r.lost.iter().any(|e| e.robot == 0));
+    assert!(r.tr >= 0.5, "TR {}", r.tr);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_paused_agent_is_lost_then_rejoins_in_realtime() {
+    let r = faulted(
+        "faultpause",
+        "stop-agent:1@60+2s",
+        ClockMode::Realtime,
+        RestartPolicy::Never,
+    )
+    .await;
+    let f = &r.faults[0];
+    let detect = f.detect_ms.expect("robot 1 declared lost");
+    assert!(detect < 1000, "detected after {detect} ms");
+    let back = f.rejoin_ms.expect("robot 1 re-joined");
+    assert!(back >= 2000, "re-joined {back} ms after the pause began");
+    assert!(r.restarts.is_empty(), "{:?}", r.restarts);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_coordinator_task_is_restarted_and_the_episode_finishes() {
+    let r = faulted(
+        "faultcoordtask",
+        "restart-coordinator@100",
+        ClockMode::Lockstep,
+        RestartPolicy::OnFailure,
+    )
+    .await;
+    assert_eq!(r.restarts.get("coordinator"), Some(&1), "{:?}", r.restarts);
+    assert!(r.finished, "TR {}", r.tr);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_llm_outage_is_ridden_out_and_counted() {
+    let r = faulted(
+        "faultoutage",
+        "llm-outage@20+1s",
+        ClockMode::Lockstep,
+        RestartPolicy::OnFailure,
+    )
+    .await;
+    let errors: u64 = r.answers.values().map(|t| t.errors).sum();
+    assert!(
+        errors > 0,
+        "no call failed during the outage: {:?}",
+        r.answers
+    );
+    assert!(r.finished, "TR {}", r.tr);
+}

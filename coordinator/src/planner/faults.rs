@@ -16,6 +16,32 @@ impl Planner {
             return;
         }
         self.forget_robot(robot, Phase::Lost);
+        // What it holds is out of the team's reach until it speaks again
+        // (its report then says what it holds): lost, so teammates look for
+        // other objects of the class instead of waiting for a delivery.
+        let rb = &mut self.state.robots[r];
+        let carried: Vec<_> = rb
+            .held
+            .iter()
+            .flatten()
+            .chain(&rb.carried)
+            .copied()
+            .collect();
+        rb.held = [None; 2];
+        rb.carried.clear();
+        for o in self.state.objects.values_mut() {
+            if o.held_by == Some(robot) || carried.contains(&o.id) {
+                o.held_by = None;
+                o.lost = true;
+            }
+        }
+        // Teammates' plans counted on the lost robot's work: a waiting one
+        // plans again (its snapshot of free work no longer stands).
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            if i != r {
+                slot.known = None;
+            }
+        }
         self.metrics.robots_lost += 1;
     }
 

@@ -18,14 +18,17 @@ fn open(s: &StateEstimate, class: shared_types::ClassId) -> bool {
 /// Whether ŝ_t knows work someone could do now, whoever claims it: a held
 /// target to deliver (its holder not barred from anything), a target to
 /// grab that not every robot is barred from, an unexplored room or an
-/// unchecked closed container while goals are open. Allocates nothing.
-pub(crate) fn work_known(s: &StateEstimate) -> bool {
+/// unchecked closed container while goals are open. Robots `lost` says are
+/// gone count for nothing: an object a dead robot holds is no one's work.
+/// Allocates nothing.
+pub(crate) fn work_known(s: &StateEstimate, lost: impl Fn(RobotId) -> bool) -> bool {
     if s.goals.iter().all(|g| g.done.len() >= g.count as usize) {
         return false;
     }
     let barred_now = |r: RobotId| s.barred.iter().any(|b| b.robot == r && s.tick < b.until);
     let deliver = s.robots.iter().any(|rb| {
-        !barred_now(rb.id)
+        !lost(rb.id)
+            && !barred_now(rb.id)
             && rb.held.iter().flatten().chain(rb.carried.iter()).any(|h| {
                 s.objects
                     .get(h)
@@ -42,7 +45,9 @@ pub(crate) fn work_known(s: &StateEstimate) -> bool {
                 object: o.id,
                 class: o.class,
             };
-            s.robots.iter().any(|rb| !s.is_barred(rb.id, &a))
+            s.robots
+                .iter()
+                .any(|rb| !lost(rb.id) && !s.is_barred(rb.id, &a))
         });
     let search = s.rooms.iter().any(|r| !r.explored)
         || s.fixtures
@@ -80,7 +85,12 @@ impl Planner {
                 None => {}
             }
         }
-        if working || !work_known(&self.state) {
+        let lost = |r: RobotId| {
+            self.slots
+                .get(r.index())
+                .is_some_and(|s| s.phase == Phase::Lost)
+        };
+        if working || !work_known(&self.state, lost) {
             self.stall = None;
         } else if !asking {
             self.stall.get_or_insert((tick, tick));

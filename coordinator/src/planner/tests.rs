@@ -703,3 +703,29 @@ fn a_mode_owns_its_config_and_its_names() {
         "unknown planner mode `fast` (elhplan, stepwise, no-intention, single-action-refine, no-proactive)"
     );
 }
+
+/// A robot killed holding the last target: delivering it is no one's work,
+/// so the stall detector does not count its teammates' waits as a stall.
+#[test]
+fn an_object_held_by_a_lost_robot_is_no_ones_work() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let _ = p.poll(0);
+    for r in p.state.rooms.iter_mut() {
+        r.explored = true;
+    }
+    for f in p.state.fixtures.values_mut() {
+        f.checked = true;
+    }
+    for (id, o) in p.state.objects.iter_mut() {
+        if id.0 == 10 {
+            o.held_by = Some(RobotId(0));
+        } else {
+            o.lost = true;
+        }
+    }
+    p.state.robots[0].held[0] = Some(shared_types::ObjectId(10));
+    let lost0 = |r: RobotId| r.0 == 0;
+    assert!(super::stall::work_known(&p.state, |_| false));
+    assert!(!super::stall::work_known(&p.state, lost0));
+}

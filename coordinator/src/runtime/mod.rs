@@ -36,7 +36,7 @@ pub const LOST_AFTER_REALTIME: Duration = Duration::from_millis(600);
 /// Lockstep: a robot silent this long while a teammate reported two ticks
 /// past it is lost. A live robot is never two ticks behind (the HAL steps
 /// only with its command), so this fires only after the HAL's stall timeout
-/// held a dead robot still (`elhplan-sim --stall-timeout-s`, 10 s by default).
+/// held a dead robot still (`elhplan-sim --stall-timeout-s`, 2 s by default).
 pub const LOST_AFTER_LOCKSTEP: Duration = Duration::from_secs(1);
 
 /// A robot never heard from at all is lost after this, once a teammate has

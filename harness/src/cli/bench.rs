@@ -50,11 +50,23 @@ pub struct BenchArgs {
     pub timeout_s: u64,
     /// How episodes run: `in-process` (threads over iceoryx2's local
     /// service, fastest) or `process` (child processes, as `run` does).
-    #[arg(long, value_enum, default_value_t = RunnerArg::InProcess)]
-    pub runner: RunnerArg,
+    /// Default: in-process, or process when `--faults` are given.
+    #[arg(long, value_enum)]
+    pub runner: Option<RunnerArg>,
     /// Only re-summarise an existing results.jsonl in --out.
     #[arg(long)]
     pub summarize_only: bool,
+    /// Realtime speed-up factor (finite, above 0).
+    #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
+    pub speedup: f32,
+    #[command(flatten)]
+    pub supervision: crate::SupervisionArgs,
+    /// Faults injected in every episode, comma-separated (see `run
+    /// --fault`); each episode also runs without them, and a table of what
+    /// the faults cost goes into the summary. Needs `--runner process`
+    /// (the default when faults are given).
+    #[arg(long, value_delimiter = ',')]
+    pub faults: Vec<harness::faults::Fault>,
 }
 
 fn parse_indices(s: &str, n: usize) -> anyhow::Result<Vec<usize>> {
@@ -136,7 +148,25 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         clock: args.clock,
         timeout: Duration::from_secs(args.timeout_s),
+        speedup: args.speedup,
+        supervision: args.supervision.supervision(),
+        extra_sim_args: args.supervision.sim_args(),
+        faults: args.faults.clone(),
     };
+    let runner_arg = match (args.faults.is_empty(), args.runner) {
+        (true, r) => r.unwrap_or(RunnerArg::InProcess),
+        (false, None | Some(RunnerArg::Process)) => RunnerArg::Process,
+        (false, Some(RunnerArg::InProcess)) => {
+            return Err(harness::prepare::BadInput(
+                "--faults needs --runner process (faults kill, pause and restart processes)".into(),
+            )
+            .into());
+        }
+    };
+    for r in &plan.robots {
+        harness::faults::check_faults(&plan.faults, *r)
+            .map_err(|e| harness::prepare::BadInput(e.to_string()))?;
+    }
     // Another live run writing here would mix results: refused.
     let _lock = harness::prepare::OutLock::acquire(&args.out)?;
     let started = Instant::now();
@@ -148,7 +178,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         r
     } else {
         let reasoner = args.reasoner.make_reasoner()?;
-        let runner = args.runner.runner()?;
+        let runner = runner_arg.runner()?;
         let total = plan.episodes().len() as u64;
         let bar = ProgressBar::new(total);
         bar.set_style(
@@ -185,6 +215,9 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         args.clock
     );
     let mut md = summary_markdown(&rows, &title);
+    md.push_str(&harness::fault_table::fault_markdown(
+        &harness::fault_table::fault_rows(&results),
+    ));
     md.push_str(&format!(
         "\nWall time {:.1} s with {} jobs. Command: `elhplan bench {}`\n",
         wall.as_secs_f64(),

@@ -92,4 +92,29 @@ pub fn print_episode(r: &EpisodeResult) {
             r.stalled_frames, r.longest_stall_frames
         );
     }
+    for e in &r.lost {
+        println!("  robot {} lost at tick {}", e.robot, e.tick);
+    }
+    for e in &r.rejoined {
+        println!("  robot {} re-joined at tick {}", e.robot, e.tick);
+    }
+    for (name, n) in &r.restarts {
+        println!("  {name} restarted {n} times");
+    }
+    let ms = |v: Option<u64>| v.map_or("-".to_string(), |v| format!("{v} ms"));
+    for f in &r.faults {
+        match f.fired_tick {
+            Some(t) => println!(
+                "  fault {} fired at tick {t}: detected {}, re-joined {}, next goal progress {}",
+                f.fault,
+                ms(f.detect_ms),
+                ms(f.rejoin_ms),
+                ms(f.progress_ms)
+            ),
+            None => println!(
+                "  fault {} (due at tick {}) never fired: the episode ended first",
+                f.fault, f.due_tick
+            ),
+        }
+    }
 }

@@ -1,0 +1,717 @@
+//! Fault injection for episodes run as processes: kill or pause an agent,
+//! restart the coordinator, or cut the reasoner off, at a sim tick; and what
+//! each fault cost (time to detect, to re-join, to the next goal progress).
+//! `elhplan run --fault ...` runs one episode with faults; `elhplan bench
+//! --faults ...` runs every episode with and without them.
+
+use coordinator::reasoner::{BoxFuture, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// What goes wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultKind {
+    /// SIGKILL agent `robot` (the restart policy decides whether it comes back).
+    KillAgent {
+        /// Its robot.
+        robot: u8,
+    },
+    /// SIGSTOP agent `robot`, SIGCONT after `pause` (a frozen process).
+    StopAgent {
+        /// Its robot.
+        robot: u8,
+        /// How long it stays stopped.
+        pause: Duration,
+    },
+    /// Abort the coordinator task (as a crash would); the restart policy
+    /// starts a new one, which resyncs from the robots.
+    RestartCoordinator,
+    /// Every reasoner call fails (after 100 ms, as a refused connection
+    /// behind a retry would) for `outage`.
+    LlmOutage {
+        /// How long the reasoner is unreachable.
+        outage: Duration,
+    },
+}
+
+/// When a fault fires, in sim ticks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultAt {
+    /// At this tick.
+    Tick(u64),
+    /// At a tick drawn uniformly from `lo..=hi`; `hi = None`: half the horizon.
+    Random {
+        /// Earliest tick.
+        lo: u64,
+        /// Latest tick (`None`: half the episode's horizon).
+        hi: Option<u64>,
+    },
+}
+
+/// One fault of `--fault`: `kill-agent:0@200`, `stop-agent:1@random+2s`,
+/// `restart-coordinator@random:100-400`, `llm-outage@300+10s`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fault {
+    /// What.
+    pub kind: FaultKind,
+    /// When.
+    pub at: FaultAt,
+}
+
+/// A `--fault` value that does not parse; says which part and what is allowed.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error(
+    "--fault `{given}`: {why} (write KIND[:ROBOT]@TICK[+DURATION]: kill-agent:0@200, \
+     stop-agent:1@random+2s, restart-coordinator@random:100-400, llm-outage@300+10s)"
+)]
+pub struct FaultSpecError {
+    /// The value as given.
+    pub given: String,
+    /// What is wrong with it.
+    pub why: String,
+}
+
+/// `2s`, `500ms`, `1.5s` (finite, above 0).
+fn parse_duration(v: &str) -> Option<Duration> {
+    let secs = if let Some(ms) = v.strip_suffix("ms") {
+        ms.parse::<f64>().ok()? / 1000.0
+    } else {
+        v.strip_suffix('s')?.parse::<f64>().ok()?
+    };
+    (secs.is_finite() && secs > 0.0 && secs < 3600.0).then(|| Duration::from_secs_f64(secs))
+}
+
+fn fmt_duration(d: Duration) -> String {
+    if d.subsec_millis() == 0 {
+        format!("{}s", d.as_secs())
+    } else {
+        format!("{}ms", d.as_millis())
+    }
+}
+
+impl FromStr for Fault {
+    type Err = FaultSpecError;
+    fn from_str(s: &str) -> Result<Fault, FaultSpecError> {
+        let bad = |why: &str| FaultSpecError {
+            given: s.to_string(),
+            why: why.to_string(),
+        };
+        let t = s.trim();
+        let (what, when) = t.split_once('@').ok_or_else(|| bad("no `@TICK`"))?;
+        let (when, dur) = match when.split_once('+') {
+            Some((w, d)) => (
+                w,
+                Some(parse_duration(d.trim()).ok_or_else(|| {
+                    bad(&format!(
+                        "`{d}` is not a duration (2s, 500ms; above 0, under an hour)"
+                    ))
+                })?),
+            ),
+            None => (when, None),
+        };
+        let at = match when.trim() {
+            "random" => FaultAt::Random { lo: 1, hi: None },
+            w if w.starts_with("random:") => {
+                let range = &w["random:".len()..];
+                let (lo, hi) = range
+                    .split_once('-')
+                    .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)))
+                    .ok_or_else(|| bad(&format!("`{range}` is not a tick range LOW-HIGH")))?;
+                if lo > hi || lo == 0 {
+                    return Err(bad(&format!(
+                        "tick range `{range}` is empty or starts at 0 (write it 1 <= LOW <= HIGH)"
+                    )));
+                }
+                FaultAt::Random { lo, hi: Some(hi) }
+            }
+            w => FaultAt::Tick(
+                w.parse::<u64>()
+                    .ok()
+                    .filter(|t| *t > 0)
+                    .ok_or_else(|| bad(&format!("`{w}` is not a tick above 0 nor `random`")))?,
+            ),
+        };
+        let (name, robot) = match what.split_once(':') {
+            Some((n, r)) => (
+                n.trim(),
+                Some(
+                    r.trim()
+                        .parse::<u8>()
+                        .map_err(|_| bad(&format!("`{r}` is not a robot number")))?,
+                ),
+            ),
+            None => (what.trim(), None),
+        };
+        let needs_robot = |r: Option<u8>| r.ok_or_else(|| bad(&format!("`{name}` needs :ROBOT")));
+        let no_robot = |r: Option<u8>| match r {
+            Some(_) => Err(bad(&format!("`{name}` takes no robot"))),
+            None => Ok(()),
+        };
+        let kind = match name {
+            "kill-agent" => {
+                if dur.is_some() {
+                    return Err(bad(
+                        "kill-agent takes no +DURATION (the policy restarts it)",
+                    ));
+                }
+                FaultKind::KillAgent {
+                    robot: needs_robot(robot)?,
+                }
+            }
+            "stop-agent" => FaultKind::StopAgent {
+                robot: needs_robot(robot)?,
+                pause: dur.unwrap_or(Duration::from_secs(2)),
+            },
+            "restart-coordinator" => {
+                no_robot(robot)?;
+                if dur.is_some() {
+                    return Err(bad("restart-coordinator takes no +DURATION"));
+                }
+                FaultKind::RestartCoordinator
+            }
+            "llm-outage" => {
+                no_robot(robot)?;
+                FaultKind::LlmOutage {
+                    outage: dur.unwrap_or(Duration::from_secs(10)),
+                }
+            }
+            other => {
+                return Err(bad(&format!(
+                    "unknown fault `{other}` (kill-agent, stop-agent, restart-coordinator, llm-outage)"
+                )));
+            }
+        };
+        Ok(Fault { kind, at })
+    }
+}
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.kind {
+            FaultKind::KillAgent { robot } => write!(f, "kill-agent:{robot}")?,
+            FaultKind::StopAgent { robot, .. } => write!(f, "stop-agent:{robot}")?,
+            FaultKind::RestartCoordinator => write!(f, "restart-coordinator")?,
+            FaultKind::LlmOutage { .. } => write!(f, "llm-outage")?,
+        }
+        match self.at {
+            FaultAt::Tick(t) => write!(f, "@{t}")?,
+            FaultAt::Random { lo: 1, hi: None } => write!(f, "@random")?,
+            FaultAt::Random { lo, hi } => {
+                write!(f, "@random:{lo}-")?;
+                match hi {
+                    Some(h) => write!(f, "{h}")?,
+                    None => write!(f, "half")?,
+                }
+            }
+        }
+        match self.kind {
+            FaultKind::StopAgent { pause: d, .. } | FaultKind::LlmOutage { outage: d } => {
+                write!(f, "+{}", fmt_duration(d))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Fault {
+    /// The robot whose agent this fault hits, if any.
+    pub fn robot(&self) -> Option<u8> {
+        match self.kind {
+            FaultKind::KillAgent { robot } | FaultKind::StopAgent { robot, .. } => Some(robot),
+            _ => None,
+        }
+    }
+
+    /// The tick this fault fires at in an episode with `horizon` and `seed`
+    /// (`index`: its place in the list, so two random faults differ). The
+    /// same episode gets the same tick, so a faulted run repeats.
+    pub fn tick(&self, index: usize, seed: u64, horizon: u32) -> u64 {
+        match self.at {
+            FaultAt::Tick(t) => t,
+            FaultAt::Random { lo, hi } => {
+                let hi = hi.unwrap_or((horizon / 2) as u64).max(lo);
+                let r = splitmix(seed ^ splitmix(index as u64 + 0x5eed));
+                lo + r % (hi - lo + 1)
+            }
+        }
+    }
+}
+
+/// SplitMix64: a well-mixed hash of a seed, for drawing fault ticks.
+fn splitmix(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Checks `--fault` values against the team before anything starts.
+pub fn check_faults(faults: &[Fault], robots: u8) -> Result<(), FaultSpecError> {
+    for f in faults {
+        if let Some(r) = f.robot()
+            && r >= robots
+        {
+            return Err(FaultSpecError {
+                given: f.to_string(),
+                why: format!(
+                    "robot {r} is not in the team of {robots} (robots 0-{})",
+                    robots.saturating_sub(1)
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// What one fault did in an episode, for results and the fault bench.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case")]
+pub struct FaultRecord {
+    /// The fault as given (`kill-agent:0@random`).
+    pub fault: String,
+    /// The tick it was due at.
+    pub due_tick: u64,
+    /// The sim tick when it fired; `None`: the episode ended first.
+    pub fired_tick: Option<u64>,
+    /// Wall clock when it fired, Unix ms.
+    pub fired_unix_ms: u64,
+    /// From firing to the coordinator declaring the robot lost, ms (agent faults).
+    pub detect_ms: Option<u64>,
+    /// From firing to the robot re-joining, ms (restarted or resumed agents).
+    pub rejoin_ms: Option<u64>,
+    /// From firing to the next goal unit satisfied, ms: the team making
+    /// progress again (`None`: no further progress).
+    pub progress_ms: Option<u64>,
+}
+
+/// The reasoner in front of the real one during an `llm-outage`: calls made
+/// while the outage lasts fail as a refused connection would.
+pub struct Outage {
+    inner: Arc<dyn Reasoner>,
+    /// Calls fail until this instant (ms since `origin`; 0: no outage).
+    until_ms: Arc<AtomicU64>,
+    origin: std::time::Instant,
+}
+
+/// Starts an outage on an [`Outage`] reasoner from another task.
+#[derive(Clone)]
+pub struct OutageSwitch {
+    until_ms: Arc<AtomicU64>,
+    origin: std::time::Instant,
+}
+
+impl OutageSwitch {
+    /// Every call fails from now for `d`.
+    pub fn start(&self, d: Duration) {
+        let until = (self.origin.elapsed() + d).as_millis() as u64;
+        self.until_ms.store(until.max(1), Ordering::Relaxed);
+    }
+}
+
+impl Outage {
+    /// Wraps `inner`; the switch starts outages.
+    pub fn wrap(inner: Arc<dyn Reasoner>) -> (Arc<Outage>, OutageSwitch) {
+        let until_ms = Arc::new(AtomicU64::new(0));
+        let origin = std::time::Instant::now();
+        let switch = OutageSwitch {
+            until_ms: Arc::clone(&until_ms),
+            origin,
+        };
+        (
+            Arc::new(Outage {
+                inner,
+                until_ms,
+                origin,
+            }),
+            switch,
+        )
+    }
+
+    fn out(&self) -> bool {
+        self.origin.elapsed().as_millis() as u64 <= self.until_ms.load(Ordering::Relaxed)
+    }
+}
+
+impl Reasoner for Outage {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+
+    fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
+        if self.out() {
+            return Box::pin(async {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                Err(ReasonerError::Transport(
+                    "connection refused (injected llm-outage)".into(),
+                ))
+            });
+        }
+        self.inner.call(req)
+    }
+}
+
+/// Wall clock, Unix ms (comparable with the coordinator's [`RobotEvent`]s).
+///
+/// [`RobotEvent`]: coordinator::runtime::RobotEvent
+fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// What the probe thread saw, shared with the launcher.
+#[derive(Default)]
+struct ProbeShared {
+    stop: std::sync::atomic::AtomicBool,
+    /// When goal units were satisfied: (Unix ms, units satisfied then).
+    progress: std::sync::Mutex<Vec<(u64, u16)>>,
+}
+
+/// Watches the run's `EpisodeStatus` as the launcher (a reader the service
+/// table counts) and says when each fault is due: its own thread, polling
+/// every 0.5 ms, so a fault lands within a tick or two of its due tick even
+/// in lockstep.
+struct Probe {
+    shared: Arc<ProbeShared>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Probe {
+    /// Starts watching; `(index, due tick)` of each fault, and where to say
+    /// it is due (with the sim tick then).
+    fn start(
+        run: &shared_types::bus::RunId,
+        mut due: Vec<(usize, u64)>,
+        fire: tokio::sync::mpsc::UnboundedSender<(usize, u64)>,
+    ) -> Probe {
+        use iceoryx2::prelude::ipc;
+        use shared_types::bus::{Bus, Topic};
+        due.sort_by_key(|(_, t)| std::cmp::Reverse(*t));
+        let shared = Arc::new(ProbeShared::default());
+        let s = Arc::clone(&shared);
+        let run = run.clone();
+        let thread = std::thread::Builder::new()
+            .name("fault-probe".into())
+            .spawn(move || {
+                let started = std::time::Instant::now();
+                let bus = loop {
+                    match Bus::<ipc::Service>::join(&run, "launcher-faults") {
+                        Ok(b) => break b,
+                        Err(e) if started.elapsed() > Duration::from_secs(10) => {
+                            tracing::error!("fault probe: joining the run: {e}; no fault fires");
+                            return;
+                        }
+                        Err(_) => std::thread::sleep(Duration::from_millis(20)),
+                    }
+                };
+                let status = match bus.subscriber::<shared_types::EpisodeStatus>(Topic::Status) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        tracing::error!("fault probe: the status service: {e}; no fault fires");
+                        return;
+                    }
+                };
+                let mut satisfied = 0u16;
+                while !s.stop.load(Ordering::Relaxed) {
+                    match status.latest() {
+                        Ok(Some(st)) => {
+                            if st.satisfied > satisfied {
+                                satisfied = st.satisfied;
+                                if let Ok(mut p) = s.progress.lock() {
+                                    p.push((unix_ms(), satisfied));
+                                }
+                            }
+                            while due.last().is_some_and(|(_, t)| st.header.tick >= *t) {
+                                if let Some((i, _)) = due.pop() {
+                                    let _ = fire.send((i, st.header.tick));
+                                }
+                            }
+                            if st.done == 1 {
+                                return;
+                            }
+                        }
+                        Ok(None) => {}
+                        Err(e) => tracing::debug!("fault probe: {e}"),
+                    }
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+            })
+            .ok();
+        if thread.is_none() {
+            tracing::error!("fault probe: could not start its thread; no fault fires");
+        }
+        Probe { shared, thread }
+    }
+
+    /// Stops the thread; when goal units were satisfied.
+    fn finish(mut self) -> Vec<(u64, u16)> {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.shared
+            .progress
+            .lock()
+            .map(|p| p.clone())
+            .unwrap_or_default()
+    }
+}
+
+/// The faults of one episode while it runs: when each is due, what fired,
+/// agents paused, the outage switch.
+pub(crate) struct FaultState {
+    faults: Vec<Fault>,
+    /// One per fault, in order.
+    pub(crate) records: Vec<FaultRecord>,
+    probe: Option<Probe>,
+    /// Paused agents and when they continue.
+    paused: Vec<(std::time::Instant, String)>,
+    outage: Option<OutageSwitch>,
+    /// The coordinator task was aborted by a fault (not crashed by itself).
+    pub(crate) coordinator_killed: bool,
+    fire_tx: tokio::sync::mpsc::UnboundedSender<(usize, u64)>,
+    fire_rx: tokio::sync::mpsc::UnboundedReceiver<(usize, u64)>,
+}
+
+/// What the launcher must do for a fault that fired.
+pub(crate) enum Action {
+    /// Nothing more (the fault was applied here).
+    None,
+    /// Abort the coordinator task (the restart policy takes over).
+    AbortCoordinator,
+}
+
+impl FaultState {
+    /// The faults of an episode with this `seed` and `horizon`; wraps
+    /// `reasoner` when an outage is among them.
+    pub(crate) fn new(
+        faults: &[Fault],
+        seed: u64,
+        horizon: u32,
+        reasoner: Arc<dyn Reasoner>,
+    ) -> (FaultState, Arc<dyn Reasoner>) {
+        let records = faults
+            .iter()
+            .enumerate()
+            .map(|(i, f)| FaultRecord {
+                fault: f.to_string(),
+                due_tick: f.tick(i, seed, horizon),
+                ..FaultRecord::default()
+            })
+            .collect();
+        let (reasoner, outage) = if faults
+            .iter()
+            .any(|f| matches!(f.kind, FaultKind::LlmOutage { .. }))
+        {
+            let (r, switch) = Outage::wrap(reasoner);
+            (r as Arc<dyn Reasoner>, Some(switch))
+        } else {
+            (reasoner, None)
+        };
+        let (fire_tx, fire_rx) = tokio::sync::mpsc::unbounded_channel();
+        (
+            FaultState {
+                faults: faults.to_vec(),
+                records,
+                probe: None,
+                paused: Vec::new(),
+                outage,
+                coordinator_killed: false,
+                fire_tx,
+                fire_rx,
+            },
+            reasoner,
+        )
+    }
+
+    /// Starts watching the run's ticks (once the sim is up).
+    pub(crate) fn arm(&mut self, run: &shared_types::bus::RunId) {
+        if self.faults.is_empty() || self.probe.is_some() {
+            return;
+        }
+        let due = self
+            .records
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (i, r.due_tick))
+            .collect();
+        self.probe = Some(Probe::start(run, due, self.fire_tx.clone()));
+    }
+
+    /// The next fault due, with the sim tick when it was seen due (never
+    /// ready while there are no faults).
+    pub(crate) async fn next_due(&mut self) -> (usize, u64) {
+        match self.fire_rx.recv().await {
+            Some(x) => x,
+            // unreachable while `fire_tx` lives in self; never resolve
+            None => std::future::pending().await,
+        }
+    }
+
+    /// Applies fault `i`, seen due at sim tick `tick`.
+    pub(crate) fn fire(
+        &mut self,
+        i: usize,
+        tick: u64,
+        children: &mut crate::launch::Children,
+    ) -> Action {
+        let Some(fault) = self.faults.get(i).copied() else {
+            return Action::None;
+        };
+        let mut action = Action::None;
+        let applied = match fault.kind {
+            FaultKind::KillAgent { robot } => children
+                .signal(&format!("agent{robot}"), libc::SIGKILL)
+                .is_some(),
+            FaultKind::StopAgent { robot, pause } => {
+                let name = format!("agent{robot}");
+                let ok = children.signal(&name, libc::SIGSTOP).is_some();
+                if ok {
+                    self.paused.push((std::time::Instant::now() + pause, name));
+                }
+                ok
+            }
+            FaultKind::RestartCoordinator => {
+                self.coordinator_killed = true;
+                action = Action::AbortCoordinator;
+                true
+            }
+            FaultKind::LlmOutage { outage } => {
+                if let Some(s) = &self.outage {
+                    s.start(outage);
+                }
+                true
+            }
+        };
+        if applied {
+            tracing::warn!(tick, "injected fault {fault}");
+            if let Some(r) = self.records.get_mut(i) {
+                r.fired_tick = Some(tick);
+                r.fired_unix_ms = unix_ms();
+            }
+        } else {
+            tracing::warn!(
+                tick,
+                "fault {fault}: its process is not running; not injected"
+            );
+        }
+        action
+    }
+
+    /// Continues paused agents whose pause is over (`all`: every one, at
+    /// the end of the episode, so none is left stopped).
+    pub(crate) fn resume_due(&mut self, children: &mut crate::launch::Children, all: bool) {
+        let now = std::time::Instant::now();
+        self.paused.retain(|(at, name)| {
+            if all || *at <= now {
+                children.signal(name, libc::SIGCONT);
+                false
+            } else {
+                true
+            }
+        });
+    }
+
+    /// Fills in what each fault cost, from the coordinator's lost and
+    /// re-joined robots and the goal progress the probe saw.
+    pub(crate) fn finish(
+        &mut self,
+        lost: &[coordinator::runtime::RobotEvent],
+        rejoined: &[coordinator::runtime::RobotEvent],
+    ) {
+        let progress = self.probe.take().map(Probe::finish).unwrap_or_default();
+        for (f, r) in self.faults.iter().zip(&mut self.records) {
+            if r.fired_tick.is_none() {
+                continue;
+            }
+            let at = r.fired_unix_ms;
+            let after = |events: &[coordinator::runtime::RobotEvent], robot: u8| {
+                events
+                    .iter()
+                    .filter(|e| e.robot == robot && e.unix_ms >= at)
+                    .map(|e| e.unix_ms - at)
+                    .min()
+            };
+            if let Some(robot) = f.robot() {
+                r.detect_ms = after(lost, robot);
+                r.rejoin_ms = after(rejoined, robot);
+            }
+            r.progress_ms = progress.iter().find(|(t, _)| *t >= at).map(|(t, _)| t - at);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_parse_and_print_back() {
+        for s in [
+            "kill-agent:0@200",
+            "kill-agent:2@random",
+            "stop-agent:1@300+2s",
+            "stop-agent:1@random:10-90+500ms",
+            "restart-coordinator@400",
+            "llm-outage@100+10s",
+        ] {
+            let f: Fault = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
+            assert_eq!(f.to_string(), s);
+        }
+        let f: Fault = "stop-agent:1@5".parse().unwrap();
+        assert_eq!(
+            f.kind,
+            FaultKind::StopAgent {
+                robot: 1,
+                pause: Duration::from_secs(2)
+            }
+        );
+    }
+
+    #[test]
+    fn bad_faults_name_the_part() {
+        for (s, part) in [
+            ("kill-agent:0", "@TICK"),
+            ("kill-agent@200", "needs :ROBOT"),
+            ("kill-agent:x@200", "`x` is not a robot"),
+            ("kill-agent:0@0", "not a tick above 0"),
+            ("kill-agent:0@soon", "`soon`"),
+            ("kill-agent:0@200+2s", "no +DURATION"),
+            ("stop-agent:0@200+2", "`2` is not a duration"),
+            ("stop-agent:0@200+-1s", "not a duration"),
+            ("restart-coordinator:1@20", "takes no robot"),
+            ("explode@20", "unknown fault `explode`"),
+            ("kill-agent:0@random:9-3", "empty"),
+            ("kill-agent:0@random:a-3", "LOW-HIGH"),
+        ] {
+            let e = s.parse::<Fault>().expect_err(s).to_string();
+            assert!(e.contains(part), "{s}: {e}");
+            assert!(e.contains(s), "{s}: {e}");
+        }
+        let f: Fault = "kill-agent:3@20".parse().unwrap();
+        let e = check_faults(&[f], 3).unwrap_err().to_string();
+        assert!(e.contains("robot 3 is not in the team of 3"), "{e}");
+        assert!(check_faults(&[f], 4).is_ok());
+    }
+
+    #[test]
+    fn random_ticks_repeat_per_episode_and_stay_in_range() {
+        let f: Fault = "kill-agent:0@random".parse().unwrap();
+        let t = f.tick(0, 42, 1500);
+        assert_eq!(t, f.tick(0, 42, 1500));
+        let ticks: Vec<u64> = (0..500).map(|s| f.tick(0, s, 1500)).collect();
+        assert!(ticks.iter().all(|t| (1..=750).contains(t)), "{ticks:?}");
+        // spread over the range, not bunched
+        assert!(ticks.iter().any(|t| *t < 100) && ticks.iter().any(|t| *t > 650));
+        let g: Fault = "kill-agent:0@random:100-110".parse().unwrap();
+        assert!((0..200).all(|s| (100..=110).contains(&g.tick(1, s, 1500))));
+        assert_ne!(
+            (0..20).map(|s| f.tick(0, s, 1500)).collect::<Vec<_>>(),
+            (0..20).map(|s| f.tick(1, s, 1500)).collect::<Vec<_>>()
+        );
+    }
+}
