@@ -442,6 +442,7 @@ pub async fn run_episode_as(
         &spec.faults,
         fault_seed(spec, task.house.seed),
         task.horizon,
+        spec.robots,
         reasoner,
     );
     let mut children = Children::default();

@@ -60,6 +60,9 @@ pub struct Fault {
     pub kind: FaultKind,
     /// When.
     pub at: FaultAt,
+    /// The robot was written `random`: each episode draws one from its
+    /// team (the `robot` in `kind` is a placeholder until then).
+    pub random_robot: bool,
 }
 
 /// A `--fault` value that does not parse; says which part and what is allowed.
@@ -135,17 +138,21 @@ impl FromStr for Fault {
                     .ok_or_else(|| bad(&format!("`{w}` is not a tick above 0 nor `random`")))?,
             ),
         };
-        let (name, robot) = match what.split_once(':') {
-            Some((n, r)) => (
-                n.trim(),
-                Some(
-                    r.trim()
-                        .parse::<u8>()
-                        .map_err(|_| bad(&format!("`{r}` is not a robot number")))?,
+        let mut random_robot = false;
+        let (name, robot) =
+            match what.split_once(':') {
+                Some((n, r)) if r.trim() == "random" => {
+                    random_robot = true;
+                    (n.trim(), Some(0))
+                }
+                Some((n, r)) => (
+                    n.trim(),
+                    Some(r.trim().parse::<u8>().map_err(|_| {
+                        bad(&format!("`{r}` is not a robot number (nor `random`)"))
+                    })?),
                 ),
-            ),
-            None => (what.trim(), None),
-        };
+                None => (what.trim(), None),
+            };
         let needs_robot = |r: Option<u8>| r.ok_or_else(|| bad(&format!("`{name}` needs :ROBOT")));
         let no_robot = |r: Option<u8>| match r {
             Some(_) => Err(bad(&format!("`{name}` takes no robot"))),
@@ -185,15 +192,26 @@ impl FromStr for Fault {
                 )));
             }
         };
-        Ok(Fault { kind, at })
+        Ok(Fault {
+            kind,
+            at,
+            random_robot,
+        })
     }
 }
 
 impl fmt::Display for Fault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let robot = |r: u8| {
+            if self.random_robot {
+                "random".to_string()
+            } else {
+                r.to_string()
+            }
+        };
         match self.kind {
-            FaultKind::KillAgent { robot } => write!(f, "kill-agent:{robot}")?,
-            FaultKind::StopAgent { robot, .. } => write!(f, "stop-agent:{robot}")?,
+            FaultKind::KillAgent { robot: r } => write!(f, "kill-agent:{}", robot(r))?,
+            FaultKind::StopAgent { robot: r, .. } => write!(f, "stop-agent:{}", robot(r))?,
             FaultKind::RestartCoordinator => write!(f, "restart-coordinator")?,
             FaultKind::LlmOutage { .. } => write!(f, "llm-outage")?,
         }
@@ -218,6 +236,24 @@ impl fmt::Display for Fault {
 }
 
 impl Fault {
+    /// This fault in an episode of `robots` with this `seed`: a `random`
+    /// robot drawn (the same episode draws the same one). `index`: its
+    /// place in the list.
+    pub fn for_episode(&self, index: usize, seed: u64, robots: u8) -> Fault {
+        let mut f = *self;
+        if f.random_robot && robots > 0 {
+            let pick = (splitmix(seed ^ splitmix(index as u64 + 0xb0b)) % u64::from(robots)) as u8;
+            match &mut f.kind {
+                FaultKind::KillAgent { robot } | FaultKind::StopAgent { robot, .. } => {
+                    *robot = pick;
+                }
+                _ => {}
+            }
+            f.random_robot = false;
+        }
+        f
+    }
+
     /// The robot whose agent this fault hits, if any.
     pub fn robot(&self) -> Option<u8> {
         match self.kind {
@@ -253,6 +289,7 @@ fn splitmix(x: u64) -> u64 {
 pub fn check_faults(faults: &[Fault], robots: u8) -> Result<(), FaultSpecError> {
     for f in faults {
         if let Some(r) = f.robot()
+            && !f.random_robot
             && r >= robots
         {
             return Err(FaultSpecError {
@@ -273,6 +310,8 @@ pub fn check_faults(faults: &[Fault], robots: u8) -> Result<(), FaultSpecError> 
 pub struct FaultRecord {
     /// The fault as given (`kill-agent:0@random`).
     pub fault: String,
+    /// The robot whose agent it hit (a `random` one as drawn).
+    pub robot: Option<u8>,
     /// The tick it was due at.
     pub due_tick: u64,
     /// The sim tick when it fired; `None`: the episode ended first.
@@ -492,13 +531,22 @@ impl FaultState {
         faults: &[Fault],
         seed: u64,
         horizon: u32,
+        robots: u8,
         reasoner: Arc<dyn Reasoner>,
     ) -> (FaultState, Arc<dyn Reasoner>) {
-        let records = faults
+        let given = faults;
+        let faults: Vec<Fault> = given
             .iter()
             .enumerate()
-            .map(|(i, f)| FaultRecord {
+            .map(|(i, f)| f.for_episode(i, seed, robots))
+            .collect();
+        let records = given
+            .iter()
+            .zip(&faults)
+            .enumerate()
+            .map(|(i, (f, resolved))| FaultRecord {
                 fault: f.to_string(),
+                robot: resolved.robot(),
                 due_tick: f.tick(i, seed, horizon),
                 ..FaultRecord::default()
             })
@@ -515,7 +563,7 @@ impl FaultState {
         let (fire_tx, fire_rx) = tokio::sync::mpsc::unbounded_channel();
         (
             FaultState {
-                faults: faults.to_vec(),
+                faults,
                 records,
                 probe: None,
                 paused: Vec::new(),
@@ -654,6 +702,7 @@ mod tests {
         for s in [
             "kill-agent:0@200",
             "kill-agent:2@random",
+            "kill-agent:random@random",
             "stop-agent:1@300+2s",
             "stop-agent:1@random:10-90+500ms",
             "restart-coordinator@400",
@@ -696,6 +745,21 @@ mod tests {
         let e = check_faults(&[f], 3).unwrap_err().to_string();
         assert!(e.contains("robot 3 is not in the team of 3"), "{e}");
         assert!(check_faults(&[f], 4).is_ok());
+    }
+
+    #[test]
+    fn random_robots_are_drawn_per_episode_from_the_team() {
+        let f: Fault = "kill-agent:random@100".parse().unwrap();
+        assert!(check_faults(&[f], 3).is_ok());
+        let picks: Vec<u8> = (0..300)
+            .map(|s| f.for_episode(0, s, 3).robot().unwrap())
+            .collect();
+        for r in 0..3 {
+            let n = picks.iter().filter(|p| **p == r).count();
+            assert!((60..140).contains(&n), "robot {r} drawn {n} of 300");
+        }
+        assert_eq!(f.for_episode(0, 7, 3), f.for_episode(0, 7, 3));
+        assert!(!f.for_episode(0, 7, 3).random_robot);
     }
 
     #[test]

@@ -39,6 +39,15 @@ pub const LOST_AFTER_REALTIME: Duration = Duration::from_millis(600);
 /// held a dead robot still (`elhplan-sim --stall-timeout-s`, 2 s by default).
 pub const LOST_AFTER_LOCKSTEP: Duration = Duration::from_secs(1);
 
+/// Lockstep: a robot silent this long while a teammate reported one tick
+/// past it is lost. It died (or froze) after the tick's frames went out and
+/// before it reported: its teammates wait for their commands, the commands
+/// wait for its report, the HAL waits for the teammates, and nothing would
+/// ever step. A live agent reports each frame within milliseconds and
+/// repeats its report every 100 ms while it waits, so 2 s of silence is
+/// 20 missed repeats (and the HAL's own stall timeout).
+pub const LOST_BEHIND_LOCKSTEP: Duration = Duration::from_secs(2);
+
 /// A robot never heard from at all is lost after this, once a teammate has
 /// worked two ticks (an agent that died while starting).
 pub const LOST_IF_NEVER_HEARD: Duration = Duration::from_secs(10);

@@ -264,25 +264,23 @@ impl Shell {
     }
 
     fn silent_too_long(&self, r: usize) -> bool {
-        let ahead = || {
+        // Ticks the newest live teammate has reported past this robot.
+        let lead = || {
             let newest = (0..self.robots)
                 .filter(|o| *o != r && !self.lost[*o])
                 .filter_map(|o| self.last_tick[o])
-                .max();
-            match (newest, self.last_tick[r]) {
-                (Some(n), Some(t)) => n >= t + 2,
-                (Some(n), None) => n >= 2,
-                (None, _) => false,
-            }
+                .max()?;
+            Some(newest.saturating_sub(self.last_tick[r].unwrap_or(0)))
         };
+        let behind = |silent: Duration| lockstep_lost(lead(), silent);
         match self.heard_at[r] {
             None => {
                 self.started.elapsed() > LOST_IF_NEVER_HEARD
-                    && (self.clock == ClockMode::Realtime || ahead())
+                    && (self.clock == ClockMode::Realtime || behind(Duration::MAX))
             }
             Some(t) => match self.clock {
                 ClockMode::Realtime => t.elapsed() > LOST_AFTER_REALTIME,
-                ClockMode::Lockstep => t.elapsed() > LOST_AFTER_LOCKSTEP && ahead(),
+                ClockMode::Lockstep => behind(t.elapsed()),
             },
         }
     }
@@ -507,5 +505,44 @@ impl Shell {
                 self.pump_lockstep();
             }
         }
+    }
+}
+
+/// Lockstep: whether a robot `lead` ticks behind its newest live teammate
+/// and silent for `silent` is lost. Two ticks behind, the HAL has already
+/// stepped without it; one tick behind, a robot that died before reporting
+/// this tick would otherwise hold the tick open forever (teammates wait for
+/// commands, which wait for this tick, so the HAL never steps).
+fn lockstep_lost(lead: Option<u64>, silent: Duration) -> bool {
+    match lead {
+        Some(l) if l >= 2 => silent > LOST_AFTER_LOCKSTEP,
+        Some(1) => silent > LOST_BEHIND_LOCKSTEP,
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_robot_one_tick_behind_and_silent_is_lost_so_the_tick_cannot_hang() {
+        let s = Duration::from_millis;
+        // the deadlock seen in the fault bench: killed before its report
+        assert!(lockstep_lost(Some(1), s(2100)));
+        assert!(
+            !lockstep_lost(Some(1), s(1500)),
+            "a slow live agent is waited for"
+        );
+        assert!(lockstep_lost(Some(2), s(1100)));
+        assert!(!lockstep_lost(Some(2), s(900)));
+        assert!(
+            !lockstep_lost(Some(0), s(60_000)),
+            "level with the team: waited for"
+        );
+        assert!(
+            !lockstep_lost(None, s(60_000)),
+            "no live teammate to compare with"
+        );
     }
 }
