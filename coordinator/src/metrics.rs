@@ -99,6 +99,15 @@ pub struct PlannerMetrics {
     /// command numbering adopted from their reports.
     #[serde(skip_serializing_if = "is_zero")]
     pub robots_adopted: u64,
+    /// Realtime: defaults dispatched to robots waiting on a call.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub default_dispatches: u64,
+    /// Of those, pre-empted by the answer they waited for.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub default_preemptions: u64,
+    /// Robot time spent on defaults, frames summed over robots.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub default_ticks: u64,
     /// Some token numbers are estimates (tokenizer, not server).
     pub estimated: bool,
 }

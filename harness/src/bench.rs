@@ -41,6 +41,9 @@ pub struct BenchPlan {
     /// Faults injected in every episode; each episode then also runs
     /// without them (the baseline its losses are measured against).
     pub faults: Vec<crate::faults::Fault>,
+    /// Realtime: defaults for robots waiting on a call (see
+    /// `PlannerConfig::wait_defaults`).
+    pub wait_defaults: bool,
 }
 
 impl BenchPlan {
@@ -79,7 +82,10 @@ impl BenchPlan {
                                 robots,
                                 seed,
                                 trial,
-                                planner: PlannerConfig::for_mode(mode),
+                                planner: PlannerConfig {
+                                    wait_defaults: self.wait_defaults,
+                                    ..PlannerConfig::for_mode(mode)
+                                },
                                 clock: self.clock,
                                 out_dir: self.out.join("episodes").join(format!("{name}{suffix}")),
                                 timeout: self.timeout,
@@ -420,6 +426,7 @@ mod tests {
             supervision: Default::default(),
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
+            wait_defaults: true,
         };
         let eps = plan.episodes();
         assert_eq!(eps.len(), 8);
@@ -448,6 +455,7 @@ mod tests {
             supervision: Default::default(),
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
+            wait_defaults: true,
         };
         let dirs: std::collections::BTreeSet<_> =
             plan.episodes().iter().map(|e| e.out_dir.clone()).collect();

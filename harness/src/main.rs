@@ -107,6 +107,10 @@ struct RunArgs {
     /// the deployment shape) or `in-process` (threads, as benchmarks run).
     #[arg(long, value_enum, default_value_t = RunnerArg::Process)]
     runner: RunnerArg,
+    /// Realtime: robots waiting on a reasoner call stand still instead of
+    /// taking a default (nearest unexplored room) the answer pre-empts.
+    #[arg(long)]
+    no_defaults: bool,
     #[command(flatten)]
     supervision: SupervisionArgs,
     /// Inject a fault (repeatable; process runner): `kill-agent:0@200`,
@@ -206,7 +210,10 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         robots: checked.0.robots,
         seed: args.seed,
         trial: 0,
-        planner: PlannerConfig::for_mode(args.planner),
+        planner: PlannerConfig {
+            wait_defaults: !args.no_defaults,
+            ..PlannerConfig::for_mode(args.planner)
+        },
         clock: args.clock,
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),

@@ -39,6 +39,7 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
         supervision: Default::default(),
         extra_sim_args: Vec::new(),
         faults: Vec::new(),
+        wait_defaults: true,
     };
     let results = run_bench(
         &plan,

@@ -74,6 +74,7 @@ impl Planner {
             if actions.is_empty() {
                 self.metrics.fallbacks += 1;
                 self.fall_back(r);
+                self.preempt_default(r);
                 continue;
             }
             let known = FreeWork::of(&p.req.state, &p.req.chains, r);
@@ -104,6 +105,7 @@ impl Planner {
                 }
                 _ => self.install(r, actions, intention, p.iteration, true, known),
             }
+            self.preempt_default(r);
         }
     }
 

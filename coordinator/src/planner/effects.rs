@@ -126,6 +126,14 @@ impl Planner {
             }
             _ => {}
         }
+        if self.slots[r].on_default.is_some() {
+            // A default is nobody's plan: the call it waits on stands, the
+            // chain is untouched; the next poll finds it another.
+            self.end_default(robot);
+            self.slots[r].phase = Phase::Ready;
+            self.dirty = true;
+            return;
+        }
         self.cancel_for(robot);
         if let (Some(c), Some(f)) = (self.chains[r].as_mut(), failed)
             && c.cursor > 0

@@ -76,6 +76,7 @@ impl Planner {
         slot.attempts = 0;
         slot.last_proactive = None;
         slot.known = None;
+        slot.on_default = None;
         self.dirty = true;
     }
 

@@ -19,6 +19,7 @@
 //! This file holds the state, requests and dispatches, and `poll`.
 
 mod answer;
+mod defaults;
 mod effects;
 mod faults;
 mod free_work;
@@ -112,6 +113,9 @@ struct Slot {
     last_proactive: Option<(u64, usize, Action)>,
     /// The free work known when the robot's chain was last planned.
     known: Option<FreeWork>,
+    /// On a default while it waits for an answer, since this tick
+    /// (`defaults.rs`).
+    on_default: Option<u64>,
 }
 
 /// A request in flight and what its answer must still match.
@@ -148,6 +152,8 @@ pub struct Planner {
     stall: stall::Stall,
     /// Decides for a robot without a call (answer unusable, too many asks).
     fallback: Arc<dyn Fallback>,
+    /// The clock is realtime: robots waiting on a call may take defaults.
+    realtime: bool,
 }
 
 impl Planner {
@@ -172,6 +178,7 @@ impl Planner {
                     in_flight: None,
                     last_proactive: None,
                     known: None,
+                    on_default: None,
                 };
                 n
             ],
@@ -186,7 +193,15 @@ impl Planner {
             fallback: Arc::new(Rules),
             search_round_at: 0,
             stall: None,
+            realtime: false,
         })
+    }
+
+    /// The same planner for a realtime clock, where a robot waiting on a
+    /// call costs robot time (and may take a default, if configured).
+    pub fn realtime(mut self, realtime: bool) -> Planner {
+        self.realtime = realtime;
+        self
     }
 
     /// ŝ_t.
@@ -313,6 +328,7 @@ impl Planner {
         if crate::reasoner::rules::container_missed(&self.state, &self.chains, r, &action) {
             self.metrics.containers_missed += 1;
         }
+        self.end_default(r);
         let slot = &mut self.slots[r.index()];
         slot.seq += 1;
         slot.phase = Phase::Busy;
@@ -345,6 +361,9 @@ impl Planner {
         let mut construct = Vec::new();
         for i in 0..self.slots.len() {
             let r = RobotId(i as u8);
+            if self.slots[i].phase != Phase::Busy {
+                self.end_default(r);
+            }
             if self.needs_action(r) && self.slots[i].in_flight.is_none() {
                 self.step_robot(r, &mut out, &mut construct);
             }
@@ -353,6 +372,7 @@ impl Planner {
             let robots = construct.clone();
             out.push(self.ask(RequestKind::Construct { robots }, construct, None));
         }
+        self.dispatch_defaults(&mut out);
         self.observe_stall(self.tick);
         out
     }

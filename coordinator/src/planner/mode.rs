@@ -113,6 +113,11 @@ pub struct PlannerConfig {
     /// Reasoner requests for one robot without a dispatch before the
     /// built-in rules decide for it (guarantees progress in lockstep).
     pub max_attempts: u32,
+    /// Realtime only: a robot whose next action waits on a call takes a
+    /// safe default (nearest unexplored room, else unchecked container)
+    /// that the answer pre-empts (`planner/defaults.rs`). Off in lockstep
+    /// whatever this says.
+    pub wait_defaults: bool,
 }
 
 impl PlannerConfig {
@@ -128,6 +133,7 @@ impl Default for PlannerConfig {
             mode: PlannerMode::Elhplan,
             max_chain_len: DEFAULT_CHAIN_LEN,
             max_attempts: 3,
+            wait_defaults: true,
         }
     }
 }

@@ -729,3 +729,87 @@ fn an_object_held_by_a_lost_robot_is_no_ones_work() {
     assert!(super::stall::work_known(&p.state, |_| false));
     assert!(!super::stall::work_known(&p.state, lost0));
 }
+
+/// Realtime: robots waiting for their first chain explore the nearest
+/// unclaimed rooms meanwhile, and the answer pre-empts those defaults. In
+/// lockstep (the default for a planner) nothing is dispatched before it.
+#[test]
+fn realtime_robots_waiting_on_a_call_take_defaults_the_answer_preempts() {
+    let mut p = planner(PlannerMode::Elhplan).realtime(true);
+    start(&mut p);
+    let outs = p.poll(0);
+    assert_eq!(asks(&outs).len(), 1, "{outs:?}");
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2, "{outs:?}");
+    assert!(
+        d.iter().all(|x| matches!(x.1, Action::Explore { .. })),
+        "{d:?}"
+    );
+    assert_ne!(d[0].1, d[1].1, "two robots sent to the same room");
+    assert_eq!(p.metrics().default_dispatches, 2);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[gograb] <apple> (10)", "[goput] <fridge> (1)"]),
+            (1, &["[gograb] <apple> (11)"]),
+        ]),
+    );
+    let d = dispatches(&p, &outs);
+    assert_eq!(d.len(), 2, "the answer did not pre-empt: {outs:?}");
+    assert!(
+        d.iter().all(|x| matches!(x.1, Action::Grab { .. })),
+        "{d:?}"
+    );
+    assert_eq!(p.metrics().default_preemptions, 2);
+    assert!(
+        d.iter().all(|x| x.3 == 2),
+        "pre-empting commands are numbered 2: {d:?}"
+    );
+    // Without the realtime clock (lockstep): nothing before the answer.
+    let mut q = planner(PlannerMode::Elhplan);
+    start(&mut q);
+    let outs = q.poll(0);
+    assert!(dispatches(&q, &outs).is_empty());
+    // Switched off by configuration.
+    let config = PlannerConfig {
+        wait_defaults: false,
+        ..PlannerConfig::default()
+    };
+    let mut q = Planner::new(&testkit::brief(SuiteKind::Transport, 2, 2, 1), config)
+        .expect("planner")
+        .realtime(true);
+    start(&mut q);
+    let outs = q.poll(0);
+    assert!(dispatches(&q, &outs).is_empty());
+}
+
+/// A default that fails leaves the call it waited on and the chain alone.
+#[test]
+fn a_failed_default_keeps_the_call_it_waits_on() {
+    let mut p = planner(PlannerMode::Elhplan).realtime(true);
+    start(&mut p);
+    let outs = p.poll(0);
+    let id = asks(&outs)[0].id;
+    let d = dispatches(&p, &outs);
+    let (r0, _, _, seq) = d
+        .iter()
+        .copied()
+        .find(|x| x.0 == RobotId(0))
+        .expect("robot 0");
+    p.on_report(
+        &Rep::new(0, 20, 0, 1.0, 2.0)
+            .status(seq, ActionStatus::Failed, FailReason::Unreachable)
+            .0,
+    );
+    assert_eq!(
+        p.metrics().cancelled,
+        0,
+        "the failed default cancelled the call"
+    );
+    let _ = p.poll(20);
+    p.on_answer(id, Ok(answer(&[(0, &["[wait]"]), (1, &["[wait]"])])));
+    let outs = p.poll(21);
+    let d = dispatches(&p, &outs);
+    assert!(d.iter().any(|x| x.0 == r0 && x.1 == Action::Wait), "{d:?}");
+}

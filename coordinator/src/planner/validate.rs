@@ -40,7 +40,7 @@ impl Planner {
     }
 
     /// A robot `r`'s next action `a` conflicts with another robot's commitment.
-    fn conflict(&self, r: RobotId, a: &Action) -> Option<(RobotId, String)> {
+    pub(super) fn conflict(&self, r: RobotId, a: &Action) -> Option<(RobotId, String)> {
         let mine = self.live_binding(r, true);
         for o in (0..self.slots.len()).map(|i| RobotId(i as u8)) {
             if o == r {

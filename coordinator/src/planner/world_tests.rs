@@ -604,10 +604,16 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     // The fault counters (issue 12) are zero without faults; left out, the
     // recorded fingerprint shows that no episode moved.
-    let all = all.replace(
-        ", robots_lost: 0, robots_rejoined: 0, robots_adopted: 0",
-        "",
-    );
+    // So are the realtime defaults' counters (lockstep never takes one).
+    let all = all
+        .replace(
+            ", robots_lost: 0, robots_rejoined: 0, robots_adopted: 0",
+            "",
+        )
+        .replace(
+            ", default_dispatches: 0, default_preemptions: 0, default_ticks: 0",
+            "",
+        );
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
         (1_629_027_674_863_757_140, 3472),

@@ -59,6 +59,10 @@ pub struct BenchArgs {
     /// Realtime speed-up factor (finite, above 0).
     #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
     pub speedup: f32,
+    /// Realtime: robots waiting on a reasoner call stand still instead of
+    /// taking a default the answer pre-empts.
+    #[arg(long)]
+    pub no_defaults: bool,
     #[command(flatten)]
     pub supervision: crate::SupervisionArgs,
     /// Faults injected in every episode, comma-separated (see `run
@@ -152,6 +156,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         supervision: args.supervision.supervision(),
         extra_sim_args: args.supervision.sim_args(),
         faults: args.faults.clone(),
+        wait_defaults: !args.no_defaults,
     };
     let runner_arg = match (args.faults.is_empty(), args.runner) {
         (true, r) => r.unwrap_or(RunnerArg::InProcess),

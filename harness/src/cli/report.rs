@@ -92,6 +92,14 @@ pub fn print_episode(r: &EpisodeResult) {
             r.stalled_frames, r.longest_stall_frames
         );
     }
+    if r.metrics.default_dispatches > 0 {
+        println!(
+            "  defaults while waiting: {} ({} pre-empted by their answer), {:.1} s of robot time",
+            r.metrics.default_dispatches,
+            r.metrics.default_preemptions,
+            r.metrics.default_ticks as f64 * shared_types::physical::FRAME_DT_S as f64
+        );
+    }
     for e in &r.lost {
         println!("  robot {} lost at tick {}", e.robot, e.tick);
     }
