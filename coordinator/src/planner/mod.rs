@@ -382,6 +382,32 @@ impl Planner {
         self.tick
     }
 
+    /// Each robot's phase, call and chain position in one line, for a
+    /// diagnostic when something waits too long (not for parsing).
+    pub fn describe_slots(&self) -> String {
+        let mut out = String::new();
+        for (i, s) in self.slots.iter().enumerate() {
+            let next = self.chains[i]
+                .as_ref()
+                .and_then(|c| c.next())
+                .map_or("-".to_string(), |a| a.to_string());
+            let call = s.in_flight.map_or("-".to_string(), |id| {
+                let known = if self.pending.contains_key(&id) {
+                    ""
+                } else {
+                    " (not pending!)"
+                };
+                format!("{id}{known}")
+            });
+            out.push_str(&format!(
+                "r{i}: {:?} seq {} call {call} next {next}; ",
+                s.phase, s.seq
+            ));
+        }
+        out.push_str(&format!("pending calls {}", self.pending.len()));
+        out
+    }
+
     /// The stage a pending request serves (for the shell's logs).
     pub fn pending_stage(&self, id: u64) -> Option<Stage> {
         self.pending.get(&id).map(|p| p.req.kind.stage())

@@ -358,6 +358,7 @@ pub async fn run_coordinator_on<S: Service>(
         full_states: 0,
         started,
         late: false,
+        tick_seen: (0, Instant::now(), false),
     };
     let mut shown = Progress {
         horizon: brief.horizon,

@@ -71,6 +71,9 @@ pub(super) struct Shell {
     /// 1): lockstep ticks do not wait for a robot not heard yet, which may be
     /// mid-action and silent until the HAL steps, which waits for the others.
     pub(super) late: bool,
+    /// Lockstep: the tick last handled and since when (the stuck-tick
+    /// diagnostic), and whether it was reported.
+    pub(super) tick_seen: (u64, Instant, bool),
 }
 
 impl Shell {
@@ -446,6 +449,44 @@ impl Shell {
                 _ => {}
             }
         }
+        self.report_stuck_tick(now);
+    }
+
+    /// Lockstep: a tick that has not moved for 10 s while robots still
+    /// report is a hang somewhere between the planner, the reasoner and the
+    /// HAL; say once, with what each side waits for, so it can be found.
+    fn report_stuck_tick(&mut self, now: Instant) {
+        if self.clock != ClockMode::Lockstep {
+            return;
+        }
+        let (tick, since, warned) = self.tick_seen;
+        if tick != self.tick {
+            self.tick_seen = (self.tick, now, false);
+            return;
+        }
+        let reporting = self
+            .heard_at
+            .iter()
+            .flatten()
+            .any(|t| now.duration_since(*t) < Duration::from_secs(1));
+        if warned || !reporting || now.duration_since(since) < Duration::from_secs(10) {
+            return;
+        }
+        self.tick_seen.2 = true;
+        let fronts: Vec<Option<u64>> = self
+            .pending
+            .iter()
+            .map(|q| q.front().map(|m| m.header.tick))
+            .collect();
+        tracing::warn!(
+            tick = self.tick,
+            last_reported = ?self.last_tick,
+            queued_front = ?fronts,
+            lost = ?self.lost,
+            calls_in_flight = self.in_flight.len(),
+            planner = %self.planner.describe_slots(),
+            "lockstep tick has not moved for 10 s while robots report"
+        );
     }
 
     /// The operator stop changed: hold every dispatch, or resume planning.
