@@ -44,6 +44,11 @@ pub struct ReasonerArgs {
     /// Most completion tokens per call.
     #[arg(long)]
     pub llm_max_tokens: Option<u32>,
+    /// The request field the token cap goes in: max-tokens (default; most
+    /// servers) or max-completion-tokens (OpenAI's newer models). A server
+    /// that names the other field in a 400 gets it from then on.
+    #[arg(long, value_enum)]
+    pub llm_max_tokens_field: Option<crate::llm::config::MaxTokensField>,
     /// Mistakes of `--reasoner synthetic`: none, low, medium, high (rates
     /// and sources in coordinator/src/synthetic/MISTAKES.md) or
     /// kind=rate pairs (`invalid-id=0.1,infeasible=0.15`).
@@ -132,6 +137,9 @@ impl ReasonerArgs {
         }
         if let Some(n) = self.llm_max_tokens {
             cfg.max_tokens = Some(n);
+        }
+        if let Some(f) = self.llm_max_tokens_field {
+            cfg.max_tokens_field = f;
         }
         if self.llm_fallback == Some(LlmFallback::Heuristic) {
             cfg.fallback = true;

@@ -453,3 +453,60 @@ fn config_is_kebab_case_with_defaults() {
     assert_eq!(back["structured-output"], "json-object");
     assert_eq!(back["timeout-ms"], 60_000);
 }
+
+#[tokio::test]
+async fn retry_after_as_an_http_date_is_honoured() {
+    let m = mock().await;
+    let at = std::time::SystemTime::now() + Duration::from_secs(2);
+    m.push(Reply::BodyWith(
+        429,
+        vec![("Retry-After".into(), httpdate::fmt_http_date(at))],
+        r#"{"error":{"message":"slow down"}}"#.into(),
+    ));
+    m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
+    let r = reasoner(config(&m.base_url()));
+    let t0 = Instant::now();
+    let ans = r.call(construct(1)).await.expect("answer");
+    let dt = t0.elapsed();
+    // whole seconds on the wire: between 1 and 2 s from now
+    assert!(dt >= Duration::from_millis(900), "waited only {dt:?}");
+    assert!(dt < Duration::from_secs(4), "{dt:?}");
+    assert_eq!(ans.notes.retries, 1);
+}
+
+#[tokio::test]
+async fn a_server_that_wants_max_completion_tokens_gets_it() {
+    let m = mock().await;
+    m.push(Reply::Body(
+        400,
+        r#"{"error":{"message":"Unsupported parameter: 'max_tokens' is not supported with this model. Use 'max_completion_tokens' instead.","type":"invalid_request_error"}}"#.into(),
+    ));
+    m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
+    m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
+    let r = reasoner(config(&m.base_url()));
+    let ans = r.call(construct(1)).await.expect("answer");
+    assert!(ans.notes.json_valid && !ans.notes.fell_back);
+    let _ = r.call(construct(2)).await.expect("answer");
+    let reqs = m.requests();
+    assert_eq!(reqs.len(), 3);
+    assert!(reqs[0].json().get("max_tokens").is_some());
+    for q in &reqs[1..] {
+        let b = q.json();
+        assert!(b.get("max_tokens").is_none(), "{b}");
+        assert_eq!(b["max_completion_tokens"], 1024);
+    }
+}
+
+#[tokio::test]
+async fn max_completion_tokens_can_be_chosen_up_front() {
+    let m = mock().await;
+    m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
+    let cfg = LlmConfig {
+        max_tokens_field: coordinator::llm::config::MaxTokensField::MaxCompletionTokens,
+        ..config(&m.base_url())
+    };
+    let _ = reasoner(cfg).call(construct(1)).await.expect("answer");
+    let b = m.requests()[0].json();
+    assert_eq!(b["max_completion_tokens"], 1024);
+    assert!(b.get("max_tokens").is_none());
+}

@@ -6,7 +6,7 @@
 //! Cancellation: every method returns a future that owns its HTTP request;
 //! dropping the future aborts the request and closes its connection.
 
-use super::config::{LlmConfig, StructuredOutput};
+use super::config::{LlmConfig, MaxTokensField, StructuredOutput};
 use crate::reasoner::Usage;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -90,6 +90,8 @@ pub struct CallStats {
     pub retries: u32,
     /// Usage summed over the attempts that returned a completion.
     pub usage: Usage,
+    /// Times the token-cap field was switched (a server named the other).
+    pub token_field_switches: u32,
 }
 
 /// Why a chat call failed for good.
@@ -219,6 +221,8 @@ pub struct ChatClient {
     http: reqwest::Client,
     permits: Semaphore,
     mode: AtomicU8,
+    /// The token cap goes in `max_completion_tokens` (else `max_tokens`).
+    completion_field: std::sync::atomic::AtomicBool,
     breaker: std::sync::Mutex<Breaker>,
 }
 
@@ -235,6 +239,8 @@ enum Attempt {
     Retry(Option<Duration>, ChatError),
     /// The server rejected `response_format`: try the weaker mode now.
     Downgrade,
+    /// The server wants the token cap in the other field: switch, try again.
+    SwitchTokenField,
     Fail(ChatError),
 }
 
@@ -246,11 +252,15 @@ impl ChatClient {
             .map_err(|e| ChatError::Request(e.to_string()))?;
         let permits = Semaphore::new(cfg.max_concurrency.max(1));
         let mode = AtomicU8::new(cfg.structured_output.to_u8());
+        let completion_field = std::sync::atomic::AtomicBool::new(
+            cfg.max_tokens_field == MaxTokensField::MaxCompletionTokens,
+        );
         Ok(ChatClient {
             cfg,
             http,
             permits,
             mode,
+            completion_field,
             breaker: std::sync::Mutex::new(Breaker::default()),
         })
     }
@@ -258,6 +268,15 @@ impl ChatClient {
     /// The configuration in use.
     pub fn config(&self) -> &LlmConfig {
         &self.cfg
+    }
+
+    /// The field the token cap goes in now (after a server named the other).
+    pub fn max_tokens_field(&self) -> MaxTokensField {
+        if self.completion_field.load(Ordering::Relaxed) {
+            MaxTokensField::MaxCompletionTokens
+        } else {
+            MaxTokensField::MaxTokens
+        }
     }
 
     /// The structured-output mode now in use (after any downgrade).
@@ -278,7 +297,7 @@ impl ChatClient {
                 obj.insert("seed".into(), json!(seed));
             }
             if let Some(max) = self.cfg.max_tokens {
-                obj.insert("max_tokens".into(), json!(max));
+                obj.insert(self.max_tokens_field().name().into(), json!(max));
             }
             if let Some(cp) = self.cfg.cache_prompt {
                 obj.insert("cache_prompt".into(), json!(cp));
@@ -416,6 +435,26 @@ impl ChatClient {
                         }
                     }
                 }
+                Attempt::SwitchTokenField => {
+                    let to = match self.max_tokens_field() {
+                        MaxTokensField::MaxTokens => MaxTokensField::MaxCompletionTokens,
+                        MaxTokensField::MaxCompletionTokens => MaxTokensField::MaxTokens,
+                    };
+                    tracing::warn!(
+                        to = to.name(),
+                        "server refused the token-cap field; sending the other from now on"
+                    );
+                    self.completion_field
+                        .store(to == MaxTokensField::MaxCompletionTokens, Ordering::Relaxed);
+                    if stats.token_field_switches > 0 {
+                        return Err(ChatError::Status {
+                            status: 400,
+                            body: "the server refused both max_tokens and max_completion_tokens"
+                                .into(),
+                        });
+                    }
+                    stats.token_field_switches += 1;
+                }
                 Attempt::Fail(e) => return Err(e),
                 Attempt::Retry(after, e) => {
                     if failures >= self.cfg.max_retries {
@@ -472,12 +511,8 @@ impl ChatClient {
             .headers()
             .get(reqwest::header::RETRY_AFTER)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<f64>().ok())
-            .filter(|s| s.is_finite() && *s >= 0.0)
-            .map(|s| {
-                Duration::from_secs_f64(s)
-                    .min(Duration::from_millis(self.cfg.backoff_cap_ms.max(1000)))
-            });
+            .and_then(|v| retry_after(v, std::time::SystemTime::now()))
+            .map(|d| d.min(Duration::from_millis(self.cfg.backoff_cap_ms.max(1000))));
         let text = match self.read_capped(resp).await {
             Ok(t) => t,
             Err(Ok(e)) => return Attempt::Fail(e),
@@ -502,6 +537,9 @@ impl ChatClient {
                     body: snippet(&text),
                 },
             ),
+            400 | 422 if names_the_other_token_field(&text, self.max_tokens_field()) => {
+                Attempt::SwitchTokenField
+            }
             400 | 422
                 if mentions_response_format(&text)
                     && self.structured_output() != StructuredOutput::None =>
@@ -555,6 +593,37 @@ impl ChatClient {
     }
 }
 
+/// A `Retry-After` value: delay seconds, or an HTTP date (RFC 9110; a
+/// date in the past means at once). `None` for anything else.
+pub(crate) fn retry_after(v: &str, now: std::time::SystemTime) -> Option<Duration> {
+    let v = v.trim();
+    if let Ok(s) = v.parse::<f64>() {
+        return (s.is_finite() && s >= 0.0).then(|| Duration::from_secs_f64(s.min(86_400.0)));
+    }
+    let at = httpdate::parse_http_date(v).ok()?;
+    Some(at.duration_since(now).unwrap_or(Duration::ZERO))
+}
+
+/// A 400 that asks for the token-cap field we did not send (OpenAI:
+/// "Unsupported parameter: 'max_tokens' ... Use 'max_completion_tokens'
+/// instead"), or refuses the one we sent.
+fn names_the_other_token_field(body: &str, sent: MaxTokensField) -> bool {
+    let b = body.to_ascii_lowercase();
+    let refused = [
+        "unsupported",
+        "not supported",
+        "unknown",
+        "unrecognized",
+        "extra",
+    ]
+    .iter()
+    .any(|w| b.contains(w));
+    match sent {
+        MaxTokensField::MaxTokens => b.contains("max_completion_tokens"),
+        MaxTokensField::MaxCompletionTokens => b.contains("max_completion_tokens") && refused,
+    }
+}
+
 fn mentions_response_format(body: &str) -> bool {
     let b = body.to_ascii_lowercase();
     b.contains("response_format") || b.contains("json_schema") || b.contains("response format")
@@ -577,4 +646,51 @@ fn error_chain(e: &dyn std::error::Error) -> String {
         src = s.source();
     }
     msg
+}
+
+#[cfg(test)]
+mod retry_after_tests {
+    use super::*;
+
+    #[test]
+    fn retry_after_takes_seconds_or_an_http_date() {
+        let now = httpdate::parse_http_date("Sun, 06 Nov 1994 08:49:37 GMT").unwrap();
+        assert_eq!(retry_after("2", now), Some(Duration::from_secs(2)));
+        assert_eq!(retry_after(" 0.5 ", now), Some(Duration::from_millis(500)));
+        assert_eq!(
+            retry_after("Sun, 06 Nov 1994 08:49:40 GMT", now),
+            Some(Duration::from_secs(3))
+        );
+        // obsolete formats RFC 9110 still asks recipients to accept
+        assert_eq!(
+            retry_after("Sunday, 06-Nov-94 08:49:47 GMT", now),
+            Some(Duration::from_secs(10))
+        );
+        assert_eq!(
+            retry_after("Sun, 06 Nov 1994 08:49:00 GMT", now),
+            Some(Duration::ZERO),
+            "a date in the past: at once"
+        );
+        for bad in ["soon", "-1", "NaN", "", "Sun, 99 Nov 1994 08:49:40 GMT"] {
+            assert_eq!(retry_after(bad, now), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_400_naming_the_other_token_field_is_recognised() {
+        let openai = "Unsupported parameter: 'max_tokens' is not supported with this model. Use 'max_completion_tokens' instead.";
+        assert!(names_the_other_token_field(
+            openai,
+            MaxTokensField::MaxTokens
+        ));
+        let old = "Unrecognized request argument supplied: max_completion_tokens";
+        assert!(names_the_other_token_field(
+            old,
+            MaxTokensField::MaxCompletionTokens
+        ));
+        assert!(!names_the_other_token_field(
+            "model not found",
+            MaxTokensField::MaxTokens
+        ));
+    }
 }

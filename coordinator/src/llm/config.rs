@@ -74,6 +74,11 @@ pub struct LlmConfig {
     pub seed: Option<u64>,
     /// Cap on completion tokens per call.
     pub max_tokens: Option<u32>,
+    /// The field the cap is sent in: `max-tokens` (llama.cpp, vLLM, most
+    /// servers) or `max-completion-tokens` (OpenAI's newer models refuse
+    /// `max_tokens`); a server that names the other field in a 400 gets it
+    /// from then on.
+    pub max_tokens_field: MaxTokensField,
     /// Wall-clock limit of one HTTP call, milliseconds.
     pub timeout_ms: u64,
     /// Transport retries per call (timeouts, connection errors, 429, 5xx).
@@ -126,6 +131,7 @@ impl Default for LlmConfig {
             temperature: 0.0,
             seed: Some(1),
             max_tokens: Some(1024),
+            max_tokens_field: MaxTokensField::MaxTokens,
             timeout_ms: 60_000,
             max_retries: 3,
             backoff_base_ms: 250,
@@ -244,6 +250,7 @@ impl fmt::Debug for LlmConfig {
             .field("temperature", &self.temperature)
             .field("seed", &self.seed)
             .field("max_tokens", &self.max_tokens)
+            .field("max_tokens_field", &self.max_tokens_field)
             .field("timeout_ms", &self.timeout_ms)
             .field("max_retries", &self.max_retries)
             .field("backoff_base_ms", &self.backoff_base_ms)
@@ -296,5 +303,26 @@ mod tests {
         let p = write("zero.json", r#"{"max-concurrency": 0}"#);
         let e = LlmConfig::from_file(&p).expect_err("zero").to_string();
         assert!(e.contains("max-concurrency"), "{e}");
+    }
+}
+
+/// Which request field carries the completion-token cap.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum MaxTokensField {
+    /// `max_tokens`.
+    #[default]
+    MaxTokens,
+    /// `max_completion_tokens`.
+    MaxCompletionTokens,
+}
+
+impl MaxTokensField {
+    /// The JSON field name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MaxTokensField::MaxTokens => "max_tokens",
+            MaxTokensField::MaxCompletionTokens => "max_completion_tokens",
+        }
     }
 }

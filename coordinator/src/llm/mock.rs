@@ -37,6 +37,8 @@ pub enum Reply {
     Status(u16, Option<u64>),
     /// This status with this raw body (e.g. a 400 naming `response_format`).
     Body(u16, String),
+    /// This status, these headers and this raw body (a `Retry-After` date).
+    BodyWith(u16, Vec<(String, String)>, String),
     /// Read the request, then close the connection without answering.
     Drop,
 }
@@ -343,6 +345,13 @@ async fn serve(mut stream: TcpStream, s: Arc<Shared>) -> io::Result<()> {
             }
             Reply::Body(code, body) => {
                 return write_response(&mut stream, code, &[], &body).await;
+            }
+            Reply::BodyWith(code, headers, body) => {
+                let hdrs: Vec<(&str, String)> = headers
+                    .iter()
+                    .map(|(k, v)| (k.as_str(), v.clone()))
+                    .collect();
+                return write_response(&mut stream, code, &hdrs, &body).await;
             }
             Reply::Json(content, usage) => {
                 return complete(&mut stream, &s, content, "stop", usage).await;
