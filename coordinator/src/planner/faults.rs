@@ -80,6 +80,17 @@ impl Planner {
         self.dirty = true;
     }
 
+    /// A full state from `robot` arrived (a resync after this planner
+    /// started late or restarted): what it holds and has seen is only now
+    /// known, so a plan made before (a wait-only chain, typically: it held
+    /// an object of a class not known yet) no longer stands.
+    pub fn full_state_received(&mut self, robot: RobotId) {
+        if let Some(slot) = self.slots.get_mut(robot.index()) {
+            slot.known = None;
+            self.dirty = true;
+        }
+    }
+
     /// Whether `robot` is lost.
     pub fn is_lost(&self, robot: RobotId) -> bool {
         self.slots

@@ -216,6 +216,7 @@ impl Shell {
         if report.flags & report_flags::FULL != 0 {
             tracing::info!(robot = r, seq, "full state received");
             self.full_states += 1;
+            self.planner.full_state_received(RobotId(r as u8));
             self.beat.resync.fetch_and(!(1 << r), Ordering::Relaxed);
         }
         if self.lost[r] || restarted {
