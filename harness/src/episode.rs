@@ -607,6 +607,7 @@ async fn run_inner(
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
     let mut supervisor = crate::supervise::Supervisor::new(spec.supervision, spec.robots);
+    let mut sim_done: Option<std::time::Instant> = None;
     let outcome = loop {
         let ended = tokio::select! {
             r = &mut coordinator => Some(r),
@@ -616,13 +617,28 @@ async fn run_inner(
                     restrict_at = None;
                     bus::restrict_run_files(run);
                 }
-                if let Some(status) = children.status_of("sim")
-                    && !status.success()
-                {
-                    anyhow::bail!("{}", crate::launch::describe_exit(&spec.out_dir, "sim", status));
+                match children.status_of("sim") {
+                    Some(status) if !status.success() => {
+                        anyhow::bail!("{}", crate::launch::describe_exit(&spec.out_dir, "sim", status));
+                    }
+                    // The episode is over: agents now exit on their own.
+                    // The coordinator normally ends first, having read the
+                    // final status; one being restarted just then never
+                    // will, and its result cannot be had.
+                    Some(_) => {
+                        let since = *sim_done.get_or_insert_with(std::time::Instant::now);
+                        if since.elapsed() > Duration::from_secs(3) {
+                            anyhow::bail!(
+                                "the episode ended while the coordinator was down or restarting: \
+                                 no coordinator read the final status (TR/SS below are the simulator's)"
+                            );
+                        }
+                    }
+                    None => {
+                        faults.resume_due(children, false);
+                        supervisor.tend(children, &spec.out_dir, restarts).await?;
+                    }
                 }
-                faults.resume_due(children, false);
-                supervisor.tend(children, &spec.out_dir, restarts).await?;
                 None
             }
             (i, tick) = faults.next_due() => {
