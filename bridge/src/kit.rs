@@ -7,7 +7,9 @@
 //! through the shared [`shared_types::deadman`] on the far side's frame
 //! clock, and the operator stop is latched. Nothing here allocates per tick.
 
-use iceoryx2::prelude::Service;
+use crate::transport::{poll_readable, readable};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{FileDescriptorBased, Service};
 use shared_types::bus::{Bus, BusError, HAL_NODE, HalPorts, RunId};
 use shared_types::deadman::{Guard, Verdict};
 use shared_types::validate::Validate;
@@ -15,6 +17,7 @@ use shared_types::{
     ClockMode, EpisodeStatus, Limits, MotionMode, MotorCommand, SensorFrame, TaskBrief, WireError,
     monotonic_ns,
 };
+use std::os::fd::RawFd;
 use std::time::{Duration, Instant};
 
 /// How often the brief is re-sent, wall time (the realtime sim's period).
@@ -34,6 +37,9 @@ pub enum KitError {
         /// Why.
         err: WireError,
     },
+    /// Waiting on the link and the agents' wake-up failed.
+    #[error("wait: {0}")]
+    Wait(#[from] std::io::Error),
     /// A frame for a robot the brief does not have, or an older tick.
     #[error("frame for robot {robot} at tick {tick} refused: {why}")]
     Frame {
@@ -65,6 +71,16 @@ pub struct KitStats {
     pub expiries: u64,
     /// Brief re-sends.
     pub briefs: u64,
+}
+
+/// What one [`HalProvider::wait`] found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Ready {
+    /// The link's descriptor is readable (or failed): read the link.
+    pub link: bool,
+    /// An agent fired the HAL's wake-up (`sim/wake`, sent after each motor
+    /// command); it was consumed, so poll the commands now.
+    pub commands: bool,
 }
 
 /// One run's HAL provider: the ports, the brief, the deadman.
@@ -284,6 +300,33 @@ impl<S: Service> HalProvider<S> {
             }
         }
         Ok(())
+    }
+}
+
+impl<S: Service> HalProvider<S>
+where
+    Listener<S>: FileDescriptorBased,
+{
+    /// Waits up to `timeout` for either side: input on the far side's
+    /// `link_fd` or an agent's wake-up (every agent fires the HAL's
+    /// `sim/wake` event after a motor command), in one `ppoll`, so a
+    /// command is forwarded the moment it is out instead of at the next
+    /// turn of a polling loop. The wake-up is consumed here (before the
+    /// caller drains the motor services, so a command sent after the drain
+    /// wakes the next wait); `timeout` bounds how late the caller's periodic
+    /// duties (heartbeats, the brief, the operator stop) run.
+    pub fn wait(&self, link_fd: RawFd, timeout: Duration) -> Result<Ready, KitError> {
+        let wake = &self.ports.wake_me;
+        let mut fds = [readable(link_fd), readable(wake.raw_fd())];
+        poll_readable(&mut fds, timeout)?;
+        // Consumed on every wait, ready or not: a notification that raced a
+        // consume can leave the event marked pending with its socket empty,
+        // and only a consume clears that (then the next one wakes the poll).
+        let woken = wake.try_consume()?;
+        Ok(Ready {
+            link: fds[0].revents != 0,
+            commands: woken || fds[1].revents != 0,
+        })
     }
 }
 

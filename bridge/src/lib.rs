@@ -8,7 +8,8 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod kit;
+pub mod rt;
 pub mod transport;
 
-pub use kit::{HalProvider, KitError, KitStats};
-pub use transport::{Link, LinkError, SerialLink, UdpLink};
+pub use kit::{HalProvider, KitError, KitStats, Ready};
+pub use transport::{Dropped, Link, LinkError, SerialLink, UdpLink};

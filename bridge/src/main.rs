@@ -7,7 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use elhplan_bridge::{HalProvider, Link, LinkError, SerialLink, UdpLink};
+use elhplan_bridge::{Dropped, HalProvider, Link, LinkError, SerialLink, UdpLink};
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{RunId, shutdown_flag};
 use shared_types::link::{LINK_HEARTBEAT_MS, LINK_TIMEOUT_MS, LinkMsg};
@@ -17,8 +17,12 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-/// How long one wait on the link lasts before the bus is polled again.
-const POLL: Duration = Duration::from_micros(200);
+/// The longest the relay sleeps while neither side says anything: input on
+/// the link and the agents' wake-ups end the wait at once, so this only
+/// bounds how late the periodic duties run (heartbeats, link-loss check,
+/// brief re-send) and how late an operator stop (which has no wake-up
+/// event) is latched and sent.
+const IDLE_WAIT: Duration = Duration::from_millis(1);
 
 /// Relay a run's HAL to a remote robot controller.
 #[derive(Parser, Debug)]
@@ -45,6 +49,10 @@ struct Args {
     /// Stay up this long after the final status so subscribers read it.
     #[arg(long, default_value_t = 1200)]
     grace_ms: u64,
+    /// SCHED_FIFO priority of the relay loop (1-99; 0 keeps the default
+    /// scheduler). Refusal (no privilege) is logged, not fatal.
+    #[arg(long, default_value_t = 0)]
+    rt_priority: i32,
 }
 
 /// Link health, as logged.
@@ -86,6 +94,11 @@ fn main() -> Result<()> {
             kit.clock()
         );
     }
+    if args.rt_priority > 0
+        && let Err(e) = elhplan_bridge::rt::enter_realtime(args.rt_priority)
+    {
+        tracing::warn!("SCHED_FIFO {} refused: {e}", args.rt_priority);
+    }
     tracing::info!(run = %run, robots = kit.brief().robots, "bridge up: waiting for the far side");
     let shutdown = shutdown_flag();
     let (mut h, mut beats, mut beat_at) = (Health::default(), 0u32, Instant::now());
@@ -100,9 +113,12 @@ fn main() -> Result<()> {
         let mut heard = false;
         let mut status_done = false;
         let mut last_frame0 = None;
-        // 200 us: the longest a motor command waits for the next poll of
-        // the agents' services (see bench/RESULTS.md for what that costs).
-        let got = link.recv(POLL, &mut |m| {
+        // One wait on both sides: the far side's input and the agents'
+        // wake-up (fired after each motor command) end it.
+        let ready = kit
+            .wait(link.raw_fd(), IDLE_WAIT)
+            .context("waiting on the link and the bus")?;
+        let mut on_msg = |m: LinkMsg| {
             heard = true;
             match m {
                 LinkMsg::Frame(f) => match kit.publish_frame(&f) {
@@ -131,7 +147,12 @@ fn main() -> Result<()> {
                 }
                 _ => {}
             }
-        });
+        };
+        let got = if ready.link {
+            link.read_ready(&mut on_msg)
+        } else {
+            Ok(Dropped::default())
+        };
         match got {
             Ok(d) => h.bad += u64::from(d.bad + d.overflow),
             Err(e) => {

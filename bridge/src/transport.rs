@@ -40,38 +40,73 @@ pub trait Link {
     /// Sends one message as one frame. Before a UDP listener heard its
     /// peer there is no one to send to: that is `Ok` and sends nothing.
     fn send(&mut self, msg: &LinkMsg) -> Result<(), LinkError>;
+    /// Hands every whole message that already arrived to `on_msg`, without
+    /// waiting (call it once [`Link::raw_fd`] polled readable).
+    fn read_ready(&mut self, on_msg: &mut dyn FnMut(LinkMsg)) -> Result<Dropped, LinkError>;
+    /// The descriptor that turns readable when input arrives, so a relay
+    /// can wait on it and on the bus in one `poll` (see
+    /// [`crate::HalProvider::wait`]). Poll it only; the link owns it.
+    fn raw_fd(&self) -> RawFd;
     /// Waits up to `timeout` for input, then hands every whole message
     /// that arrived to `on_msg`.
     fn recv(
         &mut self,
         timeout: Duration,
         on_msg: &mut dyn FnMut(LinkMsg),
-    ) -> Result<Dropped, LinkError>;
+    ) -> Result<Dropped, LinkError> {
+        if !wait_readable(self.raw_fd(), timeout)? {
+            return Ok(Dropped::default());
+        }
+        self.read_ready(on_msg)
+    }
 }
 
 /// Waits up to `timeout` for `fd` to be readable.
-#[allow(unsafe_code)]
 fn wait_readable(fd: RawFd, timeout: Duration) -> Result<bool, LinkError> {
-    let mut p = libc::pollfd {
+    let mut p = [readable(fd)];
+    Ok(poll_readable(&mut p, timeout)? > 0)
+}
+
+/// A `pollfd` asking whether `fd` is readable.
+pub(crate) fn readable(fd: RawFd) -> libc::pollfd {
+    libc::pollfd {
         fd,
         events: libc::POLLIN,
         revents: 0,
-    };
+    }
+}
+
+/// Waits up to `timeout` for any of `fds` (each [`readable`]), filling in
+/// their `revents`; returns how many are ready. A signal (EINTR) is a
+/// wake-up with nothing ready, not an error.
+#[allow(unsafe_code)]
+pub(crate) fn poll_readable(fds: &mut [libc::pollfd], timeout: Duration) -> std::io::Result<usize> {
+    for p in fds.iter_mut() {
+        p.revents = 0;
+    }
     // ppoll, not poll: a relay waits in microseconds, not milliseconds
     let ts = libc::timespec {
         tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
         tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
     };
-    // SAFETY: one valid pollfd, count 1, a valid timespec, no signal mask.
-    let rc = unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
+    // SAFETY: `fds` is a valid slice of pollfds of the length passed, a
+    // valid timespec, no signal mask.
+    let rc = unsafe {
+        libc::ppoll(
+            fds.as_mut_ptr(),
+            fds.len() as libc::nfds_t,
+            &ts,
+            std::ptr::null(),
+        )
+    };
     if rc < 0 {
         let e = std::io::Error::last_os_error();
         if e.kind() == ErrorKind::Interrupted {
-            return Ok(false);
+            return Ok(0);
         }
-        return Err(e.into());
+        return Err(e);
     }
-    Ok(rc > 0)
+    Ok(rc as usize)
 }
 
 /// The UDP transport: one frame per datagram.
@@ -134,15 +169,12 @@ impl Link for UdpLink {
         }
     }
 
-    fn recv(
-        &mut self,
-        timeout: Duration,
-        on_msg: &mut dyn FnMut(LinkMsg),
-    ) -> Result<Dropped, LinkError> {
+    fn raw_fd(&self) -> RawFd {
+        self.sock.as_raw_fd()
+    }
+
+    fn read_ready(&mut self, on_msg: &mut dyn FnMut(LinkMsg)) -> Result<Dropped, LinkError> {
         let mut dropped = Dropped::default();
-        if !wait_readable(self.sock.as_raw_fd(), timeout)? {
-            return Ok(dropped);
-        }
         loop {
             match self.sock.recv_from(&mut self.buf[..]) {
                 Ok((n, from)) => {
@@ -219,15 +251,12 @@ impl Link for SerialLink {
         }
     }
 
-    fn recv(
-        &mut self,
-        timeout: Duration,
-        on_msg: &mut dyn FnMut(LinkMsg),
-    ) -> Result<Dropped, LinkError> {
+    fn raw_fd(&self) -> RawFd {
+        self.dev.as_raw_fd()
+    }
+
+    fn read_ready(&mut self, on_msg: &mut dyn FnMut(LinkMsg)) -> Result<Dropped, LinkError> {
         let mut dropped = Dropped::default();
-        if !wait_readable(self.dev.as_raw_fd(), timeout)? {
-            return Ok(dropped);
-        }
         loop {
             match self.dev.read(&mut self.inbuf[..]) {
                 Ok(0) => return Ok(dropped),

@@ -190,3 +190,19 @@ impl<S: Service> WaitPoint<S> {
         Ok(n > 0)
     }
 }
+
+impl<S: Service> WaitPoint<S>
+where
+    Listener<S>: FileDescriptorBased,
+{
+    /// The descriptor that turns readable on a wake-up (`ipc::Service`: a
+    /// unix datagram socket), so one `poll` can wait for it beside a socket
+    /// or a serial line. Poll it only: reading or closing it is the
+    /// listener's job ([`Self::try_consume`] after it turned readable).
+    #[allow(unsafe_code)]
+    pub fn raw_fd(&self) -> std::os::fd::RawFd {
+        // SAFETY: the descriptor stays open as long as the listener (owned
+        // by `self`); the caller only polls it, never closes it.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+}
