@@ -210,8 +210,10 @@ impl<S: Service> HalProvider<S> {
         }
         let tick = frame.header.tick;
         let pos = [frame.pose.x, frame.pose.y];
-        if last.is_some() {
-            self.guard.moved(r, pos);
+        if let Some(last) = last {
+            // frames can be missing (a lost datagram, a blackout): the
+            // deadman's velocity is the mean over the ticks that passed
+            self.guard.moved_over(r, pos, tick - last);
         }
         let mut cmd = self.latest[r];
         let verdict = self.guard.filter(r, tick, pos, &mut cmd);

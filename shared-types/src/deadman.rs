@@ -96,9 +96,18 @@ impl RobotGuard {
     /// After the step: the velocity the robot actually had, from where it
     /// stood before and stands now.
     pub fn moved(&mut self, pos: Planar) {
+        self.moved_over(pos, 1);
+    }
+
+    /// As [`Self::moved`] when `frames` steps passed since the last
+    /// [`Self::filter`] (a far side's frames arrive with gaps: a lost
+    /// datagram, a link blackout): the mean velocity over them, so a gap
+    /// never reads as a burst of speed that a ramp down would command.
+    pub fn moved_over(&mut self, pos: Planar, frames: u64) {
+        let dt = FRAME_DT_S * frames.max(1) as f32;
         self.velocity = [
-            (pos[0] - self.before[0]) / FRAME_DT_S,
-            (pos[1] - self.before[1]) / FRAME_DT_S,
+            (pos[0] - self.before[0]) / dt,
+            (pos[1] - self.before[1]) / dt,
         ];
     }
 }
@@ -174,8 +183,13 @@ impl Guard {
 
     /// [`RobotGuard::moved`] for robot `r`.
     pub fn moved(&mut self, r: usize, pos: Planar) {
+        self.moved_over(r, pos, 1);
+    }
+
+    /// [`RobotGuard::moved_over`] for robot `r`.
+    pub fn moved_over(&mut self, r: usize, pos: Planar, frames: u64) {
         if let Some(g) = self.robot(r) {
-            g.moved(pos);
+            g.moved_over(pos, frames);
         }
     }
 }
@@ -280,6 +294,31 @@ mod tests {
         assert_eq!(c.skill.kind, crate::SkillKind::None.tag());
         assert_eq!(g.flags(0), safety_flags::ESTOP);
         assert_eq!(g.stops(0), 0);
+    }
+
+    #[test]
+    fn a_gap_in_the_frames_is_not_read_as_speed() {
+        // A far side behind a link: the frame after a 40-frame blackout
+        // shows the robot 0.24 m on (it drove out its last command, then
+        // stopped). Over one frame that would be 2.4 m/s, and the ramp down
+        // would command 2.2 m/s to a robot at rest.
+        let mut g = Guard::new(1);
+        let mut c = MotorCommand::default();
+        g.received(0, 0);
+        g.filter(0, 1, [0.0, 0.0], &mut c);
+        g.moved_over(0, [0.24, 0.0], 40);
+        let mut c = MotorCommand {
+            mode: MotionMode::Velocity.tag(),
+            vx: 0.5,
+            ..MotorCommand::default()
+        };
+        assert_eq!(g.filter(0, 41, [0.24, 0.0], &mut c), Verdict::Expired);
+        assert_eq!(c.mode, MotionMode::Stop.tag(), "{c:?}");
+        // two frames apart at 0.5 m/s: still 0.5 m/s, ramped to 0.3
+        g.moved_over(0, [0.34, 0.0], 2);
+        let mut c = MotorCommand::default();
+        g.filter(0, 43, [0.34, 0.0], &mut c);
+        assert!((c.vx - 0.3).abs() < 1e-5, "{c:?}");
     }
 
     #[test]
