@@ -134,6 +134,12 @@ impl World {
         self.tick
     }
 
+    /// Distance robot `r` has driven so far, metres (0 for no such robot):
+    /// what a host compares across a link blackout.
+    pub fn distance_m(&self, r: usize) -> f32 {
+        self.robots.get(r).map_or(0.0, |robot| robot.distance)
+    }
+
     fn table_box(&self) -> [f32; 4] {
         let h = CLASSES[class_of("dinnertable") as usize].half_extents;
         let c = self.objs[TABLE as usize].pos;

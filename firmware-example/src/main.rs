@@ -7,6 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use fake_firmware::World;
+use shared_types::MAX_ROBOTS;
 use shared_types::link::{
     self, FrameReader, LINK_HEARTBEAT_MS, LINK_MAX_FRAME, LINK_TIMEOUT_MS, LinkMsg, Pushed,
 };
@@ -197,12 +198,28 @@ fn main() -> Result<()> {
     let (mut next, mut beat_at) = (Instant::now(), Instant::now());
     let (mut heard, mut up, mut beats, mut losses) = (None::<Instant>, false, 0u32, 0u32);
     let mut done_at = None::<Instant>;
+    // Per robot: distance driven when the bridge was last heard, and the
+    // most any robot drove from then until the link came back (a blackout:
+    // the deadman must hold it within `DEADMAN_STOP_BOUND_M`).
+    let mut at_heard = [0f32; MAX_ROBOTS];
+    let (mut silent_move, mut down_ticks) = (0f32, 0u64);
     loop {
         while let Ok(m) = rx.try_recv() {
             heard = Some(Instant::now());
             if !up {
-                eprintln!("firmware: link up at tick {}", world.tick());
+                if losses > 0 {
+                    for (r, d) in at_heard.iter().enumerate().take(world.team()) {
+                        silent_move = silent_move.max(world.distance_m(r) - d);
+                    }
+                }
+                eprintln!(
+                    "firmware: link up at tick {} (largest move while silent {silent_move:.3} m)",
+                    world.tick()
+                );
                 up = true;
+            }
+            for (r, d) in at_heard.iter_mut().enumerate().take(world.team()) {
+                *d = world.distance_m(r);
             }
             match m {
                 LinkMsg::Motor(c) => {
@@ -221,6 +238,9 @@ fn main() -> Result<()> {
                 "firmware: link lost at tick {} (nothing for {LINK_TIMEOUT_MS} ms): robots stop by the deadman",
                 world.tick()
             );
+        }
+        if losses > 0 && !up {
+            down_ticks += 1;
         }
         let expired = world.step();
         for r in 0..world.team() {
@@ -251,6 +271,7 @@ fn main() -> Result<()> {
                 "distance_m": &status.distance_m[..world.team()],
                 "deadman_expiries": world.deadman_expiries(),
                 "rejected_commands": world.rejected, "link_losses": losses,
+                "link_down_ticks": down_ticks, "max_move_while_silent_m": silent_move,
             });
             println!("METRICS {m}");
             return Ok(());
