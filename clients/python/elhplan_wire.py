@@ -641,7 +641,7 @@ SERVICES = [
     },
     {
         "buffer": None,
-        "doc": "wakes the HAL provider: a motor command arrived (lockstep)",
+        "doc": "wakes the HAL provider: a motor command arrived (lockstep; a bridge relays it at once)",
         "history": None,
         "kind": "event",
         "max_nodes": 24,

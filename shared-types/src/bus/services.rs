@@ -271,7 +271,7 @@ pub const SERVICES: &[ServiceDef] = &[
         pattern: Pattern::Event,
         writers: &[Agent, Relay],
         readers: &[Hal],
-        doc: "wakes the HAL provider: a motor command arrived (lockstep)",
+        doc: "wakes the HAL provider: a motor command arrived (lockstep; a bridge relays it at once)",
     },
     ServiceDef {
         name: "{robot}/wake",
