@@ -10,10 +10,10 @@
 
 #![no_std]
 
-use iceoryx2_bb_container::vector::Vector;
 use shared_types::catalog::{CLASSES, RoomKind};
 use shared_types::deadman::{Guard, Verdict};
 use shared_types::physical::{FRAME_DT_S, REACH_M, ROBOT_RADIUS_M, ROOM_INSET_M, SENSOR_RANGE_M};
+use shared_types::vec::Vector;
 use shared_types::{
     ClockMode, EpisodeStatus, FurnitureInfo, GoalInfo, Header, Limits, MAX_ROBOTS, MAX_SPEED,
     MotionMode, MotorCommand, Relation, RoomInfo, SeenObject, SensorFrame, SkillKind, SkillResult,

@@ -13,7 +13,19 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs, unreachable_pub)]
 
+/// The messages' bounded vector and its `Vector` trait (`push`, `len`, ..):
+/// iceoryx2's `StaticVec` with `std`, [`bounded::BoundedVec`] (same layout,
+/// same bytes) without it. Write `use shared_types::vec::Vector;` to build
+/// messages in code that compiles either way (firmware).
+pub mod vec {
+    #[cfg(not(feature = "std"))]
+    pub use crate::bounded::{BoundedVec as StaticVec, Vector};
+    #[cfg(feature = "std")]
+    pub use iceoryx2_bb_container::vector::{StaticVec, Vector};
+}
+
 pub mod action;
+pub mod bounded;
 #[cfg(feature = "std")]
 pub mod bus;
 pub mod catalog;

@@ -153,10 +153,10 @@ impl Validate for SeenObject {
 /// touched, then validates each element.
 pub(crate) fn check_items<T: Validate>(
     field: &'static str,
-    items: &iceoryx2_bb_container::vector::StaticVec<T, { crate::MAX_SEEN }>,
+    items: &crate::vec::StaticVec<T, { crate::MAX_SEEN }>,
     limits: &Limits,
 ) -> Result<(), WireError> {
-    use iceoryx2_bb_container::vector::Vector;
+    use crate::vec::Vector;
     validate::capacity(field, items.len(), crate::MAX_SEEN)?;
     items.iter().try_for_each(|s| s.validate(limits))
 }

@@ -3,10 +3,10 @@
 use super::{Pose, SeenObject, check_items};
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
+use crate::vec::StaticVec;
 use crate::{MAX_CARRIED, MAX_SEEN, wire_enum};
 #[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
-use iceoryx2_bb_container::vector::StaticVec;
 use serde::{Deserialize, Serialize};
 
 wire_enum!(

@@ -3,10 +3,10 @@
 
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
+use crate::vec::{StaticVec, Vector};
 use crate::{MAX_DOORS, MAX_FURNITURE, MAX_GOALS, MAX_ROBOTS, MAX_ROOMS, wire_enum};
 #[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
-use iceoryx2_bb_container::vector::{StaticVec, Vector};
 use serde::{Deserialize, Serialize};
 
 wire_enum!(
