@@ -7,7 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use elhplan_bridge::{Dropped, HalProvider, Link, LinkError, SerialLink, UdpLink};
+use elhplan_bridge::{Dropped, HalProvider, Link, LinkError, Ready, SerialLink, UdpLink};
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{RunId, shutdown_flag};
 use shared_types::link::{LINK_HEARTBEAT_MS, LINK_TIMEOUT_MS, LinkMsg};
@@ -64,6 +64,7 @@ struct Health {
     bad: u64,
     send_errors: u64,
     publish_errors: u64,
+    wait_errors: u64,
 }
 
 fn main() -> Result<()> {
@@ -115,9 +116,19 @@ fn main() -> Result<()> {
         let mut last_frame0 = None;
         // One wait on both sides: the far side's input and the agents'
         // wake-up (fired after each motor command) end it.
-        let ready = kit
-            .wait(link.raw_fd(), IDLE_WAIT)
-            .context("waiting on the link and the bus")?;
+        let ready = match kit.wait(link.raw_fd(), IDLE_WAIT) {
+            Ok(r) => r,
+            Err(e) => {
+                // never fatal: read both sides without waiting, a bit later
+                h.wait_errors += 1;
+                tracing::debug!("wait: {e}");
+                std::thread::sleep(Duration::from_millis(1));
+                Ready {
+                    link: true,
+                    commands: true,
+                }
+            }
+        };
         let mut on_msg = |m: LinkMsg| {
             heard = true;
             match m {
@@ -230,6 +241,7 @@ fn main() -> Result<()> {
             "statuses": s.statuses, "ramp_downs": s.ramp_downs, "expiries": s.expiries,
             "briefs": s.briefs, "link_losses": h.losses, "bad_frames": h.bad,
             "send_errors": h.send_errors, "dropped_publishes": h.publish_errors,
+            "wait_errors": h.wait_errors,
         })
     );
     Ok(())

@@ -299,6 +299,7 @@ fn check(tag: &str, fw: &serde_json::Value, bridge: &serde_json::Value) {
     assert_eq!(bridge["rejected_frames"], 0, "{tag}: {bridge}");
     assert_eq!(bridge["rejected_commands"], 0, "{tag}: {bridge}");
     assert_eq!(bridge["link_losses"], 0, "{tag}: {bridge}");
+    assert_eq!(bridge["wait_errors"], 0, "{tag}: {bridge}");
     eprintln!("{tag}: firmware {fw}\n{tag}: bridge {bridge}");
 }
 
@@ -369,4 +370,5 @@ fn a_cut_link_stops_the_robot_and_the_episode_completes_once_it_is_back() {
     assert_eq!(fw["rejected_commands"], 0, "{fw}");
     assert_eq!(bridge["rejected_frames"], 0, "{bridge}");
     assert_eq!(bridge["rejected_commands"], 0, "{bridge}");
+    assert_eq!(bridge["wait_errors"], 0, "{bridge}");
 }
