@@ -10,10 +10,10 @@
 
 #![no_std]
 
-use iceoryx2_bb_container::vector::Vector;
 use shared_types::catalog::{CLASSES, RoomKind};
 use shared_types::deadman::{Guard, Verdict};
 use shared_types::physical::{FRAME_DT_S, REACH_M, ROBOT_RADIUS_M, ROOM_INSET_M, SENSOR_RANGE_M};
+use shared_types::vec::Vector;
 use shared_types::{
     ClockMode, EpisodeStatus, FurnitureInfo, GoalInfo, Header, Limits, MAX_ROBOTS, MAX_SPEED,
     MotionMode, MotorCommand, Relation, RoomInfo, SeenObject, SensorFrame, SkillKind, SkillResult,
@@ -132,6 +132,12 @@ impl World {
     /// Current tick.
     pub fn tick(&self) -> u64 {
         self.tick
+    }
+
+    /// Distance robot `r` has driven so far, metres (0 for no such robot):
+    /// what a host compares across a link blackout.
+    pub fn distance_m(&self, r: usize) -> f32 {
+        self.robots.get(r).map_or(0.0, |robot| robot.distance)
     }
 
     fn table_box(&self) -> [f32; 4] {
