@@ -14,4 +14,5 @@ mod hal_check;
 pub mod inproc;
 pub mod launch;
 pub mod prepare;
+pub mod result;
 pub mod supervise;
