@@ -18,6 +18,7 @@ impl Planner {
             }
         };
         self.dirty |= delta.changed();
+        self.forget_holdings_of_lost();
         let r = report.robot as usize;
         let Ok(status) = report.status() else { return };
         if self.adopt(report) {

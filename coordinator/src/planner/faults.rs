@@ -30,11 +30,12 @@ impl Planner {
         rb.held = [None; 2];
         rb.carried.clear();
         for o in self.state.objects.values_mut() {
-            if o.held_by == Some(robot) || carried.contains(&o.id) {
+            if carried.contains(&o.id) {
                 o.held_by = None;
                 o.lost = true;
             }
         }
+        self.forget_holdings_of_lost();
         // Teammates' plans counted on the lost robot's work: a waiting one
         // plans again (its snapshot of free work no longer stands).
         for (i, slot) in self.slots.iter_mut().enumerate() {
@@ -88,6 +89,30 @@ impl Planner {
         if let Some(slot) = self.slots.get_mut(robot.index()) {
             slot.known = None;
             self.dirty = true;
+        }
+    }
+
+    /// Objects ŝ_t says a lost robot holds are lost to the team. Called
+    /// when a robot is lost and after every report while one is: a
+    /// teammate that sees the object in the dead robot's gripper would
+    /// try to grab it, fail (held by someone) and mark it held, and the team
+    /// would wait for a delivery that never comes (household-00, agent 0
+    /// killed at tick 200: 1 291 stalled frames in most runs).
+    pub(super) fn forget_holdings_of_lost(&mut self) {
+        if !self.slots.iter().any(|s| s.phase == Phase::Lost) {
+            return;
+        }
+        // `NONE`: a grab failed because someone holds it, and every live
+        // robot says what it holds, so that someone is the lost robot.
+        let slots = &self.slots;
+        let lost = |r: RobotId| {
+            r == RobotId::NONE || slots.get(r.index()).is_some_and(|s| s.phase == Phase::Lost)
+        };
+        for o in self.state.objects.values_mut() {
+            if o.held_by.is_some_and(lost) {
+                o.held_by = None;
+                o.lost = true;
+            }
         }
     }
 

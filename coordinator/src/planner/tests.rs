@@ -813,3 +813,31 @@ fn a_failed_default_keeps_the_call_it_waits_on() {
     let d = dispatches(&p, &outs);
     assert!(d.iter().any(|x| x.0 == r0 && x.1 == Action::Wait), "{d:?}");
 }
+
+/// While a robot is lost, an object a teammate failed to grab because
+/// "someone holds it" (held by `NONE`: every live robot reports its own
+/// holdings) is in the lost robot's gripper: lost to the team, so it is
+/// searched for elsewhere instead of waited for.
+#[test]
+fn an_object_held_by_someone_while_a_robot_is_lost_is_lost_to_the_team() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let _ = p.poll(0);
+    let id = ObjectId(10);
+    if let Some(o) = p.state.objects.get_mut(&id) {
+        o.held_by = Some(RobotId::NONE);
+    }
+    // nobody lost: held by someone stays as it is
+    p.forget_holdings_of_lost();
+    assert_eq!(p.state.objects[&id].held_by, Some(RobotId::NONE));
+    p.robot_lost(RobotId(0));
+    let o = &p.state.objects[&id];
+    assert!(o.held_by.is_none() && o.lost, "{o:?}");
+    // and again after a report re-marked it
+    if let Some(o) = p.state.objects.get_mut(&id) {
+        o.held_by = Some(RobotId::NONE);
+        o.lost = false;
+    }
+    p.on_report(&Rep::new(1, 30, 0, 4.0, 2.0).0);
+    assert!(p.state.objects[&id].lost);
+}
