@@ -17,7 +17,8 @@ pub mod explore;
 pub use floorplan::grid;
 pub mod map;
 pub mod nav;
-pub mod rt;
+/// Real-time scheduling (shared with the bridge).
+pub use shared_types::rt;
 pub mod runtime;
 pub mod sightings;
 pub mod stats;

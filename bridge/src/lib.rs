@@ -8,7 +8,8 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod kit;
-pub mod rt;
+/// Real-time scheduling for the relay (shared with the agents).
+pub use shared_types::rt;
 pub mod transport;
 
 pub use kit::{HalProvider, KitError, KitStats, Ready};

@@ -42,6 +42,8 @@ pub mod messages;
 pub mod outfile;
 pub mod physical;
 #[cfg(feature = "std")]
+pub mod rt;
+#[cfg(feature = "std")]
 pub mod task;
 pub mod validate;
 
