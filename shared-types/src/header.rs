@@ -44,6 +44,15 @@ impl Header {
     }
 }
 
+/// Wall clock in milliseconds since the Unix epoch: comparable across
+/// processes and hosts (robots lost and re-joined, injected faults).
+#[cfg(feature = "std")]
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
 /// `CLOCK_MONOTONIC` in ns: the same clock in every process of the host, so
 /// a receiver can subtract a sender's stamp to get one-way latency.
 #[cfg(feature = "std")]

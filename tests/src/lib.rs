@@ -183,11 +183,7 @@ pub fn speed(a: &shared_types::SensorFrame, b: &shared_types::SensorFrame) -> f3
 
 /// Wall clock in milliseconds since the Unix epoch (what the coordinator
 /// stamps on lost and rejoined robots).
-pub fn unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
+pub use shared_types::header::unix_ms;
 
 /// `(pid, argv)` of every process this user can see, from `/proc`.
 pub fn process_cmdlines() -> Vec<(u32, Vec<String>)> {

@@ -6,7 +6,7 @@
 //! on call latency). Every planner mode gets them, the stepwise baseline
 //! too, so comparisons stay fair.
 
-use super::free_work::{Target, target};
+use super::free_work::{Target, claimed_by_others};
 use super::{Phase, Planner, PlannerOutput};
 use crate::space::feasible;
 use shared_types::{Action, RobotId};
@@ -18,15 +18,8 @@ impl Planner {
     fn default_for(&self, r: RobotId) -> Option<Action> {
         let rb = self.state.robots.get(r.index())?;
         let here = (rb.pose.x, rb.pose.y);
-        let claimed = |t: Target| {
-            self.chains.iter().enumerate().any(|(i, c)| {
-                i != r.index()
-                    && (c
-                        .as_ref()
-                        .is_some_and(|c| c.remaining().iter().any(|a| target(a) == Some(t)))
-                        || self.state.robots[i].doing.as_ref().and_then(target) == Some(t))
-            })
-        };
+        let others = claimed_by_others(&self.state, &self.chains, r);
+        let claimed = |t: Target| others.contains(&t);
         let ok = |a: &Action| feasible(&self.state, r, a).is_ok() && self.conflict(r, a).is_none();
         let rooms = self
             .state

@@ -27,18 +27,7 @@ impl FreeWork {
         chains: &[Option<ActionChain>],
         robot: RobotId,
     ) -> FreeWork {
-        let mut claimed: Vec<Target> = Vec::new();
-        for (i, c) in chains.iter().enumerate() {
-            if i == robot.index() {
-                continue;
-            }
-            if let Some(c) = c {
-                claimed.extend(c.remaining().iter().filter_map(target));
-            }
-            if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing.as_ref()) {
-                claimed.extend(target(d));
-            }
-        }
+        let claimed = claimed_by_others(state, chains, robot);
         let targets = state
             .objects
             .values()
@@ -96,6 +85,27 @@ impl FreeWork {
 pub(crate) enum Target {
     Obj(ObjectId),
     Room(RoomId),
+}
+
+/// What the other robots' chains and current actions claim.
+pub(crate) fn claimed_by_others(
+    state: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+) -> Vec<Target> {
+    let mut claimed: Vec<Target> = Vec::new();
+    for (i, c) in chains.iter().enumerate() {
+        if i == robot.index() {
+            continue;
+        }
+        if let Some(c) = c {
+            claimed.extend(c.remaining().iter().filter_map(target));
+        }
+        if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing.as_ref()) {
+            claimed.extend(target(d));
+        }
+    }
+    claimed
 }
 
 /// The object or room `a` claims, if any.

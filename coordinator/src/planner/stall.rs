@@ -85,12 +85,7 @@ impl Planner {
                 None => {}
             }
         }
-        let lost = |r: RobotId| {
-            self.slots
-                .get(r.index())
-                .is_some_and(|s| s.phase == Phase::Lost)
-        };
-        if working || !work_known(&self.state, lost) {
+        if working || !work_known(&self.state, |r| self.is_lost(r)) {
             self.stall = None;
         } else if !asking {
             self.stall.get_or_insert((tick, tick));

@@ -123,6 +123,17 @@ impl fmt::Display for LatencyModel {
 )]
 pub struct LatencySpecError(String);
 
+/// `2s`, `1.5s`, `500ms` as seconds (finite, not negative); `None` for
+/// anything else. The one duration syntax of the CLI's values.
+pub fn parse_seconds(v: &str) -> Option<f64> {
+    let x = if let Some(ms) = v.strip_suffix("ms") {
+        ms.parse::<f64>().ok()? / 1000.0
+    } else {
+        v.strip_suffix('s')?.parse::<f64>().ok()?
+    };
+    (x.is_finite() && x >= 0.0).then_some(x)
+}
+
 impl FromStr for LatencyModel {
     type Err = LatencySpecError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -134,16 +145,8 @@ impl FromStr for LatencyModel {
             "hosted" => return Ok(Self::HOSTED),
             _ => {}
         }
-        let secs = |v: &str| -> Option<f64> {
-            let x = if let Some(ms) = v.strip_suffix("ms") {
-                ms.parse::<f64>().ok()? / 1000.0
-            } else {
-                v.strip_suffix('s')?.parse::<f64>().ok()?
-            };
-            (x.is_finite() && x >= 0.0).then_some(x)
-        };
         if !t.contains('=') {
-            return secs(t).map(Self::fixed).ok_or_else(bad);
+            return parse_seconds(t).map(Self::fixed).ok_or_else(bad);
         }
         let mut m = LatencyModel::fixed(0.0);
         for part in t.split(',') {
@@ -154,7 +157,7 @@ impl FromStr for LatencyModel {
                 .ok()
                 .filter(|x| x.is_finite() && *x >= 0.0);
             match k.trim() {
-                "overhead" => m.overhead_s = secs(v.trim()).or(num).ok_or_else(bad)?,
+                "overhead" => m.overhead_s = parse_seconds(v.trim()).or(num).ok_or_else(bad)?,
                 "prefill" => m.prefill_tps = num.filter(|x| *x > 0.0).ok_or_else(bad)?,
                 "decode" => m.decode_tps = num.filter(|x| *x > 0.0).ok_or_else(bad)?,
                 "jitter" => m.jitter = num.filter(|x| *x <= 3.0).ok_or_else(bad)?,

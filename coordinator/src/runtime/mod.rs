@@ -70,9 +70,7 @@ impl RobotEvent {
         RobotEvent {
             robot: robot as u8,
             tick,
-            unix_ms: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_millis() as u64),
+            unix_ms: shared_types::header::unix_ms(),
         }
     }
 }

@@ -8,14 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-/// Wall clock, Unix ms (comparable with the coordinator's [`RobotEvent`]s).
-///
-/// [`RobotEvent`]: coordinator::runtime::RobotEvent
-fn unix_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
+use shared_types::header::unix_ms;
 
 /// What the probe thread saw, shared with the launcher.
 #[derive(Default)]

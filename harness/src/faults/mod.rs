@@ -80,12 +80,8 @@ pub struct FaultSpecError {
 
 /// `2s`, `500ms`, `1.5s` (finite, above 0).
 fn parse_duration(v: &str) -> Option<Duration> {
-    let secs = if let Some(ms) = v.strip_suffix("ms") {
-        ms.parse::<f64>().ok()? / 1000.0
-    } else {
-        v.strip_suffix('s')?.parse::<f64>().ok()?
-    };
-    (secs.is_finite() && secs > 0.0 && secs < 3600.0).then(|| Duration::from_secs_f64(secs))
+    let secs = coordinator::reasoner::latency::parse_seconds(v)?;
+    (secs > 0.0 && secs < 3600.0).then(|| Duration::from_secs_f64(secs))
 }
 
 fn fmt_duration(d: Duration) -> String {
