@@ -200,7 +200,42 @@ pub struct SummaryRow {
     pub repaired: f64,
     /// Mean heuristic fallbacks per episode.
     pub fell_back: f64,
+    /// Mean per episode of what each mechanism did ([`MECHANISMS`]), so an
+    /// ablation shows which mechanism it removed, not only its totals.
+    pub mechanisms: BTreeMap<&'static str, f64>,
 }
+
+/// A mechanism column: key, header, and its value in one episode.
+pub type Mechanism = (&'static str, &'static str, fn(&EpisodeResult) -> f64);
+
+/// What the mechanisms did, per episode: (key, column header, value).
+/// Refinement/conflict calls show the mechanism ran; `rejected` counts
+/// actions validation refused before a robot got them; `infeasible
+/// dispatched` must be 0 in every mode; `failed on robot` is what reached a
+/// robot and failed there (what proactive re-validation is judged on).
+pub const MECHANISMS: [Mechanism; 9] = [
+    ("refinements", "refinements", |r| {
+        r.metrics.refinements as f64
+    }),
+    ("proactive", "of them proactive", |r| {
+        r.metrics.proactive_refinements as f64
+    }),
+    ("conflicts", "conflicts resolved", |r| {
+        r.metrics.conflicts as f64
+    }),
+    ("rejected", "rejected at validation", |r| {
+        r.metrics.rejected_total() as f64
+    }),
+    ("infeasible", "infeasible dispatched", |r| {
+        r.metrics.dispatched_infeasible as f64
+    }),
+    ("failed", "failed on robot", |r| {
+        r.metrics.action_failures as f64
+    }),
+    ("fallbacks", "fallbacks", |r| r.metrics.fallbacks as f64),
+    ("stalled", "stalled frames", |r| r.stalled_frames as f64),
+    ("idle", "idle robot-s", |r| r.idle_s),
+];
 
 /// The metrics a summary reports, with their column headers.
 pub const COLUMNS: [(&str, &str); 6] = [
@@ -266,7 +301,12 @@ pub fn summarize(results: &[EpisodeResult]) -> Vec<SummaryRow> {
                 )
                 .0
             };
+            let mechanisms = MECHANISMS
+                .iter()
+                .map(|(k, _, f)| (*k, mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>()).0))
+                .collect();
             SummaryRow {
+                mechanisms,
                 json_validity: mean_std(&ok.iter().map(|r| r.json_validity).collect::<Vec<_>>()).0,
                 repaired: answers(&|t| t.repaired),
                 fell_back: answers(&|t| t.fell_back),
@@ -349,6 +389,27 @@ pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
             r.repaired,
             r.fell_back
         ));
+    }
+    s.push_str("\nMechanisms (mean per episode):\n\n| planner | robots |");
+    for (_, h, _) in MECHANISMS {
+        s.push_str(&format!(" {h} |"));
+    }
+    s.push_str("\n|---|---|");
+    for _ in MECHANISMS {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    for r in rows {
+        s.push_str(&format!("| {} | {} |", r.planner, r.robots));
+        for (k, _, _) in MECHANISMS {
+            let v = r.mechanisms.get(k).copied().unwrap_or(f64::NAN);
+            if v.is_nan() {
+                s.push_str(" – |");
+            } else {
+                s.push_str(&format!(" {v:.1} |"));
+            }
+        }
+        s.push('\n');
     }
     s
 }

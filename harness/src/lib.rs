@@ -13,6 +13,8 @@ pub mod figures;
 mod hal_check;
 pub mod inproc;
 pub mod launch;
+pub mod paired;
 pub mod prepare;
 pub mod result;
+pub mod robustness;
 pub mod supervise;

@@ -59,6 +59,32 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
         ),
         (&["bench", "--faults", "stop-agent:1@10+x"][..], "--fault"),
         (
+            &["bench", "--mistake-levels", "none,medium"][..],
+            "--mistake-levels needs --reasoner synthetic",
+        ),
+        (
+            &[
+                "bench",
+                "--reasoner",
+                "synthetic",
+                "--mistake-levels",
+                "none,awful",
+            ][..],
+            "--mistake-levels",
+        ),
+        (
+            &[
+                "bench",
+                "--reasoner",
+                "synthetic",
+                "--mistakes",
+                "low",
+                "--mistake-levels",
+                "none,high",
+            ][..],
+            "not both",
+        ),
+        (
             &[
                 "bench",
                 "--faults",
@@ -225,4 +251,63 @@ fn realtime_starts_without_the_brief_gap_even_at_quarter_speed() {
     let startup = m["startup-s"].as_f64().unwrap();
     assert!(startup > 0.0 && startup < 3.0, "start-up {startup} s: {m}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn mistake_levels_give_a_robustness_table_a_figure_and_a_folder_per_level() {
+    let out = scratch("levels");
+    let (code, text) = elhplan(&[
+        "bench",
+        "--suite",
+        "household",
+        "--tasks",
+        "0",
+        "--planner",
+        "elhplan,stepwise",
+        "--robots",
+        "2",
+        "--reasoner",
+        "synthetic",
+        "--mistake-levels",
+        "none,high",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{text}");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    for want in [
+        "## Robustness",
+        "| elhplan | 2 | none |",
+        "| elhplan | 2 | high |",
+        "| stepwise | 2 | high |",
+        "paired per episode",
+        "Mechanisms (mean per episode)",
+    ] {
+        assert!(summary.contains(want), "{want} missing from:\n{summary}");
+    }
+    assert!(out.join("figures/robustness.svg").is_file());
+    let lines = |level: &str| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(out.join(format!("mistakes-{level}/results.jsonl")))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (none, high) = (lines("none"), lines("high"));
+    assert_eq!((none.len(), high.len()), (2, 2));
+    let count = |rs: &[serde_json::Value], key: &str| -> u64 {
+        rs.iter()
+            .map(|r| match &r["metrics"][key] {
+                serde_json::Value::Object(m) => m.values().filter_map(|v| v.as_u64()).sum(),
+                v => v.as_u64().unwrap_or(0),
+            })
+            .sum()
+    };
+    // The mechanism ran: mistakes were made and refused, none reached a robot.
+    assert_eq!(count(&none, "rejected-actions"), 0);
+    assert!(count(&high, "rejected-actions") > 0, "{summary}");
+    assert_eq!(count(&high, "dispatched-infeasible"), 0);
+    std::fs::remove_dir_all(&out).ok();
 }

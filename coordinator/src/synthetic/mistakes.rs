@@ -206,14 +206,17 @@ fn retarget(a: &Action, object: Option<ObjectId>, room: Option<RoomId>) -> Optio
     })
 }
 
-/// `invalid-id`: one action with an id gets an id no one knows.
-pub(crate) fn invalid_id(s: &StateEstimate, acts: &mut [Action], rng: &mut fastrand::Rng) -> bool {
+/// `invalid-id`: one action with an id gets an id no one knows; returns
+/// where and what it was, so a repair told of the unknown id can undo it.
+pub(crate) fn invalid_id(
+    s: &StateEstimate,
+    acts: &mut [Action],
+    rng: &mut fastrand::Rng,
+) -> Option<(usize, Action)> {
     let idx: Vec<usize> = (0..acts.len())
         .filter(|i| matches!(acts[*i], Action::Explore { .. }) || acts[*i].object().is_some())
         .collect();
-    let Some(&i) = idx.get(rng.usize(..idx.len().max(1))) else {
-        return false;
-    };
+    let &i = idx.get(rng.usize(..idx.len().max(1)))?;
     let max_obj = s
         .objects
         .keys()
@@ -227,13 +230,10 @@ pub(crate) fn invalid_id(s: &StateEstimate, acts: &mut [Action], rng: &mut fastr
             .unwrap_or(u8::MAX)
             .saturating_add(rng.u8(0..20)),
     );
-    match retarget(&acts[i], Some(obj), Some(room)) {
-        Some(a) => {
-            acts[i] = a;
-            true
-        }
-        None => false,
-    }
+    let a = retarget(&acts[i], Some(obj), Some(room))?;
+    let was = acts[i];
+    acts[i] = a;
+    Some((i, was))
 }
 
 /// `unavailable`: an existing name/id not in A(ŝ_t) for `robot` replaces a

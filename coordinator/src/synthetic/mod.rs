@@ -10,6 +10,8 @@
 //! Token usage: the first call costs exactly the heuristic's estimate; each
 //! repair call adds the prompt again plus the bad answer and the repair
 //! message (prompt tokens) and the corrected answer (completion tokens).
+//! A repair fixes what the repair message names (the JSON, unknown ids)
+//! and keeps the answer's other mistakes, which validation must catch.
 
 pub mod mistakes;
 
@@ -23,6 +25,7 @@ use crate::reasoner::{
 use crate::space;
 use crate::tokens;
 pub use mistakes::{MistakeKind, MistakeRates, MistakeSpecError};
+use shared_types::Action;
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
@@ -89,7 +92,10 @@ impl SyntheticReasoner {
     }
 
     /// The answer text the "model" writes for `req` (mistakes applied), and
-    /// the clean text it writes when asked to repair.
+    /// the text it writes when asked to repair: told its JSON is broken or
+    /// an id is unknown, it fixes that and keeps its other mistakes (the
+    /// unavailable, infeasible, double-claimed, stale or left-out actions
+    /// go on to validation, as an LLM's would).
     fn texts(
         &self,
         req: &ReasonerRequest,
@@ -114,13 +120,17 @@ impl SyntheticReasoner {
             proposals = self.inner.answer_now(&old_req).proposals;
             c.applied[MistakeKind::StaleView.index()] += 1;
         }
-        for p in &mut proposals {
-            self.corrupt_proposal(req, p, &mut rng, &mut c);
+        let mut repaired = proposals.clone();
+        for (p, fixed) in proposals.iter_mut().zip(repaired.iter_mut()) {
+            *fixed = self.corrupt_proposal(req, p, &mut rng, &mut c);
         }
         if proposals.len() >= 2 && self.draw(MistakeKind::RobotLeftOut, &mut rng, &mut c) {
-            proposals.remove(rng.usize(..proposals.len()));
+            let i = rng.usize(..proposals.len());
+            proposals.remove(i);
+            repaired.remove(i);
             c.applied[MistakeKind::RobotLeftOut.index()] += 1;
         }
+        let repair_text = prompt::answer_json(stage, &repaired, &clean.reason).to_string();
         let mut text = prompt::answer_json(stage, &proposals, &clean.reason).to_string();
         if self.draw(MistakeKind::MalformedJson, &mut rng, &mut c) && text.len() > 2 {
             let cuts: Vec<usize> = text.char_indices().map(|(i, _)| i).skip(1).collect();
@@ -135,25 +145,34 @@ impl SyntheticReasoner {
                 all.chances[k] += c.chances[k];
             }
         }
-        (text, clean_text)
+        (text, repair_text)
     }
 
+    /// Applies the per-proposal mistakes to `p`; returns the proposal as a
+    /// repair would write it (the invented ids put back, the rest kept).
     fn corrupt_proposal(
         &self,
         req: &ReasonerRequest,
         p: &mut ChainProposal,
         rng: &mut fastrand::Rng,
         c: &mut MistakeCounts,
-    ) {
+    ) -> ChainProposal {
         let s = &req.state;
         let (mut acts, _) = space::resolve_lenient(s, &p.actions);
         let mut changed = false;
+        let mut invented: Vec<(Action, Action)> = Vec::new();
         for kind in MistakeKind::ALL.into_iter().filter(|k| k.per_proposal()) {
             if !self.draw(kind, rng, c) {
                 continue;
             }
             let applied = match kind {
-                MistakeKind::InvalidId => mistakes::invalid_id(s, &mut acts, rng),
+                MistakeKind::InvalidId => match mistakes::invalid_id(s, &mut acts, rng) {
+                    Some((i, was)) => {
+                        invented.push((was, acts[i]));
+                        true
+                    }
+                    None => false,
+                },
                 MistakeKind::Unavailable => mistakes::unavailable(s, p.robot, &mut acts, rng),
                 MistakeKind::Infeasible => mistakes::infeasible(s, p.robot, &mut acts, rng),
                 MistakeKind::DoubleClaim => mistakes::double_claim(req, p.robot, &mut acts, rng),
@@ -165,9 +184,19 @@ impl SyntheticReasoner {
                 changed = true;
             }
         }
+        let mut fixed = p.clone();
         if changed {
             p.actions = acts.iter().map(ToString::to_string).collect();
+            // Later mistakes may have shifted or replaced the invented
+            // action: put it back wherever it still is.
+            for (was, bad) in invented {
+                if let Some(j) = acts.iter().position(|a| *a == bad) {
+                    acts[j] = was;
+                }
+            }
+            fixed.actions = acts.iter().map(ToString::to_string).collect();
         }
+        fixed
     }
 
     /// Extraction and the codec's checks, as the LLM client does them.
@@ -204,7 +233,7 @@ impl SyntheticReasoner {
         stale: Option<Arc<StateEstimate>>,
     ) -> ReasonerAnswer {
         let clean = self.inner.answer_now(req);
-        let (text, clean_text) = self.texts(req, &clean, stale);
+        let (text, repair_text) = self.texts(req, &clean, stale);
         let mut usage = clean.usage;
         let mut notes = clean.notes;
         notes.calls = 1;
@@ -239,11 +268,11 @@ impl SyntheticReasoner {
                         prompt_tokens: clean.usage.prompt_tokens
                             + tokens::count(&reply)
                             + tokens::count(&repair_message(&e)),
-                        completion_tokens: tokens::count(&clean_text),
+                        completion_tokens: tokens::count(&repair_text),
                         cached_prompt_tokens: 0,
                         estimated: true,
                     });
-                    reply = clean_text.clone();
+                    reply = repair_text.clone();
                 }
             }
         }

@@ -126,12 +126,31 @@ fn invented_ids_and_cut_json_go_through_repair() {
             k.name()
         );
         assert!(a.notes.repaired, "{}", k.name());
-        // The repaired answer is the clean one.
+        // Only that mistake was made, and the repair fixed it: clean.
         assert_eq!(
             a.proposals,
             HeuristicReasoner::new().answer_now(&request(5)).proposals
         );
     }
+    // Told its JSON is broken, the model fixes the JSON, not its judgement:
+    // the repaired answer still carries the infeasible action.
+    let mut r = MistakeRates::none();
+    r.rates[MistakeKind::MalformedJson.index()] = 1.0;
+    r.rates[MistakeKind::Infeasible.index()] = 1.0;
+    r.label = "cut+infeasible".into();
+    let clean = HeuristicReasoner::new().answer_now(&request(5)).proposals;
+    let mut kept = 0;
+    for seed in 0..20 {
+        let a = SyntheticReasoner::new(r.clone(), seed).answer_now(&request(5));
+        assert!(!a.notes.fell_back, "seed {seed}: {a:?}");
+        if a.notes.repaired && a.proposals != clean {
+            kept += 1;
+        }
+    }
+    assert!(
+        kept >= 10,
+        "the content mistake survived {kept} of 20 repairs"
+    );
     // Precondition mistakes pass the codec: validation must catch them.
     let req = request(5);
     let a = only(MistakeKind::Infeasible).answer_now(&req);

@@ -71,6 +71,17 @@ pub struct BenchArgs {
     /// (the default when faults are given).
     #[arg(long, value_delimiter = ',')]
     pub faults: Vec<harness::faults::Fault>,
+    /// Robustness curves: the whole bench once per mistake level of
+    /// `--reasoner synthetic` (presets, or one `kind=rate` each), e.g.
+    /// `none,low,medium,high`; each level in `--out/mistakes-LEVEL/`, and a
+    /// table and figure of TR, SS, TC and calls against the level.
+    #[arg(long, value_delimiter = ',', value_parser = parse_level)]
+    pub mistake_levels: Vec<coordinator::synthetic::MistakeRates>,
+}
+
+fn parse_level(s: &str) -> Result<coordinator::synthetic::MistakeRates, String> {
+    s.parse()
+        .map_err(|e: coordinator::synthetic::MistakeSpecError| e.to_string())
 }
 
 fn parse_indices(s: &str, n: usize) -> anyhow::Result<Vec<usize>> {
@@ -139,6 +150,126 @@ fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
     Ok(out)
 }
 
+/// Runs the plan's episodes with this reasoner (or, with
+/// `--summarize-only`, reads back the results a run left in `plan.out`).
+async fn run_or_read(
+    args: &BenchArgs,
+    plan: &BenchPlan,
+    runner_arg: RunnerArg,
+    reasoner_args: &coordinator::setup::ReasonerArgs,
+) -> anyhow::Result<Vec<harness::episode::EpisodeResult>> {
+    if args.summarize_only {
+        let (r, bad) = read_results(&plan.out.join("results.jsonl"))?;
+        if bad > 0 {
+            eprintln!("skipped {bad} unreadable lines");
+        }
+        return Ok(r);
+    }
+    let reasoner = reasoner_args.make_reasoner()?;
+    let runner = runner_arg.runner()?;
+    let total = plan.episodes().len() as u64;
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} episodes [{elapsed} < {eta}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let b = bar.clone();
+    let results = run_bench(plan, &runner, reasoner, move |r| {
+        b.inc(1);
+        if r.llm_never_answered {
+            b.println(format!(
+                "warning: {} {} r{} t{}: the LLM never answered; every decision came from the heuristic",
+                r.planner, r.task, r.robots, r.trial
+            ));
+        }
+        if let Some(e) = &r.error {
+            b.println(format!(
+                "FAILED {} {} r{} t{}: {e}",
+                r.planner, r.task, r.robots, r.trial
+            ));
+        }
+    })
+    .await?;
+    bar.finish_and_clear();
+    Ok(results)
+}
+
+/// `--mistake-levels` makes sense only for the synthetic reasoner, and
+/// alone: refused before anything is written.
+fn check_levels(args: &BenchArgs) -> anyhow::Result<()> {
+    if args.reasoner.reasoner != coordinator::setup::ReasonerKind::Synthetic {
+        return Err(harness::prepare::BadInput(
+            "--mistake-levels needs --reasoner synthetic (the levels are its mistake rates)".into(),
+        )
+        .into());
+    }
+    if args.reasoner.mistakes.any() {
+        return Err(harness::prepare::BadInput(
+            "give either --mistakes or --mistake-levels, not both".into(),
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// `--mistake-levels`: the plan once per level, each in its own folder
+/// with its own summary, then the robustness table and figure over all.
+async fn bench_levels(
+    args: &BenchArgs,
+    plan: BenchPlan,
+    runner_arg: RunnerArg,
+    started: Instant,
+) -> anyhow::Result<()> {
+    use harness::robustness::{LevelRows, level_dir, robustness_figure, robustness_markdown};
+    let mut levels = Vec::new();
+    let mut md = String::new();
+    for rates in &args.mistake_levels {
+        let level = rates.to_string();
+        let mut reasoner = args.reasoner.clone();
+        reasoner.mistakes = rates.clone();
+        let lp = BenchPlan {
+            out: level_dir(&args.out, &level),
+            ..plan.clone()
+        };
+        let results = run_or_read(args, &lp, runner_arg, &reasoner).await?;
+        let rows = summarize(&results);
+        let title = format!(
+            "{} — mistakes {level}: {} episodes, {} clock",
+            args.suite,
+            results.len(),
+            args.clock
+        );
+        let mut part = summary_markdown(&rows, &title);
+        part.push_str(&harness::paired::paired_markdown(
+            &harness::paired::paired_rows(&results),
+        ));
+        shared_types::outfile::write_atomic(&lp.out.join("summary.md"), part.as_bytes())?;
+        md.push_str(&part);
+        md.push('\n');
+        levels.push(LevelRows { level, rows });
+    }
+    md.push_str(&robustness_markdown(&levels));
+    md.push_str(&format!(
+        "\nWall time {:.1} s with {} jobs. Command: `elhplan bench {}`\n",
+        started.elapsed().as_secs_f64(),
+        plan.jobs,
+        std::env::args().skip(2).collect::<Vec<_>>().join(" ")
+    ));
+    shared_types::outfile::write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
+    println!("{md}");
+    let figs = args.out.join("figures");
+    std::fs::create_dir_all(&figs)?;
+    if let Err(e) = robustness_figure(&levels, &figs.join("robustness.svg")) {
+        eprintln!("figures: {e}");
+    }
+    println!(
+        "summary: {}  figure: {}",
+        args.out.join("summary.md").display(),
+        figs.join("robustness.svg").display()
+    );
+    Ok(())
+}
+
 /// Runs the benchmark and writes results, summary and figures.
 pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     let plan = BenchPlan {
@@ -172,44 +303,16 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         harness::faults::check_faults(&plan.faults, *r)
             .map_err(|e| harness::prepare::BadInput(e.to_string()))?;
     }
+    if !args.mistake_levels.is_empty() {
+        check_levels(&args)?;
+    }
     // Another live run writing here would mix results: refused.
     let _lock = harness::prepare::OutLock::acquire(&args.out)?;
     let started = Instant::now();
-    let results = if args.summarize_only {
-        let (r, bad) = read_results(&args.out.join("results.jsonl"))?;
-        if bad > 0 {
-            eprintln!("skipped {bad} unreadable lines");
-        }
-        r
-    } else {
-        let reasoner = args.reasoner.make_reasoner()?;
-        let runner = runner_arg.runner()?;
-        let total = plan.episodes().len() as u64;
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} episodes [{elapsed} < {eta}] {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        let b = bar.clone();
-        let results = run_bench(&plan, &runner, reasoner, move |r| {
-            b.inc(1);
-            if r.llm_never_answered {
-                b.println(format!(
-                    "warning: {} {} r{} t{}: the LLM never answered; every decision came from the heuristic",
-                    r.planner, r.task, r.robots, r.trial
-                ));
-            }
-            if let Some(e) = &r.error {
-                b.println(format!(
-                    "FAILED {} {} r{} t{}: {e}",
-                    r.planner, r.task, r.robots, r.trial
-                ));
-            }
-        })
-        .await?;
-        bar.finish_and_clear();
-        results
-    };
+    if !args.mistake_levels.is_empty() {
+        return bench_levels(&args, plan, runner_arg, started).await;
+    }
+    let results = run_or_read(&args, &plan, runner_arg, &args.reasoner).await?;
     let wall = started.elapsed();
     let rows = summarize(&results);
     let title = format!(
@@ -220,6 +323,9 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         args.clock
     );
     let mut md = summary_markdown(&rows, &title);
+    md.push_str(&harness::paired::paired_markdown(
+        &harness::paired::paired_rows(&results),
+    ));
     md.push_str(&harness::fault_table::fault_markdown(
         &harness::fault_table::fault_rows(&results),
     ));
