@@ -108,6 +108,10 @@ pub struct PlannerMetrics {
     /// Robot time spent on defaults, frames summed over robots.
     #[serde(skip_serializing_if = "is_zero")]
     pub default_ticks: u64,
+    /// Chain Insertions asked early, when the action before a `replan`
+    /// started (realtime; see `planner/early.rs`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub early_insertions: u64,
     /// Some token numbers are estimates (tokenizer, not server).
     pub estimated: bool,
 }

@@ -44,6 +44,9 @@ pub struct BenchPlan {
     /// Realtime: defaults for robots waiting on a call (see
     /// `PlannerConfig::wait_defaults`).
     pub wait_defaults: bool,
+    /// Realtime: early Chain Insertion (see
+    /// `PlannerConfig::early_insertion`).
+    pub early_insertion: bool,
 }
 
 impl BenchPlan {
@@ -84,6 +87,7 @@ impl BenchPlan {
                                 trial,
                                 planner: PlannerConfig {
                                     wait_defaults: self.wait_defaults,
+                                    early_insertion: self.early_insertion,
                                     ..PlannerConfig::for_mode(mode)
                                 },
                                 clock: self.clock,
@@ -488,6 +492,7 @@ mod tests {
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
             wait_defaults: true,
+            early_insertion: true,
         };
         let eps = plan.episodes();
         assert_eq!(eps.len(), 8);
@@ -517,6 +522,7 @@ mod tests {
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
             wait_defaults: true,
+            early_insertion: true,
         };
         let dirs: std::collections::BTreeSet<_> =
             plan.episodes().iter().map(|e| e.out_dir.clone()).collect();

@@ -111,6 +111,10 @@ struct RunArgs {
     /// taking a default (nearest unexplored room) the answer pre-empts.
     #[arg(long)]
     no_defaults: bool,
+    /// Realtime: ask a Chain Insertion only when the robot reaches the
+    /// `replan`, not when the action before it starts.
+    #[arg(long)]
+    no_early_insertion: bool,
     #[command(flatten)]
     supervision: SupervisionArgs,
     /// Inject a fault (repeatable; process runner): `kill-agent:0@200`,
@@ -212,6 +216,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         trial: 0,
         planner: PlannerConfig {
             wait_defaults: !args.no_defaults,
+            early_insertion: !args.no_early_insertion,
             ..PlannerConfig::for_mode(args.planner)
         },
         clock: args.clock,

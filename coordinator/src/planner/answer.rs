@@ -103,6 +103,15 @@ impl Planner {
                 (RequestKind::Construct { .. } | RequestKind::NextAction { .. }, _) => {
                     self.install(r, actions, intention, p.iteration, false, known);
                 }
+                // Planned before the robot saw what its action would find:
+                // kept behind a `replan` that is passed over when nothing new
+                // became known since the (predicted) state it was asked on,
+                // and asked again when something did.
+                (RequestKind::Insert { .. }, _) if p.early => {
+                    let mut held = vec![Action::Replan];
+                    held.extend(actions);
+                    self.install(r, held, intention, p.iteration, true, known);
+                }
                 _ => self.install(r, actions, intention, p.iteration, true, known),
             }
             self.preempt_default(r);

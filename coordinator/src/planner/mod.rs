@@ -20,6 +20,7 @@
 
 mod answer;
 mod defaults;
+mod early;
 mod effects;
 mod faults;
 mod free_work;
@@ -130,6 +131,9 @@ struct Pending {
     iteration: u32,
     /// The chain index a Refine fixes (single-action ablation).
     fix_index: Option<usize>,
+    /// An early Chain Insertion, asked when the action before a `replan`
+    /// started, on the state predicted for its end (realtime).
+    early: bool,
 }
 
 /// The ELHPlan planner.
@@ -252,6 +256,20 @@ impl Planner {
         robots: Vec<RobotId>,
         fix_index: Option<usize>,
     ) -> PlannerOutput {
+        let state = self.state.clone();
+        self.ask_on(kind, robots, fix_index, state, false)
+    }
+
+    /// [`Planner::ask`] on a given ŝ (a predicted one for an early
+    /// insertion).
+    fn ask_on(
+        &mut self,
+        kind: RequestKind,
+        robots: Vec<RobotId>,
+        fix_index: Option<usize>,
+        state: StateEstimate,
+        early: bool,
+    ) -> PlannerOutput {
         self.iteration += 1;
         let id = self.next_id;
         self.next_id += 1;
@@ -269,7 +287,7 @@ impl Planner {
         let req = ReasonerRequest {
             id,
             kind,
-            state: Arc::new(self.state.clone()),
+            state: Arc::new(state),
             chains: self.chains.clone(),
             with_intention: self.config.mode.with_intention(),
         };
@@ -295,6 +313,7 @@ impl Planner {
                 marks,
                 iteration: self.iteration,
                 fix_index,
+                early,
             },
         );
         PlannerOutput::Ask(req)
@@ -317,13 +336,13 @@ impl Planner {
             debug_assert!(false, "dispatching infeasible {action}");
             self.metrics.dispatched_infeasible += 1;
         }
-        let iteration = match self.chains[r.index()].as_mut() {
+        let (iteration, from_chain) = match self.chains[r.index()].as_mut() {
             Some(c) if c.next() == Some(&action) => {
                 c.advance();
-                c.iteration
+                (c.iteration, true)
             }
-            Some(c) => c.iteration,
-            None => 0,
+            Some(c) => (c.iteration, false),
+            None => (0, false),
         };
         if crate::reasoner::rules::container_missed(&self.state, &self.chains, r, &action) {
             self.metrics.containers_missed += 1;
@@ -345,6 +364,9 @@ impl Planner {
             hint: self.hint(&action),
             command_seq: self.slots[r.index()].seq,
         });
+        if from_chain {
+            self.maybe_insert_early(r, &action, out);
+        }
     }
 
     /// Runs the cycle: returns the commands to publish, the reasoner calls

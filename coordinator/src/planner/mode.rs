@@ -118,6 +118,10 @@ pub struct PlannerConfig {
     /// that the answer pre-empts (`planner/defaults.rs`). Off in lockstep
     /// whatever this says.
     pub wait_defaults: bool,
+    /// Realtime only: a Chain Insertion is asked when the action before a
+    /// chain's final `replan` starts, on the state predicted for its end
+    /// (`planner/early.rs`). Off in lockstep whatever this says.
+    pub early_insertion: bool,
 }
 
 impl PlannerConfig {
@@ -134,6 +138,7 @@ impl Default for PlannerConfig {
             max_chain_len: DEFAULT_CHAIN_LEN,
             max_attempts: 3,
             wait_defaults: true,
+            early_insertion: true,
         }
     }
 }

@@ -841,3 +841,102 @@ fn an_object_held_by_someone_while_a_robot_is_lost_is_lost_to_the_team() {
     p.on_report(&Rep::new(1, 30, 0, 4.0, 2.0).0);
     assert!(p.state.objects[&id].lost);
 }
+
+/// Realtime: the insertion behind an explore is asked when the explore
+/// starts, on ŝ_t predicted for its end; its answer waits behind the
+/// `replan` and is taken at once when the room held nothing new, and asked
+/// again when it did. Lockstep never asks early.
+#[test]
+fn early_insertion_is_asked_when_the_action_before_replan_starts() {
+    let run = |new_pen: bool, realtime: bool| {
+        let config = PlannerConfig {
+            wait_defaults: false,
+            ..PlannerConfig::default()
+        };
+        let mut p = Planner::new(&testkit::brief(SuiteKind::Transport, 2, 2, 1), config)
+            .expect("planner")
+            .realtime(realtime);
+        start(&mut p);
+        let outs = p.poll(0);
+        let outs = answer_one(
+            &mut p,
+            &outs,
+            answer(&[
+                (0, &["[goexplore] <kitchen> (1)", "replan"]),
+                (1, &["[wait]"]),
+            ]),
+        );
+        let d = dispatches(&p, &outs);
+        assert!(d.iter().any(|x| matches!(x.1, Action::Explore { .. })));
+        let a = asks(&outs);
+        if !realtime {
+            assert!(a.is_empty(), "lockstep asked early: {outs:?}");
+            return (p, Vec::new());
+        }
+        assert_eq!(a.len(), 1, "{outs:?}");
+        assert!(matches!(
+            a[0].kind,
+            RequestKind::Insert {
+                robot: RobotId(0),
+                ..
+            }
+        ));
+        assert!(
+            a[0].state
+                .rooms
+                .iter()
+                .any(|r| r.id == RoomId(1) && r.explored),
+            "asked on the state predicted for the explore's end"
+        );
+        assert!(
+            !p.state
+                .rooms
+                .iter()
+                .any(|r| r.id == RoomId(1) && r.explored)
+        );
+        let id = a[0].id;
+        p.on_answer(id, Ok(answer(&[(0, &["[gograb] <apple> (11)"])])));
+        assert!(p.poll(10).is_empty(), "robot 0 is still exploring");
+        let mut rep = Rep::new(0, 50, 1, 7.5, 2.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(1);
+        if new_pen {
+            rep = rep.sees(&[seen(20, "pen", 1, 8.0, 1.0)]);
+        }
+        p.on_report(&rep.0);
+        let outs = p.poll(50);
+        (p, outs)
+    };
+    let (p, outs) = run(false, true);
+    let d = dispatches(&p, &outs);
+    assert!(asks(&outs).is_empty(), "{outs:?}");
+    assert_eq!(
+        d.iter().map(|x| (x.0, x.1)).collect::<Vec<_>>(),
+        vec![(
+            RobotId(0),
+            Action::Grab {
+                object: ObjectId(11),
+                class: testkit::cls("apple")
+            }
+        )],
+        "the early answer is taken without a call"
+    );
+    assert_eq!(
+        (p.metrics().insertions, p.metrics().early_insertions),
+        (1, 1)
+    );
+    let (p, outs) = run(true, true);
+    assert!(dispatches(&p, &outs).is_empty(), "{outs:?}");
+    let a = asks(&outs);
+    assert_eq!(a.len(), 1, "a new target: asked again on what was seen");
+    assert!(matches!(
+        a[0].kind,
+        RequestKind::Insert {
+            robot: RobotId(0),
+            ..
+        }
+    ));
+    assert_eq!(p.metrics().insertions, 2);
+    let (p, _) = run(false, false);
+    assert_eq!(p.metrics().early_insertions, 0);
+}

@@ -63,6 +63,10 @@ pub struct BenchArgs {
     /// taking a default the answer pre-empts.
     #[arg(long)]
     pub no_defaults: bool,
+    /// Realtime: ask a Chain Insertion only when the robot reaches the
+    /// `replan`, not when the action before it starts.
+    #[arg(long)]
+    pub no_early_insertion: bool,
     #[command(flatten)]
     pub supervision: crate::SupervisionArgs,
     /// Faults injected in every episode, comma-separated (see `run
@@ -288,6 +292,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         extra_sim_args: args.supervision.sim_args(),
         faults: args.faults.clone(),
         wait_defaults: !args.no_defaults,
+        early_insertion: !args.no_early_insertion,
     };
     let runner_arg = match (args.faults.is_empty(), args.runner) {
         (true, r) => r.unwrap_or(RunnerArg::InProcess),
