@@ -940,3 +940,42 @@ fn early_insertion_is_asked_when_the_action_before_replan_starts() {
     let (p, _) = run(false, false);
     assert_eq!(p.metrics().early_insertions, 0);
 }
+
+/// Lockstep: independent calls that arise in the same tick leave in the
+/// same poll, so the shell starts them together (they overlap up to the
+/// reasoner's slots) instead of one per tick.
+#[test]
+fn calls_of_one_lockstep_tick_leave_together() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let _ = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &["[goexplore] <kitchen> (1)", "replan"]),
+            (1, &["[goexplore] <bedroom> (2)", "replan"]),
+        ]),
+    );
+    p.on_report(
+        &Rep::new(0, 50, 1, 7.5, 2.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(1)
+            .sees(&[seen(20, "pen", 1, 8.0, 1.0)])
+            .0,
+    );
+    p.on_report(
+        &Rep::new(1, 50, 2, 2.5, 7.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(2)
+            .sees(&[seen(21, "apple", 2, 2.0, 8.0)])
+            .0,
+    );
+    let outs = p.poll(50);
+    let a = asks(&outs);
+    assert_eq!(a.len(), 2, "{outs:?}");
+    assert!(
+        a.iter()
+            .all(|r| matches!(r.kind, RequestKind::Insert { .. }))
+    );
+}
