@@ -492,7 +492,7 @@ mod tests {
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
             wait_defaults: true,
-            early_insertion: true,
+            early_insertion: false,
         };
         let eps = plan.episodes();
         assert_eq!(eps.len(), 8);
@@ -522,7 +522,7 @@ mod tests {
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
             wait_defaults: true,
-            early_insertion: true,
+            early_insertion: false,
         };
         let dirs: std::collections::BTreeSet<_> =
             plan.episodes().iter().map(|e| e.out_dir.clone()).collect();

@@ -111,10 +111,11 @@ struct RunArgs {
     /// taking a default (nearest unexplored room) the answer pre-empts.
     #[arg(long)]
     no_defaults: bool,
-    /// Realtime: ask a Chain Insertion only when the robot reaches the
-    /// `replan`, not when the action before it starts.
+    /// Realtime: ask the Chain Insertion a `replan` needs when the action
+    /// before it starts, on the state predicted for its end, instead of
+    /// when the robot gets there (off by default: see bench/RESULTS.md).
     #[arg(long)]
-    no_early_insertion: bool,
+    early_insertion: bool,
     #[command(flatten)]
     supervision: SupervisionArgs,
     /// Inject a fault (repeatable; process runner): `kill-agent:0@200`,
@@ -216,7 +217,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         trial: 0,
         planner: PlannerConfig {
             wait_defaults: !args.no_defaults,
-            early_insertion: !args.no_early_insertion,
+            early_insertion: args.early_insertion,
             ..PlannerConfig::for_mode(args.planner)
         },
         clock: args.clock,

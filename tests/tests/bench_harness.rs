@@ -40,7 +40,7 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
         extra_sim_args: Vec::new(),
         faults: Vec::new(),
         wait_defaults: true,
-        early_insertion: true,
+        early_insertion: false,
     };
     let results = run_bench(
         &plan,

@@ -120,7 +120,9 @@ pub struct PlannerConfig {
     pub wait_defaults: bool,
     /// Realtime only: a Chain Insertion is asked when the action before a
     /// chain's final `replan` starts, on the state predicted for its end
-    /// (`planner/early.rs`). Off in lockstep whatever this says.
+    /// (`planner/early.rs`). Off by default: measured, it bought little
+    /// robot time for +40 % insertion calls (bench/RESULTS.md, round 5).
+    /// Off in lockstep whatever this says.
     pub early_insertion: bool,
 }
 
@@ -138,7 +140,7 @@ impl Default for PlannerConfig {
             max_chain_len: DEFAULT_CHAIN_LEN,
             max_attempts: 3,
             wait_defaults: true,
-            early_insertion: true,
+            early_insertion: false,
         }
     }
 }

@@ -851,6 +851,7 @@ fn early_insertion_is_asked_when_the_action_before_replan_starts() {
     let run = |new_pen: bool, realtime: bool| {
         let config = PlannerConfig {
             wait_defaults: false,
+            early_insertion: true,
             ..PlannerConfig::default()
         };
         let mut p = Planner::new(&testkit::brief(SuiteKind::Transport, 2, 2, 1), config)

@@ -63,10 +63,11 @@ pub struct BenchArgs {
     /// taking a default the answer pre-empts.
     #[arg(long)]
     pub no_defaults: bool,
-    /// Realtime: ask a Chain Insertion only when the robot reaches the
-    /// `replan`, not when the action before it starts.
+    /// Realtime: ask the Chain Insertion a `replan` needs when the action
+    /// before it starts, on the state predicted for its end, instead of
+    /// when the robot gets there (off by default: see bench/RESULTS.md).
     #[arg(long)]
-    pub no_early_insertion: bool,
+    pub early_insertion: bool,
     #[command(flatten)]
     pub supervision: crate::SupervisionArgs,
     /// Faults injected in every episode, comma-separated (see `run
@@ -292,7 +293,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         extra_sim_args: args.supervision.sim_args(),
         faults: args.faults.clone(),
         wait_defaults: !args.no_defaults,
-        early_insertion: !args.no_early_insertion,
+        early_insertion: args.early_insertion,
     };
     let runner_arg = match (args.faults.is_empty(), args.runner) {
         (true, r) => r.unwrap_or(RunnerArg::InProcess),
