@@ -6,12 +6,14 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod exchange;
 pub mod heuristic;
 pub mod llm;
 pub mod memory;
 pub mod metrics;
 pub mod planner;
 pub mod prompt;
+pub mod provenance;
 pub mod reasoner;
 pub mod runtime;
 pub mod setup;

@@ -49,6 +49,24 @@ pub struct ReasonerArgs {
     /// that names the other field in a 400 gets it from then on.
     #[arg(long, value_enum)]
     pub llm_max_tokens_field: Option<crate::llm::config::MaxTokensField>,
+    /// HTTP calls to the LLM server in flight at once (`max-concurrency`;
+    /// default 4). Give the server at least as many slots (`--parallel` of
+    /// scripts/serve-local-llm.sh), or calls queue there instead.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub llm_concurrency: Option<u32>,
+    /// Constrained decoding (json-schema mode): each request's schema lists
+    /// the actions each robot may take now as enums (`on`, the default), or
+    /// only the stage's static shape (`off`). A server that refuses the
+    /// constrained schema gets the static one from then on.
+    #[arg(long, value_enum)]
+    pub llm_constrained: Option<OnOff>,
+    /// Answer from a recording instead of a reasoner: a folder holding
+    /// `exchanges.jsonl` (every `elhplan run` writes one) or the file. No
+    /// server is called. Requests are matched in order per stage and robot
+    /// set and must render the recorded prompts; the first that differs
+    /// fails the episode naming it. In lockstep the episode repeats exactly.
+    #[arg(long)]
+    pub replay: Option<PathBuf>,
     /// Mistakes of `--reasoner synthetic`: none, low, medium, high (rates
     /// and sources in coordinator/src/synthetic/MISTAKES.md) or
     /// kind=rate pairs (`invalid-id=0.1,infeasible=0.15`).
@@ -79,6 +97,15 @@ pub struct ReasonerArgs {
 fn parse_latency(s: &str) -> Result<crate::reasoner::latency::LatencyModel, String> {
     s.parse()
         .map_err(|e: crate::reasoner::latency::LatencySpecError| e.to_string())
+}
+
+/// A switch on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnOff {
+    /// Enabled.
+    On,
+    /// Disabled.
+    Off,
 }
 
 /// The explicit fallback for an LLM server that refuses the configuration.
@@ -141,6 +168,12 @@ impl ReasonerArgs {
         if let Some(f) = self.llm_max_tokens_field {
             cfg.max_tokens_field = f;
         }
+        if let Some(n) = self.llm_concurrency {
+            cfg.max_concurrency = n as usize;
+        }
+        if let Some(c) = self.llm_constrained {
+            cfg.constrained = c == OnOff::On;
+        }
         if self.llm_fallback == Some(LlmFallback::Heuristic) {
             cfg.fallback = true;
             cfg.fallback_on_config_error = true;
@@ -148,9 +181,50 @@ impl ReasonerArgs {
         Ok(cfg)
     }
 
+    /// What the flags say about the reasoner, for the provenance of results
+    /// (no secrets: the API key is never serialized).
+    pub fn settings(&self) -> Result<serde_json::Value, SetupError> {
+        use clap::ValueEnum as _;
+        let kind = self
+            .reasoner
+            .to_possible_value()
+            .map(|v| v.get_name().to_string());
+        let mut s = serde_json::json!({
+            "kind": kind,
+            "mistakes": self.mistakes.to_string(),
+            "mistake-seed": self.mistake_seed,
+            "latency": self.reasoner_latency.map(|m| m.to_string()),
+            "latency-seed": self.latency_seed,
+        });
+        if self.reasoner == ReasonerKind::Llm
+            && let Some(o) = s.as_object_mut()
+        {
+            o.insert(
+                "llm".into(),
+                serde_json::to_value(self.llm_config()?).unwrap_or_default(),
+            );
+        }
+        Ok(s)
+    }
+
     /// Builds the reasoner the flags ask for (the LLM one falls back to the
-    /// heuristic when configured to).
+    /// heuristic when configured to), described by [`ReasonerArgs::settings`].
     pub fn make_reasoner(&self) -> Result<Arc<dyn Reasoner>, SetupError> {
+        if let Some(dir) = &self.replay {
+            let replay = crate::exchange::Replay::load(dir).map_err(|e| SetupError::Flag {
+                flag: "replay",
+                reason: e.to_string(),
+            })?;
+            return Ok(Arc::new(replay));
+        }
+        let base = self.make_base()?;
+        Ok(Arc::new(crate::provenance::Described::new(
+            base,
+            self.settings()?,
+        )))
+    }
+
+    fn make_base(&self) -> Result<Arc<dyn Reasoner>, SetupError> {
         if self.mistakes.any() && self.reasoner != ReasonerKind::Synthetic {
             return Err(SetupError::Flag {
                 flag: "mistakes",
@@ -220,6 +294,10 @@ pub struct CoordinateArgs {
     /// Seconds to wait for the task brief.
     #[arg(long, default_value_t = 120)]
     pub brief_timeout_s: u64,
+    /// Record every reasoner exchange into this JSONL file (what `--replay`
+    /// reads; `elhplan run` writes `exchanges.jsonl` in its output folder).
+    #[arg(long)]
+    pub exchanges: Option<PathBuf>,
 }
 
 impl CoordinateArgs {
@@ -235,9 +313,31 @@ impl CoordinateArgs {
             silence_timeout: std::time::Duration::from_secs(120),
         };
         let reasoner = self.reasoner.make_reasoner()?;
-        let outcome = crate::runtime::run_coordinator(config, reasoner, None, None)
+        reasoner.prepare().await;
+        let recorder = match &self.exchanges {
+            Some(path) => Some(crate::exchange::Recorder::create(reasoner.clone(), path)?),
+            None => None,
+        };
+        let answering: Arc<dyn Reasoner> = match &recorder {
+            Some(r) => Arc::new(r.clone()),
+            None => reasoner.clone(),
+        };
+        let outcome = crate::runtime::run_coordinator(config, answering, None, None)
             .await
             .context("coordinating the run")?;
-        Ok(outcome.summary())
+        if let Some(e) = recorder.and_then(|r| r.finish()) {
+            tracing::error!("{e}");
+        }
+        let p = crate::provenance::Provenance::of(reasoner.as_ref());
+        Ok(format!(
+            "{}\nprovenance: commit {}, prompts {}, reasoner {}{}",
+            outcome.summary(),
+            p.commit,
+            p.prompts_hash,
+            p.reasoner,
+            p.served_model
+                .map(|m| format!(", served model {m}"))
+                .unwrap_or_default()
+        ))
     }
 }

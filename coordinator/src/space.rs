@@ -214,6 +214,17 @@ pub fn feasible(state: &StateEstimate, robot: RobotId, action: &Action) -> Resul
 
 /// A(ŝ_t) for one robot: every feasible action worth offering, `[wait]` last.
 pub fn action_space(state: &StateEstimate, robot: RobotId) -> Vec<Action> {
+    let mut out = candidates(state);
+    out.retain(|a| feasible(state, robot, a).is_ok());
+    out.push(Action::Wait);
+    out
+}
+
+/// Every action the grammar can form over the ids ŝ_t knows (rooms,
+/// containers, objects, goal locations), feasible now or not: what a chain
+/// may hold after its first action (constrained decoding's later positions).
+/// `[wait]` and `replan` are not included.
+pub fn candidates(state: &StateEstimate) -> Vec<Action> {
     let mut out = Vec::new();
     for r in &state.rooms {
         out.push(Action::Explore {
@@ -252,8 +263,6 @@ pub fn action_space(state: &StateEstimate, robot: RobotId) -> Vec<Action> {
             });
         }
     }
-    out.retain(|a| feasible(state, robot, a).is_ok());
-    out.push(Action::Wait);
     out
 }
 

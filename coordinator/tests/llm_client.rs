@@ -297,24 +297,28 @@ async fn client_errors_are_not_retried() {
 #[tokio::test]
 async fn response_format_rejection_downgrades_once_for_good() {
     let m = mock().await;
-    m.push(Reply::Body(
-        400,
-        "{\"error\":{\"message\":\"Invalid parameter: 'response_format' of type 'json_schema' is not supported\"}}"
-            .into(),
-    ));
+    let refusal = "{\"error\":{\"message\":\"Invalid parameter: 'response_format' of type 'json_schema' is not supported\"}}";
+    // The constrained schema is refused, then the static one: json_object.
+    m.push(Reply::Body(400, refusal.into()));
+    m.push(Reply::Body(400, refusal.into()));
     m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
     m.push(Reply::Json(valid_construction(), usage(5, 5, 0)));
     let r = reasoner(config(&m.base_url()));
     let ans = r.call(construct(1)).await.expect("answer");
-    assert_eq!(ans.notes.calls, 2);
+    assert_eq!(ans.notes.calls, 3);
     assert_eq!(ans.notes.retries, 0);
     assert_eq!(r.client().structured_output(), StructuredOutput::JsonObject);
+    assert!(!r.client().constrains());
     let reqs = m.requests();
+    let schema = |i: usize| reqs[i].json()["response_format"]["json_schema"]["schema"].clone();
     assert_eq!(reqs[0].json()["response_format"]["type"], "json_schema");
-    assert_eq!(reqs[1].json()["response_format"]["type"], "json_object");
+    assert!(schema(0)["$defs"].is_object(), "constrained first");
+    assert_eq!(reqs[1].json()["response_format"]["type"], "json_schema");
+    assert!(schema(1).get("$defs").is_none(), "then the static schema");
+    assert_eq!(reqs[2].json()["response_format"]["type"], "json_object");
     r.call(construct(2)).await.expect("answer");
     assert_eq!(
-        m.requests()[2].json()["response_format"]["type"],
+        m.requests()[3].json()["response_format"]["type"],
         "json_object"
     );
 }

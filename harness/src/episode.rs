@@ -130,6 +130,33 @@ impl Runner {
         reasoner: Arc<dyn Reasoner>,
         progress: Option<tokio::sync::watch::Sender<Progress>>,
     ) -> EpisodeResult {
+        // What the server serves, asked once; then every exchange recorded.
+        reasoner.prepare().await;
+        let recorder = record_exchanges(spec, &reasoner);
+        let answering = recorder.as_ref().map_or_else(
+            |_| reasoner.clone(),
+            |r| Arc::new(r.clone()) as Arc<dyn Reasoner>,
+        );
+        let mut result = self.run_recorded(spec, run, answering, progress).await;
+        let mut provenance = coordinator::provenance::Provenance::of(reasoner.as_ref());
+        match &recorder {
+            Ok(r) => {
+                provenance.exchanges = Some(coordinator::exchange::FILE_NAME.into());
+                provenance.recording_error = r.finish();
+            }
+            Err(e) => provenance.recording_error = Some(e.clone()),
+        }
+        result.provenance = Some(provenance);
+        result
+    }
+
+    async fn run_recorded(
+        &self,
+        spec: &EpisodeSpec,
+        run: RunId,
+        reasoner: Arc<dyn Reasoner>,
+        progress: Option<tokio::sync::watch::Sender<Progress>>,
+    ) -> EpisodeResult {
         match self {
             Runner::Processes(bins) => run_episode_as(spec, bins, &run, reasoner, progress).await,
             Runner::InProcess if !spec.faults.is_empty() => EpisodeResult::failed(
@@ -142,6 +169,19 @@ impl Runner {
             }
         }
     }
+}
+
+/// A recorder of `reasoner`'s exchanges into the episode folder
+/// (`exchanges.jsonl`); why not, if the folder or file cannot be made (the
+/// episode then runs unrecorded and its results say so).
+fn record_exchanges(
+    spec: &EpisodeSpec,
+    reasoner: &Arc<dyn Reasoner>,
+) -> Result<coordinator::exchange::Recorder, String> {
+    std::fs::create_dir_all(&spec.out_dir)
+        .map_err(|e| format!("{}: {e}", spec.out_dir.display()))?;
+    let path = spec.out_dir.join(coordinator::exchange::FILE_NAME);
+    coordinator::exchange::Recorder::create(reasoner.clone(), &path).map_err(|e| e.to_string())
 }
 
 /// A new run id for an episode of `spec` (its task label as the prefix).

@@ -230,6 +230,16 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         )
         .into());
     }
+    if let Some(rec) = &args.reasoner.replay
+        && same_folder(rec, &args.out)
+    {
+        return Err(BadInput(format!(
+            "--replay {} is the output folder: the run would overwrite the recording it replays; \
+             pass another --out",
+            rec.display()
+        ))
+        .into());
+    }
     let reasoner = args.reasoner.make_reasoner()?;
     let runner = args.runner.runner()?;
     // Another live run writing here would mix results: refused.
@@ -258,6 +268,19 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         anyhow::bail!("episode failed: {e}");
     }
     Ok(())
+}
+
+/// Whether a `--replay` path (a folder or its `exchanges.jsonl`) is the folder `out`.
+fn same_folder(replay: &std::path::Path, out: &std::path::Path) -> bool {
+    let dir = if replay.is_dir() {
+        replay
+    } else {
+        replay.parent().unwrap_or(replay)
+    };
+    match (dir.canonicalize(), out.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
 }
 
 async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {

@@ -139,6 +139,11 @@ pub struct EpisodeResult {
     /// Restarts by process (`agent0`, `coordinator`; left out while none).
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub restarts: std::collections::BTreeMap<String, u32>,
+    /// The commit, prompt templates' hash, reasoner settings and the model
+    /// the server served (beside the configured name), and the recording
+    /// of every exchange (`exchanges.jsonl`; `--replay` answers from it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<coordinator::provenance::Provenance>,
     /// Faults injected and what each cost (left out while none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::FaultRecord>,
@@ -252,6 +257,7 @@ impl EpisodeResult {
             rejoined: o.rejoined.clone(),
             restarts: Default::default(),
             faults: Vec::new(),
+            provenance: None,
         }
     }
 }

@@ -9,6 +9,8 @@
 use super::config::{LlmConfig, MaxTokensField, StructuredOutput};
 use crate::reasoner::Usage;
 use serde::{Deserialize, Serialize};
+
+pub use super::completion::{ChatResponse, parse_completion};
 use serde_json::{Value, json};
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::Duration;
@@ -61,24 +63,9 @@ pub struct ResponseSchema {
     pub name: String,
     /// The JSON schema itself.
     pub schema: Value,
-}
-
-/// A successful chat completion.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ChatResponse {
-    /// `choices[0].message.content` (empty when the server sent none).
-    pub content: String,
-    /// `choices[0].finish_reason`; `length` means the answer was cut off.
-    pub finish_reason: Option<String>,
-    /// Tokens as the server reported them (zero and `estimated` if it did not).
-    pub usage: Usage,
-}
-
-impl ChatResponse {
-    /// Whether the server stopped because it hit `max_tokens`.
-    pub fn truncated(&self) -> bool {
-        self.finish_reason.as_deref() == Some("length")
-    }
+    /// The same schema over this request's A(ŝ_t) (enums of the actions
+    /// each robot may take), sent instead while the client constrains.
+    pub constrained: Option<Value>,
 }
 
 /// Attempt bookkeeping across one or more calls, so notes survive errors.
@@ -146,81 +133,14 @@ impl ChatError {
     }
 }
 
-#[derive(Deserialize)]
-struct WireResponse {
-    #[serde(default)]
-    choices: Vec<WireChoice>,
-    #[serde(default)]
-    usage: Option<WireUsage>,
-}
-
-#[derive(Deserialize)]
-struct WireChoice {
-    #[serde(default)]
-    message: Option<WireMessage>,
-    #[serde(default)]
-    finish_reason: Option<String>,
-}
-
-#[derive(Deserialize)]
-struct WireMessage {
-    #[serde(default)]
-    content: Option<String>,
-}
-
-#[derive(Deserialize)]
-struct WireUsage {
-    #[serde(default)]
-    prompt_tokens: u64,
-    #[serde(default)]
-    completion_tokens: u64,
-    #[serde(default)]
-    prompt_tokens_details: Option<WireDetails>,
-}
-
-#[derive(Deserialize)]
-struct WireDetails {
-    #[serde(default)]
-    cached_tokens: Option<u64>,
-}
-
-/// Parses a chat-completion body; never panics on foreign input.
-pub fn parse_completion(body: &str) -> Result<ChatResponse, ChatError> {
-    let wire: WireResponse =
-        serde_json::from_str(body).map_err(|e| ChatError::BadBody(format!("{e}")))?;
-    let choice = wire
-        .choices
-        .into_iter()
-        .next()
-        .ok_or_else(|| ChatError::BadBody("no choices".into()))?;
-    let usage = match wire.usage {
-        Some(u) => Usage {
-            prompt_tokens: u.prompt_tokens,
-            completion_tokens: u.completion_tokens,
-            cached_prompt_tokens: u
-                .prompt_tokens_details
-                .and_then(|d| d.cached_tokens)
-                .unwrap_or(0),
-            estimated: false,
-        },
-        None => Usage {
-            estimated: true,
-            ..Usage::default()
-        },
-    };
-    Ok(ChatResponse {
-        content: choice.message.and_then(|m| m.content).unwrap_or_default(),
-        finish_reason: choice.finish_reason,
-        usage,
-    })
-}
-
 /// The async client. Cheap to share behind an `Arc`; all state is internal.
 pub struct ChatClient {
     cfg: LlmConfig,
     http: reqwest::Client,
     permits: Semaphore,
     mode: AtomicU8,
+    /// Send a request's constrained schema (until a server refuses one).
+    constrain: std::sync::atomic::AtomicBool,
     /// The token cap goes in `max_completion_tokens` (else `max_tokens`).
     completion_field: std::sync::atomic::AtomicBool,
     breaker: std::sync::Mutex<Breaker>,
@@ -241,6 +161,9 @@ enum Attempt {
     Downgrade,
     /// The server wants the token cap in the other field: switch, try again.
     SwitchTokenField,
+    /// The server refused a constrained schema (too large, unsupported
+    /// keyword): send the static one from now on, try again.
+    Unconstrain,
     Fail(ChatError),
 }
 
@@ -255,11 +178,13 @@ impl ChatClient {
         let completion_field = std::sync::atomic::AtomicBool::new(
             cfg.max_tokens_field == MaxTokensField::MaxCompletionTokens,
         );
+        let constrain = std::sync::atomic::AtomicBool::new(cfg.constrained);
         Ok(ChatClient {
             cfg,
             http,
             permits,
             mode,
+            constrain,
             completion_field,
             breaker: std::sync::Mutex::new(Breaker::default()),
         })
@@ -282,6 +207,20 @@ impl ChatClient {
     /// The structured-output mode now in use (after any downgrade).
     pub fn structured_output(&self) -> StructuredOutput {
         StructuredOutput::from_u8(self.mode.load(Ordering::Relaxed))
+    }
+
+    /// Whether requests' constrained schemas are sent (the config says so
+    /// and no server refused one yet).
+    pub fn constrains(&self) -> bool {
+        self.constrain.load(Ordering::Relaxed)
+    }
+
+    /// The schema sent: the constrained one while the client constrains.
+    fn schema_sent<'a>(&self, s: &'a ResponseSchema) -> (&'a Value, bool) {
+        match &s.constrained {
+            Some(c) if self.constrains() => (c, true),
+            _ => (&s.schema, false),
+        }
     }
 
     /// The request body for `messages` under the current mode.
@@ -310,7 +249,7 @@ impl ChatClient {
                             "type": "json_schema",
                             "json_schema": {
                                 "name": s.name,
-                                "schema": s.schema,
+                                "schema": self.schema_sent(s).0,
                                 "strict": self.cfg.schema_strict,
                             }
                         }),
@@ -435,6 +374,12 @@ impl ChatClient {
                         }
                     }
                 }
+                Attempt::Unconstrain => {
+                    tracing::warn!(
+                        "server refused the constrained schema; sending the static one from now on"
+                    );
+                    self.constrain.store(false, Ordering::Relaxed);
+                }
                 Attempt::SwitchTokenField => {
                     let to = match self.max_tokens_field() {
                         MaxTokensField::MaxTokens => MaxTokensField::MaxCompletionTokens,
@@ -491,6 +436,8 @@ impl ChatClient {
             return Attempt::Fail(ChatError::Request("client closed".into()));
         };
         let body = self.body(messages, schema);
+        let constrained = self.structured_output() == StructuredOutput::JsonSchema
+            && schema.is_some_and(|s| self.schema_sent(s).1);
         let mut rb = self
             .http
             .post(self.cfg.chat_url())
@@ -540,6 +487,9 @@ impl ChatClient {
             400 | 422 if names_the_other_token_field(&text, self.max_tokens_field()) => {
                 Attempt::SwitchTokenField
             }
+            // A refused constrained schema steps back to the static one
+            // first, then (if refused too) to the weaker modes below.
+            400 | 413 | 422 if constrained && refuses_schema(status, &text) => Attempt::Unconstrain,
             400 | 422
                 if mentions_response_format(&text)
                     && self.structured_output() != StructuredOutput::None =>
@@ -622,6 +572,13 @@ fn names_the_other_token_field(body: &str, sent: MaxTokensField) -> bool {
         MaxTokensField::MaxTokens => b.contains("max_completion_tokens"),
         MaxTokensField::MaxCompletionTokens => b.contains("max_completion_tokens") && refused,
     }
+}
+
+/// A refusal that may be about the schema sent (too large, a keyword the
+/// server's grammar compiler lacks: `prefixItems`, `$ref`, long enums).
+fn refuses_schema(status: u16, body: &str) -> bool {
+    let b = body.to_ascii_lowercase();
+    status == 413 || mentions_response_format(body) || b.contains("schema") || b.contains("grammar")
 }
 
 fn mentions_response_format(body: &str) -> bool {

@@ -93,6 +93,11 @@ pub struct LlmConfig {
     pub structured_output: StructuredOutput,
     /// `strict` flag of the `json_schema` response format.
     pub schema_strict: bool,
+    /// In `json-schema` mode, send each request's schema over its A(ŝ_t)
+    /// (the actions each robot may take now, as enums) instead of the
+    /// stage's static schema; a server that refuses one gets the static
+    /// schema from then on (`--llm-constrained off` never sends it).
+    pub constrained: bool,
     /// llama.cpp's `cache_prompt` extra field; `None` leaves it out.
     pub cache_prompt: Option<bool>,
     /// Repair calls after an unusable answer (the design uses one).
@@ -138,6 +143,7 @@ impl Default for LlmConfig {
             backoff_cap_ms: 8_000,
             max_concurrency: 4,
             structured_output: StructuredOutput::JsonSchema,
+            constrained: true,
             schema_strict: true,
             cache_prompt: None,
             max_repairs: 1,
@@ -258,6 +264,7 @@ impl fmt::Debug for LlmConfig {
             .field("max_concurrency", &self.max_concurrency)
             .field("structured_output", &self.structured_output)
             .field("schema_strict", &self.schema_strict)
+            .field("constrained", &self.constrained)
             .field("cache_prompt", &self.cache_prompt)
             .field("max_repairs", &self.max_repairs)
             .field("fallback", &self.fallback)

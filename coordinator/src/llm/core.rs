@@ -47,6 +47,7 @@ impl PromptCodec for CoreCodec {
             schema: Some(ResponseSchema {
                 name: format!("elhplan_{}", p.stage.name()),
                 schema: p.schema,
+                constrained: Some(prompt::constrained_schema(req, &asked_robots(&req.kind))),
             }),
         }
     }

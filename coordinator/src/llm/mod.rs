@@ -5,20 +5,24 @@
 //!
 //! * [`config`]: [`LlmConfig`] (env defaults, API key never serialized/printed).
 //! * [`client`]: the HTTP client (timeouts, retries, backoff, concurrency).
+//! * [`completion`]: a completion's body parsed (content, usage, served model).
 //! * [`extract`]: the first JSON object in what a model wrote.
 //! * [`core`]: the codec over the planning core's prompts and action space.
 //! * [`mock`]: a scripted OpenAI server on a local port, for tests.
+//! * [`served`]: the model the server serves, and per-request transcripts.
 //!
 //! Cancellation: the future returned by [`LlmReasoner::call`] owns its HTTP
 //! requests; dropping it (or aborting the task that polls it) cancels them.
 //! [`LlmReasoner::call_cancellable`] also stops on a `watch` signal.
 
 pub mod client;
+pub mod completion;
 pub mod config;
 pub mod core;
 pub mod extract;
 #[cfg(any(test, feature = "testing"))]
 pub mod mock;
+pub mod served;
 
 pub use client::{CallStats, ChatClient, ChatError, ChatMessage, ChatResponse, ResponseSchema};
 pub use config::{LlmConfig, LlmConfigError, StructuredOutput};
@@ -95,6 +99,8 @@ pub struct LlmReasoner {
     client: Arc<ChatClient>,
     codec: Arc<dyn PromptCodec>,
     fallback: Option<Arc<dyn Reasoner>>,
+    served: Arc<served::Served>,
+    transcripts: Arc<served::Transcripts>,
     #[cfg(any(test, feature = "testing"))]
     tap: Option<RequestTap>,
 }
@@ -118,6 +124,8 @@ impl LlmReasoner {
             client: Arc::new(client),
             codec,
             fallback,
+            served: Arc::default(),
+            transcripts: Arc::default(),
             #[cfg(any(test, feature = "testing"))]
             tap: None,
         })
@@ -161,7 +169,25 @@ impl LlmReasoner {
         })
     }
 
+    /// What `/v1/models` and the answers say the server serves.
+    pub fn served(&self) -> &served::Served {
+        &self.served
+    }
+
     async fn answer(self, req: ReasonerRequest) -> Result<ReasonerAnswer, ReasonerError> {
+        let id = req.id;
+        let mut calls = Vec::new();
+        let result = self.answer_logged(req, &mut calls).await;
+        let mode = format!("{:?}", self.client.structured_output());
+        self.transcripts.put(id, calls, &mode);
+        result
+    }
+
+    async fn answer_logged(
+        &self,
+        req: ReasonerRequest,
+        calls: &mut Vec<Value>,
+    ) -> Result<ReasonerAnswer, ReasonerError> {
         let start = Instant::now();
         #[cfg(any(test, feature = "testing"))]
         let _guard = self.tap.as_ref().map(|t| t.publish(&req));
@@ -180,7 +206,13 @@ impl LlmReasoner {
                 .complete(&messages, prompt.schema.as_ref(), Some(req.id), &mut stats)
                 .await
             {
-                Ok(r) => r,
+                Ok(r) => {
+                    self.served.saw(&r);
+                    if self.transcripts.enabled() {
+                        calls.push(served::call_entry(&r));
+                    }
+                    r
+                }
                 Err(e) if e.is_config() => {
                     let cfg = self.client.config();
                     let msg = format!(
@@ -321,5 +353,32 @@ impl Reasoner for LlmReasoner {
 
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
         Box::pin(self.clone().answer(req))
+    }
+
+    fn settings(&self) -> Value {
+        let cfg = self.client.config();
+        serde_json::json!({
+            "name": self.name(),
+            // LlmConfig never serializes its API key.
+            "llm": serde_json::to_value(cfg).unwrap_or(Value::Null),
+            "structured-output-now": format!("{:?}", self.client.structured_output()),
+        })
+    }
+
+    fn served_model(&self) -> Option<String> {
+        self.served.model(&self.client.config().model)
+    }
+
+    fn prepare(&self) -> BoxFuture<()> {
+        let me = self.clone();
+        Box::pin(async move { me.served.probe(me.client.config()).await })
+    }
+
+    fn keep_transcripts(&self) {
+        self.transcripts.enable();
+    }
+
+    fn take_transcript(&self, id: u64) -> Option<Value> {
+        self.transcripts.take(id)
     }
 }

@@ -13,6 +13,7 @@
 
 mod answer;
 pub mod cases;
+pub mod constrain;
 mod local;
 mod names;
 mod schema;
@@ -21,6 +22,7 @@ mod templates;
 
 pub use answer::{AnswerError, answer_reason, parse_answer, parse_robot_id};
 pub use cases::{Case, CaseLibrary, MAX_CASES};
+pub use constrain::constrained_schema;
 pub use schema::{answer_json, schema};
 pub use templates::{PROMPTS_DIR_ENV, system_text};
 

@@ -239,6 +239,33 @@ pub trait Reasoner: Send + Sync {
     fn for_episode(&self) -> Option<Arc<dyn Reasoner>> {
         None
     }
+
+    /// The settings that produced the answers (kind, presets, LLM config
+    /// without secrets), for the provenance of results.
+    fn settings(&self) -> serde_json::Value {
+        serde_json::json!({ "name": self.name() })
+    }
+
+    /// The model the server says it serves (an LLM's `/v1/models` or its
+    /// answers' `model` field), so results name it rather than a default.
+    fn served_model(&self) -> Option<String> {
+        None
+    }
+
+    /// Once before an episode: an LLM asks the server what it serves.
+    /// Never fails; a reasoner that cannot find out leaves it unknown.
+    fn prepare(&self) -> BoxFuture<()> {
+        Box::pin(async {})
+    }
+
+    /// From now on keep, per request, what was exchanged beyond the
+    /// answer (an LLM's raw completions) for [`Reasoner::take_transcript`].
+    fn keep_transcripts(&self) {}
+
+    /// What request `id` exchanged beyond its answer, once, if kept.
+    fn take_transcript(&self, _id: u64) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// Decides for a robot at once, without a call: the planner's last resort,

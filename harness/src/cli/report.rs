@@ -31,6 +31,17 @@ pub fn print_episode(r: &EpisodeResult) {
         "task {} ({}), {} robots, planner {}, reasoner {}, {}",
         r.task, r.suite, r.robots, r.planner, r.reasoner, r.clock
     );
+    if let Some(p) = &r.provenance {
+        let served = p
+            .served_model
+            .as_deref()
+            .map(|m| format!(", served model {m}"))
+            .unwrap_or_default();
+        println!("  commit {}, prompts {}{served}", p.commit, p.prompts_hash);
+        if let Some(e) = &p.recording_error {
+            println!("  exchanges not recorded: {e}");
+        }
+    }
     if let Some(e) = &r.error {
         println!("  FAILED: {e}");
         return;

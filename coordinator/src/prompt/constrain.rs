@@ -1,0 +1,168 @@
+//! Constrained decoding over A(ŝ_t): the answer schema of one request, with
+//! each asked robot's chain limited to what it may do *now* in its first
+//! position (its action space: feasible actions, `[wait]`, and `replan`
+//! where a chain may defer) and to the grammar over the ids ŝ_t knows in
+//! later positions, and robot ids limited to those asked. A server that
+//! follows `json_schema` (llama.cpp, vLLM, OpenAI structured outputs) then
+//! cannot write an invented or unavailable action. The prompt text is not
+//! touched (its static part stays byte-identical for caching): the enums
+//! live only here. Answers are still parsed and validated as before, since
+//! a server may ignore the schema.
+
+use super::schema::schema;
+use crate::reasoner::{ReasonerRequest, RequestKind, Stage};
+use crate::space::{action_space, candidates};
+use serde_json::{Value, json};
+use shared_types::{Action, RobotId};
+
+/// Name of the shared definition of later chain positions in `$defs`.
+const LATER: &str = "later_action";
+
+/// The texts a robot's chain may start with now: A(ŝ_t) for `robot`
+/// (`[wait]` included), and `replan` unless `stepwise` (one action, no chain).
+pub fn first_actions(req: &ReasonerRequest, robot: RobotId, stepwise: bool) -> Vec<String> {
+    let mut out: Vec<String> = action_space(&req.state, robot)
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    if !stepwise {
+        out.push(Action::Replan.to_string());
+    }
+    out
+}
+
+/// The texts later chain positions may hold: the grammar over ŝ_t's ids,
+/// `[wait]` and `replan`.
+pub fn later_actions(req: &ReasonerRequest) -> Vec<String> {
+    let mut out: Vec<String> = candidates(&req.state)
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    out.push(Action::Wait.to_string());
+    out.push(Action::Replan.to_string());
+    out.sort();
+    out.dedup();
+    out
+}
+
+fn props(v: &mut Value) -> Option<&mut serde_json::Map<String, Value>> {
+    v.get_mut("properties")?.as_object_mut()
+}
+
+/// A chain whose first action is one of `first`, later ones `$defs/later_action`.
+fn chain(first: Vec<String>) -> Value {
+    json!({
+        "type": "array",
+        "minItems": 1,
+        "prefixItems": [{"type": "string", "enum": first}],
+        "items": {"$ref": format!("#/$defs/{LATER}")}
+    })
+}
+
+/// The answer schema of `req` over A(ŝ_t), asking about `robots` (in
+/// answer order): the stage's static [`schema`] with chains, the stepwise
+/// action and robot ids replaced by enums.
+pub fn constrained_schema(req: &ReasonerRequest, robots: &[RobotId]) -> Value {
+    let stage = req.kind.stage();
+    let mut s = schema(stage);
+    let first = |r: RobotId| first_actions(req, r, stage == Stage::Stepwise);
+    match &req.kind {
+        RequestKind::Construct { .. } => {
+            let text = json!({"type": "string"});
+            let branches: Vec<Value> = robots
+                .iter()
+                .map(|r| {
+                    json!({
+                        "type": "object",
+                        "properties": {
+                            "robot_id": {"type": "integer", "enum": [r.0]},
+                            "intention": text,
+                            "action_chain": chain(first(*r)),
+                        },
+                        "required": ["robot_id", "intention", "action_chain"],
+                        "additionalProperties": false
+                    })
+                })
+                .collect();
+            if let Some(p) = props(&mut s) {
+                p.insert(
+                    "robot_id_task_pairs".into(),
+                    json!({
+                        "type": "array",
+                        "minItems": robots.len(),
+                        "maxItems": robots.len(),
+                        "items": {"anyOf": branches}
+                    }),
+                );
+            }
+        }
+        RequestKind::Refine { robot, .. } | RequestKind::Insert { robot, .. } => {
+            if let Some(p) = props(&mut s) {
+                p.insert("action_chain".into(), chain(first(*robot)));
+            }
+        }
+        RequestKind::Resolve { robots: pair, .. } => {
+            if let Some(p) = props(&mut s) {
+                p.insert("action_chain0".into(), chain(first(pair[0])));
+                p.insert("action_chain1".into(), chain(first(pair[1])));
+            }
+        }
+        RequestKind::NextAction { robot } => {
+            if let Some(p) = props(&mut s) {
+                p.insert(
+                    "action".into(),
+                    json!({"type": "string", "enum": first(*robot)}),
+                );
+            }
+        }
+    }
+    if stage != Stage::Stepwise
+        && let Some(o) = s.as_object_mut()
+    {
+        o.insert(
+            "$defs".into(),
+            json!({ LATER: {"type": "string", "enum": later_actions(req)} }),
+        );
+    }
+    s
+}
+
+/// Every action text a constrained schema offers, by where it is offered:
+/// `(robot, first_position_enum)` per chain, and the later-position enum
+/// (empty for stepwise). For tests and diagnostics.
+pub fn offered(schema: &Value) -> (Vec<(Option<u64>, Vec<String>)>, Vec<String>) {
+    fn strings(v: Option<&Value>) -> Vec<String> {
+        v.and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(Value::as_str)
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+    let mut firsts = Vec::new();
+    let props = &schema["properties"];
+    if let Some(branches) = props["robot_id_task_pairs"]["items"]["anyOf"].as_array() {
+        for b in branches {
+            let id = b["properties"]["robot_id"]["enum"][0].as_u64();
+            firsts.push((
+                id,
+                strings(b["properties"]["action_chain"]["prefixItems"][0].get("enum")),
+            ));
+        }
+    }
+    for key in ["action_chain", "action_chain0", "action_chain1"] {
+        if let Some(first) = props[key]["prefixItems"][0].get("enum") {
+            firsts.push((None, strings(Some(first))));
+        }
+    }
+    if let Some(e) = props["action"].get("enum") {
+        firsts.push((None, strings(Some(e))));
+    }
+    (firsts, strings(schema["$defs"][LATER].get("enum")))
+}
+
+#[cfg(test)]
+#[path = "constrain_tests.rs"]
+mod tests;
