@@ -6,7 +6,8 @@
 //! follows `json_schema` (llama.cpp, vLLM, OpenAI structured outputs) then
 //! cannot write an invented or unavailable action. The prompt text is not
 //! touched (its static part stays byte-identical for caching): the enums
-//! live only here. Answers are still parsed and validated as before, since
+//! live only here. Free-text fields get a `maxLength`, so a small model
+//! cannot spend its token budget on one reason. Answers are still parsed and validated as before, since
 //! a server may ignore the schema.
 
 use super::schema::schema;
@@ -45,6 +46,27 @@ pub fn later_actions(req: &ReasonerRequest) -> Vec<String> {
     out
 }
 
+/// Most characters of a free-text field (reasons, intentions) under
+/// constrained decoding: a small model otherwise fills its token budget
+/// with one sentence repeated, and the answer is cut off.
+pub const MAX_TEXT_CHARS: u64 = 240;
+
+/// Caps every free-text string property (any depth) at [`MAX_TEXT_CHARS`].
+fn bound_text(v: &mut Value) {
+    match v {
+        Value::Object(o) => {
+            let free_text =
+                o.get("type").and_then(Value::as_str) == Some("string") && !o.contains_key("enum");
+            if free_text {
+                o.insert("maxLength".into(), json!(MAX_TEXT_CHARS));
+            }
+            o.values_mut().for_each(bound_text);
+        }
+        Value::Array(a) => a.iter_mut().for_each(bound_text),
+        _ => {}
+    }
+}
+
 fn props(v: &mut Value) -> Option<&mut serde_json::Map<String, Value>> {
     v.get_mut("properties")?.as_object_mut()
 }
@@ -54,6 +76,9 @@ fn chain(first: Vec<String>) -> Value {
     json!({
         "type": "array",
         "minItems": 1,
+        // the heuristic's chain length: a small model otherwise repeats
+        // `replan` until its token budget ends
+        "maxItems": crate::reasoner::rules::DEFAULT_CHAIN_LEN,
         "prefixItems": [{"type": "string", "enum": first}],
         "items": {"$ref": format!("#/$defs/{LATER}")}
     })
@@ -116,6 +141,7 @@ pub fn constrained_schema(req: &ReasonerRequest, robots: &[RobotId]) -> Value {
             }
         }
     }
+    bound_text(&mut s);
     if stage != Stage::Stepwise
         && let Some(o) = s.as_object_mut()
     {
