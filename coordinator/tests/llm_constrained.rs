@@ -47,7 +47,8 @@ async fn an_answer_outside_the_enum_is_still_caught_by_validation() {
         .expect("one branch per robot")
         .clone();
     assert_eq!(branches.len(), 2);
-    let first: Vec<String> = branches[0]["properties"]["action_chain"]["prefixItems"][0]["enum"]
+    let first: Vec<String> = branches[0]["properties"]["action_chain"]["anyOf"][0]["prefixItems"]
+        [0]["enum"]
         .as_array()
         .expect("enum")
         .iter()

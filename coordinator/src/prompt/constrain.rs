@@ -20,13 +20,15 @@ use shared_types::{Action, RobotId};
 const LATER: &str = "later_action";
 
 /// The texts a robot's chain may start with now: A(ŝ_t) for `robot`
-/// (`[wait]` included), and `replan` unless `stepwise` (one action, no chain).
-pub fn first_actions(req: &ReasonerRequest, robot: RobotId, stepwise: bool) -> Vec<String> {
+/// (`[wait]` included), and `replan` unless `no_replan` (stepwise: one
+/// action, no chain; insertion: it replaces a `replan`, so starting with
+/// one again would only ask the same question).
+pub fn first_actions(req: &ReasonerRequest, robot: RobotId, no_replan: bool) -> Vec<String> {
     let mut out: Vec<String> = action_space(&req.state, robot)
         .iter()
         .map(ToString::to_string)
         .collect();
-    if !stepwise {
+    if !no_replan {
         out.push(Action::Replan.to_string());
     }
     out
@@ -71,18 +73,28 @@ fn props(v: &mut Value) -> Option<&mut serde_json::Map<String, Value>> {
     v.get_mut("properties")?.as_object_mut()
 }
 
-/// A chain whose first action is one of `first`, later ones `$defs/later_action`.
+/// A chain whose first action is one of `first`, later ones
+/// `$defs/later_action`, 1 to [`MAX_CHAIN`] actions long: one fixed-length
+/// `prefixItems` tuple per length, as `anyOf`. (llama.cpp's schema
+/// converter reads `prefixItems` only as an exact tuple and ignores it when
+/// `items` is present, so "first, then any number of later" is written as
+/// alternatives; standard validators read the same meaning.)
 fn chain(first: Vec<String>) -> Value {
-    json!({
-        "type": "array",
-        "minItems": 1,
-        // the heuristic's chain length: a small model otherwise repeats
-        // `replan` until its token budget ends
-        "maxItems": crate::reasoner::rules::DEFAULT_CHAIN_LEN,
-        "prefixItems": [{"type": "string", "enum": first}],
-        "items": {"$ref": format!("#/$defs/{LATER}")}
-    })
+    let first = json!({"type": "string", "enum": first});
+    let later = json!({"$ref": format!("#/$defs/{LATER}")});
+    let tuples: Vec<Value> = (1..=MAX_CHAIN)
+        .map(|n| {
+            let mut items = vec![first.clone()];
+            items.extend(std::iter::repeat_n(later.clone(), n - 1));
+            json!({"type": "array", "prefixItems": items, "minItems": n, "maxItems": n})
+        })
+        .collect();
+    json!({"anyOf": tuples})
 }
+
+/// Longest chain a constrained answer may hold: the heuristic's chain
+/// length (a small model otherwise repeats `replan` until its budget ends).
+pub const MAX_CHAIN: usize = crate::reasoner::rules::DEFAULT_CHAIN_LEN;
 
 /// The answer schema of `req` over A(ŝ_t), asking about `robots` (in
 /// answer order): the stage's static [`schema`] with chains, the stepwise
@@ -90,7 +102,8 @@ fn chain(first: Vec<String>) -> Value {
 pub fn constrained_schema(req: &ReasonerRequest, robots: &[RobotId]) -> Value {
     let stage = req.kind.stage();
     let mut s = schema(stage);
-    let first = |r: RobotId| first_actions(req, r, stage == Stage::Stepwise);
+    let first =
+        |r: RobotId| first_actions(req, r, matches!(stage, Stage::Stepwise | Stage::Insertion));
     match &req.kind {
         RequestKind::Construct { .. } => {
             let text = json!({"type": "string"});
@@ -174,12 +187,12 @@ pub fn offered(schema: &Value) -> (Vec<(Option<u64>, Vec<String>)>, Vec<String>)
             let id = b["properties"]["robot_id"]["enum"][0].as_u64();
             firsts.push((
                 id,
-                strings(b["properties"]["action_chain"]["prefixItems"][0].get("enum")),
+                strings(b["properties"]["action_chain"]["anyOf"][0]["prefixItems"][0].get("enum")),
             ));
         }
     }
     for key in ["action_chain", "action_chain0", "action_chain1"] {
-        if let Some(first) = props[key]["prefixItems"][0].get("enum") {
+        if let Some(first) = props[key]["anyOf"][0]["prefixItems"][0].get("enum") {
             firsts.push((None, strings(Some(first))));
         }
     }

@@ -117,13 +117,13 @@ proptest! {
             for (i, (id, members)) in firsts.iter().enumerate() {
                 let robot = id.map_or(asked[i], |id| RobotId(id as u8));
                 prop_assert_eq!(robot, asked[i], "robot id enum = robots asked, in order");
-                let stepwise = matches!(req.kind, RequestKind::NextAction { .. });
+                let stepwise = matches!(req.kind, RequestKind::NextAction { .. } | RequestKind::Insert { .. });
                 let mut expected: Vec<String> =
                     action_space(&s, robot).iter().map(ToString::to_string).collect();
                 if !stepwise {
                     expected.push(Action::Replan.to_string());
                 }
-                prop_assert_eq!(members, &expected, "first position = A(ŝ_t) (+ replan)");
+                prop_assert_eq!(members, &expected, "first position = A(ŝ_t) (+ replan but for stepwise and insertion)");
                 for m in members {
                     let a = shared_types::parse_action(m, &names)
                         .map_err(|e| TestCaseError::fail(format!("{m}: {e}")))?;
