@@ -71,7 +71,7 @@ impl Served {
     pub async fn probe(&self, cfg: &LlmConfig) {
         match list_models(cfg).await {
             Ok(ids) => {
-                if !ids.is_empty() && !ids.iter().any(|m| *m == cfg.model) {
+                if !ids.is_empty() && !ids.contains(&cfg.model) {
                     tracing::warn!(
                         configured = %cfg.model,
                         served = ?ids,

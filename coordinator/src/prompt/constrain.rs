@@ -166,10 +166,14 @@ pub fn constrained_schema(req: &ReasonerRequest, robots: &[RobotId]) -> Value {
     s
 }
 
+/// A first-position enum: the robot id its construction branch names
+/// (`None` outside construction) and its members.
+pub type FirstEnum = (Option<u64>, Vec<String>);
+
 /// Every action text a constrained schema offers, by where it is offered:
 /// `(robot, first_position_enum)` per chain, and the later-position enum
 /// (empty for stepwise). For tests and diagnostics.
-pub fn offered(schema: &Value) -> (Vec<(Option<u64>, Vec<String>)>, Vec<String>) {
+pub fn offered(schema: &Value) -> (Vec<FirstEnum>, Vec<String>) {
     fn strings(v: Option<&Value>) -> Vec<String> {
         v.and_then(Value::as_array)
             .map(|a| {
