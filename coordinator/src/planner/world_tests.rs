@@ -604,8 +604,10 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
     }
     // The fault counters (issue 12) are zero without faults; left out, the
     // recorded fingerprint shows that no episode moved.
-    // So are the realtime defaults' counters (lockstep never takes one).
+    // So are the realtime defaults' and early insertions' counters
+    // (lockstep never takes one).
     let all = all
+        .replace(", early_insertions: 0", "")
         .replace(
             ", robots_lost: 0, robots_rejoined: 0, robots_adopted: 0",
             "",
