@@ -5,10 +5,11 @@
 use crate::bench::SummaryRow;
 use crate::episode::EpisodeResult;
 use coordinator::reasoner::Stage;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
+pub(crate) type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -19,8 +20,38 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-fn color(i: usize) -> RGBColor {
+/// The `i`-th series colour (every figure of a bench uses the same order).
+pub(crate) fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
+}
+
+/// A line chart of these figures (SVG, f64 on both axes).
+pub(crate) type LineChart<'a, 'b> =
+    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One planner's line with dots and a legend entry.
+pub(crate) fn planner_line(
+    chart: &mut LineChart<'_, '_>,
+    pts: Vec<(f64, f64)>,
+    label: &str,
+    c: RGBColor,
+) -> DrawResult<()> {
+    chart
+        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+    chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
+    Ok(())
+}
+
+/// The legend box every line figure draws.
+pub(crate) fn legend<'a, 'b: 'a>(chart: &mut LineChart<'a, 'b>) -> DrawResult<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
 }
 
 /// The x range covering every team size in `rows`, padded by `pad`.
@@ -155,18 +186,9 @@ pub fn scaling(rows: &[SummaryRow], path: &Path) -> DrawResult<()> {
                 .filter(|r| &r.planner == planner && r.metrics[key].0.is_finite())
                 .map(|r| (r.robots as f64, r.metrics[key].0))
                 .collect();
-            let c = color(pi);
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
-                .label(planner.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))?;
+            planner_line(&mut chart, pts, planner, color(pi))?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()?;
     Ok(())

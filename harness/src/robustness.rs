@@ -4,6 +4,7 @@
 //! level, TR lost against the first level) and one figure per run.
 
 use crate::bench::SummaryRow;
+use crate::figures::{DrawResult, color, legend, planner_line};
 use coordinator::reasoner::Stage;
 use plotters::prelude::*;
 use std::path::Path;
@@ -94,17 +95,6 @@ pub fn robustness_markdown(levels: &[LevelRows]) -> String {
     s
 }
 
-type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
-
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
-
 /// TR, SS and TC against the mistake level, one line per planner; one row
 /// of panels per team size.
 pub fn robustness_figure(levels: &[LevelRows], path: &Path) -> DrawResult<()> {
@@ -170,19 +160,10 @@ pub fn robustness_figure(levels: &[LevelRows], path: &Path) -> DrawResult<()> {
                     .enumerate()
                     .filter_map(|(i, l)| value(l, p).map(|v| (i as f64, v)))
                     .collect();
-                let c = PALETTE[pi % PALETTE.len()];
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
-                    .label(p.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-                chart.draw_series(pts.into_iter().map(|q| Circle::new(q, 3, c.filled())))?;
+                planner_line(&mut chart, pts, p, color(pi))?;
             }
             if col == 0 {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()?;
+                legend(&mut chart)?;
             }
         }
     }

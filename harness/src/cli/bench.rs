@@ -155,6 +155,15 @@ fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
     Ok(out)
 }
 
+/// The summary's last line: how long it took, and the command to repeat it.
+fn footer(wall: Duration, jobs: usize) -> String {
+    format!(
+        "\nWall time {:.1} s with {jobs} jobs. Command: `elhplan bench {}`\n",
+        wall.as_secs_f64(),
+        std::env::args().skip(2).collect::<Vec<_>>().join(" ")
+    )
+}
+
 /// Runs the plan's episodes with this reasoner (or, with
 /// `--summarize-only`, reads back the results a run left in `plan.out`).
 async fn run_or_read(
@@ -254,12 +263,7 @@ async fn bench_levels(
         levels.push(LevelRows { level, rows });
     }
     md.push_str(&robustness_markdown(&levels));
-    md.push_str(&format!(
-        "\nWall time {:.1} s with {} jobs. Command: `elhplan bench {}`\n",
-        started.elapsed().as_secs_f64(),
-        plan.jobs,
-        std::env::args().skip(2).collect::<Vec<_>>().join(" ")
-    ));
+    md.push_str(&footer(started.elapsed(), plan.jobs));
     shared_types::outfile::write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     println!("{md}");
     let figs = args.out.join("figures");
@@ -335,12 +339,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     md.push_str(&harness::fault_table::fault_markdown(
         &harness::fault_table::fault_rows(&results),
     ));
-    md.push_str(&format!(
-        "\nWall time {:.1} s with {} jobs. Command: `elhplan bench {}`\n",
-        wall.as_secs_f64(),
-        plan.jobs,
-        std::env::args().skip(2).collect::<Vec<_>>().join(" ")
-    ));
+    md.push_str(&footer(wall, plan.jobs));
     shared_types::outfile::write_atomic(&args.out.join("summary.md"), md.as_bytes())?;
     println!("{md}");
     let figs = args.out.join("figures");
