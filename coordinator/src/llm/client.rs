@@ -243,13 +243,19 @@ impl ChatClient {
             }
             match (self.structured_output(), schema) {
                 (StructuredOutput::JsonSchema, Some(s)) => {
+                    // A constrained schema's largest answer must fit the
+                    // cap, or a repeating model is cut off mid-JSON.
+                    let sent = match (self.schema_sent(s), self.cfg.max_tokens) {
+                        ((c, true), Some(max)) => crate::prompt::fit_to_budget(c.clone(), max),
+                        ((c, _), _) => c.clone(),
+                    };
                     obj.insert(
                         "response_format".into(),
                         json!({
                             "type": "json_schema",
                             "json_schema": {
                                 "name": s.name,
-                                "schema": self.schema_sent(s).0,
+                                "schema": sent,
                                 "strict": self.cfg.schema_strict,
                             }
                         }),

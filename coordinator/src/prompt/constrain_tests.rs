@@ -158,3 +158,57 @@ fn construction_robot_ids_are_an_enum_of_the_robots_asked() {
         .collect();
     assert_eq!(ids, vec![0, 1, 2]);
 }
+
+/// The token cap: a constrained schema is cut down until its largest answer
+/// fits (shorter chains, shorter text), every stage keeps a first-position
+/// enum, and a cap it already fits leaves it as it was.
+#[test]
+fn constrained_schemas_are_fitted_to_the_token_cap() {
+    use crate::prompt::budget::{fit_to_budget, worst_case_tokens};
+    let s = state(
+        2,
+        &[(0, 1, 9), (1, 2, 9)],
+        &[true, false, false, true],
+        false,
+    );
+    let chain = ActionChain::default();
+    let kinds = [
+        RequestKind::Construct {
+            robots: vec![RobotId(0), RobotId(1)],
+        },
+        RequestKind::Insert {
+            robot: RobotId(0),
+            chain: chain.clone(),
+        },
+        RequestKind::Resolve {
+            robots: [RobotId(0), RobotId(1)],
+            chains: [chain.clone(), chain],
+            conflict: "both grab apple".into(),
+        },
+    ];
+    for kind in kinds {
+        let req = ReasonerRequest {
+            id: 1,
+            kind,
+            state: Arc::new(s.clone()),
+            chains: vec![None, None],
+            with_intention: true,
+        };
+        let full = constrained_schema(&req, &asked_robots(&req.kind));
+        assert!(worst_case_tokens(&full) > 326, "{:?}", req.kind);
+        let fitted = fit_to_budget(full.clone(), 384);
+        assert!(
+            worst_case_tokens(&fitted) <= (384.0 * 0.85) as u64,
+            "{:?}: {}",
+            req.kind,
+            worst_case_tokens(&fitted)
+        );
+        let (firsts, _) = offered(&fitted);
+        assert_eq!(firsts, offered(&full).0, "first positions unchanged");
+        assert_eq!(
+            fit_to_budget(full.clone(), 100_000),
+            full,
+            "fits: unchanged"
+        );
+    }
+}

@@ -12,6 +12,7 @@
 //! This file assembles a prompt.
 
 mod answer;
+pub mod budget;
 pub mod cases;
 pub mod constrain;
 mod local;
@@ -21,6 +22,7 @@ mod team;
 mod templates;
 
 pub use answer::{AnswerError, answer_reason, parse_answer, parse_robot_id};
+pub use budget::fit_to_budget;
 pub use cases::{Case, CaseLibrary, MAX_CASES};
 pub use constrain::constrained_schema;
 pub use schema::{answer_json, schema};
