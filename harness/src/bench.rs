@@ -337,18 +337,21 @@ fn fmt_cell(key: &str, (m, s): (f64, f64)) -> String {
     }
 }
 
+/// A markdown table's header and separator lines: the `lead` columns,
+/// then one per `rest`.
+fn table_head<'a>(lead: &[&'a str], rest: impl Iterator<Item = &'a str>) -> String {
+    let cols: Vec<&str> = lead.iter().copied().chain(rest).collect();
+    format!("| {} |\n|{}\n", cols.join(" | "), "---|".repeat(cols.len()))
+}
+
 /// The summary as markdown: one table of the paper's metrics, one of calls
 /// and tokens per stage.
 pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
-    let mut s = format!("## {title}\n\n| planner | robots | episodes |");
-    for (_, h) in COLUMNS {
-        s.push_str(&format!(" {h} |"));
-    }
-    s.push_str("\n|---|---|---|");
-    for _ in COLUMNS {
-        s.push_str("---|");
-    }
-    s.push('\n');
+    let mut s = format!("## {title}\n\n");
+    s.push_str(&table_head(
+        &["planner", "robots", "episodes"],
+        COLUMNS.iter().map(|(_, h)| *h),
+    ));
     for r in rows {
         let failed = if r.failed > 0 {
             format!(" ({} failed)", r.failed)
@@ -364,15 +367,11 @@ pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
         }
         s.push('\n');
     }
-    s.push_str("\nMean calls / tokens per stage:\n\n| planner | robots |");
-    for st in Stage::ALL {
-        s.push_str(&format!(" {} |", st.name()));
-    }
-    s.push_str("\n|---|---|");
-    for _ in Stage::ALL {
-        s.push_str("---|");
-    }
-    s.push('\n');
+    s.push_str("\nMean calls / tokens per stage:\n\n");
+    s.push_str(&table_head(
+        &["planner", "robots"],
+        Stage::ALL.iter().map(|st| st.name()),
+    ));
     for r in rows {
         s.push_str(&format!("| {} | {} |", r.planner, r.robots));
         for st in Stage::ALL {
@@ -394,15 +393,11 @@ pub fn summary_markdown(rows: &[SummaryRow], title: &str) -> String {
             r.fell_back
         ));
     }
-    s.push_str("\nMechanisms (mean per episode):\n\n| planner | robots |");
-    for (_, h, _) in MECHANISMS {
-        s.push_str(&format!(" {h} |"));
-    }
-    s.push_str("\n|---|---|");
-    for _ in MECHANISMS {
-        s.push_str("---|");
-    }
-    s.push('\n');
+    s.push_str("\nMechanisms (mean per episode):\n\n");
+    s.push_str(&table_head(
+        &["planner", "robots"],
+        MECHANISMS.iter().map(|(_, h, _)| *h),
+    ));
     for r in rows {
         s.push_str(&format!("| {} | {} |", r.planner, r.robots));
         for (k, _, _) in MECHANISMS {
