@@ -29,23 +29,48 @@ struct Parts {
     texts: u64,
     chains: u64,
     longest: u64,
+    /// The longest text cap.
+    text_chars: u64,
+}
+
+impl Parts {
+    fn of(schema: &Value) -> Parts {
+        let mut p = Parts::default();
+        count(schema, &mut p);
+        p
+    }
+
+    /// The largest answer's tokens, by the estimates above.
+    fn worst_case(&self) -> u64 {
+        FIELD_TOKENS * (self.texts + self.chains + 2)
+            + self.chains * self.longest * ACTION_TOKENS
+            + self.texts * self.text_chars.div_ceil(CHARS_PER_TOKEN)
+    }
 }
 
 fn tuple_len(t: &Value) -> Option<u64> {
     t.get("prefixItems")?.as_array().map(|a| a.len() as u64)
 }
 
+/// A capped free-text field (what `constrain` bounded).
+fn is_text(o: &serde_json::Map<String, Value>) -> bool {
+    o.get("type").and_then(Value::as_str) == Some("string") && o.contains_key("maxLength")
+}
+
+/// A chain: alternatives that are all fixed-length tuples.
+fn is_chain(alts: &[Value]) -> bool {
+    !alts.is_empty() && alts.iter().all(|t| tuple_len(t).is_some())
+}
+
 fn count(v: &Value, p: &mut Parts) {
     match v {
         Value::Object(o) => {
-            if o.get("type").and_then(Value::as_str) == Some("string")
-                && o.contains_key("maxLength")
-            {
+            if is_text(o) {
                 p.texts += 1;
+                p.text_chars = p.text_chars.max(o["maxLength"].as_u64().unwrap_or(0));
             }
             if let Some(alts) = o.get("anyOf").and_then(Value::as_array)
-                && alts.iter().all(|t| tuple_len(t).is_some())
-                && !alts.is_empty()
+                && is_chain(alts)
             {
                 p.chains += 1;
                 p.longest = p
@@ -63,15 +88,14 @@ fn count(v: &Value, p: &mut Parts) {
 fn apply(v: &mut Value, chain_len: u64, text_chars: u64) {
     match v {
         Value::Object(o) => {
-            if o.get("type").and_then(Value::as_str) == Some("string")
+            if is_text(o)
                 && let Some(m) = o.get_mut("maxLength")
             {
                 let now = m.as_u64().unwrap_or(text_chars);
                 *m = Value::from(now.min(text_chars));
             }
             if let Some(Value::Array(alts)) = o.get_mut("anyOf")
-                && !alts.is_empty()
-                && alts.iter().all(|t| tuple_len(t).is_some())
+                && is_chain(alts)
             {
                 alts.retain(|t| tuple_len(t).is_some_and(|n| n <= chain_len));
                 return;
@@ -86,23 +110,7 @@ fn apply(v: &mut Value, chain_len: u64, text_chars: u64) {
 /// The tokens the largest answer `schema` allows may cost, by the
 /// estimates above.
 pub fn worst_case_tokens(schema: &Value) -> u64 {
-    let mut p = Parts::default();
-    count(schema, &mut p);
-    let text_chars = max_text_chars(schema);
-    FIELD_TOKENS * (p.texts + p.chains + 2)
-        + p.chains * p.longest * ACTION_TOKENS
-        + p.texts * text_chars.div_ceil(CHARS_PER_TOKEN)
-}
-
-fn max_text_chars(v: &Value) -> u64 {
-    match v {
-        Value::Object(o) => {
-            let here = o.get("maxLength").and_then(Value::as_u64).unwrap_or(0);
-            o.values().map(max_text_chars).fold(here, u64::max)
-        }
-        Value::Array(a) => a.iter().map(max_text_chars).max().unwrap_or(0),
-        _ => 0,
-    }
+    Parts::of(schema).worst_case()
 }
 
 /// Shortens `schema`'s chains and free text so its largest answer fits in
@@ -110,13 +118,9 @@ fn max_text_chars(v: &Value) -> u64 {
 /// [`MIN_TEXT_CHARS`]; a budget too small for even that is left to the
 /// server's cap). A schema that already fits is returned unchanged.
 pub fn fit_to_budget(mut schema: Value, max_tokens: u32) -> Value {
-    let mut p = Parts::default();
-    count(&schema, &mut p);
-    if p.chains == 0 && p.texts == 0 {
-        return schema;
-    }
+    let p = Parts::of(&schema);
     let budget = (f64::from(max_tokens) * FILL) as u64;
-    if worst_case_tokens(&schema) <= budget {
+    if (p.chains == 0 && p.texts == 0) || p.worst_case() <= budget {
         return schema;
     }
     let free = budget.saturating_sub(FIELD_TOKENS * (p.texts + p.chains + 2));
