@@ -235,30 +235,40 @@ pub fn sigkill(pid: u32) {
 /// Blocks until the run's `EpisodeStatus` reaches `tick` (an observer
 /// subscriber); `false` on timeout or when the episode ended first.
 pub fn wait_for_tick(run: &RunId, tick: u64, timeout: Duration) -> bool {
+    status_at_tick(run, tick, timeout).is_some()
+}
+
+/// The run's first `EpisodeStatus` at or past `tick`; `None` on timeout or
+/// when the episode ended first.
+pub fn status_at_tick(
+    run: &RunId,
+    tick: u64,
+    timeout: Duration,
+) -> Option<shared_types::EpisodeStatus> {
     use iceoryx2::prelude::ipc;
     let start = Instant::now();
     let bus = loop {
         match bus::Bus::<ipc::Service>::join(run, "fault-probe") {
             Ok(b) => break b,
             Err(_) if start.elapsed() < timeout => std::thread::sleep(Duration::from_millis(20)),
-            Err(_) => return false,
+            Err(_) => return None,
         }
     };
-    let Ok(status) = bus.subscriber::<shared_types::EpisodeStatus>(bus::Topic::Status) else {
-        return false;
-    };
+    let status = bus
+        .subscriber::<shared_types::EpisodeStatus>(bus::Topic::Status)
+        .ok()?;
     while start.elapsed() < timeout {
         if let Ok(Some(s)) = status.latest() {
             if s.done == 1 {
-                return false;
+                return None;
             }
             if s.header.tick >= tick {
-                return true;
+                return Some(s);
             }
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    false
+    None
 }
 
 /// Reads `sim-metrics.json` under `dir`: (satisfied, total, finished frame).

@@ -9,8 +9,8 @@ use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::{PlannerConfig, PlannerMode};
 use coordinator::runtime::{ClockMode, CoordinatorConfig, run_coordinator};
 use elhplan_tests::{
-    Proc, TestRun, bin_path, binaries, pids_of_run, scratch, sigkill, sim_outcome, spec, unix_ms,
-    wait_for_tick,
+    Proc, TestRun, bin_path, binaries, pids_of_run, scratch, sigkill, sim_outcome, spec,
+    status_at_tick, unix_ms, wait_for_tick,
 };
 use harness::episode::{EpisodeResult, run_episode_as};
 use harness::supervise::{RestartPolicy, Supervision};
@@ -32,6 +32,8 @@ async fn episode_with_a_killed_agent(tag: &str, policy: RestartPolicy) -> (Episo
     s.clock = ClockMode::Realtime;
     s.speedup = 5.0;
     s.timeout = Duration::from_secs(60);
+    // 1.5x the task's horizon: a loaded debug build loses realtime frames.
+    s.extra_sim_args = vec!["--horizon".into(), "1800".into()];
     s.supervision = Supervision {
         policy,
         ..Supervision::default()
@@ -126,6 +128,11 @@ fn start_team(run: &RunId, clock: &str, out: &Path) -> (Proc, Vec<Proc>) {
     .arg("--metrics")
     .arg(out.join("sim-metrics.json"))
     .stdin(Stdio::null());
+    if clock == "realtime" {
+        // Twice the task's 1 200 frames: a loaded machine loses realtime
+        // frames, and the restart holds the team still for ~2 s.
+        sim.args(["--horizon", "2400"]);
+    }
     let sim = Proc::spawn("sim", sim).unwrap();
     // Agents once the HAL serves its brief (ARCHITECTURE.md, known limit).
     std::thread::sleep(Duration::from_millis(500));
@@ -149,35 +156,48 @@ fn coordinator_process(run: &RunId, clock: &str) -> Proc {
 }
 
 /// Kills the coordinator at tick 150, starts another; the episode must end
-/// (lockstep: every goal met; realtime: at least half).
+/// (lockstep: every goal met; realtime: more goals met than at the
+/// restart, and at least half).
 fn coordinator_restart(clock: &str, tag: &str) {
     let t0 = Instant::now();
     let out = scratch(tag);
     let run = TestRun::new(tag);
     let mut first = coordinator_process(&run.id, clock);
     let (mut sim, _agents) = start_team(&run.id, clock, &out);
-    assert!(
-        wait_for_tick(&run.id, 150, Duration::from_secs(30)),
-        "the episode never reached tick 150"
-    );
+    let at_kill = status_at_tick(&run.id, 150, Duration::from_secs(30))
+        .expect("the episode never reached tick 150");
     sigkill(first.child.id());
     let _ = first.wait_timeout(Duration::from_secs(2));
     // Realtime agents hold still once the heartbeat is gone for 1 s.
     std::thread::sleep(Duration::from_millis(1200));
+    // A lockstep sim publishes nothing while it waits for commands.
+    let at_restart = match clock {
+        "realtime" => status_at_tick(&run.id, 0, Duration::from_secs(5))
+            .expect("the episode ended before the second coordinator"),
+        _ => at_kill,
+    };
     let mut second = coordinator_process(&run.id, clock);
     let status = sim.wait_timeout(Duration::from_secs(60)).unwrap();
     assert!(status.success(), "sim: {status}");
     let _ = second.wait_timeout(Duration::from_secs(5));
     let (satisfied, total, finished) = sim_outcome(&out).expect("sim metrics");
+    let before = u64::from(at_restart.satisfied);
     eprintln!(
-        "{clock}: coordinator restarted at tick 150; {satisfied}/{total}, finished at {finished:?}, {:.1} s",
+        "{clock}: coordinator killed at tick 150, the second started at tick {} with {before}/{total}; \
+         {satisfied}/{total}, finished at {finished:?}, {:.1} s",
+        at_restart.header.tick,
         t0.elapsed().as_secs_f64()
     );
     if clock == "lockstep" {
         assert!(finished.is_some(), "{satisfied}/{total}");
     } else {
-        // Realtime on a loaded debug build may run out of horizon; the
-        // second coordinator must have resumed the team's progress.
+        // A loaded debug build loses realtime frames (the horizon is
+        // doubled for that); the second coordinator must have resumed the
+        // team's progress, not merely kept it.
+        assert!(
+            satisfied > before,
+            "no progress after the restart: {satisfied}/{total}"
+        );
         assert!(satisfied * 2 >= total, "{satisfied}/{total}");
     }
 }
