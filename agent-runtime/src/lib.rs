@@ -12,6 +12,7 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod agent;
+pub mod config;
 pub mod executor;
 pub mod explore;
 pub use floorplan::grid;

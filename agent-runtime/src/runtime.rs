@@ -17,7 +17,7 @@
 //! Steady-state iterations do not allocate and make no blocking call: the
 //! report publisher discards instead of waiting when the coordinator lags.
 
-use crate::agent::{Agent, AgentConfig};
+use crate::agent::Agent;
 use crate::map::MapError;
 use crate::stats::{PeriodStats, Summary};
 use iceoryx2::prelude::*;
@@ -28,43 +28,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
+pub use crate::config::RuntimeConfig;
 pub use shared_types::ClockMode;
-
-/// Tunables of the loop.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RuntimeConfig {
-    /// Lockstep or realtime.
-    pub clock: ClockMode,
-    /// Loop rate in realtime mode.
-    pub rate_hz: f64,
-    /// Report rate when nothing changes (realtime).
-    pub heartbeat_hz: f64,
-    /// Frames older than this make the robot hold still (realtime).
-    pub frame_timeout: Duration,
-    /// How long `new` waits for the latched task brief.
-    pub brief_timeout: Duration,
-    /// Granularity of blocking waits (checks the shutdown flag in between).
-    pub poll: Duration,
-    /// Lockstep: longest wait for a command before sending Stop for the tick.
-    pub command_wait_timeout: Duration,
-    /// Realtime: the last part of each period is spun, not slept.
-    pub spin_margin: Duration,
-    /// Realtime: also wake the sim after each motor command.
-    pub wake_sim_realtime: bool,
-    /// Realtime: ask the OS for `SCHED_FIFO` at this priority (1-99) and lock
-    /// memory, so a loaded core cannot preempt the loop; `None` keeps the
-    /// default scheduler. Refusal (no privilege) is logged, not fatal.
-    pub realtime_priority: Option<i32>,
-    /// Realtime: send the full known state this often (a coordinator that
-    /// missed deltas catches up even if it never asks); `None`: only when a
-    /// coordinator asks. Lockstep never sends one unasked (determinism).
-    pub full_state_every: Option<Duration>,
-    /// Realtime: hold still while a coordinator that was heard has been
-    /// silent this long (no heartbeat, no command).
-    pub coordinator_timeout: Duration,
-    /// Agent core tunables.
-    pub agent: AgentConfig,
-}
 
 /// Keepalive period while a lockstep robot waits for its next command.
 const KEEPALIVE: Duration = Duration::from_millis(100);
@@ -72,28 +37,6 @@ const KEEPALIVE: Duration = Duration::from_millis(100);
 /// How long an agent stays after the episode ended: the coordinator and the
 /// launcher read the final status first, so this exit is never "early".
 const EXIT_LINGER: Duration = Duration::from_millis(300);
-
-impl Default for RuntimeConfig {
-    fn default() -> Self {
-        RuntimeConfig {
-            clock: ClockMode::Realtime,
-            rate_hz: 100.0,
-            heartbeat_hz: 5.0,
-            frame_timeout: Duration::from_millis(500),
-            brief_timeout: Duration::from_secs(30),
-            poll: Duration::from_millis(50),
-            command_wait_timeout: Duration::from_secs(3600),
-            spin_margin: Duration::from_micros(1500),
-            wake_sim_realtime: true,
-            realtime_priority: None,
-            full_state_every: Some(Duration::from_secs(10)),
-            coordinator_timeout: Duration::from_millis(
-                shared_types::command_flags::COORDINATOR_TIMEOUT_MS,
-            ),
-            agent: AgentConfig::default(),
-        }
-    }
-}
 
 /// Why the runtime cannot start or go on.
 #[derive(Debug, Error)]
@@ -246,7 +189,8 @@ impl<S: Service> AgentRuntime<S> {
             if t0.elapsed() > config.brief_timeout || shutdown.load(Ordering::Relaxed) {
                 return Err(RuntimeError::NoBrief(config.brief_timeout));
             }
-            std::thread::sleep(Duration::from_millis(5));
+            // the sim repeats the brief every 2 ms while robots join
+            std::thread::sleep(Duration::from_millis(1));
         };
         match brief.clock() {
             Ok(clock) if clock == config.clock => {}
@@ -372,6 +316,15 @@ impl<S: Service> AgentRuntime<S> {
     }
 
     fn send_report(&mut self, tick: u64) {
+        self.publish_report(tick, true);
+    }
+
+    /// Publishes this tick's report; wakes the coordinator when `wake`. A
+    /// lockstep robot that goes on with its action leaves the wake-up to the
+    /// sim's status after the step (the coordinator handles whole ticks only,
+    /// and drains every report when woken), which saves one cross-thread
+    /// wake-up per robot and tick.
+    fn publish_report(&mut self, tick: u64, wake: bool) {
         let agent = &mut self.agent;
         let sent = self.ports.report.publish(|slot, seq| {
             agent.fill_report(tick, slot);
@@ -382,7 +335,7 @@ impl<S: Service> AgentRuntime<S> {
         } else {
             self.counters.send_errors += 1;
         }
-        if self.ports.wake_coordinator.wake().is_err() {
+        if wake && self.ports.wake_coordinator.wake().is_err() {
             self.counters.send_errors += 1;
         }
     }
@@ -466,8 +419,9 @@ impl<S: Service> AgentRuntime<S> {
             return Ok(StepOutcome::Dropped { tick });
         }
         let mut motor = self.drive(tick);
-        self.send_report(tick);
-        if self.agent.needs_command() {
+        let waits = self.agent.needs_command();
+        self.publish_report(tick, waits);
+        if waits {
             let t0 = Instant::now();
             // A hold-still (keepalive-flagged: not this tick's command) goes
             // out before the wait; the report was just sent.

@@ -15,6 +15,10 @@ use shared_types::validate::Validate;
 use shared_types::{MotorCommand, OperatorStop, TaskBrief, monotonic_ns};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// How often a lockstep server repeats the brief and the frames of tick 0
+/// while robots and the coordinator join.
+const JOIN_REPEAT: Duration = Duration::from_millis(2);
+
 /// How often a realtime server repeats the brief in wall time, so a robot
 /// or planner that joins late waits at most this long for it, whatever the
 /// speed-up.
@@ -421,7 +425,15 @@ impl<S: Service> SimServer<S> {
             }
             // While robots are missing, repeat quickly: a joining agent needs
             // the brief and then this tick's frame before it can answer.
-            if self.brief_at.elapsed() > Duration::from_millis(20) {
+            // Tick 0 is when everyone joins (agents and the coordinator,
+            // whose first commands end it): repeat every 2 ms there, so no
+            // joiner waits on this loop's cadence; later, every 20 ms.
+            let repeat = if self.world.tick() == 0 {
+                JOIN_REPEAT
+            } else {
+                Duration::from_millis(20)
+            };
+            if self.brief_at.elapsed() > repeat {
                 self.republish_brief();
                 // A robot that joined after this tick's frames went out has
                 // none to answer: send the current frame again to every robot
@@ -431,7 +443,7 @@ impl<S: Service> SimServer<S> {
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);
             self.ports.wake_me.wait(
-                left.min(Duration::from_millis(50))
+                left.min(repeat.saturating_mul(2).min(Duration::from_millis(50)))
                     .max(Duration::from_micros(100)),
             )?;
         }
@@ -494,6 +506,11 @@ impl<S: Service> SimServer<S> {
                 slot.header.seq = seq;
             });
             let _ = self.ports.wake_coordinator.wake();
+            // Agents waiting for a frame or a command see the end now, not
+            // at their next poll.
+            for w in &self.ports.wake_robots {
+                let _ = w.wake();
+            }
             let end = Instant::now() + self.cfg.grace;
             while Instant::now() < end && !shutdown.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(10));

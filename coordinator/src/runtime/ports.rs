@@ -75,7 +75,8 @@ pub(super) fn bus_thread<S: Service>(
         if start.elapsed() > brief_timeout || bus::shutdown_requested() {
             return fail(format!("no task brief within {brief_timeout:?}"));
         }
-        std::thread::sleep(Duration::from_millis(5));
+        // the sim repeats the brief every 2 ms while robots join
+        std::thread::sleep(Duration::from_millis(1));
     };
     if let Err(e) = brief.validate(&Limits::MAX) {
         return fail(format!("invalid task brief: {e}"));
