@@ -102,17 +102,21 @@ impl World {
                     }
                 }
             };
-            // other robots in sight (for objects they hold)
-            let mut robot_seen = [false; shared_types::MAX_ROBOTS];
-            for (o, other) in self.robots.iter().enumerate() {
-                if o != r && other.last_room == room && other.pos.distance(my_pos) <= SENSOR_RANGE_M
-                {
-                    robot_seen[o] = los(
-                        other.pos.extend(crate::world::ROBOT_CENTRE_Z),
-                        ROBOT_TAG + o as u128,
-                    );
-                }
-            }
+            // Other robots in sight (for the objects they hold): a ray each,
+            // cast only for a robot that holds something, once.
+            let mut robot_seen: [Option<bool>; shared_types::MAX_ROBOTS] =
+                [None; shared_types::MAX_ROBOTS];
+            let mut sees_robot = |o: usize| -> bool {
+                *robot_seen[o].get_or_insert_with(|| {
+                    let other = &self.robots[o];
+                    other.last_room == room
+                        && other.pos.distance(my_pos) <= SENSOR_RANGE_M
+                        && los(
+                            other.pos.extend(crate::world::ROBOT_CENTRE_Z),
+                            ROBOT_TAG + o as u128,
+                        )
+                })
+            };
             for (i, o) in self.objs.iter().enumerate() {
                 let kind = self.house.objects[i].kind;
                 if kind == ObjKind::Furniture {
@@ -130,7 +134,7 @@ impl World {
                         }
                     }
                     Place::Held { robot, .. }
-                        if robot as usize != r && robot_seen[robot as usize] =>
+                        if robot as usize != r && sees_robot(robot as usize) =>
                     {
                         mask[i] = true;
                         seen.push((d, self.seen(i as u16, seen_flags::HELD_BY_OTHER, u16::MAX)));
