@@ -37,6 +37,12 @@ pub struct RuntimeConfig {
     /// Realtime: hold still while a coordinator that was heard has been
     /// silent this long (no heartbeat, no command).
     pub coordinator_timeout: Duration,
+    /// Lockstep: wake the coordinator with every report (`true`), or only
+    /// when this robot waits for a command and leave the rest to the sim's
+    /// status after the step. The in-process runner, which paces the sim on
+    /// the ticks the coordinator handled, saves the wake-ups; processes keep
+    /// them, so a coordinator starved of CPU still hears each robot promptly.
+    pub wake_on_every_report: bool,
     /// Agent core tunables.
     pub agent: AgentConfig,
 }
@@ -58,6 +64,7 @@ impl Default for RuntimeConfig {
             coordinator_timeout: Duration::from_millis(
                 shared_types::command_flags::COORDINATOR_TIMEOUT_MS,
             ),
+            wake_on_every_report: true,
             agent: AgentConfig::default(),
         }
     }

@@ -28,5 +28,7 @@ pub mod testkit;
 
 pub use agent::{Agent, AgentConfig, Counters};
 pub use executor::{ExecConfig, Verdict};
-pub use runtime::{AgentRuntime, ClockMode, RuntimeConfig, RuntimeError, StepOutcome};
+pub use runtime::{
+    AgentRuntime, ClockMode, LockstepHalf, RuntimeConfig, RuntimeError, StepOutcome,
+};
 pub use stats::{PeriodStats, Summary};

@@ -29,6 +29,9 @@ use std::time::{Duration, Instant};
 use thiserror::Error;
 
 pub use crate::config::RuntimeConfig;
+pub use lockstep::LockstepHalf;
+
+mod lockstep;
 pub use shared_types::ClockMode;
 
 /// Keepalive period while a lockstep robot waits for its next command.
@@ -157,6 +160,20 @@ impl<S: Service> AgentRuntime<S> {
         config: RuntimeConfig,
         shutdown: Arc<AtomicBool>,
     ) -> Result<AgentRuntime<S>, RuntimeError> {
+        let mut nap = || std::thread::sleep(Duration::from_millis(1));
+        Self::join_with(bus, robot, config, shutdown, &mut nap)
+    }
+
+    /// Like [`AgentRuntime::with_shutdown`], running `between_polls` while
+    /// the brief has not come (instead of a 1 ms nap): a driver that owns
+    /// the HAL on the same thread republishes the brief there.
+    pub fn join_with(
+        bus: Bus<S>,
+        robot: RobotId,
+        config: RuntimeConfig,
+        shutdown: Arc<AtomicBool>,
+        between_polls: &mut dyn FnMut(),
+    ) -> Result<AgentRuntime<S>, RuntimeError> {
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
             return Err(RuntimeError::BadRate(config.rate_hz));
         }
@@ -190,7 +207,7 @@ impl<S: Service> AgentRuntime<S> {
                 return Err(RuntimeError::NoBrief(config.brief_timeout));
             }
             // the sim repeats the brief every 2 ms while robots join
-            std::thread::sleep(Duration::from_millis(1));
+            between_polls();
         };
         match brief.clock() {
             Ok(clock) if clock == config.clock => {}
@@ -319,11 +336,9 @@ impl<S: Service> AgentRuntime<S> {
         self.publish_report(tick, true);
     }
 
-    /// Publishes this tick's report; wakes the coordinator when `wake`. A
-    /// lockstep robot that goes on with its action leaves the wake-up to the
-    /// sim's status after the step (the coordinator handles whole ticks only,
-    /// and drains every report when woken), which saves one cross-thread
-    /// wake-up per robot and tick.
+    /// Publishes this tick's report; wakes the coordinator when `wake` (see
+    /// [`RuntimeConfig::wake_on_every_report`]: the coordinator handles whole
+    /// ticks only and drains every report when woken).
     fn publish_report(&mut self, tick: u64, wake: bool) {
         let agent = &mut self.agent;
         let sent = self.ports.report.publish(|slot, seq| {
@@ -386,83 +401,6 @@ impl<S: Service> AgentRuntime<S> {
         } else {
             self.agent.step()
         }
-    }
-
-    /// One lockstep iteration: waits (one poll interval at most) for the next
-    /// frame, steps, reports, waits for a command if idle, sends the motor
-    /// command for that tick and wakes the sim.
-    pub fn step_lockstep(&mut self) -> Result<StepOutcome, RuntimeError> {
-        if self.stopping() {
-            self.stop_robot();
-            return Ok(StepOutcome::Shutdown);
-        }
-        if !self.poll_frame() {
-            if self.ports.wake_me.wait(self.config.poll).is_err() {
-                self.counters.receive_errors += 1;
-            }
-            if !self.poll_frame() {
-                if self.episode_over() {
-                    self.finish_episode();
-                    return Ok(StepOutcome::EpisodeOver);
-                }
-                return Ok(StepOutcome::NoFrame);
-            }
-        }
-        let tick = self.frame.header.tick;
-        self.last_tick = Some(tick);
-        self.poll_actions();
-        if self.agent.ingest(&self.frame).is_err() {
-            // Dropped: keep the sim from stalling on us, hold still.
-            let stop = self.agent.stop_command(tick);
-            self.send_report(tick);
-            self.send_motor(&stop, true);
-            return Ok(StepOutcome::Dropped { tick });
-        }
-        let mut motor = self.drive(tick);
-        let waits = self.agent.needs_command();
-        self.publish_report(tick, waits);
-        if waits {
-            let t0 = Instant::now();
-            // A hold-still (keepalive-flagged: not this tick's command) goes
-            // out before the wait; the report was just sent.
-            let mut alive = self.agent.stop_command(tick);
-            alive.flags |= shared_types::motor_flags::KEEPALIVE;
-            self.send_motor(&alive, false);
-            let mut keepalive_at = Instant::now();
-            loop {
-                // While the planner thinks: tell the sim we are alive (a
-                // KEEPALIVE-flagged stop, never taken as the tick's command)
-                // and repeat the report, so a late coordinator still gets it.
-                if keepalive_at.elapsed() >= KEEPALIVE {
-                    keepalive_at = Instant::now();
-                    let mut alive = self.agent.stop_command(tick);
-                    alive.flags |= shared_types::motor_flags::KEEPALIVE;
-                    self.send_motor(&alive, true);
-                    self.send_report(tick);
-                }
-                if self.stopping() {
-                    self.stop_robot();
-                    return Ok(StepOutcome::Shutdown);
-                }
-                if self.poll_actions() && !self.agent.needs_command() {
-                    motor = self.drive(tick);
-                    break;
-                }
-                if self.episode_over() {
-                    self.finish_episode();
-                    return Ok(StepOutcome::EpisodeOver);
-                }
-                if t0.elapsed() > self.config.command_wait_timeout {
-                    self.counters.command_wait_timeouts += 1;
-                    break;
-                }
-                if self.ports.wake_me.wait(self.config.poll).is_err() {
-                    self.counters.receive_errors += 1;
-                }
-            }
-        }
-        self.send_motor(&motor, true);
-        Ok(StepOutcome::Stepped { tick })
     }
 
     /// One realtime iteration at `now`: newest frame in, one motor command

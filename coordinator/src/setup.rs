@@ -311,6 +311,7 @@ impl CoordinateArgs {
             planner: crate::planner::PlannerConfig::for_mode(self.planner),
             brief_timeout: std::time::Duration::from_secs(self.brief_timeout_s),
             silence_timeout: std::time::Duration::from_secs(120),
+            handled_tick: None,
         };
         let reasoner = self.reasoner.make_reasoner()?;
         reasoner.prepare().await;

@@ -335,6 +335,7 @@ async fn run_inner(
         planner: spec.planner.clone(),
         brief_timeout: Duration::from_secs(30),
         silence_timeout: Duration::from_secs(30),
+        handled_tick: None,
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let mut coordinator = tokio::spawn(run_coordinator(

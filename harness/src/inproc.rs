@@ -1,12 +1,16 @@
 //! The in-process episode runner: the simulator, one agent runtime per robot
-//! and the coordinator as threads of this process over iceoryx2's `local`
-//! service. Same components, same ports and the same lockstep protocol as the
-//! process mode (`episode.rs`), without process start-up or cross-process
-//! wake-ups, so benchmarks run faster; a test checks both give identical
-//! lockstep results.
+//! and the coordinator in this process over iceoryx2's `local` service. Same
+//! components, same ports and the same lockstep protocol as the process mode
+//! (`episode.rs`), without process start-up; a test checks both give
+//! identical lockstep results. In lockstep the sim and every agent runtime
+//! share one thread and are stepped in turn (`lockstep_team`): the protocol
+//! orders them anyway, and this saves four cross-thread wake-ups per tick
+//! with two robots. The coordinator keeps its own threads (its reasoner
+//! calls are asynchronous). Realtime runs one thread per component, as
+//! processes would.
 
 use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, coordinator_ready};
-use agent_runtime::{AgentRuntime, RuntimeConfig};
+use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
 use iceoryx2::prelude::local;
@@ -16,7 +20,7 @@ use shared_types::task::TaskSpec;
 use sim::server::{ServerConfig, SimServer};
 use sim::{World, WorldConfig};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -135,11 +139,18 @@ async fn run_inner(
         ..ServerConfig::default()
     };
     let (sim_ready_tx, sim_ready_rx) = std::sync::mpsc::channel::<anyhow::Result<()>>();
+    // Lockstep: the agents join the sim's thread once the coordinator is ready.
+    let cooperative = spec.clock == ClockMode::Lockstep;
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let handled = Arc::new(AtomicU64::new(0));
     {
+        let handled = Arc::clone(&handled);
         let run = run.clone();
         let stop = Arc::clone(stop);
         let svg = spec.out_dir.join("trajectories.svg");
         let metrics_path = spec.out_dir.join("sim-metrics.json");
+        let out_dir = spec.out_dir.clone();
+        let robots = spec.robots;
         threads.spawn("sim".into(), move || {
             // building the physics world is blocking work: it runs here,
             // not on a tokio worker another episode needs
@@ -155,7 +166,16 @@ async fn run_inner(
                     anyhow::bail!("{msg}");
                 }
             };
-            let metrics = server.run(&stop)?;
+            let metrics = if cooperative {
+                let agents = lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
+                for (r, a) in agents.iter().enumerate() {
+                    let path = out_dir.join(format!("agent{r}-metrics.json"));
+                    std::fs::write(path, a.agent().counters().to_json())?;
+                }
+                server.metrics()
+            } else {
+                server.run(&stop)?
+            };
             shared_types::outfile::write_atomic(
                 &metrics_path,
                 (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
@@ -176,6 +196,7 @@ async fn run_inner(
         planner: spec.planner.clone(),
         brief_timeout: Duration::from_secs(30),
         silence_timeout: Duration::from_secs(30),
+        handled_tick: cooperative.then(|| Arc::clone(&handled)),
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let mut coordinator = tokio::spawn(run_coordinator_on::<local::Service>(
@@ -187,7 +208,11 @@ async fn run_inner(
     let _abort = AbortOnDrop(coordinator.abort_handle());
     coordinator_ready(&mut coordinator, ready_rx, "").await?;
     tracing::debug!(run = %run, ms = t0.elapsed().as_secs_f64() * 1e3, "phase: coordinator ready");
-    for r in 0..spec.robots {
+    if cooperative {
+        // a sim thread that already failed is reported by `threads.failed`
+        let _ = go_tx.send(());
+    }
+    for r in (0..spec.robots).filter(|_| !cooperative) {
         let run = run.clone();
         let stop = Arc::clone(stop);
         let clock = spec.clock;
@@ -251,4 +276,87 @@ async fn run_inner(
         anyhow::bail!("sim: {e:#}");
     }
     Ok(outcome)
+}
+
+/// How many ticks the sim's thread may run ahead of the newest tick the
+/// coordinator handled: well inside the 64 reports a robot's report service
+/// buffers (a report the coordinator never reads would be lost, and with it
+/// the determinism of lockstep).
+const MAX_LEAD_TICKS: u64 = 24;
+
+/// Lockstep on the sim's thread: waits for the coordinator (repeating the
+/// brief), joins every agent runtime over the same `local` ports, then per
+/// tick publishes the frames, runs every robot's report half, then every
+/// motor half (an idle robot blocks there until the coordinator, which now
+/// holds every report, sends its command), and steps; never more than
+/// [`MAX_LEAD_TICKS`] ahead of the coordinator. Returns the agents so their
+/// counters can be written.
+fn lockstep_team(
+    server: &mut SimServer<local::Service>,
+    run: &RunId,
+    robots: u8,
+    stop: &Arc<AtomicBool>,
+    go: &std::sync::mpsc::Receiver<()>,
+    handled: &AtomicU64,
+) -> anyhow::Result<Vec<AgentRuntime<local::Service>>> {
+    use std::sync::mpsc::RecvTimeoutError;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(Vec::new());
+        }
+        server.republish_brief();
+        match go.recv_timeout(Duration::from_millis(2)) {
+            Ok(()) => break,
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => {
+                anyhow::bail!("the runner went away before the coordinator was ready")
+            }
+        }
+    }
+    let mut agents = Vec::with_capacity(robots as usize);
+    for r in 0..robots {
+        let bus = Bus::<local::Service>::join(run, &format!("agent{r}"))?;
+        let config = RuntimeConfig {
+            clock: ClockMode::Lockstep,
+            realtime_priority: None,
+            // the sim's status wakes the coordinator after every step
+            wake_on_every_report: false,
+            ..RuntimeConfig::default()
+        };
+        let mut republish = || {
+            server.republish_brief();
+            std::thread::sleep(Duration::from_micros(200));
+        };
+        let agent =
+            AgentRuntime::join_with(bus, RobotId(r), config, Arc::clone(stop), &mut republish)?;
+        agents.push(agent);
+    }
+    let mut halves = Vec::with_capacity(agents.len());
+    loop {
+        server.begin_tick();
+        halves.clear();
+        for a in agents.iter_mut() {
+            halves.push(a.lockstep_report()?);
+        }
+        for (a, half) in agents.iter_mut().zip(halves.drain(..)) {
+            a.lockstep_motor(half)?;
+        }
+        match server.tick_once(stop)? {
+            Some(false) => {}
+            Some(true) | None => break,
+        }
+        let mut spins = 0u32;
+        while server.world().tick() > handled.load(Ordering::Acquire) + MAX_LEAD_TICKS
+            && !stop.load(Ordering::Relaxed)
+        {
+            spins += 1;
+            if spins < 64 {
+                std::thread::yield_now();
+            } else {
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        }
+    }
+    server.end_episode(stop);
+    Ok(agents)
 }

@@ -499,6 +499,14 @@ impl<S: Service> SimServer<S> {
                 }
             }
         }
+        self.end_episode(shutdown);
+        Ok(self.metrics())
+    }
+
+    /// After the last tick: the final status again (a coordinator that
+    /// missed it reads it now), every participant woken, then the grace
+    /// period so they act on it while the ports still exist.
+    pub fn end_episode(&mut self, shutdown: &AtomicBool) {
         if self.world.done() {
             let status = *self.world.status();
             let _ = self.ports.status.publish(|slot, seq| {
@@ -516,7 +524,6 @@ impl<S: Service> SimServer<S> {
                 std::thread::sleep(Duration::from_millis(10));
             }
         }
-        Ok(self.metrics())
     }
 
     /// Metrics so far, with the bus counters.

@@ -227,6 +227,7 @@ async fn a_late_coordinator_resyncs_the_sightings_made_before_it() {
         planner: PlannerConfig::for_mode(PlannerMode::Elhplan),
         brief_timeout: Duration::from_secs(10),
         silence_timeout: Duration::from_secs(30),
+        handled_tick: None,
     };
     let outcome = run_coordinator(config, Arc::new(HeuristicReasoner::new()), None, None)
         .await

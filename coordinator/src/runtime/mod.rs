@@ -89,6 +89,11 @@ pub struct CoordinatorConfig {
     pub brief_timeout: Duration,
     /// Give up when nothing at all arrives for this long.
     pub silence_timeout: Duration,
+    /// Where the planner publishes the newest lockstep tick it has handled:
+    /// a driver that steps the sim and the agents on its own thread paces
+    /// itself on it, so it never runs further ahead than the report buffers
+    /// hold (the in-process runner). `None` everywhere else.
+    pub handled_tick: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 /// Why the coordinator stopped without a finished episode.
@@ -348,6 +353,7 @@ pub async fn run_coordinator_on<S: Service>(
         estop: false,
         fatal: None,
         beat,
+        handled_tick: config.handled_tick.clone(),
         heard_at: vec![None; robots],
         report_seq: vec![None; robots],
         lost: vec![false; robots],

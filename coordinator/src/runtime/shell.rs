@@ -9,6 +9,8 @@ use std::sync::atomic::Ordering;
 
 /// The event loop's state.
 pub(super) struct Shell {
+    /// See [`super::CoordinatorConfig::handled_tick`].
+    pub(super) handled_tick: Option<Arc<std::sync::atomic::AtomicU64>>,
     pub(super) clock: ClockMode,
     pub(super) planner: Planner,
     pub(super) reasoner: Arc<dyn Reasoner>,
@@ -400,6 +402,9 @@ impl Shell {
                 }
             }
             self.poll();
+            if let Some(h) = &self.handled_tick {
+                h.store(next, Ordering::Release);
+            }
             self.tick_ns.push(t0.elapsed().as_nanos() as u64);
         }
     }
