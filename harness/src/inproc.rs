@@ -2,10 +2,10 @@
 //! and the coordinator in this process over iceoryx2's `local` service. Same
 //! components, same ports and the same lockstep protocol as the process mode
 //! (`episode.rs`), without process start-up; a test checks both give
-//! identical lockstep results. In lockstep the sim and every agent runtime
-//! share one thread and are stepped in turn (`lockstep_team`): the protocol
-//! orders them anyway, and this saves four cross-thread wake-ups per tick
-//! with two robots. The coordinator keeps its own threads (its reasoner
+//! identical lockstep results. In lockstep a team of up to 8 robots shares
+//! one thread with the sim and is stepped in turn (`lockstep_team`): the
+//! protocol orders them anyway, and this saves four cross-thread wake-ups
+//! per tick with two robots. The coordinator keeps its own threads (its reasoner
 //! calls are asynchronous). Realtime runs one thread per component, as
 //! processes would.
 
@@ -140,7 +140,7 @@ async fn run_inner(
     };
     let (sim_ready_tx, sim_ready_rx) = std::sync::mpsc::channel::<anyhow::Result<()>>();
     // Lockstep: the agents join the sim's thread once the coordinator is ready.
-    let cooperative = spec.clock == ClockMode::Lockstep;
+    let cooperative = spec.clock == ClockMode::Lockstep && spec.robots <= COOPERATIVE_MAX_ROBOTS;
     let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
     let handled = Arc::new(AtomicU64::new(0));
     {
@@ -277,6 +277,13 @@ async fn run_inner(
     }
     Ok(outcome)
 }
+
+/// Largest lockstep team stepped on the sim's thread. Larger teams get a
+/// thread per agent: their agents' own work (path planning, perception
+/// updates) then dominates the wake-ups saved, and spreads over the cores.
+/// Measured (transport, `--jobs 2`, release, 2 cores): 5 robots one thread
+/// 3.70 s vs threads 4.18 s; 16 robots 5.94 s vs 4.46 s.
+const COOPERATIVE_MAX_ROBOTS: u8 = 8;
 
 /// How many ticks the sim's thread may run ahead of the newest tick the
 /// coordinator handled: well inside the 64 reports a robot's report service
