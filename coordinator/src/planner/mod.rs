@@ -27,6 +27,7 @@ mod free_work;
 pub mod mode;
 mod proactive;
 mod stall;
+mod trim;
 mod validate;
 
 pub use mode::{PlannerConfig, PlannerMode, UnknownMode};
