@@ -118,6 +118,9 @@ struct Slot {
     /// On a default while it waits for an answer, since this tick
     /// (`defaults.rs`).
     on_default: Option<u64>,
+    /// The chain version under which a refinement was asked because a
+    /// carry-container now pays (`validate.rs`), so it is asked once.
+    container_asked: Option<u64>,
 }
 
 /// A request in flight and what its answer must still match.
@@ -184,6 +187,7 @@ impl Planner {
                     last_proactive: None,
                     known: None,
                     on_default: None,
+                    container_asked: None,
                 };
                 n
             ],

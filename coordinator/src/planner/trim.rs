@@ -7,9 +7,12 @@
 //! asks again on the state it then has, instead of a Chain Refinement of a
 //! chain that was never going to hold (a small model at temperature 0
 //! answers the same refinement identically, so that loop never ends).
-//! Reasons that depend on the world, not on the chain (an unknown object, a
-//! closed container, a teammate's hands), are left to validation before
-//! each step, as the paper has it.
+//! A later search the chain already made (a room explored twice, a
+//! container checked twice) is dropped: proactive re-validation would
+//! otherwise ask a refinement about each repeat. Reasons that depend on the
+//! world, not on the chain (an unknown object, a closed container, a
+//! teammate's hands), are left to validation before each step, as the
+//! paper has it.
 
 use crate::memory::StateEstimate;
 use crate::space::{Infeasible, feasible, predict};
@@ -29,8 +32,10 @@ fn self_contradiction(e: &Infeasible) -> bool {
 /// Cuts `actions` (starting from `robot`'s state in `state`, after
 /// `doing` if it is still running) at the first action, past the first, that
 /// its predecessors make infeasible; the cut part becomes one `replan`.
-/// Returns the reason of the cut, if any. The first action is left to
-/// validation (the world may change before it runs).
+/// Later explorations of explored rooms and checks of checked containers
+/// are dropped. Returns the reason of the cut (or of the first drop), if
+/// any. The first action is left to validation (the world may change
+/// before it runs).
 pub(crate) fn trim_self_contradictions(
     state: &StateEstimate,
     robot: RobotId,
@@ -41,21 +46,31 @@ pub(crate) fn trim_self_contradictions(
     if let Some(d) = doing {
         predict(&mut s, robot, &d);
     }
-    for k in 0..actions.len() {
+    let mut k = 0;
+    let mut dropped = None;
+    while k < actions.len() {
         let a = actions[k];
-        if k > 0
-            && a != Action::Replan
-            && a != Action::Wait
-            && let Err(e) = feasible(&s, robot, &a)
-            && self_contradiction(&e)
-        {
-            actions.truncate(k);
-            actions.push(Action::Replan);
-            return Some(e);
+        if k > 0 && a != Action::Replan && a != Action::Wait {
+            match feasible(&s, robot, &a) {
+                Err(e) if self_contradiction(&e) => {
+                    actions.truncate(k);
+                    actions.push(Action::Replan);
+                    return Some(e);
+                }
+                // A search the chain (or a teammate) already did is a
+                // no-op: dropped, the rest kept.
+                Err(e @ (Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))) => {
+                    actions.remove(k);
+                    dropped.get_or_insert(e);
+                    continue;
+                }
+                _ => {}
+            }
         }
         predict(&mut s, robot, &a);
+        k += 1;
     }
-    None
+    dropped
 }
 
 #[cfg(test)]
@@ -137,6 +152,22 @@ mod tests {
             None
         );
         assert_eq!(chain.len(), 2);
+    }
+
+    #[test]
+    fn a_repeated_exploration_is_dropped_and_the_rest_kept() {
+        let s = state();
+        let room = |i: u8| Action::Explore {
+            room: shared_types::RoomId(i),
+            kind: s.rooms[i as usize].kind,
+        };
+        let mut chain = vec![room(1), room(1), room(1), room(2)];
+        let why = trim_self_contradictions(&s, RobotId(0), None, &mut chain);
+        assert!(
+            matches!(why, Some(Infeasible::AlreadyExplored(_))),
+            "{why:?}"
+        );
+        assert_eq!(chain, vec![room(1), room(2)]);
     }
 
     #[test]

@@ -170,6 +170,27 @@ impl Planner {
             out.push(self.ask(kind, vec![r, o], None));
             return;
         }
+        // A target grab with empty hands while the trip model says a known
+        // carry-container would save travel: the chain was planned before
+        // the container was known (or free). Refined once per chain version.
+        let version = self.slots[r.index()].version;
+        if !stepwise
+            && self.slots[r.index()].container_asked != Some(version)
+            && crate::reasoner::rules::container_missed(&self.state, &self.chains, r, &a)
+        {
+            self.slots[r.index()].container_asked = Some(version);
+            self.metrics.reject("refined:container-pays");
+            let fix = Some(c.cursor);
+            let kind = RequestKind::Refine {
+                robot: r,
+                chain: c,
+                failed: a,
+                reason: "a carry-container known now would save trips: fetch it before the targets"
+                    .into(),
+            };
+            out.push(self.ask(kind, vec![r], fix));
+            return;
+        }
         self.dispatch(r, a, out);
     }
 
