@@ -1,10 +1,13 @@
 //! What a finished or failed episode's result takes from the HAL
 //! provider's own files: the cross-check of the coordinator's final status
 //! against `sim-metrics.json`, the sim's and agents' dropped-message
-//! counters, and the partial progress of an episode that failed.
+//! counters, and the partial progress of an episode that failed (goals
+//! from the sim, tokens and calls from the recording of its exchanges).
 
 use crate::episode::{EpisodeResult, EpisodeSpec};
+use crate::result::TokenTotals;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// The outcome one side of an episode saw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -155,8 +158,42 @@ impl EpisodeResult {
             r.md = m.total_distance_m as f64;
             r.seed = m.seed;
         }
+        // The coordinator's counters died with it; what the reasoner spent
+        // is in the recording of its exchanges, written as they happened.
+        if let Some((tc, calls)) = tokens_from_recording(&spec.out_dir.join("exchanges.jsonl")) {
+            r.tc = tc;
+            r.calls = calls;
+        }
         r
     }
+}
+
+/// Token totals and answered calls summed over a recording
+/// (`exchanges.jsonl`); `None` without one. Lines that do not parse are
+/// skipped (the last may be cut off by the interruption).
+fn tokens_from_recording(path: &Path) -> Option<(TokenTotals, u64)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut tc = TokenTotals::default();
+    let mut calls = 0;
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        if v["kind"] != "exchange" {
+            continue;
+        }
+        let usage = &v["answer"]["usage"];
+        if usage.is_null() {
+            continue;
+        }
+        calls += 1;
+        tc.prompt += usage["prompt_tokens"].as_u64().unwrap_or(0);
+        tc.completion += usage["completion_tokens"].as_u64().unwrap_or(0);
+        tc.cached += usage["cached_prompt_tokens"].as_u64().unwrap_or(0);
+        tc.estimated |= usage["estimated"].as_bool().unwrap_or(false);
+    }
+    tc.total = tc.prompt + tc.completion;
+    Some((tc, calls))
 }
 
 #[cfg(test)]
@@ -183,6 +220,29 @@ mod tests {
             horizon: 1500,
             ..EpisodeResult::default()
         }
+    }
+
+    #[test]
+    fn an_interrupted_episode_gets_its_tokens_from_the_recording() {
+        let d = dir("recording");
+        let line = |p: u64, c: u64| {
+            format!(
+                r#"{{"kind":"exchange","answer":{{"usage":{{"prompt_tokens":{p},"completion_tokens":{c},"cached_prompt_tokens":5,"estimated":false}}}}}}"#
+            )
+        };
+        let text = format!(
+            "{{\"kind\":\"header\"}}\n{}\n{}\n{{\"kind\":\"exchange\",\"answ",
+            line(100, 20),
+            line(50, 10)
+        );
+        std::fs::write(d.join("exchanges.jsonl"), text).unwrap();
+        let (tc, calls) = tokens_from_recording(&d.join("exchanges.jsonl")).unwrap();
+        assert_eq!(calls, 2, "the cut-off last line is skipped");
+        assert_eq!(
+            (tc.prompt, tc.completion, tc.cached, tc.total),
+            (150, 30, 10, 180)
+        );
+        assert!(tokens_from_recording(&d.join("none.jsonl")).is_none());
     }
 
     #[test]
