@@ -6,6 +6,8 @@
 
 use crate::episode::{EpisodeResult, EpisodeSpec};
 use crate::result::TokenTotals;
+use coordinator::exchange;
+use coordinator::reasoner::Usage;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -160,7 +162,7 @@ impl EpisodeResult {
         }
         // The coordinator's counters died with it; what the reasoner spent
         // is in the recording of its exchanges, written as they happened.
-        if let Some((tc, calls)) = tokens_from_recording(&spec.out_dir.join("exchanges.jsonl")) {
+        if let Some((tc, calls)) = tokens_from_recording(&spec.out_dir.join(exchange::FILE_NAME)) {
             r.tc = tc;
             r.calls = calls;
         }
@@ -173,27 +175,17 @@ impl EpisodeResult {
 /// skipped (the last may be cut off by the interruption).
 fn tokens_from_recording(path: &Path) -> Option<(TokenTotals, u64)> {
     let text = std::fs::read_to_string(path).ok()?;
-    let mut tc = TokenTotals::default();
+    let mut usage = Usage::default();
     let mut calls = 0;
     for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-            continue;
-        };
-        if v["kind"] != "exchange" {
-            continue;
+        if let Ok(exchange::Line::Exchange(e)) = serde_json::from_str(line)
+            && let Some(a) = &e.answer
+        {
+            calls += 1;
+            usage.add(&a.usage);
         }
-        let usage = &v["answer"]["usage"];
-        if usage.is_null() {
-            continue;
-        }
-        calls += 1;
-        tc.prompt += usage["prompt_tokens"].as_u64().unwrap_or(0);
-        tc.completion += usage["completion_tokens"].as_u64().unwrap_or(0);
-        tc.cached += usage["cached_prompt_tokens"].as_u64().unwrap_or(0);
-        tc.estimated |= usage["estimated"].as_bool().unwrap_or(false);
     }
-    tc.total = tc.prompt + tc.completion;
-    Some((tc, calls))
+    Some((TokenTotals::from(&usage), calls))
 }
 
 #[cfg(test)]
@@ -226,9 +218,35 @@ mod tests {
     fn an_interrupted_episode_gets_its_tokens_from_the_recording() {
         let d = dir("recording");
         let line = |p: u64, c: u64| {
-            format!(
-                r#"{{"kind":"exchange","answer":{{"usage":{{"prompt_tokens":{p},"completion_tokens":{c},"cached_prompt_tokens":5,"estimated":false}}}}}}"#
-            )
+            let usage = Usage {
+                prompt_tokens: p,
+                completion_tokens: c,
+                cached_prompt_tokens: 5,
+                estimated: false,
+            };
+            let e = exchange::Exchange {
+                seq: 0,
+                request_id: 1,
+                stage: coordinator::reasoner::Stage::Construction,
+                robots: vec![0],
+                system_hash: String::new(),
+                user_hash: String::new(),
+                system: None,
+                user: String::new(),
+                outcome: exchange::Outcome::Answered,
+                answer: Some(exchange::RecordedAnswer {
+                    proposals: Vec::new(),
+                    reason: String::new(),
+                    usage,
+                    latency_ms: 1.0,
+                    notes: coordinator::reasoner::AnswerNotes::default(),
+                }),
+                error: None,
+                transcript: None,
+                served_model: None,
+                check: None,
+            };
+            serde_json::to_string(&exchange::Line::Exchange(Box::new(e))).unwrap()
         };
         let text = format!(
             "{{\"kind\":\"header\"}}\n{}\n{}\n{{\"kind\":\"exchange\",\"answ",

@@ -24,6 +24,18 @@ pub struct TokenTotals {
     pub estimated: bool,
 }
 
+impl From<&coordinator::reasoner::Usage> for TokenTotals {
+    fn from(u: &coordinator::reasoner::Usage) -> TokenTotals {
+        TokenTotals {
+            prompt: u.prompt_tokens,
+            completion: u.completion_tokens,
+            cached: u.cached_prompt_tokens,
+            total: u.total(),
+            estimated: u.estimated,
+        }
+    }
+}
+
 /// One JSON line of results. Fields missing from an older file read as
 /// their defaults, so `--summarize-only` works across versions.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -201,13 +213,7 @@ impl EpisodeResult {
             },
             finished,
             md: s.distance_m[..robots].iter().map(|d| *d as f64).sum(),
-            tc: TokenTotals {
-                prompt: usage.prompt_tokens,
-                completion: usage.completion_tokens,
-                cached: usage.cached_prompt_tokens,
-                total: usage.total(),
-                estimated: usage.estimated,
-            },
+            tc: TokenTotals::from(&usage),
             it_sum_s: o.it_sum.as_secs_f64(),
             it_wall_s: o.it_wall.as_secs_f64(),
             calls: o.metrics.total_calls(),
