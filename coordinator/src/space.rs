@@ -266,6 +266,16 @@ pub fn candidates(state: &StateEstimate) -> Vec<Action> {
     out
 }
 
+/// A copy of ŝ_t moved on by the action `robot` is running, if any: the
+/// state the rest of its chain starts from.
+pub fn after_running(state: &StateEstimate, robot: RobotId) -> StateEstimate {
+    let mut s = state.clone();
+    if let Some(d) = s.robots.get(robot.index()).and_then(|rb| rb.doing) {
+        predict(&mut s, robot, &d);
+    }
+    s
+}
+
 /// Applies the expected effect of `action` by `robot` to a copy of ŝ_t, so
 /// the rest of a chain can be validated before the robot gets there.
 pub fn predict(state: &mut StateEstimate, robot: RobotId, action: &Action) {

@@ -74,13 +74,10 @@ impl Planner {
             let one_action_refine = matches!(p.req.kind, RequestKind::Refine { .. })
                 && self.config.mode.refines_single_action();
             let chain_stage = !self.config.mode.stepwise() && !p.early && !one_action_refine;
-            if chain_stage {
-                let doing = self.state.robots[r.index()].doing;
-                if let Some(e) =
-                    super::trim::trim_self_contradictions(&self.state, r, doing, &mut actions)
-                {
-                    self.metrics.reject(format!("trimmed:{}", e.kind()));
-                }
+            if chain_stage
+                && let Some(e) = super::trim::trim_self_contradictions(&self.state, r, &mut actions)
+            {
+                self.metrics.reject(format!("trimmed:{}", e.kind()));
             }
             if actions.is_empty() {
                 self.metrics.fallbacks += 1;

@@ -25,10 +25,7 @@ impl Planner {
             let Some(c) = self.chains[i].clone() else {
                 continue;
             };
-            let mut s = self.state.clone();
-            if let Some(d) = s.robots[i].doing {
-                space::predict(&mut s, r, &d);
-            }
+            let mut s = space::after_running(&self.state, r);
             for (k, a) in c.remaining().iter().enumerate() {
                 if *a == Action::Replan {
                     break;

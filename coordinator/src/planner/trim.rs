@@ -15,7 +15,7 @@
 //! paper has it.
 
 use crate::memory::StateEstimate;
-use crate::space::{Infeasible, feasible, predict};
+use crate::space::{Infeasible, after_running, feasible, predict};
 use shared_types::{Action, RobotId};
 
 /// Whether `e` follows from the chain's own earlier actions alone.
@@ -29,8 +29,8 @@ fn self_contradiction(e: &Infeasible) -> bool {
     )
 }
 
-/// Cuts `actions` (starting from `robot`'s state in `state`, after
-/// `doing` if it is still running) at the first action, past the first, that
+/// Cuts `actions` (starting from `robot`'s state in `state`, after the
+/// action it is running, if any) at the first action, past the first, that
 /// its predecessors make infeasible; the cut part becomes one `replan`.
 /// Later explorations of explored rooms and checks of checked containers
 /// are dropped. Returns the reason of the cut (or of the first drop), if
@@ -39,13 +39,9 @@ fn self_contradiction(e: &Infeasible) -> bool {
 pub(crate) fn trim_self_contradictions(
     state: &StateEstimate,
     robot: RobotId,
-    doing: Option<Action>,
     actions: &mut Vec<Action>,
 ) -> Option<Infeasible> {
-    let mut s = state.clone();
-    if let Some(d) = doing {
-        predict(&mut s, robot, &d);
-    }
+    let mut s = after_running(state, robot);
     let mut k = 0;
     let mut dropped = None;
     while k < actions.len() {
@@ -111,7 +107,7 @@ mod tests {
     fn a_second_grab_of_the_same_object_is_cut_to_a_replan() {
         let s = state();
         let mut chain = vec![grab(10, "apple"), grab(10, "apple"), bed()];
-        let why = trim_self_contradictions(&s, RobotId(0), None, &mut chain);
+        let why = trim_self_contradictions(&s, RobotId(0), &mut chain);
         assert_eq!(why, Some(Infeasible::AlreadyHeld(ObjectId(10))));
         assert_eq!(chain, vec![grab(10, "apple"), Action::Replan]);
     }
@@ -120,7 +116,7 @@ mod tests {
     fn a_third_grab_with_both_hands_full_is_cut() {
         let s = state();
         let mut chain = vec![grab(10, "apple"), grab(11, "pen"), grab(12, "apple")];
-        let why = trim_self_contradictions(&s, RobotId(0), None, &mut chain);
+        let why = trim_self_contradictions(&s, RobotId(0), &mut chain);
         assert_eq!(why, Some(Infeasible::HandsFull));
         assert_eq!(chain.len(), 3);
         assert_eq!(chain[2], Action::Replan);
@@ -130,7 +126,7 @@ mod tests {
     fn a_put_with_nothing_held_is_cut_after_the_delivery() {
         let s = state();
         let mut chain = vec![grab(10, "apple"), bed(), bed()];
-        let why = trim_self_contradictions(&s, RobotId(0), None, &mut chain);
+        let why = trim_self_contradictions(&s, RobotId(0), &mut chain);
         assert_eq!(why, Some(Infeasible::NothingHeld));
         assert_eq!(chain, vec![grab(10, "apple"), bed(), Action::Replan]);
     }
@@ -140,17 +136,11 @@ mod tests {
         let s = state();
         let consistent = vec![grab(10, "apple"), grab(11, "pen"), bed(), grab(12, "apple")];
         let mut chain = consistent.clone();
-        assert_eq!(
-            trim_self_contradictions(&s, RobotId(0), None, &mut chain),
-            None
-        );
+        assert_eq!(trim_self_contradictions(&s, RobotId(0), &mut chain), None);
         assert_eq!(chain, consistent);
         // the first action is validation's business before the step
         let mut chain = vec![bed(), grab(10, "apple")];
-        assert_eq!(
-            trim_self_contradictions(&s, RobotId(0), None, &mut chain),
-            None
-        );
+        assert_eq!(trim_self_contradictions(&s, RobotId(0), &mut chain), None);
         assert_eq!(chain.len(), 2);
     }
 
@@ -162,7 +152,7 @@ mod tests {
             kind: s.rooms[i as usize].kind,
         };
         let mut chain = vec![room(1), room(1), room(1), room(2)];
-        let why = trim_self_contradictions(&s, RobotId(0), None, &mut chain);
+        let why = trim_self_contradictions(&s, RobotId(0), &mut chain);
         assert!(
             matches!(why, Some(Infeasible::AlreadyExplored(_))),
             "{why:?}"
@@ -172,10 +162,11 @@ mod tests {
 
     #[test]
     fn the_running_action_counts_as_done() {
-        let s = state();
+        let mut s = state();
         // robot 0 is still grabbing the apple: a grab of it again is cut
+        s.robots[0].doing = Some(grab(10, "apple"));
         let mut chain = vec![grab(11, "pen"), grab(10, "apple")];
-        let why = trim_self_contradictions(&s, RobotId(0), Some(grab(10, "apple")), &mut chain);
+        let why = trim_self_contradictions(&s, RobotId(0), &mut chain);
         assert_eq!(why, Some(Infeasible::AlreadyHeld(ObjectId(10))));
         assert_eq!(chain, vec![grab(11, "pen"), Action::Replan]);
     }
