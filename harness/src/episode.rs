@@ -296,7 +296,7 @@ async fn run_inner(
     // not vouch for this one.
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
     for r in 0..spec.robots {
-        let _ = std::fs::remove_file(spec.out_dir.join(format!("agent{r}-metrics.json")));
+        let _ = std::fs::remove_file(crate::hal_check::agent_metrics_path(&spec.out_dir, r));
     }
     let mut sim_args = vec![
         "--run-id".to_string(),
@@ -375,8 +375,7 @@ async fn run_inner(
             "--clock".into(),
             spec.clock.to_string(),
             "--metrics".into(),
-            spec.out_dir
-                .join(format!("agent{r}-metrics.json"))
+            crate::hal_check::agent_metrics_path(&spec.out_dir, r)
                 .display()
                 .to_string(),
         ];

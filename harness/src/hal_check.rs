@@ -83,7 +83,7 @@ impl EpisodeResult {
             self.count_rejected("sim/invalid-commands", m.invalid_commands);
         }
         for r in 0..robots {
-            let path = out_dir.join(format!("agent{r}-metrics.json"));
+            let path = agent_metrics_path(out_dir, r);
             let Some(a) = std::fs::read_to_string(&path)
                 .ok()
                 .and_then(|t| serde_json::from_str::<AgentMetricsFile>(&t).ok())
@@ -168,6 +168,12 @@ impl EpisodeResult {
         }
         r
     }
+}
+
+/// Where robot `r`'s agent writes its counters (`elhplan-agent --metrics`,
+/// or the in-process runner for it), read back here.
+pub(crate) fn agent_metrics_path(out_dir: &Path, r: u8) -> std::path::PathBuf {
+    out_dir.join(format!("agent{r}-metrics.json"))
 }
 
 /// Token totals and answered calls summed over a recording

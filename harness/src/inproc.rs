@@ -10,6 +10,7 @@
 //! processes would.
 
 use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, coordinator_ready};
+use crate::hal_check::agent_metrics_path;
 use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
@@ -126,7 +127,7 @@ async fn run_inner(
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
     for r in 0..spec.robots {
-        let _ = std::fs::remove_file(spec.out_dir.join(format!("agent{r}-metrics.json")));
+        let _ = std::fs::remove_file(agent_metrics_path(&spec.out_dir, r));
     }
     let mut threads = Threads {
         stop: Arc::clone(stop),
@@ -168,9 +169,11 @@ async fn run_inner(
             };
             let metrics = if cooperative {
                 let agents = lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
-                for (r, a) in agents.iter().enumerate() {
-                    let path = out_dir.join(format!("agent{r}-metrics.json"));
-                    std::fs::write(path, a.agent().counters().to_json())?;
+                for (r, a) in (0..).zip(&agents) {
+                    std::fs::write(
+                        agent_metrics_path(&out_dir, r),
+                        a.agent().counters().to_json(),
+                    )?;
                 }
                 server.metrics()
             } else {
@@ -216,7 +219,7 @@ async fn run_inner(
         let run = run.clone();
         let stop = Arc::clone(stop);
         let clock = spec.clock;
-        let metrics_path = spec.out_dir.join(format!("agent{r}-metrics.json"));
+        let metrics_path = agent_metrics_path(&spec.out_dir, r);
         threads.spawn(format!("agent{r}"), move || {
             let bus = Bus::<local::Service>::join(&run, &format!("agent{r}"))?;
             let config = RuntimeConfig {

@@ -428,10 +428,10 @@ impl<S: Service> SimServer<S> {
             // Tick 0 is when everyone joins (agents and the coordinator,
             // whose first commands end it): repeat every 2 ms there, so no
             // joiner waits on this loop's cadence; later, every 20 ms.
-            let repeat = if self.world.tick() == 0 {
-                JOIN_REPEAT
+            let (repeat, longest_wait) = if self.world.tick() == 0 {
+                (JOIN_REPEAT, JOIN_REPEAT)
             } else {
-                Duration::from_millis(20)
+                (Duration::from_millis(20), Duration::from_millis(50))
             };
             if self.brief_at.elapsed() > repeat {
                 self.republish_brief();
@@ -442,10 +442,9 @@ impl<S: Service> SimServer<S> {
             }
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);
-            self.ports.wake_me.wait(
-                left.min(repeat.saturating_mul(2).min(Duration::from_millis(50)))
-                    .max(Duration::from_micros(100)),
-            )?;
+            self.ports
+                .wake_me
+                .wait(left.min(longest_wait).max(Duration::from_micros(100)))?;
         }
     }
 
