@@ -67,47 +67,7 @@ fn wait_readable(fd: RawFd, timeout: Duration) -> Result<bool, LinkError> {
     Ok(poll_readable(&mut p, timeout)? > 0)
 }
 
-/// A `pollfd` asking whether `fd` is readable.
-pub(crate) fn readable(fd: RawFd) -> libc::pollfd {
-    libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    }
-}
-
-/// Waits up to `timeout` for any of `fds` (each [`readable`]), filling in
-/// their `revents`; returns how many are ready. A signal (EINTR) is a
-/// wake-up with nothing ready, not an error.
-#[allow(unsafe_code)]
-pub(crate) fn poll_readable(fds: &mut [libc::pollfd], timeout: Duration) -> std::io::Result<usize> {
-    for p in fds.iter_mut() {
-        p.revents = 0;
-    }
-    // ppoll, not poll: a relay waits in microseconds, not milliseconds
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
-        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-    };
-    // SAFETY: `fds` is a valid slice of pollfds of the length passed, a
-    // valid timespec, no signal mask.
-    let rc = unsafe {
-        libc::ppoll(
-            fds.as_mut_ptr(),
-            fds.len() as libc::nfds_t,
-            &ts,
-            std::ptr::null(),
-        )
-    };
-    if rc < 0 {
-        let e = std::io::Error::last_os_error();
-        if e.kind() == ErrorKind::Interrupted {
-            return Ok(0);
-        }
-        return Err(e);
-    }
-    Ok(rc as usize)
-}
+pub(crate) use shared_types::rt::{poll_readable, readable};
 
 /// The UDP transport: one frame per datagram.
 pub struct UdpLink {

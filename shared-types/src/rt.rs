@@ -2,9 +2,12 @@
 //! bridge's relay): `SCHED_FIFO` and locked memory, so a busy neighbour on
 //! the same core cannot delay a tick or hold a woken relay off the CPU, and
 //! no page fault lands inside one. Both block between ticks or messages,
-//! so they cannot starve the core.
+//! so they cannot starve the core. And the one wait those loops share:
+//! [`poll_readable`] over a link's descriptor and the bus's wake-ups.
 
 use std::io;
+use std::os::fd::RawFd;
+use std::time::Duration;
 
 /// Moves the calling thread to `SCHED_FIFO` at `priority` (clamped to
 /// 1..=99) and locks current and future memory. Needs `CAP_SYS_NICE` (root
@@ -37,4 +40,46 @@ pub fn leave_realtime() -> io::Result<()> {
         return Err(io::Error::last_os_error());
     }
     Ok(())
+}
+
+/// A `pollfd` asking whether `fd` is readable (for [`poll_readable`]).
+pub fn readable(fd: RawFd) -> libc::pollfd {
+    libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    }
+}
+
+/// Waits up to `timeout` for any of `fds` (each [`readable`]), filling in
+/// their `revents`; returns how many are ready. A signal (EINTR) is a
+/// wake-up with nothing ready, not an error.
+#[allow(unsafe_code)]
+pub fn poll_readable(fds: &mut [libc::pollfd], timeout: Duration) -> io::Result<usize> {
+    for p in fds.iter_mut() {
+        p.revents = 0;
+    }
+    // ppoll, not poll: a relay waits in microseconds, not milliseconds
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: `fds` is a valid slice of pollfds of the length passed, a
+    // valid timespec, no signal mask.
+    let rc = unsafe {
+        libc::ppoll(
+            fds.as_mut_ptr(),
+            fds.len() as libc::nfds_t,
+            &ts,
+            std::ptr::null(),
+        )
+    };
+    if rc < 0 {
+        let e = io::Error::last_os_error();
+        if e.kind() == io::ErrorKind::Interrupted {
+            return Ok(0);
+        }
+        return Err(e);
+    }
+    Ok(rc as usize)
 }

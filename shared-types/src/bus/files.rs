@@ -202,7 +202,8 @@ fn candidate_prefixes(name: &str) -> Vec<String> {
     rest.char_indices()
         .filter(|(i, c)| *c == '_' && *i > 0)
         .map(|(i, _)| format!("{RUN_PREFIX}{}", &rest[..=i]))
-        .filter(|p| p.len() <= RUN_PREFIX.len() + 25)
+        // a run id (24) and a domain (`.` and 8) before the closing `_`
+        .filter(|p| p.len() <= RUN_PREFIX.len() + 34)
         .collect()
 }
 
@@ -294,5 +295,10 @@ mod tests {
             vec!["elh_a_".to_string(), "elh_a_b_".to_string()]
         );
         assert!(candidate_prefixes("other_a_").is_empty());
+        // a named domain's file is its own run's, never the default domain's
+        assert_eq!(
+            candidate_prefixes("elh_a.hosta_1f2"),
+            vec!["elh_a.hosta_".to_string()]
+        );
     }
 }

@@ -21,7 +21,7 @@ pub use files::{
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,
 };
 pub use ports::{Rx, Tx, WaitPoint, Waker};
-pub use run::{RunId, run_config};
+pub use run::{BUS_DOMAIN_ENV, RunId, bus_domain, run_config};
 pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, TOPOLOGY, Topic, Topology};
 pub use signals::{
     PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
@@ -43,6 +43,9 @@ pub enum BusError {
     /// The run id has characters that cannot be part of a file name.
     #[error("invalid run id `{0}`: use 1-24 of [a-z0-9-]")]
     InvalidRunId(String),
+    /// The bus domain (`ELHPLAN_BUS_DOMAIN`) is not a short lowercase tag.
+    #[error("invalid bus domain `{0}` (ELHPLAN_BUS_DOMAIN): use 1-8 of [a-z0-9]")]
+    InvalidDomain(String),
     /// Creating the node failed.
     #[error("cannot create node `{name}`: {reason}")]
     Node {
@@ -502,6 +505,44 @@ mod tests {
         let f = RunId::fresh("Test!");
         assert!(RunId::new(f.as_str()).is_ok(), "{f}");
         assert_eq!(RunId::new("a-b").unwrap().prefix(), "elh_a_b_");
+        let d = RunId::in_domain("a-b", Some("hosta")).unwrap();
+        assert_eq!(d.prefix(), "elh_a_b.hosta_");
+        assert_eq!(d.as_str(), "a-b");
+        assert_eq!(
+            Topic::Brief.service_name(&d),
+            Topic::Brief.service_name(&RunId::new("a-b").unwrap()),
+            "service names (and so zenoh keys) do not depend on the domain"
+        );
+        for bad in ["", "Host", "a.b", "toolongname"] {
+            let e = RunId::in_domain("r", Some(bad)).unwrap_err().to_string();
+            assert!(e.contains("ELHPLAN_BUS_DOMAIN"), "{e}");
+        }
+    }
+
+    #[test]
+    fn two_domains_of_one_run_are_two_buses() {
+        let id = RunId::fresh("dom");
+        let a = RunId::in_domain(id.as_str(), Some("ha")).unwrap();
+        let b = RunId::in_domain(id.as_str(), Some("hb")).unwrap();
+        let bus_a = Bus::<ipc::Service>::join(&a, "unit-a").unwrap();
+        let bus_b = Bus::<ipc::Service>::join(&b, "unit-b").unwrap();
+        let topic = Topic::Sensor(RobotId(0));
+        // each domain has its own owner slot: both may hold the one writer
+        let mut tx_a = bus_a.publisher::<SensorFrame>(topic).unwrap();
+        let _tx_b = bus_b.publisher::<SensorFrame>(topic).unwrap();
+        let rx_b = bus_b.subscriber::<SensorFrame>(topic).unwrap();
+        tx_a.publish(|f, seq| f.header.seq = seq).unwrap();
+        assert_eq!(
+            rx_b.drain(|_| {}).unwrap(),
+            0,
+            "domain b saw domain a's sample"
+        );
+        assert!(!run_files(&a).is_empty());
+        assert!(run_files(&b).iter().all(|p| !run_files(&a).contains(p)));
+        drop((tx_a, _tx_b, rx_b, bus_a, bus_b));
+        remove_run_files(&a);
+        remove_run_files(&b);
+        assert_eq!(count_run_files(&a) + count_run_files(&b), 0);
     }
 
     #[test]
