@@ -146,10 +146,15 @@ fn main() -> Result<()> {
         "relaying"
     );
     println!("READY");
+    let mut linked = false;
     let every = (args.stats_every_s > 0.0).then(|| Duration::from_secs_f64(args.stats_every_s));
     let mut last = Instant::now();
     while !shutdown.load(Ordering::Relaxed) && relay.is_running() {
         std::thread::sleep(Duration::from_millis(20));
+        if relay.is_linked() != linked {
+            linked = !linked;
+            println!("{}", if linked { "LINKED" } else { "UNLINKED" });
+        }
         if every.is_some_and(|e| last.elapsed() >= e) {
             last = Instant::now();
             println!("RELAY {}", serde_json::to_string(&relay.stats())?);

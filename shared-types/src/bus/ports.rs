@@ -55,6 +55,20 @@ impl<S: Service, T: Debug + ZeroCopySend + Default + 'static> Tx<S, T> {
         self.publish(|slot, _| *slot = value.clone())
     }
 
+    /// Hands the service's history to subscribers that joined since the
+    /// last send: iceoryx2 delivers it only when the publisher acts, so a
+    /// writer of a latched service that does not repeat its sample (a
+    /// relay) calls this now and then for late joiners.
+    pub fn serve_late_joiners(&self) -> Result<(), BusError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| BusError::Send {
+                service: self.service.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
     /// The next sequence number `publish` will pass.
     pub fn next_seq(&self) -> u64 {
         self.seq + 1

@@ -1,0 +1,291 @@
+//! Zenoh to the local bus: decode, publish in the far owner's slot, wake.
+
+use super::{ASK_EVERY, Counters, RelayError, TURN, bump, zerr};
+use crate::routes::{Route, key};
+use iceoryx2::prelude::{ZeroCopySend, ipc};
+use serde::de::DeserializeOwned;
+
+/// How often the history of a latched import is handed to late local
+/// readers (what a repeating writer, the sim, does by sending again).
+const SERVE_EVERY: Duration = Duration::from_millis(20);
+use shared_types::bus::{Bus, BusError, RunId, Topic, Tx, Waker};
+use shared_types::{ActionCommand, AgentReport, EpisodeStatus, OperatorStop, TaskBrief};
+use std::collections::HashMap;
+use std::fmt::Debug;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+use zenoh::sample::Locality;
+
+/// One imported route's local writer.
+trait Publish {
+    fn publish(&mut self, bytes: &[u8]) -> Result<(), PublishError>;
+    fn serve_late_joiners(&self);
+}
+
+enum PublishError {
+    Decode(String),
+    Bus(BusError),
+}
+
+struct TypedTx<T: Debug + ZeroCopySend + 'static> {
+    tx: Tx<ipc::Service, T>,
+}
+
+impl<T: Debug + ZeroCopySend + DeserializeOwned + Default + 'static> Publish for TypedTx<T> {
+    fn publish(&mut self, bytes: &[u8]) -> Result<(), PublishError> {
+        let msg: T =
+            postcard::from_bytes(bytes).map_err(|e| PublishError::Decode(e.to_string()))?;
+        // the owner's header (and sequence number) as it stamped it
+        self.tx
+            .publish(|slot, _| *slot = msg)
+            .map(|_| ())
+            .map_err(PublishError::Bus)
+    }
+
+    fn serve_late_joiners(&self) {
+        if let Err(e) = self.tx.serve_late_joiners() {
+            tracing::debug!("{e}");
+        }
+    }
+}
+
+fn open_tx(bus: &Bus<ipc::Service>, topic: Topic) -> Result<Box<dyn Publish>, BusError> {
+    fn typed<T: Debug + ZeroCopySend + DeserializeOwned + Default + 'static>(
+        bus: &Bus<ipc::Service>,
+        topic: Topic,
+    ) -> Result<Box<dyn Publish>, BusError> {
+        Ok(Box::new(TypedTx {
+            tx: bus.publisher::<T>(topic)?,
+        }))
+    }
+    match topic {
+        Topic::Brief => typed::<TaskBrief>(bus, topic),
+        Topic::Status => typed::<EpisodeStatus>(bus, topic),
+        Topic::Report(_) => typed::<AgentReport>(bus, topic),
+        Topic::Action(_) => typed::<ActionCommand>(bus, topic),
+        _ => typed::<OperatorStop>(bus, topic),
+    }
+}
+
+struct Import {
+    route: Route,
+    tx: Box<dyn Publish>,
+    wake: Option<usize>,
+    /// A latched route that has had no sample yet: when it was last asked.
+    asked: Option<Option<Instant>>,
+}
+
+type Replies = zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>;
+
+pub(super) struct Importer {
+    _bus: Bus<ipc::Service>,
+    run: RunId,
+    session: zenoh::Session,
+    imports: Vec<Import>,
+    by_key: HashMap<String, usize>,
+    wakers: Vec<Waker<ipc::Service>>,
+    subscriber:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    pending: Vec<(usize, Replies)>,
+}
+
+impl Importer {
+    pub(super) fn open(
+        run: &RunId,
+        session: &zenoh::Session,
+        routes: Vec<Route>,
+    ) -> Result<Importer, RelayError> {
+        let bus = Bus::<ipc::Service>::join(run, "relay-in")?;
+        let mut imports = Vec::new();
+        let mut by_key = HashMap::new();
+        let mut wakers: Vec<Waker<ipc::Service>> = Vec::new();
+        let mut wake_topics: Vec<Topic> = Vec::new();
+        for route in routes {
+            let wake = match route.wake() {
+                Some(t) => match wake_topics.iter().position(|w| *w == t) {
+                    Some(i) => Some(i),
+                    None => {
+                        wakers.push(bus.waker(t)?);
+                        wake_topics.push(t);
+                        Some(wakers.len() - 1)
+                    }
+                },
+                None => None,
+            };
+            by_key.insert(key(run, route.topic), imports.len());
+            imports.push(Import {
+                route,
+                tx: open_tx(&bus, route.topic)?,
+                wake,
+                asked: route.latched().then_some(None),
+            });
+        }
+        let subscriber = session
+            .declare_subscriber(crate::routes::run_keys(run))
+            .allowed_origin(Locality::Remote)
+            .with(zenoh::handlers::FifoChannel::new(4096))
+            .wait()
+            .map_err(zerr)?;
+        Ok(Importer {
+            _bus: bus,
+            run: run.clone(),
+            session: session.clone(),
+            imports,
+            by_key,
+            wakers,
+            subscriber,
+            pending: Vec::new(),
+        })
+    }
+
+    pub(super) fn run(&mut self, stop: &AtomicBool, counters: &Counters) {
+        let mut served = Instant::now();
+        while !stop.load(Ordering::Relaxed) {
+            self.ask_latched();
+            // a local reader that joins after the one sample still gets it
+            if served.elapsed() >= SERVE_EVERY {
+                served = Instant::now();
+                for imp in self
+                    .imports
+                    .iter()
+                    .filter(|i| i.route.latched() && i.asked.is_none())
+                {
+                    imp.tx.serve_late_joiners();
+                }
+            }
+            let wait = if self.pending.is_empty() {
+                TURN
+            } else {
+                Duration::from_millis(1)
+            };
+            match self.subscriber.recv_timeout(wait) {
+                Ok(Some(sample)) => {
+                    let i = self.by_key.get(sample.key_expr().as_str()).copied();
+                    self.take(
+                        i,
+                        sample.key_expr().as_str(),
+                        &sample.payload().to_bytes(),
+                        false,
+                        counters,
+                    );
+                    // everything already queued, before waiting again
+                    while let Ok(Some(s)) = self.subscriber.try_recv() {
+                        let i = self.by_key.get(s.key_expr().as_str()).copied();
+                        self.take(
+                            i,
+                            s.key_expr().as_str(),
+                            &s.payload().to_bytes(),
+                            false,
+                            counters,
+                        );
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::warn!("zenoh subscriber closed: {e}");
+                    return;
+                }
+            }
+            self.take_replies(counters);
+        }
+    }
+
+    /// Asks the far relay for each latched sample not yet had.
+    fn ask_latched(&mut self) {
+        for (i, imp) in self.imports.iter_mut().enumerate() {
+            let Some(asked) = &mut imp.asked else {
+                continue;
+            };
+            if asked.is_some_and(|t| t.elapsed() < ASK_EVERY) {
+                continue;
+            }
+            *asked = Some(Instant::now());
+            match self
+                .session
+                .get(key(&self.run, imp.route.topic))
+                .allowed_destination(Locality::Remote)
+                .timeout(ASK_EVERY)
+                .wait()
+            {
+                Ok(replies) => {
+                    tracing::trace!("asked for the latched `{}`", imp.route.topic.def().name);
+                    self.pending.push((i, replies))
+                }
+                Err(e) => tracing::debug!("asking for a latched sample: {e}"),
+            }
+        }
+    }
+
+    fn take_replies(&mut self, counters: &Counters) {
+        let mut done = Vec::new();
+        let mut got = Vec::new();
+        for (n, (i, replies)) in self.pending.iter().enumerate() {
+            loop {
+                match replies.try_recv() {
+                    Ok(Some(reply)) => match reply.result() {
+                        Ok(sample) => got.push((
+                            *i,
+                            sample.key_expr().as_str().to_string(),
+                            sample.payload().to_bytes().into_owned(),
+                        )),
+                        Err(e) => {
+                            tracing::debug!("a latched query was answered with an error: {e:?}")
+                        }
+                    },
+                    Ok(None) => break,
+                    Err(_) => {
+                        tracing::trace!("a latched query ended");
+                        done.push(n);
+                        break;
+                    }
+                }
+            }
+        }
+        for n in done.into_iter().rev() {
+            self.pending.remove(n);
+        }
+        for (i, k, bytes) in got {
+            self.take(Some(i), &k, &bytes, true, counters);
+        }
+    }
+
+    /// Publishes one sample from zenoh on the local bus (refused if its key
+    /// is not an import of this relay or its payload does not decode).
+    fn take(&mut self, i: Option<usize>, k: &str, bytes: &[u8], reply: bool, counters: &Counters) {
+        let Some(i) = i else {
+            bump(&counters.refused);
+            tracing::warn!("refused a sample on `{k}`: not a service this relay imports");
+            return;
+        };
+        let imp = &mut self.imports[i];
+        match (&imp.asked, reply) {
+            // a late answer after a live sample: the live one is newer
+            (None, true) => return,
+            (Some(_), false) => imp.asked = None,
+            (Some(_), true) => {
+                imp.asked = None;
+                self.pending.retain(|(j, _)| *j != i);
+            }
+            (None, false) => {}
+        }
+        match imp.tx.publish(bytes) {
+            Ok(()) => {
+                bump(&counters.imported);
+                if let Some(w) = imp.wake
+                    && self.wakers[w].wake().is_err()
+                {
+                    bump(&counters.failed);
+                }
+            }
+            Err(PublishError::Decode(e)) => {
+                bump(&counters.refused);
+                tracing::warn!("refused a sample on `{k}`: {e}");
+            }
+            Err(PublishError::Bus(e)) => {
+                bump(&counters.failed);
+                tracing::warn!("{e}");
+            }
+        }
+    }
+}
