@@ -10,6 +10,9 @@ use serde_json::{Value, json};
 use shared_types::bus::RunId;
 use std::path::PathBuf;
 
+/// How long a silent link lives, ms (zenoh's lease; 4 keep-alives in it).
+pub const LEASE_MS: u64 = 3000;
+
 /// Certificates of one host (PEM files).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TlsFiles {
@@ -121,10 +124,13 @@ impl LinkConfig {
                 "gossip": { "enabled": false },
             },
             "access_control": acl(run, routes, self.tls.is_some().then_some(&self.peers[..])),
+            // a link that goes silent (no FIN: a cable, a switch) is
+            // declared dead after 3 s rather than zenoh's 10
+            "transport": { "link": { "tx": { "lease": LEASE_MS, "keep_alive": 4 } } },
         });
         if let Some(tls) = &self.tls {
             let path = |p: &PathBuf| p.display().to_string();
-            cfg["transport"] = json!({ "link": { "tls": {
+            cfg["transport"]["link"]["tls"] = json!({
                 "root_ca_certificate": path(&tls.ca),
                 "listen_certificate": path(&tls.cert),
                 "listen_private_key": path(&tls.key),
@@ -133,7 +139,7 @@ impl LinkConfig {
                 // both ends show a certificate of the run's authority
                 "enable_mtls": true,
                 "verify_name_on_connect": true,
-            }}});
+            });
         }
         cfg
     }

@@ -98,6 +98,7 @@ const WORKSPACE: &[&str] = &[
     "elhplan-tests",
     "elhplan-bridge",
     "elhplan-fake-firmware",
+    "elhplan-zenoh",
 ];
 
 #[test]
@@ -132,8 +133,9 @@ fn the_dependency_rule_holds() {
             "{name} builds only on shared-types (and floorplan): {d:?}"
         );
     }
-    // A bridge replaces the simulator: it may know the wire, nothing else.
-    for name in ["elhplan-bridge", "elhplan-fake-firmware"] {
+    // A bridge replaces the simulator, a relay joins two hosts' buses: each
+    // may know the wire, nothing else.
+    for name in ["elhplan-bridge", "elhplan-fake-firmware", "elhplan-zenoh"] {
         let d = local(name);
         assert!(
             d.iter().all(|x| x == "shared-types"),
