@@ -1,4 +1,4 @@
-//! The zenoh side of a relay: endpoints, TLS with client certificates, and
+//! The zenoh side of a relay: endpoints, TLS (on QUIC) with client certificates, and
 //! access control that admits only the far relay's certificate and only
 //! the run's keys, each in the direction its route goes.
 //!
@@ -28,7 +28,7 @@ pub struct TlsFiles {
 /// How this relay reaches the other host.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LinkConfig {
-    /// Endpoints to listen on, zenoh syntax (`tls/127.0.0.1:7447`).
+    /// Endpoints to listen on, zenoh syntax (`quic/127.0.0.1:7447`).
     pub listen: Vec<String>,
     /// Endpoints of the far relay to connect to (retried until it answers,
     /// and again after the link drops).
@@ -55,8 +55,8 @@ pub enum LinkConfigError {
         /// The OS's reason.
         reason: String,
     },
-    /// An endpoint is not `tcp/HOST:PORT` or `tls/HOST:PORT`.
-    #[error("endpoint `{0}`: use tls/HOST:PORT (or tcp/HOST:PORT with --insecure-tcp)")]
+    /// An endpoint is not `quic/HOST:PORT` (or `tcp/HOST:PORT` when insecure).
+    #[error("endpoint `{0}`: use quic/HOST:PORT (or tcp/HOST:PORT with --insecure-tcp)")]
     Endpoint(String),
     /// TLS without a peer name would admit nobody.
     #[error("--peer-name is needed with TLS: the common name of the far host's certificate")]
@@ -76,7 +76,11 @@ impl LinkConfig {
         if self.listen.is_empty() && self.connect.is_empty() {
             return Err(LinkConfigError::Unreachable);
         }
-        let proto = if self.tls.is_some() { "tls/" } else { "tcp/" };
+        // TLS rides on QUIC, not on zenoh's TLS-over-TCP link: that one
+        // reads and writes one rustls stream from two tasks at once
+        // (eclipse-zenoh/zenoh#2557), which crashed a relay under two-way
+        // load here (see ARCHITECTURE.md); QUIC keeps the two apart.
+        let proto = if self.tls.is_some() { "quic/" } else { "tcp/" };
         for e in self.listen.iter().chain(&self.connect) {
             let ok = e.strip_prefix(proto).is_some_and(|rest| {
                 rest.rsplit_once(':')
@@ -244,7 +248,7 @@ mod tests {
         LinkConfig {
             listen: vec![
                 if tls {
-                    "tls/127.0.0.1:7447"
+                    "quic/127.0.0.1:7447"
                 } else {
                     "tcp/127.0.0.1:7447"
                 }
@@ -295,10 +299,10 @@ mod tests {
     #[test]
     fn bad_settings_are_named() {
         let mut l = link(false);
-        l.listen = vec!["tls/127.0.0.1:7447".into()];
+        l.listen = vec!["quic/127.0.0.1:7447".into()];
         let e = l.check().unwrap_err().to_string();
         assert!(
-            e.contains("tls/127.0.0.1:7447") && e.contains("--insecure-tcp"),
+            e.contains("quic/127.0.0.1:7447") && e.contains("--insecure-tcp"),
             "{e}"
         );
         let e = link(true).check().unwrap_err().to_string();

@@ -13,6 +13,9 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+/// How long a relay whose run ended may take to stop cleanly.
+const EXIT_GRACE: Duration = Duration::from_secs(5);
+
 /// Relay a run's planning services between this host's bus and zenoh.
 #[derive(Parser, Debug)]
 #[command(name = "elhplan-zenoh")]
@@ -27,7 +30,7 @@ struct Args {
     /// Robots whose reports and actions cross: `0-2` or `0,3`.
     #[arg(long, default_value = "0-1")]
     robots: String,
-    /// Listen for the far relay here (zenoh endpoint, `tls/HOST:PORT`);
+    /// Listen for the far relay here (zenoh endpoint, `quic/HOST:PORT`);
     /// repeatable.
     #[arg(long)]
     listen: Vec<String>,
@@ -119,16 +122,16 @@ fn main() -> Result<()> {
     let shutdown = shutdown_flag();
     bus::exit_with_parent(Duration::from_secs(1));
     // Stop once the local half of the run is gone: the HAL on a robot host,
-    // the coordinator on the planner host (after each was seen).
+    // the coordinator on the planner host (after each was seen). The grace
+    // covers a send blocked on a far side that vanished first (until the
+    // link's lease ends it) and the session's close.
     match args.side {
-        Side::Robots => {
-            bus::exit_when_gone(&run, "the HAL", bus::is_hal_node, Duration::from_secs(2))
-        }
+        Side::Robots => bus::exit_when_gone(&run, "the HAL", bus::is_hal_node, EXIT_GRACE),
         Side::Planner => bus::exit_when_gone(
             &run,
             "the coordinator",
             |n| n == bus::COORDINATOR_NODE,
-            Duration::from_secs(2),
+            EXIT_GRACE,
         ),
     };
     let relay = Relay::start(RelaySpec {

@@ -130,6 +130,8 @@ impl Debug for Relay {
 
 /// How long a relay thread waits before it looks at its stop flag again.
 const TURN: Duration = Duration::from_millis(10);
+/// The longest a relay waits for the far side to see its session close.
+const CLOSE_TIMEOUT: Duration = Duration::from_millis(300);
 /// How often the exporter checks that the far relay still hears it.
 const LINK_CHECK: Duration = Duration::from_millis(50);
 /// How often the importer asks for a latched sample it has not yet had.
@@ -256,8 +258,19 @@ impl Relay {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
-        if let Err(e) = self.session.close().wait() {
-            tracing::debug!("closing the zenoh session: {e}");
+        // a far side already gone leaves nobody to finish the close with:
+        // give it a moment, then leave (the process's exit ends the rest)
+        let (tx, rx) = std::sync::mpsc::channel();
+        let session = self.session.clone();
+        let closer = std::thread::Builder::new()
+            .name("relay-close".into())
+            .spawn(move || {
+                let _ = tx.send(session.close().wait());
+            });
+        match (closer, rx.recv_timeout(CLOSE_TIMEOUT)) {
+            (Ok(_), Ok(Ok(()))) => {}
+            (Ok(_), Ok(Err(e))) => tracing::debug!("closing the zenoh session: {e}"),
+            _ => tracing::debug!("the zenoh session did not close within {CLOSE_TIMEOUT:?}"),
         }
     }
 }

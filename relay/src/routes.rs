@@ -7,7 +7,7 @@
 //! status and the operator stop cross. Every route has one direction per
 //! relay, so a relay never sends back to zenoh what it received from it.
 
-use shared_types::bus::{RunId, Topic};
+use shared_types::bus::{RunId, Span, Topic};
 use shared_types::ids::RobotId;
 
 /// Which host a relay serves.
@@ -70,10 +70,7 @@ impl Route {
 /// wake-up stay on the robot's host; the wake-ups of the coordinator and
 /// of robots are raised again by the importing relay, never carried.
 pub fn crosses(topic: Topic) -> bool {
-    matches!(
-        topic,
-        Topic::Report(_) | Topic::Action(_) | Topic::Brief | Topic::Status | Topic::Estop
-    )
+    topic.def().span == Span::Carried
 }
 
 /// The routes of a relay on `side` for the robots it carries.
@@ -163,6 +160,12 @@ mod tests {
             .filter(|t| crosses(*t))
             .count();
         assert_eq!(carried, 5, "report, action, brief, status, estop");
+        // every wake-up a relay raises is one the service table says it raises
+        for route in routes(Side::Planner, &robots) {
+            if let Some(w) = route.wake() {
+                assert_eq!(w.def().span, Span::Raised, "{w:?}");
+            }
+        }
     }
 
     #[test]

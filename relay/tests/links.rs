@@ -44,7 +44,7 @@ impl Hosts {
             Side::Robots => ("ha", &self.files[0], "planner", true, false),
             Side::Planner => ("hb", &self.files[1], "robots", false, true),
         };
-        let ep = format!("tls/127.0.0.1:{}", self.port);
+        let ep = format!("quic/127.0.0.1:{}", self.port);
         Relay::start(RelaySpec {
             run: self.run(domain),
             side,
@@ -234,7 +234,7 @@ fn a_late_joiner_gets_the_latched_brief() {
 fn intruder_session(h: &Hosts, files: &TlsFiles) -> zenoh::Session {
     let cfg = serde_json::json!({
         "mode": "peer",
-        "connect": { "endpoints": [format!("tls/127.0.0.1:{}", h.port)] },
+        "connect": { "endpoints": [format!("quic/127.0.0.1:{}", h.port)] },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": { "link": { "tls": {
             "root_ca_certificate": files.ca.display().to_string(),

@@ -578,13 +578,13 @@ fn render() -> Rendered {
     md.push_str("\n## Services\n\n");
     let _ = writeln!(
         md,
-        "A run has an id (`[a-z0-9-]`, e.g. `transport00-1a2b-3c4d`). Every service of the run is named `elhplan/<run-id>/<name>` (`{{robot}}` is `robot<N>`, `N` = 0-based robot id) and lives under the iceoryx2 configuration prefix `elh_<run-id with - as _>_`, so parallel runs never meet. The limits are what iceoryx2 is configured with; a port that opens a service with other settings is refused. Topology of this build: {} observers, {} relays, {} operator tools per service; at most {} nodes per run.\n",
+        "A run has an id (`[a-z0-9-]`, e.g. `transport00-1a2b-3c4d`). Every service of the run is named `elhplan/<run-id>/<name>` (`{{robot}}` is `robot<N>`, `N` = 0-based robot id) and lives under the iceoryx2 configuration prefix `elh_<run-id with - as _>_`, so parallel runs never meet (`elh_<run-id>.<domain>_` in a named bus domain, `ELHPLAN_BUS_DOMAIN`: one host of a run that spans hosts). The column *hosts* says what the relays (`elhplan-zenoh`) do with each service when a run spans hosts; see [Across hosts](#across-hosts). The limits are what iceoryx2 is configured with; a port that opens a service with other settings is refused. Topology of this build: {} observers, {} relays, {} operator tools per service; at most {} nodes per run.\n",
         TOPOLOGY.observers,
         TOPOLOGY.relays,
         TOPOLOGY.operators,
         TOPOLOGY.nodes()
     );
-    md.push_str("| name | kind | payload | history | buffer | overflow | writers (max) | readers (max) | purpose |\n|---|---|---|---:|---:|---|---|---|---|\n");
+    md.push_str("| name | kind | payload | history | buffer | overflow | writers (max) | readers (max) | hosts | purpose |\n|---|---|---|---:|---:|---|---|---|---|---|\n");
     let mut services_json = Vec::new();
     for s in SERVICES {
         let (kind, payload, qos) = match s.pattern {
@@ -608,7 +608,7 @@ fn render() -> Rendered {
         };
         let _ = writeln!(
             md,
-            "| `{}` | {kind} | {} | {hist} | {buf} | {over} | {} ({}) | {} ({}) | {} |",
+            "| `{}` | {kind} | {} | {hist} | {buf} | {over} | {} ({}) | {} ({}) | {} | {} |",
             s.name,
             if payload == "-" {
                 "-".to_string()
@@ -619,6 +619,7 @@ fn render() -> Rendered {
             s.max_writers(),
             r.join(", "),
             s.max_readers(),
+            s.span.as_str(),
             s.doc
         );
         services_json.push(json!({
@@ -627,7 +628,7 @@ fn render() -> Rendered {
             "history": qos.map(|q| q.history), "buffer": qos.map(|q| q.buffer),
             "safe_overflow": qos.map(|q| q.safe_overflow),
             "writers": w, "readers": r, "max_writers": s.max_writers(), "max_readers": s.max_readers(),
-            "max_nodes": s.max_nodes(), "doc": s.doc,
+            "max_nodes": s.max_nodes(), "hosts": s.span.as_str(), "doc": s.doc,
         }));
     }
     md.push_str("\n## Protocol\n\n");

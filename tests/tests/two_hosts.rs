@@ -7,8 +7,7 @@
 
 use elhplan_tests::{bin_path, scratch, sim_outcome, status_at_tick};
 use shared_types::bus::{self, RunId};
-use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -95,7 +94,9 @@ impl Drop for Domains {
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
+    // QUIC listens on UDP; a port free for TCP is almost always free for
+    // UDP too, and a clash fails the relay's start loudly
+    UdpSocket::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .expect("a free port")
@@ -161,8 +162,8 @@ fn relay(run: &RunId, side: &str, robots: u8, certs: &Path, ep: Ep) -> Command {
         .arg(certs.join(format!("{me}.key")))
         .args(["--peer-name", peer]);
     match ep {
-        Ep::Listen(p) => c.args(["--listen", &format!("tls/127.0.0.1:{p}")]),
-        Ep::Connect(p) => c.args(["--connect", &format!("tls/127.0.0.1:{p}")]),
+        Ep::Listen(p) => c.args(["--listen", &format!("quic/127.0.0.1:{p}")]),
+        Ep::Connect(p) => c.args(["--connect", &format!("quic/127.0.0.1:{p}")]),
     };
     c
 }
@@ -333,75 +334,58 @@ fn a_lockstep_episode_over_two_hosts_equals_the_one_host_episode() {
     }
 }
 
-/// A TCP forwarder between the relays that can cut every connection and
-/// refuse new ones, as a pulled cable or a dead switch would.
+/// A UDP forwarder between the relays (QUIC runs on UDP) that can drop
+/// every datagram both ways, as a pulled cable or a dead switch would.
 struct Cable {
     port: u16,
     cut: Arc<AtomicBool>,
-    conns: Arc<Mutex<Vec<TcpStream>>>,
 }
 
 impl Cable {
     fn to(target: u16) -> Cable {
-        let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
-        let port = listener.local_addr().expect("addr").port();
+        let front = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let back = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        back.connect(("127.0.0.1", target)).expect("connect");
+        let port = front.local_addr().expect("addr").port();
         let cut = Arc::new(AtomicBool::new(false));
-        let conns: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
-        let (c, k) = (cut.clone(), conns.clone());
+        let client: Arc<Mutex<Option<std::net::SocketAddr>>> = Arc::default();
+        let (f2, b2) = (
+            front.try_clone().expect("clone"),
+            back.try_clone().expect("clone"),
+        );
+        let (c1, c2, k1, k2) = (cut.clone(), cut.clone(), client.clone(), client);
         std::thread::spawn(move || {
-            for inbound in listener.incoming().flatten() {
-                if c.load(Ordering::Relaxed) {
-                    drop(inbound);
-                    continue;
+            let mut buf = [0u8; 65536];
+            while let Ok((n, from)) = front.recv_from(&mut buf) {
+                if let Ok(mut c) = k1.lock() {
+                    *c = Some(from);
                 }
-                let Ok(outbound) = TcpStream::connect(("127.0.0.1", target)) else {
-                    continue;
-                };
-                for s in [&inbound, &outbound] {
-                    let _ = s.set_nodelay(true);
-                    if let (Ok(s), Ok(mut list)) = (s.try_clone(), k.lock()) {
-                        list.push(s);
-                    }
+                if !c1.load(Ordering::Relaxed) {
+                    let _ = back.send(&buf[..n]);
                 }
-                pump(&inbound, &outbound);
-                pump(&outbound, &inbound);
             }
         });
-        Cable { port, cut, conns }
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 65536];
+            while let Ok(n) = b2.recv(&mut buf) {
+                let to = k2.lock().ok().and_then(|c| *c);
+                if let Some(to) = to
+                    && !c2.load(Ordering::Relaxed)
+                {
+                    let _ = f2.send_to(&buf[..n], to);
+                }
+            }
+        });
+        Cable { port, cut }
     }
 
     fn cut(&self) {
         self.cut.store(true, Ordering::Relaxed);
-        if let Ok(mut list) = self.conns.lock() {
-            for s in list.drain(..) {
-                let _ = s.shutdown(std::net::Shutdown::Both);
-            }
-        }
     }
 
     fn restore(&self) {
         self.cut.store(false, Ordering::Relaxed);
     }
-}
-
-fn pump(from: &TcpStream, to: &TcpStream) {
-    let (Ok(mut from), Ok(mut to)) = (from.try_clone(), to.try_clone()) else {
-        return;
-    };
-    std::thread::spawn(move || {
-        let mut buf = [0u8; 16 * 1024];
-        loop {
-            match from.read(&mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => {
-                    if to.write_all(&buf[..n]).is_err() {
-                        break;
-                    }
-                }
-            }
-        }
-        let _ = to.shutdown(std::net::Shutdown::Both);
-    });
 }
 
 /// `coordinator_holds: N` from an agent's closing log line.
@@ -422,7 +406,7 @@ fn a_dropped_link_holds_the_robots_still_and_the_episode_resumes() {
         suite: "household",
         index: 0,
         // a loaded debug build loses realtime frames, and the cut holds
-        // the team still for 2.5 s: twice the horizon
+        // the team still for 4 s: twice the horizon
         extra_sim: ["--speedup", "4", "--horizon", "2400"]
             .map(String::from)
             .to_vec(),
@@ -437,8 +421,9 @@ fn a_dropped_link_holds_the_robots_still_and_the_episode_resumes() {
     );
     let run_a = RunId::in_domain(h.run.as_str(), Some("ha")).expect("valid");
     let before = status_at_tick(&run_a, 60, Duration::from_secs(60)).expect("tick 60");
+    // longer than the link's lease (3 s): zenoh must notice the silence
     cable.cut();
-    std::thread::sleep(Duration::from_millis(2500));
+    std::thread::sleep(Duration::from_millis(4000));
     let during = status_at_tick(&run_a, 0, Duration::from_secs(5)).expect("status while cut");
     cable.restore();
     let (_, outcome) = h.finish();

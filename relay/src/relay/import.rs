@@ -55,8 +55,12 @@ fn open_tx(bus: &Bus<ipc::Service>, topic: Topic) -> Result<Box<dyn Publish>, Bu
         bus: &Bus<ipc::Service>,
         topic: Topic,
     ) -> Result<Box<dyn Publish>, BusError> {
+        // Like an agent's own reports: never wait for a reader. A reader
+        // whose buffer is full (64 reports or actions unread: a dead or
+        // frozen process) misses samples as it would on one host, and a
+        // dead one cannot hold this thread (and every other route) forever.
         Ok(Box::new(TypedTx {
-            tx: bus.publisher::<T>(topic)?,
+            tx: bus.publisher_nonblocking::<T>(topic)?,
         }))
     }
     match topic {

@@ -22,7 +22,7 @@ pub use files::{
 };
 pub use ports::{Rx, Tx, WaitPoint, Waker};
 pub use run::{BUS_DOMAIN_ENV, RunId, bus_domain, run_config};
-pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, TOPOLOGY, Topic, Topology};
+pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, Span, TOPOLOGY, Topic, Topology};
 pub use signals::{
     PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
 };

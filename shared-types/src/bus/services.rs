@@ -43,12 +43,15 @@ pub struct Topology {
 
 /// The topology every run of this build declares.
 ///
-/// **No relays yet** (`relays: 0`): a relay slot is a spare writer on every
-/// service, and until relays authenticate (issue 16) any stray local process
-/// could take it and, say, publish a `MotorCommand` within the speed limit
-/// that the HAL would apply. With no relay every service admits exactly its
-/// declared owner(s); [`Role::Relay`] stays in the table so that turning
-/// relays on is this one number.
+/// **No spare relay slots** (`relays: 0`): a spare slot would be a second
+/// writer on every service that any stray local process could take (and,
+/// say, publish a `MotorCommand` within the speed limit that the HAL would
+/// apply). A relay (`elhplan-zenoh`) instead *stands in* for a remote owner:
+/// on the planner host it takes the one writer slot of each robot's
+/// `report` (the agents are elsewhere), of `brief` and `status`; on a robot
+/// host the one slot of `action`. Where the owner runs locally the relay
+/// is refused like any squatter, and only [`Span::Carried`] services are
+/// relayed at all, so every service still admits exactly one writer.
 pub const TOPOLOGY: Topology = Topology {
     observers: 2,
     relays: 0,
@@ -118,6 +121,31 @@ pub enum Pattern {
     Event,
 }
 
+/// What happens to a service when a run spans hosts (robots on board, the
+/// planner on a server, joined by a relay per host: `elhplan-zenoh`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Span {
+    /// Stays on its host: the HAL services, whose control loop must never
+    /// wait on a network.
+    Local,
+    /// Carried by the relays, one way per relay, as postcard.
+    Carried,
+    /// A wake-up the importing relay raises on its own host after each
+    /// carried sample (never carried itself).
+    Raised,
+}
+
+impl Span {
+    /// The span as the wire docs name it.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Span::Local => "stays on its host",
+            Span::Carried => "carried",
+            Span::Raised => "raised by the relay",
+        }
+    }
+}
+
 /// One row of the service table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ServiceDef {
@@ -131,6 +159,8 @@ pub struct ServiceDef {
     pub writers: &'static [Role],
     /// Who reads (subscribers / listeners).
     pub readers: &'static [Role],
+    /// Whether it crosses hosts (see [`Span`]).
+    pub span: Span,
     /// What the service is for, in one line (rendered into the wire docs).
     pub doc: &'static str,
 }
@@ -204,6 +234,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Hal, Relay],
         readers: &[Agent, Coordinator, Launcher, Observer, Relay],
+        span: Span::Carried,
         doc: "the task as everyone may know it (map, goal, horizon, clock); latched",
     },
     ServiceDef {
@@ -219,6 +250,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Hal, Relay],
         readers: &[Agent, Coordinator, Launcher, Observer, Relay],
+        span: Span::Carried,
         doc: "ground-truth progress after each tick; metrics only, never planning",
     },
     ServiceDef {
@@ -230,6 +262,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Hal, Relay],
         readers: &[Agent, Observer, Relay],
+        span: Span::Local,
         doc: "what one robot senses this tick, and the result of its last skill request",
     },
     ServiceDef {
@@ -241,6 +274,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Agent, Relay],
         readers: &[Hal, Observer, Relay],
+        span: Span::Local,
         doc: "base motion and skill request of one robot for one tick",
     },
     ServiceDef {
@@ -252,6 +286,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Agent, Relay],
         readers: &[Coordinator, Observer, Relay],
+        span: Span::Carried,
         doc: "action status, pose, holdings and new sightings of one robot",
     },
     ServiceDef {
@@ -263,6 +298,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Coordinator, Relay],
         readers: &[Agent, Observer, Relay],
+        span: Span::Carried,
         doc: "the validated high-level action one robot executes next",
     },
     ServiceDef {
@@ -271,6 +307,7 @@ pub const SERVICES: &[ServiceDef] = &[
         pattern: Pattern::Event,
         writers: &[Agent, Relay],
         readers: &[Hal],
+        span: Span::Local,
         doc: "wakes the HAL provider: a motor command arrived (lockstep; a bridge relays it at once)",
     },
     ServiceDef {
@@ -279,6 +316,7 @@ pub const SERVICES: &[ServiceDef] = &[
         pattern: Pattern::Event,
         writers: &[Hal, Coordinator, Relay],
         readers: &[Agent],
+        span: Span::Raised,
         doc: "wakes one robot's agent: a frame or an action arrived",
     },
     ServiceDef {
@@ -287,6 +325,7 @@ pub const SERVICES: &[ServiceDef] = &[
         pattern: Pattern::Event,
         writers: &[Hal, Agent, Relay],
         readers: &[Coordinator],
+        span: Span::Raised,
         doc: "wakes the coordinator: a report or a status arrived",
     },
     ServiceDef {
@@ -302,6 +341,7 @@ pub const SERVICES: &[ServiceDef] = &[
         },
         writers: &[Operator, Relay],
         readers: &[Hal, Coordinator, Launcher, Observer, Relay],
+        span: Span::Carried,
         doc: "operator stop: all robots come to rest and nothing is dispatched while engaged; latched",
     },
 ];
