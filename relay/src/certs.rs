@@ -46,11 +46,19 @@ pub fn make(dir: &Path, names: &[&str], hosts: &[&str]) -> Result<Vec<TlsFiles>,
             reason: e.to_string(),
         };
         std::fs::create_dir_all(dir).map_err(err)?;
-        std::fs::write(&path, text).map_err(err)?;
-        if name.ends_with(".key") {
-            use std::os::unix::fs::PermissionsExt;
-            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).map_err(err)?;
-        }
+        // a key is owner-only from its first byte (created 0600, not
+        // chmodded after it was written)
+        use std::io::Write;
+        use std::os::unix::fs::OpenOptionsExt;
+        let mode = if name.ends_with(".key") { 0o600 } else { 0o644 };
+        let _ = std::fs::remove_file(&path);
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(mode)
+            .open(&path)
+            .map_err(err)?;
+        f.write_all(text.as_bytes()).map_err(err)?;
         Ok(path)
     };
     let ca_key = KeyPair::generate()?;

@@ -5,7 +5,7 @@
 //! Built as zenoh's own JSON5 configuration, so what the relay asks for can
 //! be read (and logged) in zenoh's terms.
 
-use crate::routes::{Direction, Route, key, run_keys};
+use crate::routes::{Direction, Route, key};
 use serde_json::{Value, json};
 use shared_types::bus::RunId;
 use std::path::PathBuf;
@@ -34,8 +34,8 @@ pub struct LinkConfig {
     /// and again after the link drops).
     pub connect: Vec<String>,
     /// TLS with client certificates; `None` only on an explicit insecure
-    /// plain-TCP link (then anyone who reaches the port may publish within
-    /// the run's routes).
+    /// plain-TCP link (then anyone who reaches the port may publish and
+    /// read the run's routes).
     pub tls: Option<TlsFiles>,
     /// Common names of the far hosts' certificates that may exchange the
     /// run's keys with this relay; every other peer is denied everything.
@@ -162,8 +162,9 @@ impl LinkConfig {
 
 /// Access control: deny by default; the far relay (by certificate name on
 /// TLS) may publish only what this relay imports, receive only what it
-/// exports, and query only latched exports. Declarations are allowed on the
-/// run's keys alone, so nothing outside `elhplan/<run>/**` flows either way.
+/// exports, and query only latched exports. Declarations are allowed on
+/// this relay's route keys alone, so nothing else of `elhplan/<run>/**`, or
+/// outside it, flows either way.
 fn acl(run: &RunId, routes: &[Route], peers: Option<&[String]>) -> Value {
     let keys = |dir: Direction, latched_only: bool| -> Vec<String> {
         routes
@@ -172,11 +173,13 @@ fn acl(run: &RunId, routes: &[Route], peers: Option<&[String]>) -> Value {
             .map(|r| key(run, r.topic))
             .collect()
     };
+    // declarations on this relay's own routes alone (both ways: the far
+    // relay subscribes to what this one exports, and the other way round)
     let mut rules = vec![json!({
         "id": "declare",
         "messages": ["declare_subscriber", "declare_queryable"],
         "flows": ["ingress", "egress"],
-        "key_exprs": [run_keys(run)],
+        "key_exprs": routes.iter().map(|r| key(run, r.topic)).collect::<Vec<_>>(),
         "permission": "allow",
     })];
     let mut push = |id: &str, messages: &[&str], flow: &str, k: Vec<String>| {

@@ -51,7 +51,7 @@ struct Args {
     #[arg(long)]
     peer_name: Vec<String>,
     /// Run over plain TCP without TLS: anyone who reaches the port may
-    /// publish within the run's routes. For a trusted lab network only.
+    /// publish and read the run's routes. For a trusted lab network only.
     #[arg(long, conflicts_with = "tls_ca")]
     insecure_tcp: bool,
     /// Print the counts every this many seconds (0: only at the end).

@@ -49,8 +49,13 @@ fn zerr(e: impl std::fmt::Display) -> RelayError {
 /// What a relay has done, for its exit line and the tests.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Stats {
-    /// Samples read on the local bus and put to zenoh.
+    /// Samples read on the local bus and put to zenoh while the far relay
+    /// heard this host.
     pub exported: u64,
+    /// Samples read on the local bus while the far relay did not hear this
+    /// host (before the link came up, or while it was down): zenoh drops
+    /// them; the far side catches up by resync and latched queries.
+    pub unheard: u64,
     /// Samples taken from zenoh and published on the local bus.
     pub imported: u64,
     /// Samples from zenoh refused: a key this relay does not import, or a
@@ -61,7 +66,9 @@ pub struct Stats {
     /// Queries for a latched sample this relay answered.
     pub answered: u64,
     /// Times the link came up: every export found the far relay's
-    /// subscriber (1 on a clean run; one more after each restored drop).
+    /// subscriber for its key (1 on a clean run; one more after each
+    /// restored drop). A far relay that does not take one of this relay's
+    /// routes (other `--robots`, or its access control) never links.
     pub linked: u64,
     /// Times the link went down after being up.
     pub unlinked: u64,
@@ -70,6 +77,7 @@ pub struct Stats {
 #[derive(Default)]
 struct Counters {
     exported: AtomicU64,
+    unheard: AtomicU64,
     imported: AtomicU64,
     refused: AtomicU64,
     failed: AtomicU64,
@@ -85,6 +93,7 @@ impl Counters {
         let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
         Stats {
             exported: l(&self.exported),
+            unheard: l(&self.unheard),
             imported: l(&self.imported),
             refused: l(&self.refused),
             failed: l(&self.failed),
@@ -208,7 +217,11 @@ impl Relay {
                     stop.store(true, Ordering::Relaxed);
                     return Err(e);
                 }
-                Err(_) => return Err(RelayError::Thread(name)),
+                Err(_) => {
+                    // the other thread (if started) must not keep the slots
+                    stop.store(true, Ordering::Relaxed);
+                    return Err(RelayError::Thread(name));
+                }
             }
         }
         Ok(Relay {

@@ -116,11 +116,6 @@ pub fn key(run: &RunId, topic: Topic) -> String {
     topic.service_name(run)
 }
 
-/// Every key of a run, for access control: `elhplan/<run>/**`.
-pub fn run_keys(run: &RunId) -> String {
-    format!("elhplan/{}/**", run.as_str())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,6 +202,5 @@ mod tests {
             key(&run, Topic::Report(RobotId(1))),
             "elhplan/k1/robot1/report"
         );
-        assert_eq!(run_keys(&run), "elhplan/k1/**");
     }
 }

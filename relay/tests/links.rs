@@ -122,7 +122,6 @@ fn samples_cross_once_in_order_and_never_come_back() {
 
     const N: u64 = 300;
     let mut got = Vec::new();
-    let mut seen_a = 0;
     for i in 0..N {
         report_tx
             .publish(|m, seq| {
@@ -131,11 +130,17 @@ fn samples_cross_once_in_order_and_never_come_back() {
                 m.robot = 0;
             })
             .expect("publish");
-        // 1 kHz, ten times an agent's report rate: the relay's reader holds
-        // 64 reports, an agent never waits for it
+        // bursts of 25 at 1 kHz, then the far side catches up: the relay's
+        // reader and this test's each hold 64, and neither waits
         std::thread::sleep(Duration::from_millis(1));
-        let _ = reports_b.drain(|m| got.push((m.header.seq, m.header.tick)));
-        seen_a += seen_reports_a.drain(|_| {}).unwrap_or(0) as u64;
+        if i % 25 == 24 {
+            let want = i + 1;
+            until(Duration::from_secs(5), || {
+                let _ = reports_b.drain(|m| got.push((m.header.seq, m.header.tick)));
+                got.len() as u64 >= want
+            });
+        }
+        let _ = seen_reports_a.drain(|_| {});
     }
     assert!(
         until(Duration::from_secs(5), || {
@@ -175,10 +180,10 @@ fn samples_cross_once_in_order_and_never_come_back() {
         "agent woken"
     );
 
-    // nothing came back: each host's own observer saw its samples once
+    // nothing came back: no report arrived twice on the planner host, the
+    // planner host's own observer saw its actions once, and the relays'
+    // counts below show each route went one way
     std::thread::sleep(Duration::from_millis(300));
-    seen_a += seen_reports_a.drain(|_| {}).unwrap_or(0) as u64;
-    assert_eq!(seen_a, N, "the robot host saw a report come back");
     assert_eq!(seen_actions_b.drain(|_| {}).unwrap_or(0), 50);
     let _ = reports_b.drain(|_| got.push((0, 0)));
     assert_eq!(got.len() as u64, N, "no report arrived twice");

@@ -243,10 +243,12 @@ fn two_hosts(ep: &Episode, tag: &str, a_port: u16, b_connect: u16) -> TwoHosts {
         relay(&run, "planner", ep.robots, &certs, Ep::Connect(b_connect)),
         Some("hb"),
     );
+    // the run starts once each relay hears the other (what crosses before
+    // that is dropped by zenoh: a lost tick-0 report would change the run)
     for r in [&relay_a, &relay_b] {
         assert!(
-            r.wait_line("READY", Duration::from_secs(20)),
-            "relay: {}",
+            r.wait_line("LINKED", Duration::from_secs(20)),
+            "relay never linked: {}",
             r.stderr()
         );
     }
@@ -457,5 +459,80 @@ fn a_dropped_link_holds_the_robots_still_and_the_episode_resumes() {
         u64::from(during.satisfied) < total && satisfied > u64::from(during.satisfied),
         "no progress after the link came back: {}/{total} then {satisfied}/{total}",
         during.satisfied
+    );
+}
+
+#[test]
+fn an_operator_stop_engaged_while_the_link_is_down_arrives_when_it_returns() {
+    use iceoryx2::prelude::ipc;
+    use shared_types::{Header, OperatorStop};
+    let dir = scratch("twoh-estop");
+    let run = RunId::fresh("twohestop");
+    let _files = Domains(run.clone());
+    let certs = make_certs(&dir);
+    let port = free_port();
+    let cable = Cable::to(port);
+    let relay_a = Logged::start(
+        &dir,
+        "relay-a",
+        relay(&run, "robots", 1, &certs, Ep::Listen(port)),
+        Some("ha"),
+    );
+    let relay_b = Logged::start(
+        &dir,
+        "relay-b",
+        relay(&run, "planner", 1, &certs, Ep::Connect(cable.port)),
+        Some("hb"),
+    );
+    assert!(
+        relay_b.wait_line("LINKED", Duration::from_secs(20)),
+        "{}",
+        relay_b.stderr()
+    );
+    let ha = RunId::in_domain(run.as_str(), Some("ha")).expect("valid");
+    let hb = RunId::in_domain(run.as_str(), Some("hb")).expect("valid");
+    let bus_a = bus::Bus::<ipc::Service>::join(&ha, "test-hal").expect("bus a");
+    let bus_b = bus::Bus::<ipc::Service>::join(&hb, "test-operator").expect("bus b");
+    let estop_a = bus_a
+        .subscriber::<OperatorStop>(bus::Topic::Estop)
+        .expect("HAL's estop reader");
+    let mut estop_b = bus_b
+        .publisher::<OperatorStop>(bus::Topic::Estop)
+        .expect("operator");
+    let send = |tx: &mut bus::Tx<ipc::Service, OperatorStop>, engaged: bool| {
+        tx.publish(|m, seq| *m = OperatorStop::new(Header::new(1, seq, 0), engaged, "test"))
+            .expect("publish");
+    };
+    let engaged_seen = |rx: &bus::Rx<ipc::Service, OperatorStop>, want: u8, timeout: Duration| {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            let mut last = None;
+            let _ = rx.drain(|m| last = Some(m.engaged));
+            if last == Some(want) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    };
+    send(&mut estop_b, false);
+    assert!(
+        engaged_seen(&estop_a, 0, Duration::from_secs(5)),
+        "the release never crossed"
+    );
+    cable.cut();
+    assert!(
+        relay_b.wait_line("UNLINKED", Duration::from_secs(10)),
+        "the cut went unnoticed: {}",
+        relay_b.stderr()
+    );
+    // engaged once, while nobody on the robot host can hear it
+    send(&mut estop_b, true);
+    std::thread::sleep(Duration::from_millis(300));
+    cable.restore();
+    assert!(
+        engaged_seen(&estop_a, 1, Duration::from_secs(10)),
+        "the stop engaged during the outage never reached the robot host: {}",
+        relay_a.stderr()
     );
 }

@@ -5,7 +5,7 @@
 //! * `iceoryx2`: robots and coordinator on one bus (one host), with the
 //!   wake-ups a real agent and coordinator use;
 //! * `zenoh`: robots on bus domain A, the coordinator on bus domain B, two
-//!   `elhplan-zenoh` processes between them over loopback TLS (or TCP with
+//!   `elhplan-zenoh` processes between them over loopback QUIC with TLS (or TCP with
 //!   `--insecure-tcp`), as two hosts would run them.
 //!
 //! Both sides share this machine's monotonic clock, so each hop is timed
@@ -209,7 +209,7 @@ fn start_relays(id: &str, args: &Args, dir: &std::path::Path) -> Result<Relays> 
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
-    let proto = if args.insecure_tcp { "tcp" } else { "tls" };
+    let proto = if args.insecure_tcp { "tcp" } else { "quic" };
     let ep = format!("{proto}/127.0.0.1:{port}");
     let mut children = Relays(Vec::new());
     for (side, domain, me, peer, flag) in [
@@ -249,8 +249,12 @@ fn start_relays(id: &str, args: &Args, dir: &std::path::Path) -> Result<Relays> 
             }
         }
     });
-    rx.recv_timeout(Duration::from_secs(20))
-        .context("the relays did not link within 20 s")?;
+    rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
+        format!(
+            "the relays did not link within 20 s (see {}/relay-*.log)",
+            dir.display()
+        )
+    })?;
     Ok(children)
 }
 
@@ -286,7 +290,7 @@ fn main() -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(&dir);
 
-    let link = if args.insecure_tcp { "tcp" } else { "tls" };
+    let link = if args.insecure_tcp { "tcp" } else { "quic+tls" };
     println!(
         "{} robots x {} reports at {} Hz each, zenoh over loopback {link}",
         args.robots, args.reports, args.rate_hz

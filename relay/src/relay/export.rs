@@ -187,8 +187,10 @@ impl Exporter {
                         s.clear();
                         s.extend_from_slice(bytes);
                     }
+                    let heard = counters.up.load(Ordering::Relaxed);
                     match publisher.put(bytes).wait() {
-                        Ok(()) => bump(&counters.exported),
+                        Ok(()) if heard => bump(&counters.exported),
+                        Ok(()) => bump(&counters.unheard),
                         Err(e) => {
                             tracing::warn!("zenoh put failed: {e}");
                             bump(&counters.failed);

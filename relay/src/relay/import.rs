@@ -89,9 +89,11 @@ pub(super) struct Importer {
     imports: Vec<Import>,
     by_key: HashMap<String, usize>,
     wakers: Vec<Waker<ipc::Service>>,
-    subscriber:
-        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    samples: std::sync::mpsc::Receiver<(usize, zenoh::sample::Sample)>,
     pending: Vec<(usize, Replies)>,
+    /// The link-up count last seen (see [`super::Stats::linked`]).
+    linked_seen: u64,
 }
 
 impl Importer {
@@ -125,12 +127,25 @@ impl Importer {
                 asked: route.latched().then_some(None),
             });
         }
-        let subscriber = session
-            .declare_subscriber(crate::routes::run_keys(run))
-            .allowed_origin(Locality::Remote)
-            .with(zenoh::handlers::FifoChannel::new(4096))
-            .wait()
-            .map_err(zerr)?;
+        // One subscriber per import key (so the far relay's exports match
+        // exactly what this relay takes, and a route the far side does not
+        // carry leaves the link unlinked), all feeding one channel.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, zenoh::sample::Sample)>(4096);
+        let mut subscribers = Vec::new();
+        for (i, imp) in imports.iter().enumerate() {
+            let tx = tx.clone();
+            let sub = session
+                .declare_subscriber(key(run, imp.route.topic))
+                .allowed_origin(Locality::Remote)
+                // a full channel holds zenoh's receive task: backpressure,
+                // not loss (the far relay's put blocks)
+                .callback(move |sample| {
+                    let _ = tx.send((i, sample));
+                })
+                .wait()
+                .map_err(zerr)?;
+            subscribers.push(sub);
+        }
         Ok(Importer {
             _bus: bus,
             run: run.clone(),
@@ -138,14 +153,30 @@ impl Importer {
             imports,
             by_key,
             wakers,
-            subscriber,
+            _subscribers: subscribers,
+            samples: rx,
             pending: Vec::new(),
+            linked_seen: 0,
         })
     }
 
     pub(super) fn run(&mut self, stop: &AtomicBool, counters: &Counters) {
         let mut served = Instant::now();
         while !stop.load(Ordering::Relaxed) {
+            // After the link came back, ask again for every latched sample:
+            // one published during the outage (an operator stop engaged,
+            // a brief) would otherwise never arrive.
+            let linked = counters.linked.load(Ordering::Relaxed);
+            if linked != self.linked_seen {
+                // (the first link needs nothing: unanswered asks still run)
+                let relink = self.linked_seen > 0;
+                self.linked_seen = linked;
+                if relink {
+                    for imp in self.imports.iter_mut().filter(|i| i.route.latched()) {
+                        imp.asked = Some(None);
+                    }
+                }
+            }
             self.ask_latched();
             // a local reader that joins after the one sample still gets it
             if served.elapsed() >= SERVE_EVERY {
@@ -158,41 +189,29 @@ impl Importer {
                     imp.tx.serve_late_joiners();
                 }
             }
-            let wait = if self.pending.is_empty() {
-                TURN
-            } else {
-                Duration::from_millis(1)
-            };
-            match self.subscriber.recv_timeout(wait) {
-                Ok(Some(sample)) => {
-                    let i = self.by_key.get(sample.key_expr().as_str()).copied();
-                    self.take(
-                        i,
-                        sample.key_expr().as_str(),
-                        &sample.payload().to_bytes(),
-                        false,
-                        counters,
-                    );
+            match self.samples.recv_timeout(TURN) {
+                Ok((i, sample)) => {
+                    self.take_sample(i, &sample, counters);
                     // everything already queued, before waiting again
-                    while let Ok(Some(s)) = self.subscriber.try_recv() {
-                        let i = self.by_key.get(s.key_expr().as_str()).copied();
-                        self.take(
-                            i,
-                            s.key_expr().as_str(),
-                            &s.payload().to_bytes(),
-                            false,
-                            counters,
-                        );
+                    while let Ok((i, s)) = self.samples.try_recv() {
+                        self.take_sample(i, &s, counters);
                     }
                 }
-                Ok(None) => {}
-                Err(e) => {
-                    tracing::warn!("zenoh subscriber closed: {e}");
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    tracing::warn!("zenoh subscribers closed");
                     return;
                 }
             }
             self.take_replies(counters);
         }
+    }
+
+    fn take_sample(&mut self, i: usize, sample: &zenoh::sample::Sample, counters: &Counters) {
+        // the subscriber's key is exact; a sample on another key is not ours
+        let k = sample.key_expr().as_str();
+        let i = (self.by_key.get(k) == Some(&i)).then_some(i);
+        self.take(i, k, &sample.payload().to_bytes(), false, counters);
     }
 
     /// Asks the far relay for each latched sample not yet had.

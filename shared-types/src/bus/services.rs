@@ -482,7 +482,7 @@ mod tests {
 
     #[test]
     fn every_sample_service_but_the_estop_has_exactly_its_owner_as_writer() {
-        // no spare (relay) writer slot until relays authenticate
+        // no spare relay writer slot: a relay stands in for a remote owner
         assert_eq!(TOPOLOGY.relays, 0);
         for def in SERVICES {
             if matches!(def.pattern, Pattern::PubSub { .. }) && def.name != "estop" {
