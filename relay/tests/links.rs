@@ -319,3 +319,73 @@ fn a_peer_with_another_certificate_name_cannot_command_or_listen() {
 fn a_linked_to_intruder(s: &elhplan_zenoh::Stats) -> bool {
     s.linked > 0
 }
+
+#[test]
+fn the_planner_host_takes_no_report_or_brief_from_another_certificate_name() {
+    let h = Hosts::new("relayacl2");
+    // the planner host listening this time, so the intruder can reach it
+    let b = Relay::start(RelaySpec {
+        run: h.run("hb"),
+        side: Side::Planner,
+        robots: vec![RobotId(0)],
+        link: LinkConfig {
+            listen: vec![format!("quic/127.0.0.1:{}", h.port)],
+            connect: vec![],
+            tls: Some(h.files[1].clone()),
+            peers: vec!["robots".into()],
+        },
+    })
+    .expect("relay starts");
+    let bus_b = Bus::<ipc::Service>::join(&h.run("hb"), "test-b").expect("bus b");
+    let reports_b = bus_b
+        .subscriber::<AgentReport>(Topic::Report(RobotId(0)))
+        .expect("coordinator rx");
+    let brief_b = bus_b
+        .subscriber::<TaskBrief>(Topic::Brief)
+        .expect("brief rx");
+    let s = intruder_session(&h, &h.files[2]);
+    assert!(
+        until(Duration::from_secs(5), || s
+            .info()
+            .peers_zid()
+            .wait()
+            .count()
+            > 0),
+        "the intruder did not even connect"
+    );
+    let report = AgentReport {
+        robot: 0,
+        ..Default::default()
+    };
+    let brief = TaskBrief {
+        robots: 1,
+        ..Default::default()
+    };
+    let (rk, bk) = (
+        format!("elhplan/{}/robot0/report", h.id.as_str()),
+        format!("elhplan/{}/brief", h.id.as_str()),
+    );
+    let (rb, bb) = (
+        postcard::to_allocvec(&report).expect("encode"),
+        postcard::to_allocvec(&brief).expect("encode"),
+    );
+    for _ in 0..20 {
+        s.put(&rk, rb.clone()).wait().expect("put");
+        s.put(&bk, bb.clone()).wait().expect("put");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        reports_b.drain(|_| {}).unwrap_or(0),
+        0,
+        "a forged report reached the planner"
+    );
+    assert_eq!(
+        brief_b.drain(|_| {}).unwrap_or(0),
+        0,
+        "a forged brief reached the planner"
+    );
+    let sb = b.stop();
+    assert_eq!(sb.imported, 0, "{sb:?}");
+    let _ = s.close().wait();
+}
