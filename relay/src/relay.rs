@@ -15,10 +15,13 @@ mod import;
 use crate::link::{LinkConfig, LinkConfigError};
 use crate::routes::{Direction, Route, Side, routes};
 use export::Exporter;
+use iceoryx2::prelude::ZeroCopySend;
 use import::Importer;
 use serde::Serialize;
-use shared_types::bus::{BusError, RunId};
+use serde::de::DeserializeOwned;
+use shared_types::bus::{BusError, RunId, Topic};
 use shared_types::ids::RobotId;
+use shared_types::{ActionCommand, AgentReport, EpisodeStatus, OperatorStop, TaskBrief};
 use std::fmt::Debug;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -40,6 +43,39 @@ pub enum RelayError {
     /// A relay thread could not start or panicked.
     #[error("relay thread `{0}` failed")]
     Thread(&'static str),
+    /// A route names a service that never crosses hosts (the service
+    /// table's `Span`).
+    #[error("service {0:?} is never carried across hosts")]
+    NotCarried(Topic),
+}
+
+/// What a route's local reader and writer need of its message type.
+pub(super) trait Carried:
+    Debug + ZeroCopySend + Serialize + DeserializeOwned + Default + 'static
+{
+}
+
+impl<T: Debug + ZeroCopySend + Serialize + DeserializeOwned + Default + 'static> Carried for T {}
+
+/// Something built for a route's message type (its reader or its writer).
+pub(super) trait ForMessage {
+    /// What is built.
+    type Out;
+    /// Builds it for message type `T`.
+    fn make<T: Carried>(self) -> Self::Out;
+}
+
+/// The one place that maps a carried service to its message type, for
+/// the exporter's readers and the importer's writers alike.
+pub(super) fn for_message<F: ForMessage>(topic: Topic, f: F) -> Result<F::Out, RelayError> {
+    Ok(match topic {
+        Topic::Brief => f.make::<TaskBrief>(),
+        Topic::Status => f.make::<EpisodeStatus>(),
+        Topic::Report(_) => f.make::<AgentReport>(),
+        Topic::Action(_) => f.make::<ActionCommand>(),
+        Topic::Estop => f.make::<OperatorStop>(),
+        _ => return Err(RelayError::NotCarried(topic)),
+    })
 }
 
 fn zerr(e: impl std::fmt::Display) -> RelayError {
@@ -121,12 +157,30 @@ pub struct RelaySpec {
     pub link: LinkConfig,
 }
 
+/// One of a relay's two threads: the exporter or the importer.
+trait Half {
+    /// Moves samples until `stop` is set.
+    fn run(&mut self, stop: &AtomicBool, counters: &Counters);
+}
+
+impl Half for Exporter {
+    fn run(&mut self, stop: &AtomicBool, counters: &Counters) {
+        Exporter::run(self, stop, counters);
+    }
+}
+
+impl Half for Importer {
+    fn run(&mut self, stop: &AtomicBool, counters: &Counters) {
+        Importer::run(self, stop, counters);
+    }
+}
+
 /// A running relay; stops (and closes its zenoh session) when dropped.
 pub struct Relay {
     session: zenoh::Session,
     stop: Arc<AtomicBool>,
     counters: Arc<Counters>,
-    threads: Vec<std::thread::JoinHandle<Result<(), RelayError>>>,
+    threads: Vec<std::thread::JoinHandle<()>>,
 }
 
 impl Debug for Relay {
@@ -177,51 +231,29 @@ impl Relay {
             let handle = std::thread::Builder::new()
                 .name(name.into())
                 .spawn(move || {
-                    let ready = |r: Result<(), RelayError>| {
-                        let failed = r.is_err();
-                        let _ = ready_tx.send(r);
-                        failed
+                    let opened: Result<Box<dyn Half>, RelayError> = match direction {
+                        Direction::Import => Importer::open(&run, &session, mine)
+                            .map(|h| Box::new(h) as Box<dyn Half>),
+                        Direction::Export => Exporter::open(&run, side, &session, mine, &counters)
+                            .map(|h| Box::new(h) as Box<dyn Half>),
                     };
-                    match direction {
-                        Direction::Import => match Importer::open(&run, &session, mine) {
-                            Ok(mut imp) => {
-                                ready(Ok(()));
-                                imp.run(&flag, &counters);
-                                Ok(())
-                            }
-                            Err(e) => {
-                                ready(Err(e));
-                                Err(RelayError::Thread(name))
-                            }
-                        },
-                        Direction::Export => {
-                            match Exporter::open(&run, side, &session, mine, &counters) {
-                                Ok(mut exp) => {
-                                    ready(Ok(()));
-                                    exp.run(&flag, &counters);
-                                    Ok(())
-                                }
-                                Err(e) => {
-                                    ready(Err(e));
-                                    Err(RelayError::Thread(name))
-                                }
-                            }
+                    match opened {
+                        Ok(mut half) => {
+                            let _ = ready_tx.send(Ok(()));
+                            half.run(&flag, &counters);
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
                         }
                     }
                 })
                 .map_err(|_| RelayError::Thread(name))?;
             threads.push(handle);
-            match ready_rx.recv() {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => {
-                    stop.store(true, Ordering::Relaxed);
-                    return Err(e);
-                }
-                Err(_) => {
-                    // the other thread (if started) must not keep the slots
-                    stop.store(true, Ordering::Relaxed);
-                    return Err(RelayError::Thread(name));
-                }
+            let ready = ready_rx.recv().unwrap_or(Err(RelayError::Thread(name)));
+            if let Err(e) = ready {
+                // the other thread (if started) must not keep the slots
+                stop.store(true, Ordering::Relaxed);
+                return Err(e);
             }
         }
         Ok(Relay {

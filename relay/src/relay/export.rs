@@ -1,11 +1,10 @@
 //! Local bus to zenoh: wait on the wake-ups, drain in place, put as postcard.
 
-use super::{Counters, LINK_CHECK, RelayError, TURN, bump, zerr};
+use super::{Carried, Counters, ForMessage, LINK_CHECK, RelayError, TURN, bump, for_message, zerr};
 use crate::routes::{Route, Side, key};
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 use serde::Serialize;
 use shared_types::bus::{Bus, BusError, RunId, Rx, Topic, WaitPoint};
-use shared_types::{ActionCommand, AgentReport, EpisodeStatus, OperatorStop, TaskBrief};
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -41,22 +40,16 @@ impl<T: Debug + ZeroCopySend + Serialize + 'static> Drain for TypedRx<T> {
     }
 }
 
-fn open_rx(bus: &Bus<ipc::Service>, topic: Topic) -> Result<Box<dyn Drain>, BusError> {
-    fn typed<T: Debug + ZeroCopySend + Serialize + Default + 'static>(
-        bus: &Bus<ipc::Service>,
-        topic: Topic,
-    ) -> Result<Box<dyn Drain>, BusError> {
+/// Opens a route's local reader for its message type.
+struct OpenRx<'a>(&'a Bus<ipc::Service>, Topic);
+
+impl ForMessage for OpenRx<'_> {
+    type Out = Result<Box<dyn Drain>, BusError>;
+    fn make<T: Carried>(self) -> Self::Out {
         Ok(Box::new(TypedRx {
-            rx: bus.subscriber::<T>(topic)?,
+            rx: self.0.subscriber::<T>(self.1)?,
             buf: Vec::with_capacity(shared_types::MAX_MESSAGE_BYTES),
         }))
-    }
-    match topic {
-        Topic::Brief => typed::<TaskBrief>(bus, topic),
-        Topic::Status => typed::<EpisodeStatus>(bus, topic),
-        Topic::Report(_) => typed::<AgentReport>(bus, topic),
-        Topic::Action(_) => typed::<ActionCommand>(bus, topic),
-        _ => typed::<OperatorStop>(bus, topic),
     }
 }
 
@@ -131,7 +124,7 @@ impl Exporter {
             }
             exports.push(Export {
                 route,
-                rx: open_rx(&bus, route.topic)?,
+                rx: for_message(route.topic, OpenRx(&bus, route.topic))??,
                 publisher,
                 latest,
             });

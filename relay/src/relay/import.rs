@@ -1,6 +1,6 @@
 //! Zenoh to the local bus: decode, publish in the far owner's slot, wake.
 
-use super::{ASK_EVERY, Counters, RelayError, TURN, bump, zerr};
+use super::{ASK_EVERY, Carried, Counters, ForMessage, RelayError, TURN, bump, for_message, zerr};
 use crate::routes::{Route, key};
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 use serde::de::DeserializeOwned;
@@ -9,7 +9,6 @@ use serde::de::DeserializeOwned;
 /// readers (what a repeating writer, the sim, does by sending again).
 const SERVE_EVERY: Duration = Duration::from_millis(20);
 use shared_types::bus::{Bus, BusError, RunId, Topic, Tx, Waker};
-use shared_types::{ActionCommand, AgentReport, EpisodeStatus, OperatorStop, TaskBrief};
 use std::collections::HashMap;
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -50,25 +49,19 @@ impl<T: Debug + ZeroCopySend + DeserializeOwned + Default + 'static> Publish for
     }
 }
 
-fn open_tx(bus: &Bus<ipc::Service>, topic: Topic) -> Result<Box<dyn Publish>, BusError> {
-    fn typed<T: Debug + ZeroCopySend + DeserializeOwned + Default + 'static>(
-        bus: &Bus<ipc::Service>,
-        topic: Topic,
-    ) -> Result<Box<dyn Publish>, BusError> {
+/// Opens a route's local writer for its message type.
+struct OpenTx<'a>(&'a Bus<ipc::Service>, Topic);
+
+impl ForMessage for OpenTx<'_> {
+    type Out = Result<Box<dyn Publish>, BusError>;
+    fn make<T: Carried>(self) -> Self::Out {
         // Like an agent's own reports: never wait for a reader. A reader
         // whose buffer is full (64 reports or actions unread: a dead or
         // frozen process) misses samples as it would on one host, and a
         // dead one cannot hold this thread (and every other route) forever.
         Ok(Box::new(TypedTx {
-            tx: bus.publisher_nonblocking::<T>(topic)?,
+            tx: self.0.publisher_nonblocking::<T>(self.1)?,
         }))
-    }
-    match topic {
-        Topic::Brief => typed::<TaskBrief>(bus, topic),
-        Topic::Status => typed::<EpisodeStatus>(bus, topic),
-        Topic::Report(_) => typed::<AgentReport>(bus, topic),
-        Topic::Action(_) => typed::<ActionCommand>(bus, topic),
-        _ => typed::<OperatorStop>(bus, topic),
     }
 }
 
@@ -122,7 +115,7 @@ impl Importer {
             by_key.insert(key(run, route.topic), imports.len());
             imports.push(Import {
                 route,
-                tx: open_tx(&bus, route.topic)?,
+                tx: for_message(route.topic, OpenTx(&bus, route.topic))??,
                 wake,
                 asked: route.latched().then_some(None),
             });
