@@ -78,7 +78,7 @@ fn main() -> anyhow::Result<()> {
         period_max_us = period.max_us,
         overruns = period.overruns,
         iterations = period.count,
-        cpu_s = cpu_seconds().unwrap_or(f64::NAN),
+        cpu_s = shared_types::rt::cpu_seconds(None).unwrap_or(f64::NAN),
         "loop timing"
     );
     tracing::info!(
@@ -97,17 +97,4 @@ fn main() -> anyhow::Result<()> {
         std::fs::write(path, c.to_json()).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
-}
-
-/// CPU time (user + system) this process used, from `/proc/self/stat`
-/// (clock ticks of 1/100 s, the Linux default `CLK_TCK`).
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // fields after the parenthesised command name; utime and stime are the
-    // 14th and 15th fields of the whole line
-    let rest = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: f64 = fields.get(11)?.parse().ok()?;
-    let stime: f64 = fields.get(12)?.parse().ok()?;
-    Some((utime + stime) / 100.0)
 }

@@ -120,21 +120,6 @@ pub fn key(run: &RunId, topic: Topic) -> String {
 mod tests {
     use super::*;
 
-    fn all_topics(r: RobotId) -> [Topic; 10] {
-        [
-            Topic::Brief,
-            Topic::Status,
-            Topic::Sensor(r),
-            Topic::Motor(r),
-            Topic::Report(r),
-            Topic::Action(r),
-            Topic::WakeSim,
-            Topic::WakeRobot(r),
-            Topic::WakeCoordinator,
-            Topic::Estop,
-        ]
-    }
-
     #[test]
     fn hal_services_never_cross() {
         let robots = [RobotId(0), RobotId(1)];
@@ -150,7 +135,7 @@ mod tests {
                 );
             }
         }
-        let carried = all_topics(RobotId(0))
+        let carried = Topic::every(RobotId(0))
             .into_iter()
             .filter(|t| crosses(*t))
             .count();

@@ -42,6 +42,24 @@ pub fn leave_realtime() -> io::Result<()> {
     Ok(())
 }
 
+/// CPU time (user + system) a process used, seconds, from
+/// `/proc/<pid>/stat` (`None`: this process), in clock ticks of 1/100 s
+/// (the Linux default `CLK_TCK`). For loop-timing logs and benches.
+pub fn cpu_seconds(pid: Option<u32>) -> Option<f64> {
+    let path = match pid {
+        Some(p) => format!("/proc/{p}/stat"),
+        None => "/proc/self/stat".to_string(),
+    };
+    let stat = std::fs::read_to_string(path).ok()?;
+    // fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields of the whole line
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
 /// A `pollfd` asking whether `fd` is readable (for [`poll_readable`]).
 pub fn readable(fd: RawFd) -> libc::pollfd {
     libc::pollfd {

@@ -173,14 +173,6 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-/// utime + stime of a process, seconds.
-fn cpu_s(pid: u32) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
-}
-
 struct Relays(Vec<Child>);
 
 impl Drop for Relays {
@@ -273,7 +265,10 @@ fn main() -> Result<()> {
     let dir: PathBuf = std::env::temp_dir().join(format!("elh-relay-bench-{}", id.as_str()));
     let relays = start_relays(id.as_str(), &args, &dir)?;
     let pids: Vec<u32> = relays.0.iter().map(Child::id).collect();
-    let cpu0: Vec<f64> = pids.iter().map(|p| cpu_s(*p).unwrap_or(0.0)).collect();
+    let cpu0: Vec<f64> = pids
+        .iter()
+        .map(|p| shared_types::rt::cpu_seconds(Some(*p)).unwrap_or(0.0))
+        .collect();
     let t0 = Instant::now();
     let ra = RunId::in_domain(id.as_str(), Some("ra"))?;
     let rb = RunId::in_domain(id.as_str(), Some("rb"))?;
@@ -282,7 +277,7 @@ fn main() -> Result<()> {
     let cpu: Vec<f64> = pids
         .iter()
         .zip(&cpu0)
-        .map(|(p, c0)| cpu_s(*p).unwrap_or(0.0) - c0)
+        .map(|(p, c0)| shared_types::rt::cpu_seconds(Some(*p)).unwrap_or(0.0) - c0)
         .collect();
     drop(relays);
     for r in [&ra, &rb] {

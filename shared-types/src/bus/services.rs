@@ -390,6 +390,23 @@ impl Topic {
         &SERVICES[index]
     }
 
+    /// Every topic of the table, in its order, for one robot (tests and
+    /// tools that must cover each service).
+    pub fn every(robot: RobotId) -> [Topic; 10] {
+        [
+            Topic::Brief,
+            Topic::Status,
+            Topic::Sensor(robot),
+            Topic::Motor(robot),
+            Topic::Report(robot),
+            Topic::Action(robot),
+            Topic::WakeSim,
+            Topic::WakeRobot(robot),
+            Topic::WakeCoordinator,
+            Topic::Estop,
+        ]
+    }
+
     /// The robot of a per-robot topic.
     pub fn robot(&self) -> Option<RobotId> {
         match self {
@@ -428,19 +445,7 @@ mod tests {
 
     #[test]
     fn every_topic_maps_to_its_own_row() {
-        let r = RobotId(3);
-        let topics = [
-            Topic::Brief,
-            Topic::Status,
-            Topic::Sensor(r),
-            Topic::Motor(r),
-            Topic::Report(r),
-            Topic::Action(r),
-            Topic::WakeSim,
-            Topic::WakeRobot(r),
-            Topic::WakeCoordinator,
-            Topic::Estop,
-        ];
+        let topics = Topic::every(RobotId(3));
         assert_eq!(topics.len(), SERVICES.len());
         for (i, t) in topics.iter().enumerate() {
             assert_eq!(t.def(), &SERVICES[i], "{t:?}");
