@@ -6,12 +6,13 @@
 //! episode resumes when it comes back.
 
 use elhplan_tests::{bin_path, scratch, sim_outcome, status_at_tick};
+use iceoryx2::prelude::ipc;
 use shared_types::bus::{self, RunId};
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// A child whose stdout and stderr go to `<dir>/<name>.out|.log`; killed
@@ -284,12 +285,16 @@ impl TwoHosts {
         for a in &mut self.agents {
             a.wait(Duration::from_secs(10));
         }
-        // each relay stops once its host's half of the run is gone
-        for r in [&mut self.relay_a, &mut self.relay_b] {
-            let s = r.wait(Duration::from_secs(10));
+        // each relay stops once its host's half of the run is gone (within
+        // a watch period and the grace; the margin is for a loaded CI host,
+        // a doubt about an unreadable node takes at most DOUBT_LIMIT more)
+        for (r, domain) in [(&mut self.relay_a, "ha"), (&mut self.relay_b, "hb")] {
+            let s = r.wait(bus::DOUBT_LIMIT + Duration::from_secs(20));
+            let nodes = RunId::in_domain(self.run.as_str(), Some(domain))
+                .map(|run| bus::live_nodes::<ipc::Service>(&bus::run_config(&run)));
             assert!(
                 s.is_some_and(|s| s.success()),
-                "relay: {s:?} {}",
+                "relay of host {domain}: {s:?}\nnodes the test sees there: {nodes:?}\n{}",
                 r.stderr()
             );
         }
@@ -337,48 +342,77 @@ fn a_lockstep_episode_over_two_hosts_equals_the_one_host_episode() {
 }
 
 /// A UDP forwarder between the relays (QUIC runs on UDP) that can drop
-/// every datagram both ways, as a pulled cable or a dead switch would.
+/// every datagram both ways, as a pulled cable or a dead switch would. Each
+/// client address gets its own socket towards the target (as a NAT would),
+/// and a refused datagram (the far relay not bound yet, or restarting) does
+/// not end the forwarding: the first CI run lost the way back that way.
 struct Cable {
     port: u16,
     cut: Arc<AtomicBool>,
 }
 
+/// Whether a UDP receive error is a passing one (an ICMP "port
+/// unreachable" reported on a connected socket, an interrupted call).
+fn passing(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), ConnectionRefused | ConnectionReset | Interrupted)
+}
+
 impl Cable {
     fn to(target: u16) -> Cable {
         let front = UdpSocket::bind("127.0.0.1:0").expect("bind");
-        let back = UdpSocket::bind("127.0.0.1:0").expect("bind");
-        back.connect(("127.0.0.1", target)).expect("connect");
         let port = front.local_addr().expect("addr").port();
         let cut = Arc::new(AtomicBool::new(false));
-        let client: Arc<Mutex<Option<std::net::SocketAddr>>> = Arc::default();
-        let (f2, b2) = (
-            front.try_clone().expect("clone"),
-            back.try_clone().expect("clone"),
-        );
-        let (c1, c2, k1, k2) = (cut.clone(), cut.clone(), client.clone(), client);
+        let c = cut.clone();
         std::thread::spawn(move || {
+            let mut backs = std::collections::HashMap::new();
             let mut buf = [0u8; 65536];
-            while let Ok((n, from)) = front.recv_from(&mut buf) {
-                if let Ok(mut c) = k1.lock() {
-                    *c = Some(from);
+            loop {
+                let (n, from) = match front.recv_from(&mut buf) {
+                    Ok(got) => got,
+                    Err(e) if passing(&e) => continue,
+                    Err(_) => return,
+                };
+                if c.load(Ordering::Relaxed) {
+                    continue;
                 }
-                if !c1.load(Ordering::Relaxed) {
-                    let _ = back.send(&buf[..n]);
-                }
-            }
-        });
-        std::thread::spawn(move || {
-            let mut buf = [0u8; 65536];
-            while let Ok(n) = b2.recv(&mut buf) {
-                let to = k2.lock().ok().and_then(|c| *c);
-                if let Some(to) = to
-                    && !c2.load(Ordering::Relaxed)
-                {
-                    let _ = f2.send_to(&buf[..n], to);
-                }
+                let back = backs
+                    .entry(from)
+                    .or_insert_with(|| Cable::way_back(&front, from, target, c.clone()));
+                let _ = back.send(&buf[..n]);
             }
         });
         Cable { port, cut }
+    }
+
+    /// A socket towards `target` for the client at `from`, and the thread
+    /// that carries the target's answers back to it.
+    fn way_back(
+        front: &UdpSocket,
+        from: std::net::SocketAddr,
+        target: u16,
+        cut: Arc<AtomicBool>,
+    ) -> UdpSocket {
+        let back = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        back.connect(("127.0.0.1", target)).expect("connect");
+        let (f, b) = (
+            front.try_clone().expect("clone"),
+            back.try_clone().expect("clone"),
+        );
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 65536];
+            loop {
+                match b.recv(&mut buf) {
+                    Ok(n) if !cut.load(Ordering::Relaxed) => {
+                        let _ = f.send_to(&buf[..n], from);
+                    }
+                    Ok(_) => {}
+                    Err(e) if passing(&e) => {}
+                    Err(_) => return,
+                }
+            }
+        });
+        back
     }
 
     fn cut(&self) {

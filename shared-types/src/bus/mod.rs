@@ -27,8 +27,8 @@ pub use signals::{
     PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
 };
 pub use watch::{
-    AGENT_NODE_PREFIX, COORDINATOR_NODE, HAL_NODE, WATCH_PERIOD, exit_when_gone, is_agent_node,
-    is_hal_node,
+    AGENT_NODE_PREFIX, COORDINATOR_NODE, DOUBT_LIMIT, HAL_NODE, WATCH_PERIOD, exit_when_gone,
+    is_agent_node, is_hal_node,
 };
 
 use iceoryx2::prelude::*;

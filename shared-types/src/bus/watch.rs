@@ -26,6 +26,12 @@ pub const AGENT_NODE_PREFIX: &str = "agent";
 /// How often [`exit_when_gone`] looks at the run's nodes.
 pub const WATCH_PERIOD: Duration = Duration::from_secs(1);
 
+/// How long [`exit_when_gone`] gives an unreadable node (or node list) the
+/// benefit of the doubt once its dependency is no longer seen: far longer
+/// than a node takes to start or stop, short enough that a process does not
+/// outlive its run by more.
+pub const DOUBT_LIMIT: Duration = Duration::from_secs(10);
+
 /// Whether `name` is the HAL provider's node (what an agent depends on).
 pub fn is_hal_node(name: &str) -> bool {
     name == HAL_NODE
@@ -41,8 +47,9 @@ pub fn is_agent_node(name: &str) -> bool {
 /// a node for which `depends_on(name)` holds was seen alive, and then none
 /// is, it logs why, requests a shutdown and exits the process with 143 if
 /// it is still running `grace` later. A node whose state cannot be read
-/// counts as alive (never stop on doubt). `what` names the dependency in the
-/// log (`the HAL provider`). Returns whether the thread started.
+/// keeps it up for [`DOUBT_LIMIT`] (said in the log, with the node). `what`
+/// names the dependency in the log (`the HAL provider`). Returns whether
+/// the thread started.
 pub fn exit_when_gone(
     run: &RunId,
     what: &'static str,
@@ -55,13 +62,30 @@ pub fn exit_when_gone(
         .name("run-watch".into())
         .spawn(move || {
             let mut seen = false;
+            let mut doubting: Option<std::time::Instant> = None;
             loop {
-                let alive = any_alive(&config, depends_on);
-                if alive && !seen {
+                let (proven, doubt) = any_alive(&config, depends_on);
+                if proven && !seen {
                     tracing::debug!(run = %run, "watching {what}");
                 }
-                seen |= alive;
-                if seen && !alive {
+                seen |= proven;
+                // a doubt keeps this process up for a while (a node starting
+                // or stopping is briefly unreadable) and is said once; one
+                // that outlasts DOUBT_LIMIT is not a node in passing
+                let gone = match doubt.filter(|_| seen && !proven) {
+                    None => {
+                        doubting = None;
+                        seen && !proven
+                    }
+                    Some(why) => {
+                        let since = *doubting.get_or_insert_with(|| {
+                            tracing::warn!(run = %run, "cannot tell whether {what} is gone ({why}); waiting up to {DOUBT_LIMIT:?}");
+                            std::time::Instant::now()
+                        });
+                        since.elapsed() >= DOUBT_LIMIT
+                    }
+                };
+                if gone {
                     tracing::warn!(run = %run, "{what} is gone; stopping");
                     request_shutdown();
                     std::thread::sleep(grace);
@@ -73,28 +97,44 @@ pub fn exit_when_gone(
         .is_ok()
 }
 
-/// Whether a node of the run for which `depends_on(name)` holds is alive.
-/// A node iceoryx2 calls dead counts as alive while its process runs:
-/// iceoryx2 caches a node's state per process, and a node that this process
-/// once saw half created (and so "dead", at a dead-node cleanup in
-/// `Bus::join` racing the other's start) stays dead in its eyes; the
-/// process table is the second opinion. Unreadable nodes count as alive.
-fn any_alive(config: &Config, depends_on: fn(&str) -> bool) -> bool {
-    let mut alive = false;
+/// Whether a node of the run for which `depends_on(name)` is seen alive,
+/// and a doubt that keeps the answer open (a node or the list that cannot
+/// be read: it may be the one depended on). A node iceoryx2 calls dead counts as alive
+/// while its process runs: iceoryx2 caches a node's state per process, and
+/// a node that this process once saw half created (and so "dead", at a
+/// dead-node cleanup in `Bus::join` racing the other's start) stays dead in
+/// its eyes; the process table is the second opinion.
+fn any_alive(config: &Config, depends_on: fn(&str) -> bool) -> (bool, Option<String>) {
+    let mut proven = false;
+    let mut doubt = None;
     let listed = Node::<ipc::Service>::list(config, |state| {
-        alive |= match &state {
-            NodeState::Alive(view) => view
-                .details()
-                .as_ref()
-                .is_none_or(|d| depends_on(d.name().as_str())),
+        let this = match &state {
+            NodeState::Alive(view) => match view.details().as_ref() {
+                Some(d) => depends_on(d.name().as_str()),
+                None => {
+                    doubt = Some(format!("node {:?} has no details", view.id()));
+                    false
+                }
+            },
             NodeState::Dead(view) => view.details().as_ref().is_some_and(|d| {
                 depends_on(d.name().as_str()) && process_runs(d.process_id().value())
             }),
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => true,
+            NodeState::Inaccessible(id) => {
+                doubt = Some(format!("node {id:?} is inaccessible"));
+                false
+            }
+            NodeState::Undefined(id) => {
+                doubt = Some(format!("node {id:?} is in an undefined state"));
+                false
+            }
         };
+        proven |= this;
         CallbackProgression::Continue
     });
-    alive || listed.is_err()
+    if let Err(e) = listed {
+        return (proven, Some(format!("the node list cannot be read: {e:?}")));
+    }
+    (proven, doubt)
 }
 
 /// Whether process `pid` exists and is not a zombie (from `/proc`).
