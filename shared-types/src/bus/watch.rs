@@ -61,29 +61,21 @@ pub fn exit_when_gone(
     std::thread::Builder::new()
         .name("run-watch".into())
         .spawn(move || {
-            let mut seen = false;
-            let mut doubting: Option<std::time::Instant> = None;
+            let mut watch = Watch::default();
             loop {
                 let (proven, doubt) = any_alive(&config, depends_on);
-                if proven && !seen {
-                    tracing::debug!(run = %run, "watching {what}");
-                }
-                seen |= proven;
-                // a doubt keeps this process up for a while (a node starting
-                // or stopping is briefly unreadable) and is said once; one
-                // that outlasts DOUBT_LIMIT is not a node in passing
-                let gone = match doubt.filter(|_| seen && !proven) {
-                    None => {
-                        doubting = None;
-                        seen && !proven
+                let now = std::time::Instant::now();
+                let gone = match watch.look(proven, doubt, now) {
+                    Look::Seen => {
+                        tracing::debug!(run = %run, "watching {what}");
+                        false
                     }
-                    Some(why) => {
-                        let since = *doubting.get_or_insert_with(|| {
-                            tracing::warn!(run = %run, "cannot tell whether {what} is gone ({why}); waiting up to {DOUBT_LIMIT:?}");
-                            std::time::Instant::now()
-                        });
-                        since.elapsed() >= DOUBT_LIMIT
+                    Look::Doubt(why) => {
+                        tracing::warn!(run = %run, "cannot tell whether {what} is gone ({why}); waiting up to {DOUBT_LIMIT:?}");
+                        false
                     }
+                    Look::Same => false,
+                    Look::Gone => true,
                 };
                 if gone {
                     tracing::warn!(run = %run, "{what} is gone; stopping");
@@ -95,6 +87,58 @@ pub fn exit_when_gone(
             }
         })
         .is_ok()
+}
+
+/// What one look at the run's nodes means to [`exit_when_gone`].
+#[derive(Debug, PartialEq, Eq)]
+enum Look {
+    /// The dependency was proven alive for the first time.
+    Seen,
+    /// It is no longer proven, and a doubt (why) keeps the process up; said
+    /// once per doubt.
+    Doubt(String),
+    /// Nothing new.
+    Same,
+    /// Seen before, now gone (or doubted past [`DOUBT_LIMIT`]).
+    Gone,
+}
+
+/// The watch's memory between looks: whether the dependency was ever
+/// proven alive, and since when a doubt holds the verdict open.
+#[derive(Debug, Default)]
+struct Watch {
+    seen: bool,
+    doubting: Option<std::time::Instant>,
+}
+
+impl Watch {
+    /// Takes one look's answer (`proven` alive, or a `doubt`). A doubt keeps
+    /// the process up for [`DOUBT_LIMIT`]: a node starting or stopping is
+    /// unreadable far more briefly; one that stays so is not in passing.
+    fn look(&mut self, proven: bool, doubt: Option<String>, now: std::time::Instant) -> Look {
+        let first = proven && !self.seen;
+        self.seen |= proven;
+        match doubt.filter(|_| self.seen && !proven) {
+            None => {
+                self.doubting = None;
+                if self.seen && !proven {
+                    Look::Gone
+                } else if first {
+                    Look::Seen
+                } else {
+                    Look::Same
+                }
+            }
+            Some(why) => match self.doubting {
+                None => {
+                    self.doubting = Some(now);
+                    Look::Doubt(why)
+                }
+                Some(since) if now.duration_since(since) >= DOUBT_LIMIT => Look::Gone,
+                Some(_) => Look::Same,
+            },
+        }
+    }
 }
 
 /// Whether a node of the run for which `depends_on(name)` is seen alive,
@@ -157,6 +201,45 @@ mod tests {
         assert!(is_agent_node("agent0") && is_agent_node("agent15"));
         assert!(!is_agent_node("agent") && !is_agent_node("agentx") && !is_agent_node("sim"));
         assert!(is_hal_node("sim") && !is_hal_node("sim2"));
+    }
+
+    #[test]
+    fn a_dependency_is_gone_only_after_it_was_proven_alive() {
+        let t0 = std::time::Instant::now();
+        let mut w = Watch::default();
+        assert_eq!(w.look(false, None, t0), Look::Same, "not started yet");
+        assert_eq!(
+            w.look(false, Some("x".into()), t0),
+            Look::Same,
+            "a doubt before it was seen"
+        );
+        assert_eq!(w.look(true, None, t0), Look::Seen);
+        assert_eq!(
+            w.look(true, Some("x".into()), t0),
+            Look::Same,
+            "proven beats a doubt"
+        );
+        assert_eq!(w.look(false, None, t0), Look::Gone);
+    }
+
+    #[test]
+    fn a_doubt_holds_the_verdict_open_for_the_doubt_limit_only() {
+        let t0 = std::time::Instant::now();
+        let mut w = Watch::default();
+        assert_eq!(w.look(true, None, t0), Look::Seen);
+        let why = || Some("node 7 has no details".to_string());
+        assert_eq!(
+            w.look(false, why(), t0),
+            Look::Doubt("node 7 has no details".into())
+        );
+        let half = t0 + DOUBT_LIMIT / 2;
+        assert_eq!(w.look(false, why(), half), Look::Same, "said once");
+        // proven again: the doubt is over, a new one starts its own clock
+        assert_eq!(w.look(true, None, half), Look::Same);
+        let t1 = t0 + DOUBT_LIMIT;
+        assert!(matches!(w.look(false, why(), t1), Look::Doubt(_)));
+        assert_eq!(w.look(false, why(), t1 + DOUBT_LIMIT / 2), Look::Same);
+        assert_eq!(w.look(false, why(), t1 + DOUBT_LIMIT), Look::Gone);
     }
 
     #[test]
