@@ -479,6 +479,15 @@ fn a_dropped_link_holds_the_robots_still_and_the_episode_resumes() {
         holds.iter().all(|h| *h > 0),
         "a robot kept moving while the planner was unreachable: {holds:?}"
     );
+    // the reports the cut swallowed took sightings with them: the planner
+    // noticed the gap in their numbers and asked for the robots' full state
+    assert!(
+        h.coord
+            .stderr()
+            .contains("reports missed: asking for its full state"),
+        "the planner never noticed the reports lost in the cut: {}",
+        h.coord.stderr()
+    );
     for s in [&a, &b] {
         assert!(
             s["unlinked"].as_u64() >= Some(1),

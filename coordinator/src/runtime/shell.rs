@@ -58,8 +58,9 @@ pub(super) struct Shell {
     pub(super) beat: Arc<Beat>,
     /// When each robot was last heard.
     pub(super) heard_at: Vec<Option<Instant>>,
-    /// The `header.seq` of each robot's newest report: a first one above 1
-    /// means deltas were missed (resync), a drop means its agent restarted.
+    /// The `header.seq` of each robot's newest report: a first one above 1,
+    /// or a jump, means deltas were missed (resync), a drop means its agent
+    /// restarted.
     pub(super) report_seq: Vec<Option<u64>>,
     /// Robots declared lost and not heard since.
     pub(super) lost: Vec<bool>,
@@ -193,7 +194,8 @@ impl Shell {
     }
 
     /// Liveness and resync bookkeeping of one report: asks a robot whose
-    /// first report here is not its first ever for its full state, notices
+    /// first report here is not its first ever, or whose reports skipped
+    /// numbers, for its full state, notices
     /// a restarted agent (its report numbering starts again) and a lost
     /// robot that speaks again; both get a fresh chain.
     fn note_alive(&mut self, report: &AgentReport) {
@@ -212,7 +214,20 @@ impl Shell {
                 }
                 false
             }
-            Some(prev) => seq < prev,
+            Some(prev) => {
+                // reports lost on the way (a link that dropped, a queue
+                // that overflowed) took sightings and explored rooms with
+                // them: what the robot knows comes again in its full state
+                if seq > prev + 1 {
+                    tracing::warn!(
+                        robot = r,
+                        missed = seq - prev - 1,
+                        "reports missed: asking for its full state"
+                    );
+                    self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
+                }
+                seq < prev
+            }
         };
         self.report_seq[r] = Some(seq);
         if report.flags & report_flags::FULL != 0 {

@@ -43,9 +43,9 @@ pub fn is_agent_node(name: &str) -> bool {
         .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
-/// Starts a thread that checks the run's nodes every [`WATCH_PERIOD`]: once
-/// a node for which `depends_on(name)` holds was seen alive, and then none
-/// is, it logs why, requests a shutdown and exits the process with 143 if
+/// Starts a thread that checks the run's nodes every [`WATCH_PERIOD`] (a
+/// tenth of it until the dependency was first seen): once a node for which
+/// `depends_on(name)` holds was seen alive, and then none is, it logs why, requests a shutdown and exits the process with 143 if
 /// it is still running `grace` later. A node whose state cannot be read
 /// keeps it up for [`DOUBT_LIMIT`] (said in the log, with the node). `what`
 /// names the dependency in the log (`the HAL provider`). Returns whether
@@ -83,7 +83,15 @@ pub fn exit_when_gone(
                     std::thread::sleep(grace);
                     std::process::exit(143);
                 }
-                std::thread::sleep(WATCH_PERIOD);
+                // until the dependency is seen, look ten times as often: a
+                // run that ends within one period (a lockstep episode of a
+                // release build) would otherwise never be seen, and this
+                // process would outlive it
+                std::thread::sleep(if watch.seen {
+                    WATCH_PERIOD
+                } else {
+                    WATCH_PERIOD / 10
+                });
             }
         })
         .is_ok()
