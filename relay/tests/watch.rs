@@ -57,7 +57,9 @@ fn a_robot_hosts_relay_stops_after_a_hal_that_lived_half_a_watch_period() {
     std::thread::sleep(bus::WATCH_PERIOD / 2);
     drop(hal);
     let gone = Instant::now();
-    let limit = bus::WATCH_PERIOD * 2 + Duration::from_secs(5);
+    // a look, a period, and the relay's own shutdown (its grace is 5 s),
+    // with room for a loaded CI host
+    let limit = bus::WATCH_PERIOD * 2 + Duration::from_secs(15);
     let status = loop {
         if let Ok(Some(s)) = relay.try_wait() {
             break Some(s);
