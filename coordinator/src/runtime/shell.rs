@@ -195,40 +195,35 @@ impl Shell {
 
     /// Liveness and resync bookkeeping of one report: asks a robot whose
     /// first report here is not its first ever, or whose reports skipped
-    /// numbers, for its full state, notices
-    /// a restarted agent (its report numbering starts again) and a lost
-    /// robot that speaks again; both get a fresh chain.
+    /// numbers, for its full state; notices a restarted agent (its report
+    /// numbering starts again) and a lost robot that speaks again; both get
+    /// a fresh chain.
     fn note_alive(&mut self, report: &AgentReport) {
         let r = report.robot as usize;
         self.heard_at[r] = Some(Instant::now());
         let seq = report.header.seq;
-        let restarted = match self.report_seq[r] {
-            None => {
-                if seq > 1 {
-                    self.late = true;
-                    tracing::info!(
-                        robot = r,
-                        "robot was at work before this coordinator: asking for its full state"
-                    );
-                    self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
-                }
-                false
+        let prev = self.report_seq[r];
+        let restarted = prev.is_some_and(|p| seq < p);
+        // Numbers this coordinator never got (all before its first report,
+        // or lost on the way: a link that dropped, a queue that overflowed)
+        // took sightings with them: the robot's full state brings them back.
+        let missed = seq.saturating_sub(prev.unwrap_or(0) + 1);
+        if missed > 0 {
+            if prev.is_none() {
+                self.late = true;
+                tracing::info!(
+                    robot = r,
+                    "robot was at work before this coordinator: asking for its full state"
+                );
+            } else {
+                tracing::warn!(
+                    robot = r,
+                    missed,
+                    "reports missed: asking for its full state"
+                );
             }
-            Some(prev) => {
-                // reports lost on the way (a link that dropped, a queue
-                // that overflowed) took sightings and explored rooms with
-                // them: what the robot knows comes again in its full state
-                if seq > prev + 1 {
-                    tracing::warn!(
-                        robot = r,
-                        missed = seq - prev - 1,
-                        "reports missed: asking for its full state"
-                    );
-                    self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
-                }
-                seq < prev
-            }
-        };
+            self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
+        }
         self.report_seq[r] = Some(seq);
         if report.flags & report_flags::FULL != 0 {
             tracing::info!(robot = r, seq, "full state received");
