@@ -290,13 +290,14 @@ impl TwoHosts {
         // a doubt about an unreadable node takes at most DOUBT_LIMIT more)
         for (r, domain) in [(&mut self.relay_a, "ha"), (&mut self.relay_b, "hb")] {
             let s = r.wait(bus::DOUBT_LIMIT + Duration::from_secs(20));
-            let nodes = RunId::in_domain(self.run.as_str(), Some(domain))
-                .map(|run| bus::live_nodes::<ipc::Service>(&bus::run_config(&run)));
-            assert!(
-                s.is_some_and(|s| s.success()),
-                "relay of host {domain}: {s:?}\nnodes the test sees there: {nodes:?}\n{}",
-                r.stderr()
-            );
+            if !s.is_some_and(|s| s.success()) {
+                let nodes = RunId::in_domain(self.run.as_str(), Some(domain))
+                    .map(|run| bus::live_nodes::<ipc::Service>(&bus::run_config(&run)));
+                panic!(
+                    "relay of host {domain}: {s:?}\nnodes the test sees there: {nodes:?}\n{}",
+                    r.stderr()
+                );
+            }
         }
         (summary(&self.coord), sim_outcome(&self.dir))
     }

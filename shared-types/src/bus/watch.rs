@@ -45,8 +45,9 @@ pub fn is_agent_node(name: &str) -> bool {
 
 /// Starts a thread that checks the run's nodes every [`WATCH_PERIOD`] (a
 /// tenth of it until the dependency was first seen): once a node for which
-/// `depends_on(name)` holds was seen alive, and then none is, it logs why, requests a shutdown and exits the process with 143 if
-/// it is still running `grace` later. A node whose state cannot be read
+/// `depends_on(name)` holds was seen alive, and then none is, it logs why,
+/// requests a shutdown and exits the process with 143 if it is still
+/// running `grace` later. A node whose state cannot be read
 /// keeps it up for [`DOUBT_LIMIT`] (said in the log, with the node). `what`
 /// names the dependency in the log (`the HAL provider`). Returns whether
 /// the thread started.
@@ -149,10 +150,10 @@ impl Watch {
     }
 }
 
-/// Whether a node of the run for which `depends_on(name)` is seen alive,
-/// and a doubt that keeps the answer open (a node or the list that cannot
-/// be read: it may be the one depended on). A node iceoryx2 calls dead counts as alive
-/// while its process runs: iceoryx2 caches a node's state per process, and
+/// Whether a node of the run for which `depends_on(name)` holds is seen
+/// alive, and a doubt that keeps the answer open (a node or the list that
+/// cannot be read: it may be the one depended on). A node iceoryx2 calls
+/// dead counts as alive while its process runs: iceoryx2 caches a node's state per process, and
 /// a node that this process once saw half created (and so "dead", at a
 /// dead-node cleanup in `Bus::join` racing the other's start) stays dead in
 /// its eyes; the process table is the second opinion.
