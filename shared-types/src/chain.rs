@@ -91,6 +91,20 @@ impl ActionChain {
         self.actions.get(self.cursor..).unwrap_or(&[])
     }
 
+    /// The remaining actions the chain holds against teammates: those before
+    /// its next `replan`. What lies behind that placeholder is tentative (it
+    /// is planned again when something new turns up), so a teammate may serve
+    /// it first and the chain passes it over. Right after the action before
+    /// a `replan` is dispatched, nothing more is held.
+    pub fn committed(&self) -> &[Action] {
+        let rest = self.remaining();
+        let end = rest
+            .iter()
+            .position(|a| *a == Action::Replan)
+            .unwrap_or(rest.len());
+        &rest[..end]
+    }
+
     /// Actions already executed.
     pub fn executed(&self) -> &[Action] {
         &self.actions[..self.cursor.min(self.actions.len())]
@@ -157,5 +171,33 @@ mod tests {
         };
         assert!(c.sub_goal.overlaps(&other));
         assert!(!c.sub_goal.overlaps(&SubGoal::default()));
+    }
+
+    #[test]
+    fn committed_ends_at_the_next_replan() {
+        let explore = |r: u8| Action::Explore {
+            room: RoomId(r),
+            kind: RoomKind::Kitchen,
+        };
+        let grab = Action::Grab {
+            object: ObjectId(3),
+            class: ClassId(3),
+        };
+        let mut c = ActionChain::new(
+            "search",
+            SubGoal::default(),
+            vec![explore(1), Action::Replan, explore(2), Action::Replan],
+            1,
+        );
+        assert_eq!(c.committed(), &[explore(1)]);
+        c.advance();
+        assert!(c.committed().is_empty(), "behind the placeholder: tentative");
+        c.advance();
+        assert_eq!(c.committed(), &[explore(2)]);
+        c.advance();
+        c.advance();
+        assert!(c.committed().is_empty());
+        let c = ActionChain::new("fetch", SubGoal::default(), vec![grab, explore(1)], 1);
+        assert_eq!(c.committed(), c.remaining(), "no placeholder: all of it");
     }
 }

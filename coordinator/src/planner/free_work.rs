@@ -87,7 +87,8 @@ pub(crate) enum Target {
     Room(RoomId),
 }
 
-/// What the other robots' chains and current actions claim.
+/// What the other robots' chains (their committed parts, up to the next
+/// `replan`) and current actions claim.
 pub(crate) fn claimed_by_others(
     state: &StateEstimate,
     chains: &[Option<ActionChain>],
@@ -99,7 +100,7 @@ pub(crate) fn claimed_by_others(
             continue;
         }
         if let Some(c) = c {
-            claimed.extend(c.remaining().iter().filter_map(target));
+            claimed.extend(c.committed().iter().filter_map(target));
         }
         if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing.as_ref()) {
             claimed.extend(target(d));

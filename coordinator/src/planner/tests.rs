@@ -980,3 +980,79 @@ fn calls_of_one_lockstep_tick_leave_together() {
             .all(|r| matches!(r.kind, RequestKind::Insert { .. }))
     );
 }
+
+/// Every delivery into a goal container needs it open: two robots bound for
+/// the same one are no conflict (a check of it once open is passed over).
+#[test]
+fn deliveries_into_one_goal_container_do_not_conflict() {
+    let mut b = testkit::brief(SuiteKind::Transport, 2, 2, 1);
+    for g in b.goals.iter_mut() {
+        g.location = 1; // the fridge
+    }
+    let config = PlannerConfig {
+        mode: PlannerMode::Elhplan,
+        ..PlannerConfig::default()
+    };
+    let mut p = Planner::new(&b, config).expect("planner");
+    start(&mut p);
+    let outs = p.poll(0);
+    let deliver = |apple: &'static str| -> [&'static str; 3] {
+        [apple, "[gocheck] <fridge> (1)", "[goput] <fridge> (1)"]
+    };
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (0, &deliver("[gograb] <apple> (10)")),
+            (1, &deliver("[gograb] <apple> (11)")),
+        ]),
+    );
+    assert!(
+        !asks(&outs)
+            .iter()
+            .any(|r| matches!(r.kind, RequestKind::Resolve { .. })),
+        "{outs:?}"
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2);
+    assert_eq!(p.metrics().conflicts, 0);
+}
+
+/// What a chain lists behind a `replan` is tentative: a teammate may take
+/// it without a conflict, and the chain then passes it over.
+#[test]
+fn steps_behind_a_replan_are_left_to_a_teammate_that_takes_them() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let outs = answer_one(
+        &mut p,
+        &outs,
+        answer(&[
+            (
+                0,
+                &[
+                    "[goexplore] <kitchen> (1)",
+                    "replan",
+                    "[goexplore] <bedroom> (2)",
+                    "replan",
+                ],
+            ),
+            (1, &["[goexplore] <bedroom> (2)", "replan"]),
+        ]),
+    );
+    assert_eq!(dispatches(&p, &outs).len(), 2, "{outs:?}");
+    assert_eq!(p.metrics().conflicts, 0);
+    // The kitchen held nothing new, and robot 1 explores the bedroom now.
+    p.on_report(
+        &Rep::new(0, 50, 1, 7.5, 2.5)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .explored(1)
+            .0,
+    );
+    let outs = p.poll(50);
+    let bedroom = dispatches(&p, &outs)
+        .iter()
+        .any(|d| d.0 == RobotId(0) && matches!(d.1, Action::Explore { .. }));
+    assert!(!bedroom, "robot 0 walked to robot 1's room: {outs:?}");
+    assert_eq!(p.metrics().conflicts, 0);
+}

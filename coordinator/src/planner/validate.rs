@@ -4,11 +4,11 @@
 //! `replan` with nothing new to plan for, a wait-only chain that still
 //! stands). Stepwise mode asks for one next action instead of each of these.
 
-use super::free_work::{FreeWork, target};
+use super::free_work::{FreeWork, claimed_by_others, target};
 use super::{Phase, Planner, PlannerOutput};
 use crate::reasoner::RequestKind;
 use crate::space::{Infeasible, feasible};
-use shared_types::{Action, RobotId, SubGoal};
+use shared_types::{Action, ObjectId, RobotId, SubGoal};
 
 impl Planner {
     /// Actions another robot is committed to now: what it executes, and its
@@ -28,15 +28,24 @@ impl Planner {
     }
 
     /// What a robot's current action and, with `chain`, the rest of its
-    /// chain bind it to.
+    /// chain bind it to (up to its next `replan`, see
+    /// [`shared_types::ActionChain::committed`]). Opening a goal location binds nothing: every
+    /// delivery there needs it open, and a second check of it, once open, is
+    /// passed over.
     fn live_binding(&self, r: RobotId, chain: bool) -> SubGoal {
         let mut acts: Vec<Action> = self.state.robots[r.index()].doing.into_iter().collect();
         if let Some(c) = &self.chains[r.index()]
             && chain
         {
-            acts.extend(c.remaining().iter().copied());
+            acts.extend(c.committed().iter().copied());
         }
-        SubGoal::from_actions(&acts, Vec::new())
+        let mut sg = SubGoal::from_actions(&acts, Vec::new());
+        sg.objects.retain(|o| !self.is_goal_location(*o));
+        sg
+    }
+
+    fn is_goal_location(&self, o: ObjectId) -> bool {
+        self.state.goals.iter().any(|g| g.location == o)
     }
 
     /// A robot `r`'s next action `a` conflicts with another robot's commitment.
@@ -47,6 +56,7 @@ impl Planner {
                 continue;
             }
             if let Some(t) = target(a)
+                && !a.object().is_some_and(|x| self.is_goal_location(x))
                 && self.committed(o).iter().any(|b| target(b) == Some(t))
             {
                 return Some((o, format!("both robots' next actions target {a}")));
@@ -197,7 +207,8 @@ impl Planner {
     /// Validation shortcuts that need no reasoner call, applied to a robot's
     /// chain before its next action is validated:
     /// * a search action whose purpose a teammate already served (room
-    ///   explored, container checked) is passed over;
+    ///   explored, container checked) or holds now (its current action or
+    ///   committed chain) is passed over;
     /// * a `replan` followed by more actions is passed over when no new
     ///   target became known since the chain was planned: nothing the
     ///   placeholder waited for was learned, so the rest of the chain stands;
@@ -207,6 +218,7 @@ impl Planner {
     /// Returns true when it dispatched.
     fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
         let now = FreeWork::of(&self.state, &self.chains, r);
+        let held = claimed_by_others(&self.state, &self.chains, r);
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
         };
@@ -217,10 +229,11 @@ impl Planner {
             let rest = c.remaining();
             match rest.first() {
                 Some(a @ (Action::Explore { .. } | Action::Check { .. }))
-                    if matches!(
+                    if (matches!(
                         feasible(&self.state, r, a),
                         Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
-                    ) && rest.len() > 1 =>
+                    ) || target(a).is_some_and(|t| held.contains(&t)))
+                        && rest.len() > 1 =>
                 {
                     c.advance();
                 }

@@ -24,18 +24,13 @@ use std::collections::{BTreeMap, BTreeSet};
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
 
-/// Most closed containers one chain checks in a row (each followed by
-/// `replan`): one, by the rule every planner follows (prompt rule 2: plan
-/// what to do after a check once its contents are seen), not a fitted number.
-const MAX_CHECKS_IN_A_ROW: usize = 1;
-
 /// Extra metres charged to checking a closed container in a room nobody has
 /// explored yet, so the room's open surfaces (covered on the way in) come
 /// first. Not derived from physics: a ranking preference kept as it was.
 const UNEXPLORED_CHECK_PENALTY_M: f32 = 4.0;
 
-/// What other robots' chains already claim (their remaining actions and the
-/// action they are executing).
+/// What other robots' chains already claim (their committed actions, up to
+/// the next `replan`, and the action they are executing).
 #[derive(Clone, Debug, Default)]
 struct Claims {
     objects: BTreeSet<ObjectId>,
@@ -88,7 +83,7 @@ impl Claims {
                 continue;
             }
             if let Some(ch) = ch {
-                c.add_actions(state, ch.remaining().iter());
+                c.add_actions(state, ch.committed().iter());
             }
             if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing) {
                 c.add_actions(state, std::iter::once(&d));
@@ -145,9 +140,6 @@ fn plan_robot(
     let mut intention: Vec<String> = Vec::new();
     let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
     let mut delivery_barred = false;
-    let mut search_share: Option<usize> = None;
-    let mut searched = 0usize;
-    let team = s.robots.len().max(1);
     let max_len = max_len.max(2);
     while actions.len() + 2 <= max_len {
         let Some(rb) = s.robots.get(robot.index()).cloned() else {
@@ -266,81 +258,46 @@ fn plan_robot(
         if n.values().all(|v| *v == 0) {
             break;
         }
-        let mut options: Vec<(f32, Action)> = Vec::new();
-        for r in s.rooms.iter().filter(|r| !r.explored) {
-            if claims.rooms.contains(&r.id) || explored_here.contains(&r.id) {
-                continue;
-            }
-            if let Some(c) = s.room_center(r.id) {
-                options.push((
-                    s.travel_m(here, c),
-                    Action::Explore {
-                        room: r.id,
-                        kind: r.kind,
-                    },
-                ));
-            }
-        }
-        let rooms_left = !options.is_empty();
-        for f in s
-            .fixtures
-            .values()
-            .filter(|f| f.is_container && !f.open && !f.checked)
-        {
-            if claims.objects.contains(&f.id) {
-                continue;
-            }
-            // Transport targets mostly lie in the open: rooms first there.
-            if s.transport && rooms_left {
-                continue;
-            }
-            if let Some((_, x, y)) = s.locate(f.id) {
-                let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
-                let penalty = if room_unexplored {
-                    UNEXPLORED_CHECK_PENALTY_M
-                } else {
-                    0.0
-                };
-                options.push((
-                    s.travel_m(here, (x, y)) + penalty,
-                    Action::Check {
-                        object: f.id,
-                        class: f.class,
-                    },
-                ));
-            }
-        }
-        options.sort_by(|a, b| {
-            a.0.total_cmp(&b.0)
-                .then(a.1.to_string().cmp(&b.1.to_string()))
-        });
-        // The team splits the places left to search; this robot's share is
-        // searched in one chain, each step followed by `replan` (the planner
-        // asks again only when a step turns up a target).
-        let share = *search_share
-            .get_or_insert_with(|| options.len().div_ceil(team).clamp(1, MAX_CHECKS_IN_A_ROW));
-        if let Some((_, a)) = options.first().copied() {
-            if let Action::Explore { room, .. } = a {
-                explored_here.insert(room);
-            }
-            intention.push(match a {
+        let options = search_options(&s, here, claims, &explored_here);
+        if let Some(&(_, a)) = options.first() {
+            // An exploration ends the chain: it leaves the robot wherever
+            // covering the room took it, and what the room holds decides
+            // what comes next.
+            let search_on = match a {
                 Action::Explore { room, kind } => {
-                    format!("explore {kind} ({room}) to find targets")
+                    explored_here.insert(room);
+                    intention.push(format!("explore {kind} ({room}) to find targets"));
+                    false
                 }
-                other => format!(
-                    "look inside {} ({})",
-                    catalog::class_name(class_of(&other)),
-                    other.object().map_or(0, |o| o.0)
-                ),
-            });
+                other => {
+                    intention.push(format!(
+                        "look inside {} ({})",
+                        catalog::class_name(class_of(&other)),
+                        other.object().map_or(0, |o| o.0)
+                    ));
+                    true
+                }
+            };
+            let mut at = place_of(&s, &a).unwrap_or(here);
             space::predict(&mut s, robot, &a);
             actions.push(a);
             actions.push(Action::Replan);
-            searched += 1;
-            // Rooms one at a time (what is found there decides the rest);
-            // closed containers in a row.
-            if searched < share && matches!(a, Action::Check { .. }) {
-                continue;
+            // After a check, what the rule would choose next if it turns up
+            // nothing new is written down now, each step followed by
+            // `replan` (passed over when nothing new was seen). Only the
+            // first step is held against teammates (`ActionChain::committed`):
+            // a later one a teammate serves first is passed over.
+            while search_on && actions.len() + 2 <= max_len {
+                let Some(&(_, c)) = search_options(&s, at, claims, &explored_here).first() else {
+                    break;
+                };
+                if let Action::Explore { room, .. } = c {
+                    explored_here.insert(room);
+                }
+                at = place_of(&s, &c).unwrap_or(at);
+                space::predict(&mut s, robot, &c);
+                actions.push(c);
+                actions.push(Action::Replan);
             }
         }
         break;
@@ -354,6 +311,101 @@ fn plan_robot(
         });
     }
     (intention.join(", then "), actions)
+}
+
+/// The places left to search from `at`, best first: unexplored rooms nobody
+/// claims (by walk to the centre) and unchecked closed containers (by walk,
+/// plus a penalty in rooms nobody explored; transport only once no room is
+/// left), ties by action text so plans are deterministic.
+fn search_options(
+    s: &StateEstimate,
+    at: (f32, f32),
+    claims: &Claims,
+    explored_here: &BTreeSet<RoomId>,
+) -> Vec<(f32, Action)> {
+    let mut options: Vec<(f32, Action)> = Vec::new();
+    for r in s.rooms.iter().filter(|r| !r.explored) {
+        if claims.rooms.contains(&r.id) || explored_here.contains(&r.id) {
+            continue;
+        }
+        if let Some(c) = s.room_center(r.id) {
+            options.push((
+                s.travel_m(at, c),
+                Action::Explore {
+                    room: r.id,
+                    kind: r.kind,
+                },
+            ));
+        }
+    }
+    let rooms_left = !options.is_empty();
+    for f in s
+        .fixtures
+        .values()
+        .filter(|f| f.is_container && !f.open && !f.checked)
+    {
+        if claims.objects.contains(&f.id) {
+            continue;
+        }
+        // Transport targets mostly lie in the open: rooms first there.
+        if s.transport && rooms_left {
+            continue;
+        }
+        if let Some((_, x, y)) = s.locate(f.id) {
+            let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
+            let penalty = if room_unexplored {
+                UNEXPLORED_CHECK_PENALTY_M
+            } else {
+                0.0
+            };
+            options.push((
+                s.travel_m(at, (x, y)) + penalty,
+                Action::Check {
+                    object: f.id,
+                    class: f.class,
+                },
+            ));
+        }
+    }
+    options.sort_by(|a, b| {
+        a.0.total_cmp(&b.0)
+            .then(a.1.to_string().cmp(&b.1.to_string()))
+    });
+    options
+}
+
+/// Metres `robot` walks (from where its current action leaves it, through
+/// the places of the actions before) to the first grab of `actions`;
+/// infinite when the plan grabs nothing.
+fn first_pickup_m(s: &StateEstimate, robot: RobotId, actions: &[Action]) -> f32 {
+    let Some(rb) = s.robots.get(robot.index()) else {
+        return f32::INFINITY;
+    };
+    let mut at = rb
+        .doing
+        .and_then(|d| place_of(s, &d))
+        .unwrap_or((rb.pose.x, rb.pose.y));
+    let mut walked = 0.0;
+    for a in actions {
+        if let Some(p) = place_of(s, a) {
+            walked += s.travel_m(at, p);
+            at = p;
+        }
+        if matches!(a, Action::Grab { .. }) {
+            return walked;
+        }
+    }
+    f32::INFINITY
+}
+
+/// Where a robot stands to do `a`: the room's centre for an exploration, the
+/// object's position otherwise (none for `[putin]`, `[wait]`, `replan`).
+fn place_of(s: &StateEstimate, a: &Action) -> Option<(f32, f32)> {
+    match *a {
+        Action::Explore { room, .. } => s.room_center(room),
+        Action::PutIn { .. } | Action::Wait | Action::Replan => None,
+        _ => a.object().and_then(|o| s.locate(o)).map(|(_, x, y)| (x, y)),
+    }
 }
 
 fn class_of(a: &Action) -> ClassId {
@@ -415,22 +467,38 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
         }
         RequestKind::Resolve { robots, .. } => {
             let mut claims = Claims::of_others(req, robots);
-            // A robot already executing keeps its current action; plan it first.
-            let mut order = robots.to_vec();
-            order.sort_by_key(|r| s.robots.get(r.index()).is_none_or(|rb| rb.doing.is_none()));
-            let mut out = Vec::new();
-            for r in order {
+            // What the robots are executing stays theirs whatever the order.
+            for r in robots {
                 if let Some(d) = s.robots.get(r.index()).and_then(|rb| rb.doing) {
                     claims.add_actions(s, std::iter::once(&d));
                 }
-                let (i, a) = plan_robot(s, r, &claims, max_len);
+            }
+            // The contested things go to whoever is nearer: each round plans
+            // every robot left and keeps the plan whose first pickup is the
+            // shortest walk (search-only plans last, ties in request order).
+            let mut left = robots.to_vec();
+            let mut out = Vec::new();
+            while !left.is_empty() {
+                let Some((k, (i, a))) = left
+                    .iter()
+                    .map(|&r| plan_robot(s, r, &claims, max_len))
+                    .enumerate()
+                    .min_by(|x, y| {
+                        let cost = |r: RobotId, a: &[Action]| first_pickup_m(s, r, a);
+                        cost(left[x.0], &x.1.1).total_cmp(&cost(left[y.0], &y.1.1))
+                    })
+                else {
+                    break;
+                };
+                let r = left.remove(k);
                 claims.add_actions(s, a.iter());
                 out.push(proposal(r, i, &a, req.with_intention));
             }
             out.sort_by_key(|p| robots.iter().position(|r| *r == p.robot));
             (
                 out,
-                "each object and room is claimed by one robot only".into(),
+                "each object and room is claimed by one robot only, pickups by the nearer robot"
+                    .into(),
             )
         }
         RequestKind::NextAction { robot } => {
@@ -569,27 +637,72 @@ mod tests {
     use crate::planner::testkit;
     use shared_types::SuiteKind;
     #[test]
-    fn search_chain_respects_the_checks_cap_and_explores_rooms_one_at_a_time() {
+    fn a_search_chain_after_a_check_searches_on_and_an_exploration_ends_it() {
         let mut s =
             StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 1, 1, 0)).unwrap();
         for r in &mut s.rooms {
             r.explored = true;
         }
         let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
-        let checks = a
+        let checks: Vec<_> = a
             .iter()
             .filter(|x| matches!(x, Action::Check { .. }))
-            .count();
+            .collect();
         let closed = s
             .fixtures
             .values()
             .filter(|f| f.is_container && !f.open && !f.checked)
             .count();
-        assert_eq!(checks, closed.min(MAX_CHECKS_IN_A_ROW), "{a:?}");
+        assert_eq!(checks.len(), closed.min(DEFAULT_CHAIN_LEN / 2), "{a:?}");
         assert!(a.chunks(2).all(|p| p.len() == 2 && p[1] == Action::Replan));
         let s = StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 1, 1, 0)).unwrap();
         let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
         assert_eq!(a.len(), 2, "one room, then replan: {a:?}");
         assert!(matches!(a[0], Action::Explore { .. }));
+    }
+
+    /// Conflict Resolution gives the contested target to the robot with the
+    /// shorter walk to it, whichever the request names first.
+    #[test]
+    fn resolve_gives_the_pickup_to_the_nearer_robot() {
+        use crate::planner::testkit::{Rep, seen};
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 1, 0)).unwrap();
+        let apple = seen(10, "apple", 0, 4.5, 2.5);
+        s.apply_report(&Rep::new(0, 0, 0, 1.0, 2.0).sees(&[apple]).0)
+            .unwrap();
+        s.apply_report(&Rep::new(1, 0, 0, 4.0, 2.0).0).unwrap();
+        let grab = Action::Grab {
+            object: ObjectId(10),
+            class: testkit::cls("apple"),
+        };
+        let chain = ActionChain::new("fetch", shared_types::SubGoal::default(), vec![grab], 1);
+        let req = ReasonerRequest {
+            id: 1,
+            kind: RequestKind::Resolve {
+                robots: [RobotId(0), RobotId(1)],
+                chains: [chain.clone(), chain.clone()],
+                conflict: "both robots' next actions target the apple (10)".into(),
+            },
+            state: std::sync::Arc::new(s),
+            chains: vec![Some(chain.clone()), Some(chain)],
+            with_intention: true,
+        };
+        let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
+        let first = |r: u8| {
+            props
+                .iter()
+                .find(|p| p.robot == RobotId(r))
+                .and_then(|p| p.actions.first().cloned())
+        };
+        assert_eq!(
+            first(1).as_deref(),
+            Some("[gograb] <apple> (10)"),
+            "{props:?}"
+        );
+        assert!(
+            props[0].actions.iter().all(|a| !a.contains("(10)")),
+            "{props:?}"
+        );
     }
 }
