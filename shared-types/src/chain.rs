@@ -191,7 +191,10 @@ mod tests {
         );
         assert_eq!(c.committed(), &[explore(1)]);
         c.advance();
-        assert!(c.committed().is_empty(), "behind the placeholder: tentative");
+        assert!(
+            c.committed().is_empty(),
+            "behind the placeholder: tentative"
+        );
         c.advance();
         assert_eq!(c.committed(), &[explore(2)]);
         c.advance();
