@@ -21,13 +21,11 @@ use shared_types::physical::CONTAINER_CAPACITY;
 use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
 use std::collections::{BTreeMap, BTreeSet};
 
+mod search;
+use search::{first_pickup_m, place_of, search_options};
+
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
-
-/// Extra metres charged to checking a closed container in a room nobody has
-/// explored yet, so the room's open surfaces (covered on the way in) come
-/// first. Not derived from physics: a ranking preference kept as it was.
-const UNEXPLORED_CHECK_PENALTY_M: f32 = 4.0;
 
 /// What other robots' chains already claim (their committed actions, up to
 /// the next `replan`, and the action they are executing).
@@ -36,6 +34,9 @@ struct Claims {
     objects: BTreeSet<ObjectId>,
     rooms: BTreeSet<RoomId>,
     units: BTreeMap<ClassId, usize>,
+    /// Each teammate's current action and committed actions, in order: the
+    /// plans a robot with nothing left may take a pickup over from.
+    plans: BTreeMap<RobotId, Vec<Action>>,
 }
 
 impl Claims {
@@ -82,12 +83,13 @@ impl Claims {
             if exclude.contains(&r) {
                 continue;
             }
-            if let Some(ch) = ch {
-                c.add_actions(state, ch.committed().iter());
-            }
-            if let Some(d) = state.robots.get(i).and_then(|rb| rb.doing) {
-                c.add_actions(state, std::iter::once(&d));
-            }
+            let doing = state.robots.get(i).and_then(|rb| rb.doing);
+            let plan: Vec<Action> = doing
+                .into_iter()
+                .chain(ch.iter().flat_map(|ch| ch.committed().iter().copied()))
+                .collect();
+            c.add_actions(state, plan.iter());
+            c.plans.insert(r, plan);
         }
         c
     }
@@ -254,8 +256,21 @@ fn plan_robot(
                 continue;
             }
         }
-        // 4. Search: nearest unexplored room or unchecked closed container.
+        // 4. Every goal unit left is someone's: take over a teammate's
+        // pickup when that ends the pair's work sooner, else nothing to do.
         if n.values().all(|v| *v == 0) {
+            if actions.is_empty()
+                && hands.is_empty()
+                && let Some((t, a)) = takeover(&s, robot, here, claims)
+            {
+                intention.push(format!(
+                    "take over {} ({}) from robot {t}",
+                    catalog::class_name(class_of(&a)),
+                    a.object().map_or(0, |o| o.0)
+                ));
+                push(&mut s, robot, &mut actions, a);
+                continue;
+            }
             break;
         }
         let options = search_options(&s, here, claims, &explored_here);
@@ -313,99 +328,64 @@ fn plan_robot(
     (intention.join(", then "), actions)
 }
 
-/// The places left to search from `at`, best first: unexplored rooms nobody
-/// claims (by walk to the centre) and unchecked closed containers (by walk,
-/// plus a penalty in rooms nobody explored; transport only once no room is
-/// left), ties by action text so plans are deterministic.
-fn search_options(
+/// Metres walked from `start` through the places of `plan`, in order.
+fn walk<'a>(s: &StateEstimate, start: (f32, f32), plan: impl Iterator<Item = &'a Action>) -> f32 {
+    let (mut at, mut m) = (start, 0.0);
+    for p in plan.filter_map(|a| place_of(s, a)) {
+        m += s.travel_m(at, p);
+        at = p;
+    }
+    m
+}
+
+/// A target grab in a teammate's plan (not the one it executes) that
+/// `robot`, with nothing left to do, takes over: the one after which the
+/// later of the two walks (the teammate's plan without it; this robot's
+/// walk to it and on to its goal location) ends soonest, if that is sooner
+/// than the teammate's whole plan.
+fn takeover(
     s: &StateEstimate,
-    at: (f32, f32),
+    robot: RobotId,
+    here: (f32, f32),
     claims: &Claims,
-    explored_here: &BTreeSet<RoomId>,
-) -> Vec<(f32, Action)> {
-    let mut options: Vec<(f32, Action)> = Vec::new();
-    for r in s.rooms.iter().filter(|r| !r.explored) {
-        if claims.rooms.contains(&r.id) || explored_here.contains(&r.id) {
+) -> Option<(RobotId, Action)> {
+    let mut best: Option<(f32, RobotId, Action)> = None;
+    for (&t, plan) in claims.plans.iter().filter(|(t, _)| **t != robot) {
+        let Some(rb) = s.robots.get(t.index()) else {
             continue;
-        }
-        if let Some(c) = s.room_center(r.id) {
-            options.push((
-                s.travel_m(at, c),
-                Action::Explore {
-                    room: r.id,
-                    kind: r.kind,
-                },
-            ));
-        }
-    }
-    let rooms_left = !options.is_empty();
-    for f in s
-        .fixtures
-        .values()
-        .filter(|f| f.is_container && !f.open && !f.checked)
-    {
-        if claims.objects.contains(&f.id) {
-            continue;
-        }
-        // Transport targets mostly lie in the open: rooms first there.
-        if s.transport && rooms_left {
-            continue;
-        }
-        if let Some((_, x, y)) = s.locate(f.id) {
-            let room_unexplored = s.rooms.get(f.room.index()).is_some_and(|r| !r.explored);
-            let penalty = if room_unexplored {
-                UNEXPLORED_CHECK_PENALTY_M
-            } else {
-                0.0
+        };
+        let start = (rb.pose.x, rb.pose.y);
+        let whole = walk(s, start, plan.iter());
+        let skip = usize::from(rb.doing.is_some());
+        for (i, a) in plan.iter().enumerate().skip(skip) {
+            let Action::Grab { object, class } = *a else {
+                continue;
             };
-            options.push((
-                s.travel_m(at, (x, y)) + penalty,
-                Action::Check {
-                    object: f.id,
-                    class: f.class,
-                },
-            ));
+            let goal = location_for(s, class).and_then(|d| s.locate(d));
+            let (Some(p), Some((_, gx, gy))) = (place_of(s, a), goal) else {
+                continue;
+            };
+            if !is_target(s, object) || feasible(s, robot, a).is_err() {
+                continue;
+            }
+            // Their plan without the grab and the [putin] that loads it.
+            let loads = |j: usize, b: &Action| j == i + 1 && matches!(b, Action::PutIn { .. });
+            let theirs = walk(
+                s,
+                start,
+                plan.iter()
+                    .enumerate()
+                    .filter(|&(j, b)| j != i && !loads(j, b))
+                    .map(|(_, b)| b),
+            );
+            let mine = s.travel_m(here, p) + s.travel_m(p, (gx, gy));
+            let team = mine.max(theirs);
+            if team < whole && best.is_none_or(|b| team < b.0) {
+                best = Some((team, t, *a));
+            }
         }
     }
-    options.sort_by(|a, b| {
-        a.0.total_cmp(&b.0)
-            .then(a.1.to_string().cmp(&b.1.to_string()))
-    });
-    options
-}
-
-/// Metres `robot` walks (from where its current action leaves it, through
-/// the places of the actions before) to the first grab of `actions`;
-/// infinite when the plan grabs nothing.
-fn first_pickup_m(s: &StateEstimate, robot: RobotId, actions: &[Action]) -> f32 {
-    let Some(rb) = s.robots.get(robot.index()) else {
-        return f32::INFINITY;
-    };
-    let mut at = rb
-        .doing
-        .and_then(|d| place_of(s, &d))
-        .unwrap_or((rb.pose.x, rb.pose.y));
-    let mut walked = 0.0;
-    for a in actions {
-        if let Some(p) = place_of(s, a) {
-            walked += s.travel_m(at, p);
-            at = p;
-        }
-        if matches!(a, Action::Grab { .. }) {
-            return walked;
-        }
-    }
-    f32::INFINITY
-}
-
-/// Where a robot stands to do `a`: the room's centre for an exploration, the
-/// object's position otherwise (none for `[putin]`, `[wait]`, `replan`).
-fn place_of(s: &StateEstimate, a: &Action) -> Option<(f32, f32)> {
-    match *a {
-        Action::Explore { room, .. } => s.room_center(room),
-        Action::PutIn { .. } | Action::Wait | Action::Replan => None,
-        _ => a.object().and_then(|o| s.locate(o)).map(|(_, x, y)| (x, y)),
-    }
+    best.map(|b| (b.1, b.2))
 }
 
 fn class_of(a: &Action) -> ClassId {
@@ -473,11 +453,13 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
                     claims.add_actions(s, std::iter::once(&d));
                 }
             }
+            let base = claims.clone();
             // The contested things go to whoever is nearer: each round plans
             // every robot left and keeps the plan whose first pickup is the
             // shortest walk (search-only plans last, ties in request order).
+            // A later robot may take a pickup over from an earlier plan.
             let mut left = robots.to_vec();
-            let mut out = Vec::new();
+            let mut planned: Vec<(RobotId, String, Vec<Action>)> = Vec::new();
             while !left.is_empty() {
                 let Some((k, (i, a))) = left
                     .iter()
@@ -492,8 +474,40 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
                 };
                 let r = left.remove(k);
                 claims.add_actions(s, a.iter());
-                out.push(proposal(r, i, &a, req.with_intention));
+                let doing = s.robots.get(r.index()).and_then(|rb| rb.doing);
+                let held = a.iter().take_while(|x| **x != Action::Replan).copied();
+                claims
+                    .plans
+                    .insert(r, doing.into_iter().chain(held).collect());
+                planned.push((r, i, a));
             }
+            // A plan that lost a pickup to a later one is made again without it.
+            for j in 0..planned.len() {
+                let grabs = |a: &[Action]| -> BTreeSet<ObjectId> {
+                    a.iter()
+                        .filter(|x| matches!(x, Action::Grab { .. }))
+                        .filter_map(Action::object)
+                        .collect()
+                };
+                let mine = grabs(&planned[j].2);
+                let lost = planned
+                    .iter()
+                    .skip(j + 1)
+                    .any(|p| !grabs(&p.2).is_disjoint(&mine));
+                if lost {
+                    let mut c = base.clone();
+                    for (_, p) in planned.iter().enumerate().filter(|(k, _)| *k != j) {
+                        c.add_actions(s, p.2.iter());
+                    }
+                    let (i, a) = plan_robot(s, planned[j].0, &c, max_len);
+                    planned[j].1 = i;
+                    planned[j].2 = a;
+                }
+            }
+            let mut out: Vec<ChainProposal> = planned
+                .iter()
+                .map(|(r, i, a)| proposal(*r, i.clone(), a, req.with_intention))
+                .collect();
             out.sort_by_key(|p| robots.iter().position(|r| *r == p.robot));
             (
                 out,
@@ -704,5 +718,99 @@ mod tests {
             props[0].actions.iter().all(|a| !a.contains("(10)")),
             "{props:?}"
         );
+    }
+
+    /// All in the bedroom (no doors to cross): robot 1 at (10.5, 0.5), apple
+    /// 10 beside it at (11, 1), apple 11 in the far corner; the goal, the
+    /// bed, at the centre. Two apples wanted.
+    fn bedroom_pair(robot0: (f32, f32)) -> StateEstimate {
+        use crate::planner::testkit::{Rep, seen};
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 2, 0)).unwrap();
+        let apples = [
+            seen(10, "apple", 2, 11.0, 1.0),
+            seen(11, "apple", 2, 14.5, 4.5),
+        ];
+        s.apply_report(&Rep::new(1, 0, 2, 10.5, 0.5).sees(&apples).0)
+            .unwrap();
+        s.apply_report(&Rep::new(0, 0, 2, robot0.0, robot0.1).0)
+            .unwrap();
+        s
+    }
+
+    fn apple(id: u16) -> Action {
+        Action::Grab {
+            object: ObjectId(id),
+            class: testkit::cls("apple"),
+        }
+    }
+
+    /// A robot with nothing left takes over a teammate's later pickup when
+    /// the pair then finishes sooner (~3.3 m against ~8.5 m for robot 1's
+    /// whole plan), and waits when it is too far for that to hold.
+    #[test]
+    fn an_idle_robot_takes_over_a_pickup_only_when_the_pair_ends_sooner() {
+        let bed = Action::Transport {
+            object: ObjectId(0),
+            class: testkit::cls("bed"),
+        };
+        let theirs = ActionChain::new(
+            "fetch both",
+            shared_types::SubGoal::default(),
+            vec![apple(10), apple(11), bed],
+            1,
+        );
+        let first = |robot0: (f32, f32)| {
+            let req = ReasonerRequest {
+                id: 1,
+                kind: RequestKind::Construct {
+                    robots: vec![RobotId(0)],
+                },
+                state: std::sync::Arc::new(bedroom_pair(robot0)),
+                chains: vec![None, Some(theirs.clone())],
+                with_intention: true,
+            };
+            let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
+            props[0].actions.clone()
+        };
+        let near = first((14.5, 4.0));
+        assert_eq!(near[0], "[gograb] <apple> (11)", "{near:?}");
+        assert_eq!(near[1], "[transport] <bed> (0)", "{near:?}");
+        // From the door-side corner: 6.4 + 2.8 m, more than robot 1's plan.
+        assert_eq!(first((10.0, 0.0)), ["[wait]"]);
+    }
+
+    /// In Conflict Resolution the robot planned second takes a pickup over
+    /// from the first plan, and that plan is made again without it.
+    #[test]
+    fn resolve_hands_a_pickup_over_and_replans_the_robot_that_lost_it() {
+        let both = ActionChain::new(
+            "fetch",
+            shared_types::SubGoal::default(),
+            vec![apple(10), apple(11)],
+            1,
+        );
+        let req = ReasonerRequest {
+            id: 1,
+            kind: RequestKind::Resolve {
+                robots: [RobotId(0), RobotId(1)],
+                chains: [both.clone(), both.clone()],
+                conflict: "both robots' next actions target the apple (10)".into(),
+            },
+            state: std::sync::Arc::new(bedroom_pair((14.5, 4.0))),
+            chains: vec![Some(both.clone()), Some(both)],
+            with_intention: true,
+        };
+        let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
+        let of = |r: u8| {
+            &props
+                .iter()
+                .find(|p| p.robot == RobotId(r))
+                .unwrap()
+                .actions
+        };
+        assert_eq!(of(1)[0], "[gograb] <apple> (10)", "{props:?}");
+        assert!(of(0).iter().all(|a| !a.contains("(10)")), "{props:?}");
+        assert_eq!(of(0)[0], "[gograb] <apple> (11)", "{props:?}");
     }
 }
