@@ -1015,6 +1015,23 @@ fn deliveries_into_one_goal_container_do_not_conflict() {
     );
     assert_eq!(dispatches(&p, &outs).len(), 2);
     assert_eq!(p.metrics().conflicts, 0);
+    // Robot 0 has its apple; the teammate's chain holds a check of the
+    // fridge too, and robot 0's own check of it is still made (passing it
+    // over would leave the put facing a closed fridge).
+    p.on_report(
+        &Rep::new(0, 30, 0, 1.0, 1.0)
+            .status(1, ActionStatus::Succeeded, FailReason::None)
+            .held(Some(10), None)
+            .0,
+    );
+    let outs = p.poll(30);
+    let d = dispatches(&p, &outs);
+    assert!(
+        d.iter().any(|x| x.0 == RobotId(0)
+            && matches!(x.1, Action::Check { object, .. } if object == ObjectId(1))),
+        "{outs:?}"
+    );
+    assert_eq!(p.metrics().refinements, 0);
 }
 
 /// What a chain lists behind a `replan` is tentative: a teammate may take

@@ -208,7 +208,8 @@ impl Planner {
     /// chain before its next action is validated:
     /// * a search action whose purpose a teammate already served (room
     ///   explored, container checked) or holds now (its current action or
-    ///   committed chain) is passed over;
+    ///   committed chain) is passed over; a check of a goal location stays
+    ///   until it is open (the delivery behind it needs it so);
     /// * a `replan` followed by more actions is passed over when no new
     ///   target became known since the chain was planned: nothing the
     ///   placeholder waited for was learned, so the rest of the chain stands;
@@ -219,6 +220,7 @@ impl Planner {
     fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
         let now = FreeWork::of(&self.state, &self.chains, r);
         let held = claimed_by_others(&self.state, &self.chains, r);
+        let goal_locations: Vec<ObjectId> = self.state.goals.iter().map(|g| g.location).collect();
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
         };
@@ -232,7 +234,8 @@ impl Planner {
                     if (matches!(
                         feasible(&self.state, r, a),
                         Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
-                    ) || target(a).is_some_and(|t| held.contains(&t)))
+                    ) || (target(a).is_some_and(|t| held.contains(&t))
+                        && !a.object().is_some_and(|o| goal_locations.contains(&o))))
                         && rest.len() > 1 =>
                 {
                     c.advance();
