@@ -220,7 +220,7 @@ impl Planner {
     fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
         let now = FreeWork::of(&self.state, &self.chains, r);
         let held = claimed_by_others(&self.state, &self.chains, r);
-        let goal_locations: Vec<ObjectId> = self.state.goals.iter().map(|g| g.location).collect();
+        let goals = &self.state.goals;
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
         };
@@ -235,7 +235,7 @@ impl Planner {
                         feasible(&self.state, r, a),
                         Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
                     ) || (target(a).is_some_and(|t| held.contains(&t))
-                        && !a.object().is_some_and(|o| goal_locations.contains(&o))))
+                        && !goals.iter().any(|g| a.object() == Some(g.location))))
                         && rest.len() > 1 =>
                 {
                     c.advance();
