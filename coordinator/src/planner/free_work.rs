@@ -27,7 +27,11 @@ impl FreeWork {
         chains: &[Option<ActionChain>],
         robot: RobotId,
     ) -> FreeWork {
-        let claimed = claimed_by_others(state, chains, robot);
+        FreeWork::left_by(state, robot, &claimed_by_others(state, chains, robot))
+    }
+
+    /// As [`FreeWork::of`], with the other robots' claims already known.
+    pub(crate) fn left_by(state: &StateEstimate, robot: RobotId, claimed: &[Target]) -> FreeWork {
         let targets = state
             .objects
             .values()

@@ -218,8 +218,8 @@ impl Planner {
     ///
     /// Returns true when it dispatched.
     fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
-        let now = FreeWork::of(&self.state, &self.chains, r);
         let held = claimed_by_others(&self.state, &self.chains, r);
+        let now = FreeWork::left_by(&self.state, r, &held);
         let goals = &self.state.goals;
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
