@@ -173,6 +173,12 @@ impl StateEstimate {
         }
     }
 
+    /// Whether `o` is where some goal delivers to: opening it binds no robot,
+    /// since every delivery there needs it open.
+    pub fn is_goal_location(&self, o: ObjectId) -> bool {
+        self.goals.iter().any(|g| g.location == o)
+    }
+
     /// Whether `robot` is barred from `action` now.
     pub fn is_barred(&self, robot: RobotId, action: &Action) -> bool {
         self.barred

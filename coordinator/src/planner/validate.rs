@@ -8,7 +8,7 @@ use super::free_work::{FreeWork, claimed_by_others, target};
 use super::{Phase, Planner, PlannerOutput};
 use crate::reasoner::RequestKind;
 use crate::space::{Infeasible, feasible};
-use shared_types::{Action, ObjectId, RobotId, SubGoal};
+use shared_types::{Action, RobotId, SubGoal};
 
 impl Planner {
     /// Actions another robot is committed to now: what it executes, and its
@@ -29,9 +29,9 @@ impl Planner {
 
     /// What a robot's current action and, with `chain`, the rest of its
     /// chain bind it to (up to its next `replan`, see
-    /// [`shared_types::ActionChain::committed`]). Opening a goal location binds nothing: every
-    /// delivery there needs it open, and a second check of it, once open, is
-    /// passed over.
+    /// [`shared_types::ActionChain::committed`]). A goal location binds
+    /// nothing ([`crate::memory::StateEstimate::is_goal_location`]); a
+    /// second check of it, once open, is passed over.
     fn live_binding(&self, r: RobotId, chain: bool) -> SubGoal {
         let mut acts: Vec<Action> = self.state.robots[r.index()].doing.into_iter().collect();
         if let Some(c) = &self.chains[r.index()]
@@ -40,12 +40,8 @@ impl Planner {
             acts.extend(c.committed().iter().copied());
         }
         let mut sg = SubGoal::from_actions(&acts, Vec::new());
-        sg.objects.retain(|o| !self.is_goal_location(*o));
+        sg.objects.retain(|o| !self.state.is_goal_location(*o));
         sg
-    }
-
-    fn is_goal_location(&self, o: ObjectId) -> bool {
-        self.state.goals.iter().any(|g| g.location == o)
     }
 
     /// A robot `r`'s next action `a` conflicts with another robot's commitment.
@@ -56,7 +52,7 @@ impl Planner {
                 continue;
             }
             if let Some(t) = target(a)
-                && !a.object().is_some_and(|x| self.is_goal_location(x))
+                && !a.object().is_some_and(|x| self.state.is_goal_location(x))
                 && self.committed(o).iter().any(|b| target(b) == Some(t))
             {
                 return Some((o, format!("both robots' next actions target {a}")));
@@ -220,7 +216,6 @@ impl Planner {
     fn settled(&mut self, r: RobotId, out: &mut Vec<PlannerOutput>) -> bool {
         let held = claimed_by_others(&self.state, &self.chains, r);
         let now = FreeWork::left_by(&self.state, r, &held);
-        let goals = &self.state.goals;
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
         };
@@ -235,7 +230,7 @@ impl Planner {
                         feasible(&self.state, r, a),
                         Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
                     ) || (target(a).is_some_and(|t| held.contains(&t))
-                        && !goals.iter().any(|g| a.object() == Some(g.location))))
+                        && !a.object().is_some_and(|o| self.state.is_goal_location(o))))
                         && rest.len() > 1 =>
                 {
                     c.advance();
