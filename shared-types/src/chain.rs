@@ -64,6 +64,16 @@ pub struct ActionChain {
     pub cursor: usize,
 }
 
+/// The actions before the first `replan` (all of them without one): what a
+/// plan commits to before it asks again.
+pub fn until_replan(actions: &[Action]) -> &[Action] {
+    let end = actions
+        .iter()
+        .position(|a| *a == Action::Replan)
+        .unwrap_or(actions.len());
+    &actions[..end]
+}
+
 impl ActionChain {
     /// A new chain with its cursor at the start.
     pub fn new(
@@ -97,12 +107,7 @@ impl ActionChain {
     /// it first and the chain passes it over. Right after the action before
     /// a `replan` is dispatched, nothing more is held.
     pub fn committed(&self) -> &[Action] {
-        let rest = self.remaining();
-        let end = rest
-            .iter()
-            .position(|a| *a == Action::Replan)
-            .unwrap_or(rest.len());
-        &rest[..end]
+        until_replan(self.remaining())
     }
 
     /// Actions already executed.

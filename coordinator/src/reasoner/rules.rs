@@ -17,12 +17,13 @@ use super::{ChainProposal, Fallback, ReasonerRequest, RequestKind};
 use crate::memory::StateEstimate;
 use crate::space::{self, feasible};
 use shared_types::catalog::{self, role};
+use shared_types::chain::until_replan;
 use shared_types::physical::CONTAINER_CAPACITY;
 use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
 use std::collections::{BTreeMap, BTreeSet};
 
 mod search;
-use search::{first_pickup_m, place_of, search_options};
+use search::{first_pickup_m, place_of, search_options, walk};
 
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
@@ -83,16 +84,19 @@ impl Claims {
             if exclude.contains(&r) {
                 continue;
             }
-            let doing = state.robots.get(i).and_then(|rb| rb.doing);
-            let plan: Vec<Action> = doing
-                .into_iter()
-                .chain(ch.iter().flat_map(|ch| ch.committed().iter().copied()))
-                .collect();
+            let plan = plan_of(state, r, ch.as_ref().map_or(&[], |ch| ch.committed()));
             c.add_actions(state, plan.iter());
             c.plans.insert(r, plan);
         }
         c
     }
+}
+
+/// A robot's current action and then `committed`: what a teammate may
+/// take a pickup over from ([`Claims::plans`]).
+fn plan_of(state: &StateEstimate, r: RobotId, committed: &[Action]) -> Vec<Action> {
+    let doing = state.robots.get(r.index()).and_then(|rb| rb.doing);
+    doing.into_iter().chain(committed.iter().copied()).collect()
 }
 
 fn has_role(class: ClassId, r: u8) -> bool {
@@ -328,16 +332,6 @@ fn plan_robot(
     (intention.join(", then "), actions)
 }
 
-/// Metres walked from `start` through the places of `plan`, in order.
-fn walk<'a>(s: &StateEstimate, start: (f32, f32), plan: impl Iterator<Item = &'a Action>) -> f32 {
-    let (mut at, mut m) = (start, 0.0);
-    for p in plan.filter_map(|a| place_of(s, a)) {
-        m += s.travel_m(at, p);
-        at = p;
-    }
-    m
-}
-
 /// A target grab in a teammate's plan (not the one it executes) that
 /// `robot`, with nothing left to do, takes over: the one after which the
 /// later of the two walks (the teammate's plan without it; this robot's
@@ -474,21 +468,17 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
                 };
                 let r = left.remove(k);
                 claims.add_actions(s, a.iter());
-                let doing = s.robots.get(r.index()).and_then(|rb| rb.doing);
-                let held = a.iter().take_while(|x| **x != Action::Replan).copied();
-                claims
-                    .plans
-                    .insert(r, doing.into_iter().chain(held).collect());
+                claims.plans.insert(r, plan_of(s, r, until_replan(&a)));
                 planned.push((r, i, a));
             }
             // A plan that lost a pickup to a later one is made again without it.
+            let grabs = |a: &[Action]| -> BTreeSet<ObjectId> {
+                a.iter()
+                    .filter(|x| matches!(x, Action::Grab { .. }))
+                    .filter_map(Action::object)
+                    .collect()
+            };
             for j in 0..planned.len() {
-                let grabs = |a: &[Action]| -> BTreeSet<ObjectId> {
-                    a.iter()
-                        .filter(|x| matches!(x, Action::Grab { .. }))
-                        .filter_map(Action::object)
-                        .collect()
-                };
                 let mine = grabs(&planned[j].2);
                 let lost = planned
                     .iter()

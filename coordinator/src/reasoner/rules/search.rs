@@ -76,24 +76,33 @@ pub(super) fn search_options(
 /// the places of the actions before) to the first grab of `actions`;
 /// infinite when the plan grabs nothing.
 pub(super) fn first_pickup_m(s: &StateEstimate, robot: RobotId, actions: &[Action]) -> f32 {
-    let Some(rb) = s.robots.get(robot.index()) else {
+    let (Some(rb), Some(k)) = (
+        s.robots.get(robot.index()),
+        actions
+            .iter()
+            .position(|a| matches!(a, Action::Grab { .. })),
+    ) else {
         return f32::INFINITY;
     };
-    let mut at = rb
+    let start = rb
         .doing
         .and_then(|d| place_of(s, &d))
         .unwrap_or((rb.pose.x, rb.pose.y));
-    let mut walked = 0.0;
-    for a in actions {
-        if let Some(p) = place_of(s, a) {
-            walked += s.travel_m(at, p);
-            at = p;
-        }
-        if matches!(a, Action::Grab { .. }) {
-            return walked;
-        }
+    walk(s, start, actions[..=k].iter())
+}
+
+/// Metres walked from `start` through the places of `plan`, in order.
+pub(super) fn walk<'a>(
+    s: &StateEstimate,
+    start: (f32, f32),
+    plan: impl Iterator<Item = &'a Action>,
+) -> f32 {
+    let (mut at, mut m) = (start, 0.0);
+    for p in plan.filter_map(|a| place_of(s, a)) {
+        m += s.travel_m(at, p);
+        at = p;
     }
-    f32::INFINITY
+    m
 }
 
 /// Where a robot stands to do `a`: the room's centre for an exploration, the
