@@ -5,6 +5,7 @@
 use floorplan::DoorGraph;
 use serde::{Deserialize, Serialize};
 use shared_types::catalog::RoomKind;
+use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS};
 use shared_types::{Action, ClassId, ObjectId, Pose, RobotId, RoomId};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -171,6 +172,17 @@ impl StateEstimate {
             Some(g) => g.distance(a, b),
             None => (a.0 - b.0).hypot(a.1 - b.1),
         }
+    }
+
+    /// Metres a robot can still walk before the horizon (at full speed, one
+    /// frame at a time): past it, nothing held counts. Unbounded when the
+    /// horizon is unknown (0).
+    pub fn walk_left_m(&self) -> f32 {
+        if self.horizon == 0 {
+            return f32::INFINITY;
+        }
+        let frames = u64::from(self.horizon).saturating_sub(self.tick);
+        frames as f32 * FRAME_DT_S * ROBOT_SPEED_MPS
     }
 
     /// Whether `o` is where some goal delivers to: opening it binds no robot,

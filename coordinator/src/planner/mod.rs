@@ -121,6 +121,9 @@ struct Slot {
     /// The chain version under which a refinement was asked because a
     /// carry-container now pays (`validate.rs`), so it is asked once.
     container_asked: Option<u64>,
+    /// The chain version under which a refinement was asked because a
+    /// grab would deliver past the horizon (`validate.rs`), asked once.
+    deadline_asked: Option<u64>,
 }
 
 /// A request in flight and what its answer must still match.
@@ -188,6 +191,7 @@ impl Planner {
                     known: None,
                     on_default: None,
                     container_asked: None,
+                    deadline_asked: None,
                 };
                 n
             ],

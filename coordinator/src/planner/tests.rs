@@ -1073,3 +1073,62 @@ fn steps_behind_a_replan_are_left_to_a_teammate_that_takes_them() {
     assert!(!bedroom, "robot 0 walked to robot 1's room: {outs:?}");
     assert_eq!(p.metrics().conflicts, 0);
 }
+
+/// Holding a target by the goal with too little time left to fetch one
+/// more and come back, the chain's next grab is sent back to the reasoner
+/// (deliver first); with time to spare it is dispatched.
+#[test]
+fn a_grab_that_would_deliver_past_the_horizon_is_refined() {
+    let run = |tick: u64| {
+        let config = PlannerConfig {
+            mode: PlannerMode::Elhplan,
+            ..PlannerConfig::default()
+        };
+        let b = testkit::brief(SuiteKind::Transport, 2, 2, 0);
+        let mut p = Planner::new(&b, config).expect("planner");
+        let apples = [
+            seen(10, "apple", 2, 10.6, 2.6),
+            seen(11, "apple", 2, 14.5, 4.5),
+        ];
+        p.on_report(&Rep::new(0, 0, 2, 10.5, 2.5).sees(&apples).0);
+        p.on_report(&Rep::new(1, 0, 2, 14.0, 0.5).0);
+        let outs = p.poll(0);
+        let outs = answer_one(
+            &mut p,
+            &outs,
+            answer(&[
+                (
+                    0,
+                    &[
+                        "[gograb] <apple> (10)",
+                        "[gograb] <apple> (11)",
+                        "[transport] <bed> (0)",
+                    ],
+                ),
+                (1, &["[wait]"]),
+            ]),
+        );
+        assert_eq!(dispatches(&p, &outs).len(), 2, "{outs:?}");
+        p.on_report(
+            &Rep::new(0, tick, 2, 10.5, 2.5)
+                .status(1, ActionStatus::Succeeded, FailReason::None)
+                .held(Some(10), None)
+                .0,
+        );
+        let outs = p.poll(tick);
+        let refine = asks(&outs).iter().any(|r| {
+            matches!(&r.kind, RequestKind::Refine { robot, failed, reason, .. }
+                if *robot == RobotId(0)
+                    && matches!(failed, Action::Grab { object, .. } if *object == ObjectId(11))
+                    && reason.contains("deliver what is held first"))
+        });
+        let grab = dispatches(&p, &outs).iter().any(|d| {
+            d.0 == RobotId(0)
+                && matches!(d.1, Action::Grab { object, .. } if object == ObjectId(11))
+        });
+        (refine, grab)
+    };
+    assert_eq!(run(30), (false, true));
+    // 40 frames before the 3000-frame horizon: 2 m of walking left.
+    assert_eq!(run(2960), (true, false));
+}

@@ -197,6 +197,27 @@ impl Planner {
             out.push(self.ask(kind, vec![r], fix));
             return;
         }
+        // A target grab that would reach the goal location only past the
+        // horizon while targets are held: they count once delivered, so
+        // they go first. Refined once per chain version.
+        if !stepwise
+            && self.slots[r.index()].deadline_asked != Some(version)
+            && crate::reasoner::rules::deliver_first(&self.state, r, &a)
+        {
+            self.slots[r.index()].deadline_asked = Some(version);
+            self.metrics.reject("refined:deliver-first");
+            let fix = Some(c.cursor);
+            let kind = RequestKind::Refine {
+                robot: r,
+                chain: c,
+                failed: a,
+                reason: "fetching it now reaches the goal location only after the episode ends: \
+                         deliver what is held first"
+                    .into(),
+            };
+            out.push(self.ask(kind, vec![r], fix));
+            return;
+        }
         self.dispatch(r, a, out);
     }
 

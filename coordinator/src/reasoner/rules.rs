@@ -6,13 +6,14 @@
 //!
 //! Rules, in order: put a held target into a held carry-container; grab the
 //! nearest unclaimed target still needed (fetching a carry-container first
-//! when a transport trip pays for it); deliver when hands are full or
-//! nothing more is known; otherwise explore the nearest unexplored room or
+//! when a transport trip pays for it; not while holding targets when the
+//! detour would reach the goal location past the horizon); deliver when
+//! hands are full or nothing more is known; otherwise explore the nearest unexplored room or
 //! check the nearest unchecked closed container, followed by `replan`.
 //!
 //! [`HeuristicReasoner`]: crate::heuristic::HeuristicReasoner
 
-use super::trips::{self, TripEstimate};
+use super::trips;
 use super::{ChainProposal, Fallback, ReasonerRequest, RequestKind};
 use crate::memory::StateEstimate;
 use crate::space::{self, feasible};
@@ -22,7 +23,13 @@ use shared_types::physical::CONTAINER_CAPACITY;
 use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
 use std::collections::{BTreeMap, BTreeSet};
 
+mod containers;
+mod deadline;
 mod search;
+pub use containers::container_missed;
+use containers::container_worth;
+pub use deadline::deliver_first;
+use deadline::{fetch_too_late, leg_m};
 use search::{first_pickup_m, place_of, search_options, walk};
 
 /// Default longest chain the rules write.
@@ -139,6 +146,9 @@ fn plan_robot(
     max_len: usize,
 ) -> (String, Vec<Action>) {
     let mut s = state.clone();
+    // Metres the plan walks so far, the current action's included.
+    let mut prev = s.robots.get(robot.index()).map(|rb| (rb.pose.x, rb.pose.y));
+    let mut spent = 0.0f32;
     if let Some(d) = s.robots.get(robot.index()).and_then(|rb| rb.doing) {
         space::predict(&mut s, robot, &d);
     }
@@ -152,6 +162,8 @@ fn plan_robot(
             break;
         };
         let here = (rb.pose.x, rb.pose.y);
+        spent += prev.map_or(0.0, |p| leg_m(&s, p, here));
+        prev = Some(here);
         let hands: Vec<ObjectId> = rb.held.iter().flatten().copied().collect();
         let container = hands.iter().copied().find(|h| {
             s.objects
@@ -191,7 +203,15 @@ fn plan_robot(
                 && !claims.objects.contains(&o.id)
                 && (dest.is_none() || location_for(&s, o.class) == dest)
         });
-        if can_take && let Some(&(_, id, class)) = avail.first() {
+        // What is held counts only once delivered: no detour for one more
+        // target that would leave no time to reach the goal location.
+        let late = |id: ObjectId| {
+            !targets_held.is_empty() && dest.is_some_and(|d| fetch_too_late(&s, here, spent, id, d))
+        };
+        if can_take
+            && let Some(&(_, id, class)) = avail.first()
+            && !late(id)
+        {
             // Fetch a carry-container first when the trip model says it pays.
             if s.transport
                 && hands.is_empty()
@@ -563,78 +583,6 @@ fn grabbable_nearest_first(
     v
 }
 
-/// The carry-container worth fetching now, by the trip model: the targets
-/// `avail` (nearest first) still needed and bound for the nearest one's goal
-/// location, against each grabbable unclaimed container; the one with the
-/// least travel if it saves travel over carrying in the hands.
-fn container_worth(
-    s: &StateEstimate,
-    robot: RobotId,
-    here: (f32, f32),
-    claims: &Claims,
-    avail: &[(f32, ObjectId, ClassId)],
-) -> Option<(ObjectId, ClassId, TripEstimate)> {
-    let &(_, _, first_class) = avail.first()?;
-    let dest = location_for(s, first_class)?;
-    let (_, gx, gy) = s.locate(dest)?;
-    let mut left = need(s, claims);
-    let mut targets = Vec::new();
-    for &(_, id, class) in avail {
-        if location_for(s, class) != Some(dest) {
-            continue;
-        }
-        if let Some(n) = left.get_mut(&class).filter(|n| **n > 0)
-            && let Some((_, x, y)) = s.locate(id)
-        {
-            *n -= 1;
-            targets.push((x, y));
-        }
-    }
-    if targets.len() <= trips::HANDS {
-        return None;
-    }
-    let boxes = grabbable_nearest_first(s, robot, here, |o| {
-        has_role(o.class, role::CARRY) && !is_target(s, o.id) && !claims.objects.contains(&o.id)
-    });
-    boxes
-        .iter()
-        .filter_map(|&(_, bid, bclass)| {
-            let (_, bx, by) = s.locate(bid)?;
-            let e = trips::estimate(|a, b| s.travel_m(a, b), here, (bx, by), &targets, (gx, gy));
-            Some((bid, bclass, e))
-        })
-        .filter(|(_, _, e)| e.pays())
-        .min_by(|a, b| a.2.with_m.total_cmp(&b.2.with_m).then(a.0.cmp(&b.0)))
-}
-
-/// Whether sending `robot` to grab a target now ignores a carry-container
-/// the trip model says would save travel (the results' missed-container
-/// count): a transport task, empty hands, the action a target grab, and a
-/// known container worth fetching given what the other chains claim.
-pub fn container_missed(
-    state: &StateEstimate,
-    chains: &[Option<ActionChain>],
-    robot: RobotId,
-    action: &Action,
-) -> bool {
-    let Action::Grab { class, .. } = *action else {
-        return false;
-    };
-    let Some(rb) = state.robots.get(robot.index()) else {
-        return false;
-    };
-    if !state.transport || rb.held.iter().any(Option::is_some) || has_role(class, role::CARRY) {
-        return false;
-    }
-    let claims = Claims::of_chains(state, chains, &[robot]);
-    let here = (rb.pose.x, rb.pose.y);
-    let n = need(state, &claims);
-    let avail = grabbable_nearest_first(state, robot, here, |o| {
-        n.get(&o.class).copied().unwrap_or(0) > 0 && !claims.objects.contains(&o.id)
-    });
-    container_worth(state, robot, here, &claims, &avail).is_some()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -802,5 +750,39 @@ mod tests {
         assert_eq!(of(1)[0], "[gograb] <apple> (10)", "{props:?}");
         assert!(of(0).iter().all(|a| !a.contains("(10)")), "{props:?}");
         assert_eq!(of(0)[0], "[gograb] <apple> (11)", "{props:?}");
+    }
+
+    /// Holding one apple beside the bed, with the other in the bedroom's far
+    /// corner (~3.3 m, then ~0.9 m back to the bed's nearest side): with
+    /// time to spare the robot fetches it first; with 2 m of walking left
+    /// before the horizon it delivers the one it holds.
+    #[test]
+    fn a_robot_delivers_what_it_holds_when_one_more_target_would_miss_the_horizon() {
+        use crate::planner::testkit::{Rep, seen};
+        let first = |tick: u64| {
+            let mut s =
+                StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 1, 2, 0)).unwrap();
+            let apples = [
+                seen(10, "apple", 2, 10.6, 2.6),
+                seen(11, "apple", 2, 14.5, 4.5),
+            ];
+            s.apply_report(&Rep::new(0, 0, 2, 10.5, 2.5).sees(&apples).0)
+                .unwrap();
+            s.apply_report(&Rep::new(0, tick, 2, 10.5, 2.5).held(Some(10), None).0)
+                .unwrap();
+            let (_, a) = plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN);
+            (a, deliver_first(&s, RobotId(0), &apple(11)))
+        };
+        let bed = Action::Transport {
+            object: ObjectId(0),
+            class: testkit::cls("bed"),
+        };
+        let (early, refine) = first(30);
+        assert_eq!(early[..2], [apple(11), bed], "{early:?}");
+        assert!(!refine);
+        // 3000-frame horizon: 40 frames left, 2 m at 0.5 m/s.
+        let (late, refine) = first(2960);
+        assert_eq!(late[0], bed, "{late:?}");
+        assert!(refine, "the validator asks for the same");
     }
 }
