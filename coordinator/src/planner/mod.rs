@@ -118,12 +118,9 @@ struct Slot {
     /// On a default while it waits for an answer, since this tick
     /// (`defaults.rs`).
     on_default: Option<u64>,
-    /// The chain version under which a refinement was asked because a
-    /// carry-container now pays (`validate.rs`), so it is asked once.
-    container_asked: Option<u64>,
-    /// The chain version under which a refinement was asked because a
-    /// grab would deliver past the horizon (`validate.rs`), asked once.
-    deadline_asked: Option<u64>,
+    /// Per [`validate::Advice`], the chain version under which that
+    /// refinement was asked, so it is asked once per version.
+    advised: [Option<u64>; validate::Advice::ALL.len()],
 }
 
 /// A request in flight and what its answer must still match.
@@ -190,8 +187,7 @@ impl Planner {
                     last_proactive: None,
                     known: None,
                     on_default: None,
-                    container_asked: None,
-                    deadline_asked: None,
+                    advised: [None; validate::Advice::ALL.len()],
                 };
                 n
             ],

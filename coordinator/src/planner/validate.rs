@@ -2,11 +2,13 @@
 //! precondition false -> Refine, same target as a teammate -> Resolve, and
 //! the shortcuts that need no reasoner call (a served search step, a
 //! `replan` with nothing new to plan for, a wait-only chain that still
-//! stands). Stepwise mode asks for one next action instead of each of these.
+//! stands), and [`Advice`] on a feasible action (a carry-container that pays
+//! now, a delivery the horizon calls for first). Stepwise mode asks for one
+//! next action instead of each of these.
 
 use super::free_work::{FreeWork, claimed_by_others, target};
 use super::{Phase, Planner, PlannerOutput};
-use crate::reasoner::RequestKind;
+use crate::reasoner::{RequestKind, rules};
 use crate::space::{Infeasible, feasible};
 use shared_types::{Action, RobotId, SubGoal};
 
@@ -176,44 +178,22 @@ impl Planner {
             out.push(self.ask(kind, vec![r, o], None));
             return;
         }
-        // A target grab with empty hands while the trip model says a known
-        // carry-container would save travel: the chain was planned before
-        // the container was known (or free). Refined once per chain version.
+        // Advice on a feasible action, asked once per chain version.
         let version = self.slots[r.index()].version;
         if !stepwise
-            && self.slots[r.index()].container_asked != Some(version)
-            && crate::reasoner::rules::container_missed(&self.state, &self.chains, r, &a)
+            && let Some(adv) = Advice::ALL.into_iter().find(|adv| {
+                self.slots[r.index()].advised[*adv as usize] != Some(version)
+                    && adv.applies(self, r, &a)
+            })
         {
-            self.slots[r.index()].container_asked = Some(version);
-            self.metrics.reject("refined:container-pays");
+            self.slots[r.index()].advised[adv as usize] = Some(version);
+            self.metrics.reject(adv.metric());
             let fix = Some(c.cursor);
             let kind = RequestKind::Refine {
                 robot: r,
                 chain: c,
                 failed: a,
-                reason: "a carry-container known now would save trips: fetch it before the targets"
-                    .into(),
-            };
-            out.push(self.ask(kind, vec![r], fix));
-            return;
-        }
-        // A target grab that would reach the goal location only past the
-        // horizon while targets are held: they count once delivered, so
-        // they go first. Refined once per chain version.
-        if !stepwise
-            && self.slots[r.index()].deadline_asked != Some(version)
-            && crate::reasoner::rules::deliver_first(&self.state, r, &a)
-        {
-            self.slots[r.index()].deadline_asked = Some(version);
-            self.metrics.reject("refined:deliver-first");
-            let fix = Some(c.cursor);
-            let kind = RequestKind::Refine {
-                robot: r,
-                chain: c,
-                failed: a,
-                reason: "fetching it now reaches the goal location only after the episode ends: \
-                         deliver what is held first"
-                    .into(),
+                reason: adv.reason().into(),
             };
             out.push(self.ask(kind, vec![r], fix));
             return;
@@ -270,5 +250,50 @@ impl Planner {
             return true;
         }
         false
+    }
+}
+
+/// What validation may advise about a feasible action: a refinement the
+/// chain did not foresee, because what it rests on became known later.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Advice {
+    /// A target grab with empty hands while the trip model says a known
+    /// carry-container would save travel (known or freed since planning).
+    ContainerPays,
+    /// A target grab, targets in hand, that would reach the goal location
+    /// only past the horizon: what is held counts once delivered.
+    DeliverFirst,
+}
+
+impl Advice {
+    /// In the order they are checked.
+    pub(super) const ALL: [Advice; 2] = [Advice::ContainerPays, Advice::DeliverFirst];
+
+    fn applies(self, p: &Planner, r: RobotId, a: &Action) -> bool {
+        match self {
+            Advice::ContainerPays => rules::container_missed(&p.state, &p.chains, r, a),
+            Advice::DeliverFirst => rules::deliver_first(&p.state, r, a),
+        }
+    }
+
+    /// The rejected-actions key it counts under.
+    fn metric(self) -> &'static str {
+        match self {
+            Advice::ContainerPays => "refined:container-pays",
+            Advice::DeliverFirst => "refined:deliver-first",
+        }
+    }
+
+    /// Why, as the refinement request says it.
+    fn reason(self) -> &'static str {
+        match self {
+            Advice::ContainerPays => {
+                "a carry-container known now would save trips: fetch it before the targets"
+            }
+            Advice::DeliverFirst => {
+                "fetching it now reaches the goal location only after the episode ends: \
+                 deliver what is held first"
+            }
+        }
     }
 }
