@@ -591,9 +591,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// ticks, 32 -> 18 calls; every other mode's line is unchanged), and
 /// again for the `dispatched-infeasible` counter (all 0, nothing else moved),
 /// and for path costs with the trip model, the `containers-missed` counter
-/// and the longer common prompt (every mode moves: merged fingerprint),
-/// and for the goal section's time-left line (prompt tokens only: ticks
-/// 989 / 682 and goals done 8/8 as before).
+/// and the longer common prompt (every mode moves: merged fingerprint).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -620,7 +618,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
         );
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (14_882_463_069_102_571_271, 3472),
+        (1_629_027_674_863_757_140, 3472),
         "episodes changed:\n{all}"
     );
 }
