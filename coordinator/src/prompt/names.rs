@@ -46,18 +46,6 @@ pub(super) fn render_goals(out: &mut String, s: &StateEstimate) {
             g.done.len()
         );
     }
-    // The deadline: what is held at the horizon counts for nothing.
-    if s.horizon > 0 {
-        let left = u64::from(s.horizon).saturating_sub(s.tick);
-        let _ = writeln!(
-            out,
-            "time: frame {} of {}; {left} frames left, about {:.0} m of walking; \
-             only what is delivered by then counts",
-            s.tick,
-            s.horizon,
-            s.walk_left_m()
-        );
-    }
 }
 
 /// A chain in a request line: intention (when shown), executed, remaining.
