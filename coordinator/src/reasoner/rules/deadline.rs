@@ -23,7 +23,7 @@ pub(super) fn fetch_too_late(
     let (Some((_, x, y)), Some(goal)) = (s.locate(id), s.fixtures.get(&dest)) else {
         return false;
     };
-    let to_goal = |p: (f32, f32)| (to_footprint_m(s, p, goal.bounds) - REACH_M).max(0.0);
+    let to_goal = |p: (f32, f32)| short_of_reach(to_footprint_m(s, p, goal.bounds));
     let via = leg_m(s, here, (x, y)) + to_goal((x, y)) + trips::ACTION_COST_M;
     let left = s.walk_left_m() - spent;
     via > left && to_goal(here) <= left
@@ -31,7 +31,12 @@ pub(super) fn fetch_too_late(
 
 /// Metres walked from `a` to where `b` is within reach.
 pub(super) fn leg_m(s: &StateEstimate, a: (f32, f32), b: (f32, f32)) -> f32 {
-    (s.travel_m(a, b) - REACH_M).max(0.0)
+    short_of_reach(s.travel_m(a, b))
+}
+
+/// A walk of `m` metres to a thing, cut where the thing comes within reach.
+fn short_of_reach(m: f32) -> f32 {
+    (m - REACH_M).max(0.0)
 }
 
 /// Metres from `p` to the nearest of a footprint's sides: the least walk
