@@ -1080,12 +1080,7 @@ fn steps_behind_a_replan_are_left_to_a_teammate_that_takes_them() {
 #[test]
 fn a_grab_that_would_deliver_past_the_horizon_is_refined() {
     let run = |tick: u64| {
-        let config = PlannerConfig {
-            mode: PlannerMode::Elhplan,
-            ..PlannerConfig::default()
-        };
-        let b = testkit::brief(SuiteKind::Transport, 2, 2, 0);
-        let mut p = Planner::new(&b, config).expect("planner");
+        let mut p = planner(PlannerMode::Elhplan);
         let apples = [
             seen(10, "apple", 2, 10.6, 2.6),
             seen(11, "apple", 2, 14.5, 4.5),
