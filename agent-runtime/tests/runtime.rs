@@ -10,7 +10,7 @@ use shared_types::bus::{Bus, RunId, Topic};
 use shared_types::catalog::RoomKind;
 use shared_types::{
     Action, ActionCommand, ActionStatus, AgentReport, Header, MotorCommand, RobotId, RoomId,
-    SensorFrame, TaskBrief,
+    SensorFrame, TaskBrief, motor_flags,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -87,7 +87,11 @@ fn fake_sim(
             }
             motor
                 .drain(|m| {
-                    if m.header.tick == tick {
+                    // A hold-still sent before the robot waits for a command
+                    // is flagged KEEPALIVE and is never the tick's command
+                    // (the real sim ignores it too): taking it would end the
+                    // tick before the idle report was answered.
+                    if m.header.tick == tick && m.flags & motor_flags::KEEPALIVE == 0 {
                         got = Some(*m)
                     }
                 })
