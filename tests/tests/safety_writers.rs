@@ -158,20 +158,31 @@ fn agent_once(run: &RunId, brief_s: &str) -> (bool, String) {
     )
 }
 
-/// Publishers attached to a motor service now (0 if it does not exist),
-/// read without taking a slot.
-fn writers(bus: &Bus<ipc::Service>, topic: Topic) -> usize {
+/// Publishers and subscribers attached to a service now ((0, 0) if it does
+/// not exist), read without taking a slot.
+fn attached<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static>(
+    bus: &Bus<ipc::Service>,
+    topic: Topic,
+) -> (usize, usize) {
     use iceoryx2::prelude::{PortFactory, ServiceName};
     let name = ServiceName::new(&topic.service_name(bus.run())).unwrap();
     match bus
         .node()
         .service_builder(&name)
-        .publish_subscribe::<MotorCommand>()
+        .publish_subscribe::<T>()
         .open()
     {
-        Ok(f) => f.dynamic_config().number_of_publishers(),
-        Err(_) => 0,
+        Ok(f) => (
+            f.dynamic_config().number_of_publishers(),
+            f.dynamic_config().number_of_subscribers(),
+        ),
+        Err(_) => (0, 0),
     }
+}
+
+/// Publishers attached to a motor service now (0 if it does not exist).
+fn writers(bus: &Bus<ipc::Service>, topic: Topic) -> usize {
+    attached::<MotorCommand>(bus, topic).0
 }
 
 #[test]
@@ -201,7 +212,13 @@ fn an_agent_refuses_a_squatted_motor_service_and_a_restarted_one_takes_it_back()
     let mut first = Proc::spawn("agent", cmd).unwrap();
     let probe = Bus::<ipc::Service>::join(&run.id, "probe").unwrap();
     let start = Instant::now();
-    while writers(&probe, Topic::Motor(RobotId(0))) == 0 {
+    // Up means every port made: the episode-status reader is the agent's
+    // last. (Killed while it creates a service, the agent would leave that
+    // service half made, which iceoryx2 0.10 reports to the next opener as
+    // `HangsInCreation`: another case than the dead writer tested here.)
+    while writers(&probe, Topic::Motor(RobotId(0))) == 0
+        || attached::<EpisodeStatus>(&probe, Topic::Status).1 == 0
+    {
         assert!(
             start.elapsed() < Duration::from_secs(30),
             "agent never attached"
