@@ -226,7 +226,13 @@ impl<S: Service> Bus<S> {
             .max_subscribers(def.max_readers())
             .max_nodes(def.max_nodes())
             .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| {
+                use iceoryx2::service::builder::publish_subscribe::{
+                    PublishSubscribeOpenError as Open, PublishSubscribeOpenOrCreateError as E,
+                };
+                let half_made = matches!(e, E::PublishSubscribeOpenError(Open::HangsInCreation));
+                err(open_failure(&e, half_made))
+            })?;
         let sc = factory.static_config();
         check_settings(
             &name,
@@ -427,7 +433,13 @@ impl<S: Service> Bus<S> {
             .max_listeners(def.max_readers())
             .max_nodes(def.max_nodes())
             .open_or_create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| {
+                use iceoryx2::service::builder::event::{
+                    EventOpenError as Open, EventOpenOrCreateError as E,
+                };
+                let half_made = matches!(e, E::EventOpenError(Open::HangsInCreation));
+                err(open_failure(&e, half_made))
+            })?;
         let sc = factory.static_config();
         check_settings(
             &name,
@@ -486,6 +498,20 @@ fn check_settings(service: &str, fields: &[(&str, usize, usize)]) -> Result<(), 
             service: service.to_string(),
             mismatch: diffs.join("; "),
         })
+    }
+}
+
+/// Why a service could not be opened or made, for the user: iceoryx2's own
+/// error, and for a service left half made (its creator died while making
+/// it, which iceoryx2 never finishes or removes) what to do about it.
+fn open_failure(e: &impl Debug, half_made: bool) -> String {
+    if half_made {
+        format!(
+            "{e:?}: a process died while creating this service and left it half made; \
+             stop every process of this run, then `elhplan clean` removes it (or use another run id)"
+        )
+    } else {
+        format!("{e:?}")
     }
 }
 
