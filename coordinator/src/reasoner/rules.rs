@@ -29,7 +29,7 @@ mod search;
 pub use containers::container_missed;
 use containers::container_worth;
 pub use deadline::deliver_first;
-use deadline::{fetch_too_late, leg_m};
+use deadline::{fetch_too_late, leg_m, look_on_the_way};
 use search::{first_pickup_m, place_of, search_options, walk};
 
 /// Default longest chain the rules write.
@@ -240,8 +240,22 @@ fn plan_robot(
                 continue;
             }
         }
-        // 3. Deliver what is held.
-        if !targets_held.is_empty() {
+        // 3. Deliver what is held, unless room is left and the room to
+        // search next lies nearer than the goal location (look there first).
+        let look_first = !targets_held.is_empty()
+            && (can_take || container.is_some_and(|_| rb.carried.len() < CONTAINER_CAPACITY))
+            && n.values().any(|v| *v > 0)
+            && dest.is_some_and(|d| {
+                search_options(&s, here, claims, &explored_here)
+                    .first()
+                    .is_some_and(|(_, a)| match *a {
+                        Action::Explore { room, .. } => s
+                            .room_center(room)
+                            .is_some_and(|c| look_on_the_way(&s, here, spent, c, d)),
+                        _ => false,
+                    })
+            });
+        if !targets_held.is_empty() && !look_first {
             let Some(loc) = dest.and_then(|d| s.fixtures.get(&d).cloned()) else {
                 break;
             };
@@ -784,5 +798,53 @@ mod tests {
         let (late, refine) = first(2960);
         assert_eq!(late[0], bed, "{late:?}");
         assert!(refine, "the validator asks for the same");
+    }
+
+    /// Holding one of two apples wanted, with a hand free and the kitchen
+    /// unexplored (doors at the rooms' top corners, y = 4.5): from the
+    /// livingroom the kitchen's centre (5.7 m) is nearer than the bed's
+    /// side (8.8 m), so the robot looks there on its way; beside the bed,
+    /// or with too little time for the way round (9.5 m left: 10.2 m via
+    /// the kitchen against 8.8 m straight), it delivers first.
+    #[test]
+    fn a_robot_with_a_hand_free_explores_a_room_on_its_way_to_the_goal() {
+        use crate::planner::testkit::{Rep, seen};
+        use shared_types::DoorInfo;
+        use shared_types::vec::Vector as _;
+        let first = |at: (f32, f32), room: u8, tick: u64| {
+            let mut brief = testkit::brief(SuiteKind::Transport, 1, 2, 0);
+            for (rooms, x) in [([0, 1], 5.0), ([1, 2], 10.0)] {
+                let door = DoorInfo {
+                    rooms,
+                    axis: 1,
+                    _pad: 0,
+                    x,
+                    y: 4.5,
+                    width: 1.0,
+                };
+                brief.doors.push(door).unwrap();
+            }
+            let mut s = StateEstimate::from_brief(&brief).unwrap();
+            s.rooms[0].explored = true;
+            s.rooms[2].explored = true;
+            let held = [seen(10, "apple", room, at.0, at.1)];
+            s.apply_report(&Rep::new(0, 0, room, at.0, at.1).sees(&held).0)
+                .unwrap();
+            s.apply_report(&Rep::new(0, tick, room, at.0, at.1).held(Some(10), None).0)
+                .unwrap();
+            plan_robot(&s, RobotId(0), &Claims::default(), DEFAULT_CHAIN_LEN).1
+        };
+        let kitchen = Action::Explore {
+            room: RoomId(1),
+            kind: shared_types::catalog::RoomKind::Kitchen,
+        };
+        let bed = Action::Transport {
+            object: ObjectId(0),
+            class: testkit::cls("bed"),
+        };
+        assert_eq!(first((2.5, 4.5), 0, 30), [kitchen, Action::Replan]);
+        assert_eq!(first((14.5, 2.5), 2, 30)[0], bed);
+        // 3000-frame horizon: 190 frames left, 9.5 m at 0.5 m/s.
+        assert_eq!(first((2.5, 4.5), 0, 2810)[0], bed);
     }
 }

@@ -29,6 +29,27 @@ pub(super) fn fetch_too_late(
     via > left && to_goal(here) <= left
 }
 
+/// Whether a robot at `here` (`spent` metres into a plan) that holds
+/// targets for `dest` and has room for more should explore the room whose
+/// centre is `centre` before delivering: the centre is nearer than the goal
+/// location, so going there first walks no further than delivering and
+/// coming back (what the room holds may share the delivery), and the walk
+/// there and on to `dest` still ends before the horizon.
+pub(super) fn look_on_the_way(
+    s: &StateEstimate,
+    here: (f32, f32),
+    spent: f32,
+    centre: (f32, f32),
+    dest: ObjectId,
+) -> bool {
+    let Some(goal) = s.fixtures.get(&dest) else {
+        return false;
+    };
+    let to_goal = |p: (f32, f32)| short_of_reach(to_footprint_m(s, p, goal.bounds));
+    let there = s.travel_m(here, centre);
+    there < to_goal(here) && there + to_goal(centre) <= s.walk_left_m() - spent
+}
+
 /// Metres walked from `a` to where `b` is within reach.
 pub(super) fn leg_m(s: &StateEstimate, a: (f32, f32), b: (f32, f32)) -> f32 {
     short_of_reach(s.travel_m(a, b))
