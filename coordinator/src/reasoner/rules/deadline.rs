@@ -1,7 +1,9 @@
 //! The horizon in the rules: what a robot holds counts only once it is
 //! delivered, so one more target is not fetched when the walk to it and on
-//! to the goal location would end past the horizon. Walks are door-aware
-//! travel ending within reach (`REACH_M`) of what they are for.
+//! to the goal location would end past the horizon, and a room is explored
+//! on the way to the goal location only when it lies nearer and the walk
+//! round still ends in time. Walks are door-aware travel ending within
+//! reach (`REACH_M`) of what they are for.
 
 use super::{is_target, location_for, trips};
 use crate::memory::StateEstimate;
@@ -23,7 +25,7 @@ pub(super) fn fetch_too_late(
     let (Some((_, x, y)), Some(goal)) = (s.locate(id), s.fixtures.get(&dest)) else {
         return false;
     };
-    let to_goal = |p: (f32, f32)| short_of_reach(to_footprint_m(s, p, goal.bounds));
+    let to_goal = |p: (f32, f32)| delivery_walk_m(s, p, goal.bounds);
     let via = leg_m(s, here, (x, y)) + to_goal((x, y)) + trips::ACTION_COST_M;
     let left = s.walk_left_m() - spent;
     via > left && to_goal(here) <= left
@@ -45,7 +47,7 @@ pub(super) fn look_on_the_way(
     let Some(goal) = s.fixtures.get(&dest) else {
         return false;
     };
-    let to_goal = |p: (f32, f32)| short_of_reach(to_footprint_m(s, p, goal.bounds));
+    let to_goal = |p: (f32, f32)| delivery_walk_m(s, p, goal.bounds);
     let there = s.travel_m(here, centre);
     there < to_goal(here) && there + to_goal(centre) <= s.walk_left_m() - spent
 }
@@ -53,6 +55,12 @@ pub(super) fn look_on_the_way(
 /// Metres walked from `a` to where `b` is within reach.
 pub(super) fn leg_m(s: &StateEstimate, a: (f32, f32), b: (f32, f32)) -> f32 {
     short_of_reach(s.travel_m(a, b))
+}
+
+/// Metres walked from `p` until a goal location with footprint `bounds`
+/// is within reach (its nearest side).
+fn delivery_walk_m(s: &StateEstimate, p: (f32, f32), bounds: [f32; 4]) -> f32 {
+    short_of_reach(to_footprint_m(s, p, bounds))
 }
 
 /// A walk of `m` metres to a thing, cut where the thing comes within reach.
