@@ -4,17 +4,26 @@
 //! grab ten times) is cut off mid-JSON and the answer is lost. Chains are
 //! shortened first to at most half the budget, then the free-text fields
 //! share what is left. The estimates are deliberately pessimistic: an
-//! action text with its quotes and comma costs at most
+//! action text with its quotes, comma and the line break and indent a
+//! schema grammar lets a model put before it costs at most
 //! [`ACTION_TOKENS`], free text at least [`CHARS_PER_TOKEN`] characters a
 //! token (repetitive text tokenizes worse than prose), and every property
 //! [`FIELD_TOKENS`] of syntax.
+//!
+//! Checked with SmolLM2-135M's tokenizer (llama.cpp `/tokenize`): an
+//! action line costs 14-16 tokens, 18 with 20 tabs before it; the goal
+//! list small models repeat ("goal 1: 3 x bread on bed, goal 2: ...")
+//! 2.5 characters a token, prose 4.9; a key with its indent 6-8. Its
+//! answers under the round-10 estimates (14 an action, 3 characters a
+//! token) ran to 330-374 tokens against a 326-token fill of a 384 cap,
+//! and one was cut off twice.
 
 use serde_json::Value;
 
 /// Tokens one action text costs in the answer, worst case.
-pub const ACTION_TOKENS: u64 = 14;
+pub const ACTION_TOKENS: u64 = 18;
 /// Characters per token in free text, worst case.
-pub const CHARS_PER_TOKEN: u64 = 3;
+pub const CHARS_PER_TOKEN: u64 = 2;
 /// Tokens of keys, quotes and braces per property.
 pub const FIELD_TOKENS: u64 = 10;
 /// Share of the cap the schema may fill (the rest is margin).
