@@ -16,7 +16,9 @@ mod replay;
 pub use record::Recorder;
 pub use replay::Replay;
 
-use crate::reasoner::{AnswerNotes, ChainProposal, ReasonerAnswer, ReasonerError, Stage, Usage};
+use crate::reasoner::{
+    AnswerNotes, ChainProposal, ReasonerAnswer, ReasonerError, ReasonerRequest, Stage, Usage,
+};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::Duration;
@@ -123,12 +125,15 @@ pub struct AnswerCheck {
 }
 
 impl AnswerCheck {
-    /// Judges `proposals` against `state`.
-    pub fn of(state: &crate::memory::StateEstimate, proposals: &[ChainProposal]) -> AnswerCheck {
+    /// Judges `proposals` against the state each robot's new actions start
+    /// from ([`ReasonerRequest::start_state`]).
+    pub fn of(req: &ReasonerRequest, proposals: &[ChainProposal]) -> AnswerCheck {
         use shared_types::Action;
         let first_feasible = proposals
             .iter()
             .map(|p| {
+                let start = req.start_state(p.robot);
+                let state: &crate::memory::StateEstimate = &start;
                 let (ok, errs) =
                     crate::space::resolve_lenient(state, &p.actions[..p.actions.len().min(1)]);
                 match ok.first() {

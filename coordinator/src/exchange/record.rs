@@ -174,7 +174,7 @@ impl Reasoner for Recorder {
             sink: Arc::clone(&self.sink),
         };
         let id = req.id;
-        let state = Arc::clone(&req.state);
+        let asked = req.clone();
         let inner = Arc::clone(&self.inner);
         let answer = self.inner.call(req);
         Box::pin(async move {
@@ -182,7 +182,7 @@ impl Reasoner for Recorder {
             if let Some(ex) = pending.ex.as_mut() {
                 match &result {
                     Ok(a) => {
-                        ex.check = Some(super::AnswerCheck::of(&state, &a.proposals));
+                        ex.check = Some(super::AnswerCheck::of(&asked, &a.proposals));
                         let rec = RecordedAnswer::of(a);
                         ex.outcome = rec.outcome();
                         ex.answer = Some(rec);

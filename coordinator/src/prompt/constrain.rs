@@ -1,6 +1,7 @@
 //! Constrained decoding over A(ŝ_t): the answer schema of one request, with
 //! each asked robot's chain limited to what it may do *now* in its first
-//! position (its action space: feasible actions, `[wait]`, and `replan`
+//! position (for a refinement or insertion of a busy robot: when the new
+//! actions start, [`ReasonerRequest::start_state`]) (its action space: feasible actions, `[wait]`, and `replan`
 //! where a chain may defer) and to the grammar over the ids ŝ_t knows in
 //! later positions, and robot ids limited to those asked. A server that
 //! follows `json_schema` (llama.cpp, vLLM, OpenAI structured outputs) then
@@ -24,7 +25,7 @@ const LATER: &str = "later_action";
 /// action, no chain; insertion: it replaces a `replan`, so starting with
 /// one again would only ask the same question).
 pub fn first_actions(req: &ReasonerRequest, robot: RobotId, no_replan: bool) -> Vec<String> {
-    let mut out: Vec<String> = action_space(&req.state, robot)
+    let mut out: Vec<String> = action_space(&req.start_state(robot), robot)
         .iter()
         .map(ToString::to_string)
         .collect();

@@ -212,3 +212,75 @@ fn constrained_schemas_are_fitted_to_the_token_cap() {
         );
     }
 }
+
+/// A proactive refinement of a busy robot: it holds a wicker basket and is
+/// grabbing apple 10, so when the refined part starts both hands are full.
+/// The first position offers what is feasible then (putting the apple in
+/// the basket), not what is feasible now (a grab of apple 11 with the free
+/// hand, which the validator would refuse again and again), and the
+/// prompt's action space and the recorded answer check agree with it.
+#[test]
+fn a_busy_robot_is_offered_what_is_feasible_when_its_refined_part_starts() {
+    use crate::exchange::AnswerCheck;
+    use crate::reasoner::ChainProposal;
+    let mut s = StateEstimate::from_brief(&brief(SuiteKind::Transport, 1, 2, 0)).unwrap();
+    let sights = [
+        seen(10, "apple", 0, 1.5, 2.0),
+        seen(11, "apple", 0, 3.0, 2.0),
+        seen(12, "wicker_basket", 0, 1.0, 2.0),
+    ];
+    s.apply_report(&Rep::new(0, 1, 0, 1.0, 2.0).sees(&sights).0)
+        .unwrap();
+    s.apply_report(&Rep::new(0, 2, 0, 1.0, 2.0).held(Some(12), None).0)
+        .unwrap();
+    let grab = |id: u16| Action::Grab {
+        object: shared_types::ObjectId(id),
+        class: crate::planner::testkit::cls("apple"),
+    };
+    s.robots[0].doing = Some(grab(10));
+    let mut chain = ActionChain::new(
+        String::new(),
+        Default::default(),
+        vec![grab(10), grab(11), Action::Replan],
+        0,
+    );
+    chain.cursor = 1;
+    let req = ReasonerRequest {
+        id: 1,
+        kind: RequestKind::Refine {
+            robot: RobotId(0),
+            chain: chain.clone(),
+            failed: grab(11),
+            reason: "predicted when the robot gets there: both hands are full".into(),
+        },
+        state: Arc::new(s.clone()),
+        chains: vec![Some(chain)],
+        with_intention: true,
+    };
+    let schema = constrained_schema(&req, &asked_robots(&req.kind));
+    let (firsts, _) = offered(&schema);
+    let members = &firsts[0].1;
+    let putin = "[putin] <wicker_basket> (12)".to_string();
+    assert!(members.contains(&putin), "{members:?}");
+    assert!(!members.contains(&grab(11).to_string()), "{members:?}");
+    assert!(!members.contains(&grab(10).to_string()), "{members:?}");
+    // Now, with a hand free, the grab is feasible: the enum used to offer it.
+    assert!(feasible(&s, RobotId(0), &grab(11)).is_ok());
+    let p = render(&req, &CaseLibrary::load());
+    let space = p
+        .user
+        .lines()
+        .skip_while(|l| !l.starts_with("## Action space of robot 0"))
+        .nth(1)
+        .unwrap_or_default()
+        .to_string();
+    assert!(space.contains(&putin), "{space}");
+    assert!(!space.contains("[gograb] <apple> (11)"), "{space}");
+    let answer = |a: &Action| ChainProposal {
+        robot: RobotId(0),
+        intention: String::new(),
+        actions: vec![a.to_string()],
+    };
+    let check = AnswerCheck::of(&req, &[answer(&grab(11))]);
+    assert_eq!(check.first_feasible, vec![false]);
+}

@@ -160,7 +160,7 @@ pub(super) fn render_local(out: &mut String, req: &ReasonerRequest, r: RobotId) 
             out.push('\n');
         }
     }
-    let space: Vec<String> = space::action_space(s, r)
+    let space: Vec<String> = space::action_space(&req.start_state(r), r)
         .into_iter()
         .filter(|a| !claimed.contains(a))
         .filter(|a| match a {

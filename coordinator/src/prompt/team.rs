@@ -157,7 +157,7 @@ pub(super) fn render_state(out: &mut String, req: &ReasonerRequest, focus: &[Rob
         let _ = writeln!(out, "## Action chains\n{}", chains.join("\n"));
     }
     for r in focus {
-        let space: Vec<String> = space::action_space(s, *r)
+        let space: Vec<String> = space::action_space(&req.start_state(*r), *r)
             .iter()
             .map(|a| a.to_string())
             .collect();

@@ -18,6 +18,7 @@ pub mod trips;
 use crate::memory::StateEstimate;
 use serde::{Deserialize, Serialize};
 use shared_types::{Action, ActionChain, RobotId};
+use std::borrow::Cow;
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
@@ -131,6 +132,46 @@ pub struct ReasonerRequest {
     pub chains: Vec<Option<ActionChain>>,
     /// Whether chains carry intentions (false in the `no-intention` ablation).
     pub with_intention: bool,
+}
+
+impl ReasonerRequest {
+    /// ŝ_t where the actions asked of `robot` begin. A refinement or an
+    /// insertion continues a chain: its new actions start after the action
+    /// the robot is running and the chain's actions before the one
+    /// replaced, on the state the validator checks them against (so the
+    /// action space offered, and constrained decoding's enum, are what will
+    /// be feasible then). Anything else starts now.
+    pub fn start_state(&self, robot: RobotId) -> Cow<'_, StateEstimate> {
+        let (chain, until) = match &self.kind {
+            RequestKind::Refine {
+                robot: r,
+                chain,
+                failed,
+                ..
+            } if *r == robot => (chain, *failed),
+            RequestKind::Insert { robot: r, chain } if *r == robot => (chain, Action::Replan),
+            _ => return Cow::Borrowed(&self.state),
+        };
+        let before: Vec<Action> = chain
+            .remaining()
+            .iter()
+            .copied()
+            .take_while(|a| *a != until)
+            .collect();
+        let busy = self
+            .state
+            .robots
+            .get(robot.index())
+            .is_some_and(|rb| rb.doing.is_some());
+        if !busy && before.is_empty() {
+            return Cow::Borrowed(&self.state);
+        }
+        let mut s = crate::space::after_running(&self.state, robot);
+        for a in &before {
+            crate::space::predict(&mut s, robot, a);
+        }
+        Cow::Owned(s)
+    }
 }
 
 /// One robot's proposed chain, actions still as text.
