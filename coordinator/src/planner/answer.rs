@@ -79,6 +79,17 @@ impl Planner {
             {
                 self.metrics.reject(format!("trimmed:{}", e.kind()));
             }
+            // The refinement starts with the very action the validator just
+            // refused, and it is still infeasible when the refined part
+            // starts: asking again would loop (a small model does), so the
+            // rules decide instead.
+            if let RequestKind::Refine { failed, .. } = &p.req.kind
+                && actions.first() == Some(failed)
+                && space::feasible(&p.req.start_state(r), r, failed).is_err()
+            {
+                self.metrics.reject("refused-again");
+                actions.clear();
+            }
             if actions.is_empty() {
                 self.metrics.fallbacks += 1;
                 self.fall_back(r);

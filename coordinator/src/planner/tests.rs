@@ -373,19 +373,24 @@ fn failure_refines_with_the_reason_and_forgets_the_object() {
         }
         k => panic!("expected refine, got {k:?}"),
     }
-    // The reasoner insists on the lost object: rejected by validation, then rules decide.
+    // The reasoner insists on the lost object, the very action refused and
+    // still barred: the rules decide at once, without asking again.
     let mut outs = outs;
+    let mut asked = 0;
     for _ in 0..5 {
         let a = asks(&outs);
         if a.is_empty() {
             break;
         }
+        asked += 1;
         let id = a[0].id;
         p.on_answer(id, Ok(answer(&[(0, &["[gograb] <apple> (10)"])])));
         outs = p.poll(31);
     }
+    assert_eq!(asked, 1, "one refinement, no loop");
+    assert_eq!(p.metrics().rejected_actions.get("refused-again"), Some(&1));
     let d = dispatches(&p, &outs);
-    assert_eq!(d.len(), 1, "the stall guard decides after max_attempts");
+    assert_eq!(d.len(), 1, "the rules decide");
     assert_ne!(d[0].1.object(), Some(ObjectId(10)));
     assert!(p.metrics().fallbacks >= 1);
     assert_eq!(p.metrics().action_failures, 1);
