@@ -117,8 +117,9 @@ pub struct Exchange {
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub struct AnswerCheck {
-    /// Per proposal: its first action parses and is feasible now
-    /// (`[wait]` and `replan` count as feasible).
+    /// Per proposal: its first action parses and is feasible where it
+    /// would start (`ReasonerRequest::start_state`; `[wait]` and `replan`
+    /// count as feasible).
     pub first_feasible: Vec<bool>,
     /// Every proposal holds nothing but `[wait]` (valid and useless).
     pub wait_only: bool,

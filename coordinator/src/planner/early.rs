@@ -31,6 +31,9 @@ impl Planner {
         }
         let mut predicted = self.state.clone();
         space::predict(&mut predicted, r, action);
+        // The predicted ŝ is the one after the action: nothing runs then
+        // (left set, planning on it would apply the action a second time).
+        predicted.robots[r.index()].doing = None;
         self.metrics.early_insertions += 1;
         let kind = RequestKind::Insert { robot: r, chain: c };
         let ask = self.ask_on(kind, vec![r], None, predicted, true);

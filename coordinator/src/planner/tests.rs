@@ -374,7 +374,8 @@ fn failure_refines_with_the_reason_and_forgets_the_object() {
         k => panic!("expected refine, got {k:?}"),
     }
     // The reasoner insists on the lost object, the very action refused and
-    // still barred: the rules decide at once, without asking again.
+    // still infeasible (it is lost): the rules decide at once, without
+    // asking again.
     let mut outs = outs;
     let mut asked = 0;
     for _ in 0..5 {

@@ -1,8 +1,9 @@
 //! Constrained decoding over A(ŝ_t): the answer schema of one request, with
 //! each asked robot's chain limited to what it may do *now* in its first
-//! position (for a refinement or insertion of a busy robot: when the new
-//! actions start, [`ReasonerRequest::start_state`]) (its action space: feasible actions, `[wait]`, and `replan`
-//! where a chain may defer) and to the grammar over the ids ŝ_t knows in
+//! position (its action space: feasible actions, `[wait]`, and `replan`
+//! where a chain may defer; for a refinement asked while the robot still
+//! runs an action, taken once that action is done,
+//! [`ReasonerRequest::start_state`]) and to the grammar over the ids ŝ_t knows in
 //! later positions, and robot ids limited to those asked. A server that
 //! follows `json_schema` (llama.cpp, vLLM, OpenAI structured outputs) then
 //! cannot write an invented or unavailable action. The prompt text is not

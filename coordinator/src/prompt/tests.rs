@@ -210,8 +210,8 @@ fn golden_requests() -> Vec<ReasonerRequest> {
 /// Every stage's prompt for the golden situations, byte for byte: system,
 /// user and schema. The hash was recorded before `prompt.rs` was split
 /// into `prompt/`; change it only for a prompt change made on purpose
-/// (last: a busy robot's action space in a refinement or insertion is
-/// what is feasible when its new actions start, `start_state`).
+/// (last: the common prompt states speed, reach and capacity from
+/// `shared_types::physical`).
 /// `ELHPLAN_GOLDEN_DUMP=<file>` writes the rendered text for a diff.
 #[test]
 fn rendered_prompts_match_the_recorded_golden_hash() {
@@ -230,7 +230,7 @@ fn rendered_prompts_match_the_recorded_golden_hash() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (16_482_605_597_949_847_167, 160_548),
+        (11_650_222_002_653_411_309, 160_828),
         "rendered prompts changed"
     );
 }

@@ -135,42 +135,25 @@ pub struct ReasonerRequest {
 }
 
 impl ReasonerRequest {
-    /// ŝ_t where the actions asked of `robot` begin. A refinement or an
-    /// insertion continues a chain: its new actions start after the action
-    /// the robot is running and the chain's actions before the one
-    /// replaced, on the state the validator checks them against (so the
+    /// ŝ_t where the actions asked of `robot` begin. A refinement asked
+    /// while the robot still runs its chain's previous action (the
+    /// validator looking ahead) replaces the chain after that action, so
+    /// its new actions start from the state the running action leaves; the
     /// action space offered, and constrained decoding's enum, are what will
-    /// be feasible then). Anything else starts now.
+    /// be feasible then. Anything else starts now (an idle robot; a default
+    /// the answer pre-empts; an early insertion, asked on a predicted ŝ).
     pub fn start_state(&self, robot: RobotId) -> Cow<'_, StateEstimate> {
-        let (chain, until) = match &self.kind {
-            RequestKind::Refine {
-                robot: r,
-                chain,
-                failed,
-                ..
-            } if *r == robot => (chain, *failed),
-            RequestKind::Insert { robot: r, chain } if *r == robot => (chain, Action::Replan),
-            _ => return Cow::Borrowed(&self.state),
+        let RequestKind::Refine {
+            robot: r, chain, ..
+        } = &self.kind
+        else {
+            return Cow::Borrowed(&self.state);
         };
-        let before: Vec<Action> = chain
-            .remaining()
-            .iter()
-            .copied()
-            .take_while(|a| *a != until)
-            .collect();
-        let busy = self
-            .state
-            .robots
-            .get(robot.index())
-            .is_some_and(|rb| rb.doing.is_some());
-        if !busy && before.is_empty() {
+        let running = self.state.robots.get(robot.index()).and_then(|rb| rb.doing);
+        if *r != robot || running.is_none() || running.as_ref() != chain.executed().last() {
             return Cow::Borrowed(&self.state);
         }
-        let mut s = crate::space::after_running(&self.state, robot);
-        for a in &before {
-            crate::space::predict(&mut s, robot, a);
-        }
-        Cow::Owned(s)
+        Cow::Owned(crate::space::after_running(&self.state, robot))
     }
 }
 

@@ -244,7 +244,10 @@ fn plan_robot(
         // search next lies nearer than the goal location (look there first).
         let look_first = !targets_held.is_empty()
             && (can_take || container.is_some_and(|_| rb.carried.len() < CONTAINER_CAPACITY))
-            && n.values().any(|v| *v > 0)
+            && dest.is_some_and(|d| {
+                n.iter()
+                    .any(|(c, v)| *v > 0 && location_for(&s, *c) == Some(d))
+            })
             && dest.is_some_and(|d| {
                 search_options(&s, here, claims, &explored_here)
                     .first()

@@ -228,9 +228,14 @@ impl<S: Service> Bus<S> {
             .open_or_create()
             .map_err(|e| {
                 use iceoryx2::service::builder::publish_subscribe::{
-                    PublishSubscribeOpenError as Open, PublishSubscribeOpenOrCreateError as E,
+                    PublishSubscribeCreateError as Create, PublishSubscribeOpenError as Open,
+                    PublishSubscribeOpenOrCreateError as E,
                 };
-                let half_made = matches!(e, E::PublishSubscribeOpenError(Open::HangsInCreation));
+                let half_made = matches!(
+                    e,
+                    E::PublishSubscribeOpenError(Open::HangsInCreation)
+                        | E::PublishSubscribeCreateError(Create::HangsInCreation)
+                );
                 err(open_failure(&e, half_made))
             })?;
         let sc = factory.static_config();
@@ -503,11 +508,12 @@ fn check_settings(service: &str, fields: &[(&str, usize, usize)]) -> Result<(), 
 
 /// Why a service could not be opened or made, for the user: iceoryx2's own
 /// error, and for a service left half made (its creator died while making
-/// it, which iceoryx2 never finishes or removes) what to do about it.
+/// it, which iceoryx2 never finishes or removes; or is still slow at it)
+/// what to do about it.
 fn open_failure(e: &impl Debug, half_made: bool) -> String {
     if half_made {
         format!(
-            "{e:?}: a process died while creating this service and left it half made; \
+            "{e:?}: this service is half made: a process died while creating it (or is still at it); \
              stop every process of this run, then `elhplan clean` removes it (or use another run id)"
         )
     } else {

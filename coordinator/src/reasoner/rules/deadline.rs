@@ -36,7 +36,9 @@ pub(super) fn fetch_too_late(
 /// centre is `centre` before delivering: the centre is nearer than the goal
 /// location, so going there first walks no further than delivering and
 /// coming back (what the room holds may share the delivery), and the walk
-/// there and on to `dest` still ends before the horizon.
+/// there and on to `dest` still ends before the horizon. The walk inside
+/// the room while covering it is not counted (exploring often ends on the
+/// way in, once enough of the room was in view), so this errs early.
 pub(super) fn look_on_the_way(
     s: &StateEstimate,
     here: (f32, f32),
