@@ -242,22 +242,26 @@ fn plan_robot(
         }
         // 3. Deliver what is held, unless room is left and the room to
         // search next lies nearer than the goal location (look there first).
-        let look_first = !targets_held.is_empty()
-            && (can_take || container.is_some_and(|_| rb.carried.len() < CONTAINER_CAPACITY))
-            && dest.is_some_and(|d| {
-                n.iter()
-                    .any(|(c, v)| *v > 0 && location_for(&s, *c) == Some(d))
+        // The search options worked out here serve step 4 as well: nothing
+        // in between changes the state they rest on.
+        let room_left = !targets_held.is_empty()
+            && (can_take || container.is_some_and(|_| rb.carried.len() < CONTAINER_CAPACITY));
+        let wanted = dest.filter(|d| {
+            n.iter()
+                .any(|(c, v)| *v > 0 && location_for(&s, *c) == Some(*d))
+        });
+        let mut options = None;
+        let look_first = if let (true, Some(d)) = (room_left, wanted) {
+            let o = options.insert(search_options(&s, here, claims, &explored_here));
+            o.first().is_some_and(|(_, a)| match *a {
+                Action::Explore { room, .. } => s
+                    .room_center(room)
+                    .is_some_and(|c| look_on_the_way(&s, here, spent, c, d)),
+                _ => false,
             })
-            && dest.is_some_and(|d| {
-                search_options(&s, here, claims, &explored_here)
-                    .first()
-                    .is_some_and(|(_, a)| match *a {
-                        Action::Explore { room, .. } => s
-                            .room_center(room)
-                            .is_some_and(|c| look_on_the_way(&s, here, spent, c, d)),
-                        _ => false,
-                    })
-            });
+        } else {
+            false
+        };
         if !targets_held.is_empty() && !look_first {
             let Some(loc) = dest.and_then(|d| s.fixtures.get(&d).cloned()) else {
                 break;
@@ -314,7 +318,7 @@ fn plan_robot(
             }
             break;
         }
-        let options = search_options(&s, here, claims, &explored_here);
+        let options = options.unwrap_or_else(|| search_options(&s, here, claims, &explored_here));
         if let Some(&(_, a)) = options.first() {
             // An exploration ends the chain: it leaves the robot wherever
             // covering the room took it, and what the room holds decides
