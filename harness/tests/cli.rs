@@ -36,6 +36,10 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
         (&["bench", "--robots", "17"][..], "--robots"),
         (&["bench", "--planner", "fast"][..], "--planner"),
         (&["bench", "--tasks", "5-2"][..], "--tasks"),
+        (
+            &["bench", "--suite", "unseen", "--tasks", "48"][..],
+            "the suite has 48 tasks",
+        ),
         (&["run", "--clock", "wallclock"][..], "--clock"),
         (&["run", "--suite", "kitchen"][..], "--suite"),
         (

@@ -1,12 +1,16 @@
 //! The two task suites, generated deterministically from seeds and
-//! committed as JSON task files under `sim/suites/<suite>/`, plus loading
-//! and checking of (hand-written) task files.
+//! committed as JSON task files under `sim/suites/<suite>/` (with the
+//! generated variety and [`unseen`] suites), plus loading and checking of
+//! (hand-written) task files.
 
 use crate::error::{SimError, TaskError};
 use crate::house;
 use shared_types::catalog::{self, RoomKind, role};
 use shared_types::task::{GoalPredicateSpec, HouseSpec, RelationSpec, Suite, TaskSpec};
 use std::path::{Path, PathBuf};
+
+pub mod unseen;
+pub use unseen::{UNSEEN, UNSEEN_TASKS, unseen_dir, unseen_task, unseen_tasks};
 
 /// Horizon of transport tasks, frames (120 s at `FRAME_DT_S`). Kept as it
 /// was set (not refitted to any planner since): chosen with
@@ -348,13 +352,15 @@ pub fn task_file_name(spec: &TaskSpec) -> String {
 }
 
 /// Writes every suite's task files under `dir/<suite>/` (and the variety
-/// suite's under `dir/variety/`), returning the paths.
+/// and unseen suites' under `dir/variety/` and `dir/unseen/`), returning
+/// the paths.
 pub fn write_suites(dir: &Path) -> Result<Vec<PathBuf>, SimError> {
     let mut out = Vec::new();
     let suites = [
         (Suite::Transport.name(), suite_tasks(Suite::Transport)),
         (Suite::Household.name(), suite_tasks(Suite::Household)),
         (VARIETY, variety_tasks()),
+        (UNSEEN, unseen_tasks()),
     ];
     for (name, tasks) in suites {
         let sdir = dir.join(name);

@@ -72,26 +72,261 @@ fn variety_houses_respect_every_invariant() {
 
 #[test]
 fn variety_files_equal_generator_output() {
-    let dir = suite::variety_dir();
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-        .collect();
-    files.sort();
-    let tasks = suite::variety_tasks();
-    let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
-    names.sort();
-    assert_eq!(
-        files, names,
-        "regenerate with elhplan-sim --write-suites sim/suites"
-    );
+    // The generated suites (variety, unseen): files equal the generator, and
+    // each one loads (which validates it and builds its house).
+    for (dir, tasks) in [
+        (suite::variety_dir(), suite::variety_tasks()),
+        (suite::unseen_dir(), suite::unseen_tasks()),
+    ] {
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+            .collect();
+        files.sort();
+        let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
+        names.sort();
+        assert_eq!(
+            files, names,
+            "regenerate with elhplan-sim --write-suites sim/suites"
+        );
+        for t in &tasks {
+            let path = dir.join(task_file_name(t));
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
+            let loaded = suite::load_task(&path).unwrap_or_else(|e| panic!("{}: {e}", t.name));
+            assert_eq!(&loaded, t);
+        }
+    }
+}
+
+#[test]
+fn unseen_suite_is_broader_than_variety() {
+    use shared_types::task::RelationSpec;
+    use std::collections::BTreeSet;
+    let tasks = suite::unseen_tasks();
+    assert_eq!(tasks.len(), suite::UNSEEN_TASKS);
+    // seeds of its own
+    let mut seeds: Vec<u64> = all_tasks().iter().map(|t| t.house.seed).collect();
+    seeds.extend(suite::variety_tasks().iter().map(|t| t.house.seed));
     for t in &tasks {
-        let path = dir.join(task_file_name(t));
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
-        // Loading validates the task and builds its house.
-        let loaded = suite::load_task(&path).unwrap_or_else(|e| panic!("{}: {e}", t.name));
-        assert_eq!(&loaded, t);
+        assert!(!seeds.contains(&t.house.seed), "{}: seed shared", t.name);
+    }
+    let names: BTreeSet<&str> = tasks.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(names.len(), tasks.len(), "names repeat");
+    let rooms: BTreeSet<usize> = tasks
+        .iter()
+        .map(|t| t.house.rooms.as_ref().map_or(0, Vec::len))
+        .collect();
+    assert_eq!(rooms, suite::unseen::UNSEEN_ROOMS.collect());
+    let robots: BTreeSet<u8> = tasks.iter().map(|t| t.robots).collect();
+    assert_eq!(robots, suite::unseen::UNSEEN_ROBOTS.collect());
+    let families: BTreeSet<u8> = tasks.iter().map(|t| t.house.family).collect();
+    assert_eq!(families, [0, 1].into());
+    let transport: Vec<_> = tasks
+        .iter()
+        .filter(|t| t.suite == Suite::Transport)
+        .collect();
+    let household: Vec<_> = tasks
+        .iter()
+        .filter(|t| t.suite == Suite::Household)
+        .collect();
+    assert_eq!(transport.len(), 24);
+    assert_eq!(household.len(), 24);
+    for t in &transport {
+        assert_eq!(t.horizon, suite::TRANSPORT_HORIZON, "{}", t.name);
+        assert!(
+            suite::unseen::UNSEEN_TARGETS.contains(&(t.goal_units() as u16)),
+            "{}: {} targets",
+            t.name,
+            t.goal_units()
+        );
+    }
+    for t in &household {
+        assert_eq!(t.horizon, suite::HOUSEHOLD_HORIZON, "{}", t.name);
+        assert!(t.inside_closed > 0.0, "{}", t.name);
+    }
+    let carries: BTreeSet<usize> = tasks.iter().map(|t| t.carry_containers.len()).collect();
+    assert_eq!(carries, suite::unseen::UNSEEN_CARRY.collect());
+    let targets: BTreeSet<u32> = transport.iter().map(|t| t.goal_units()).collect();
+    assert!(targets.len() >= 6, "target counts {targets:?}");
+    // both relations in transport, locations beyond the usual ones
+    for rel in [RelationSpec::On, RelationSpec::Inside] {
+        assert!(
+            transport
+                .iter()
+                .any(|t| t.goal.iter().any(|g| g.relation == rel)),
+            "no transport goal {rel:?}"
+        );
+    }
+    let locations: BTreeSet<&str> = tasks
+        .iter()
+        .flat_map(|t| t.goal.iter().map(|g| g.location.as_str()))
+        .collect();
+    assert!(locations.len() >= 12, "locations {locations:?}");
+    // food, stuff and mixed goals; two-location goals
+    for what in ["-food-", "-stuff-", "-mixed-", "-tidy-", "-clustered"] {
+        assert!(
+            tasks.iter().any(|t| t.name.contains(what)),
+            "no {what} task"
+        );
+    }
+    assert!(tasks.iter().any(|t| {
+        let l: BTreeSet<&str> = t.goal.iter().map(|g| g.location.as_str()).collect();
+        l.len() == 2
+    }));
+    // every built-in household goal once at least
+    for h in suite_tasks(Suite::Household) {
+        assert!(
+            household.iter().any(|t| t.goal == h.goal),
+            "{} goal missing",
+            h.name
+        );
+    }
+    assert!(
+        tasks
+            .iter()
+            .any(|t| t.inside_closed > 0.0 && t.suite == Suite::Transport)
+    );
+    assert!(tasks.iter().any(|t| !t.distractors.is_empty()));
+    assert!(tasks.iter().any(|t| {
+        let r = t.house.rooms.as_ref().unwrap();
+        (1..r.len()).any(|i| r[..i].contains(&r[i]))
+    }));
+    // no goal overloads its location (the generator's budgets)
+    for t in &tasks {
+        let mut by_loc: std::collections::BTreeMap<&str, u16> = Default::default();
+        for g in &t.goal {
+            let w = match g.relation {
+                RelationSpec::On => suite::unseen::weight(&g.class),
+                RelationSpec::Inside => 1,
+            };
+            *by_loc.entry(&g.location).or_default() += w * g.count;
+        }
+        for (loc, load) in by_loc {
+            let rel = t.goal.iter().find(|g| g.location == loc).unwrap().relation;
+            let mut load = load;
+            if rel == RelationSpec::On {
+                load += t
+                    .carry_containers
+                    .iter()
+                    .map(|c| suite::unseen::weight(c))
+                    .sum::<u16>();
+                if t.suite == Suite::Household {
+                    load += t
+                        .distractors
+                        .iter()
+                        .map(|c| suite::unseen::weight(c))
+                        .sum::<u16>();
+                }
+            }
+            let budget = suite::unseen::location_budget(loc, rel, t.suite);
+            assert!(load <= budget, "{}: {loc} load {load} > {budget}", t.name);
+        }
+    }
+}
+
+/// Every unseen task loads from its committed file (which builds its house),
+/// has every invariant of the built-in houses (every room and every object
+/// reachable from every robot start, nothing in a wall, a valid brief), has
+/// enough objects of every goal class, and every goal can be met: one robot,
+/// set down within reach of each goal object in turn (after opening its
+/// container), grasps it and puts it on or in its location, and after the
+/// world settles every goal unit counts. (Set down rather than driven: the
+/// scripted team's path following, which stops a few centimetres short of a
+/// waypoint, can leave it in a doorway and it then retries for ever; that
+/// says nothing about the task.)
+#[test]
+fn every_unseen_task_loads_and_is_reachable() {
+    use shared_types::physical::ROOM_INSET_M;
+    use shared_types::{Relation, SkillKind, SkillResult};
+    use sim::world::Place;
+    let dir = suite::unseen_dir();
+    for t in suite::unseen_tasks() {
+        let name = &t.name;
+        let loaded = suite::load_task(&dir.join(task_file_name(&t)))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(loaded, t);
+        check_house(&t);
+        let h = house::build(&t).unwrap();
+        assert_eq!(h.rooms.len(), t.house.rooms.as_ref().unwrap().len());
+        let mut w = sim::World::new(h, sim::WorldConfig::default());
+        let reach = {
+            let h = w.house();
+            h.grid.reachable_from(h.robot_starts[0])
+        };
+        // A reachable cell well inside `room` within reach of `near`.
+        let stand = |w: &sim::World, room: u8, dist: &dyn Fn(glam::Vec2) -> f32| {
+            let h = w.house();
+            (0..h.grid.len())
+                .map(|c| h.grid.point(c))
+                .zip(&reach)
+                .filter(|(p, r)| **r && dist(*p) <= REACH_M - 0.2)
+                .map(|(p, _)| p)
+                .find(|p| h.room_at(*p, ROOM_INSET_M + 0.05) == Some(room))
+                .unwrap_or_else(|| panic!("{name}: no spot in room {room}"))
+        };
+        let goals = w.house().goals.clone();
+        let mut used = vec![false; w.house().objects.len()];
+        for g in &goals {
+            let mut done = 0;
+            let objects: Vec<u16> = w
+                .house()
+                .objects
+                .iter()
+                .filter(|o| o.kind == ObjKind::Target && o.class == g.class)
+                .map(|o| o.id)
+                .collect();
+            for id in objects {
+                if done == g.count || used[id as usize] {
+                    continue;
+                }
+                used[id as usize] = true;
+                done += 1;
+                if w.satisfies(id, g.relation, g.location) {
+                    continue;
+                }
+                let o = w.house().objects[id as usize];
+                if let Place::InClosed(c) = w.objects()[id as usize].place {
+                    let fp = w.house().objects[c as usize].footprint();
+                    let p = stand(&w, o.room, &|p| fp.distance(p));
+                    w.teleport_robot(0, p);
+                    assert_eq!(
+                        w.run_skill(0, SkillKind::Open, c, u16::MAX),
+                        SkillResult::Ok
+                    );
+                    w.teleport_robot(0, p);
+                } else {
+                    let at = w.objects()[id as usize].pos.truncate();
+                    let p = stand(&w, o.room, &|p| p.distance(at));
+                    w.teleport_robot(0, p);
+                }
+                let r = w.run_skill(0, SkillKind::Grasp, id, u16::MAX);
+                assert_eq!(r, SkillResult::Ok, "{name}: grasp {id}");
+                let loc = w.house().objects[g.location as usize];
+                let fp = loc.footprint();
+                w.teleport_robot(0, stand(&w, loc.room, &|p| fp.distance(p)));
+                let kind = match g.relation {
+                    Relation::On => SkillKind::PutOn,
+                    Relation::Inside => {
+                        let r = w.run_skill(0, SkillKind::Open, g.location, u16::MAX);
+                        assert_eq!(r, SkillResult::Ok, "{name}: open {}", g.location);
+                        SkillKind::PutIn
+                    }
+                };
+                let r = w.run_skill(0, kind, g.location, id);
+                assert_eq!(r, SkillResult::Ok, "{name}: put {id} at {}", g.location);
+            }
+            assert_eq!(done, g.count, "{name}: too few objects of a goal class");
+        }
+        for _ in 0..30 {
+            w.step(&[]);
+        }
+        let st = *w.status();
+        assert_eq!(
+            st.satisfied, st.total,
+            "{name}: {} of {} goal units met",
+            st.satisfied, st.total
+        );
     }
 }
 

@@ -19,7 +19,9 @@ use std::time::{Duration, Instant};
 #[derive(Args)]
 pub struct BenchArgs {
     /// `transport`, `household`, `variety` (100 generated tasks, both
-    /// floor-plan families), or a task file (repeatable, comma-separated).
+    /// floor-plan families), `unseen` (48 generated tasks no rule was
+    /// written against; `--robots` still sets the team), or a task file
+    /// (repeatable, comma-separated).
     #[arg(long, default_value = "transport")]
     pub suite: String,
     /// Only these task indices of the suite, e.g. `0,3,5` or `0-3`.
@@ -122,20 +124,34 @@ fn suite_len(suite: Suite) -> usize {
     sim::suite_tasks(suite).len()
 }
 
+/// A generated suite the harness resolves to its committed files (`variety`,
+/// `unseen`): its size, its folder and its generator.
+type GeneratedSuite = (usize, PathBuf, fn(usize) -> shared_types::task::TaskSpec);
+
+/// The generated suite called `name` (case-insensitive), if it is one.
+fn generated_suite(name: &str) -> Option<GeneratedSuite> {
+    use sim::suite as s;
+    if name.eq_ignore_ascii_case(s::VARIETY) {
+        Some((s::VARIETY_TASKS, s::variety_dir(), s::variety_task))
+    } else if name.eq_ignore_ascii_case(s::UNSEEN) {
+        Some((s::UNSEEN_TASKS, s::unseen_dir(), s::unseen_task))
+    } else {
+        None
+    }
+}
+
 fn tasks(args: &BenchArgs) -> anyhow::Result<Vec<TaskRef>> {
     let mut out = Vec::new();
     for item in args.suite.split(',').map(str::trim) {
-        if item.eq_ignore_ascii_case(sim::suite::VARIETY) {
+        if let Some((n, dir, task)) = generated_suite(item) {
             // The committed files (equal to the generator's output; a test
             // checks), so any binary can run the same tasks by path.
-            let n = sim::suite::VARIETY_TASKS;
             let idx = match &args.tasks {
                 Some(t) => parse_indices(t, n)?,
                 None => (0..n).collect(),
             };
-            let dir = sim::suite::variety_dir();
             for i in idx {
-                let spec = sim::suite::variety_task(i);
+                let spec = task(i);
                 out.push(TaskRef::File(dir.join(sim::suite::task_file_name(&spec))));
             }
             continue;

@@ -25,6 +25,7 @@ use shared_types::task::{Suite, TaskSpec};
 use shared_types::{ClassId, Relation};
 
 pub use furniture::{furniture_for, room_holding};
+pub use objects::CLOSED_START_CAPACITY;
 pub(crate) use rooms::choose_rooms;
 
 /// Wall height, metres (walls block sight and motion).

@@ -13,8 +13,9 @@ use shared_types::physical::{DOOR_WIDTH_M, REACH_M, WALL_THICKNESS_M};
 use shared_types::task::{Suite, TaskSpec};
 use shared_types::{ClassId, MAX_OBJECTS};
 
-/// Most objects a closed container starts with.
-const CLOSED_START_CAPACITY: usize = 4;
+/// Most objects a closed container starts with (the unseen suite's
+/// generator keeps room for them in a goal container).
+pub const CLOSED_START_CAPACITY: usize = 4;
 
 /// A random room, not one of `avoid` unless every room is to be avoided.
 fn pick_room(rng: &mut fastrand::Rng, plan: &Plan, avoid: &[u8]) -> u8 {
