@@ -45,7 +45,7 @@ pub trait Link {
     fn read_ready(&mut self, on_msg: &mut dyn FnMut(LinkMsg)) -> Result<Dropped, LinkError>;
     /// The descriptor that turns readable when input arrives, so a relay
     /// can wait on it and on the bus in one `poll` (see
-    /// [`crate::HalProvider::wait`]). Poll it only; the link owns it.
+    /// [`shared_types::hal::relay::HalProvider::wait`]). Poll it only; the link owns it.
     fn raw_fd(&self) -> RawFd;
     /// Waits up to `timeout` for input, then hands every whole message
     /// that arrived to `on_msg`.

@@ -106,6 +106,12 @@ class Relation(enum.IntEnum):
     ON = 0
     INSIDE = 1
 
+class StopAction(enum.IntEnum):
+    """What an `OperatorStop` asks (its `engaged` byte)."""
+    RELEASE = 0
+    ENGAGE = 1
+    RELEASEALL = 2
+
 class ClockMode(enum.IntEnum):
     """TaskBrief.clock"""
     LOCKSTEP = 0
@@ -478,8 +484,8 @@ class OperatorStop(ctypes.Structure):
     """72 bytes, alignment 8."""
 
     _fields_ = [
-        ('header', Header),  # Common header; `source` is the operator's process id.
-        ('engaged', ctypes.c_uint8),  # 1: stop engaged; 0: released (resume).
+        ('header', Header),  # Common header; `source` is the operator's id (`crate::estop::operator_
+        ('engaged', ctypes.c_uint8),  # A `StopAction` tag: 1 engage; 0 release the sender's own; 2 release ev
         ('reason_len', ctypes.c_uint8),  # Bytes of `reason` in use.
         ('_pad', (ctypes.c_uint8 * 6)),  # Padding, zero.
         ('reason', (ctypes.c_uint8 * 32)),  # Why, UTF-8, for the logs (truncated at a character boundary).

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod episode;
+pub mod estop_watch;
 pub mod fault_table;
 pub mod faults;
 pub mod figures;

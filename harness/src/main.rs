@@ -44,9 +44,9 @@ enum Command {
     /// a run with a live node keeps every file.
     Clean,
     /// Operator stop: every robot of the run comes to rest and the planner
-    /// dispatches nothing until `--resume`. Latched: the stop holds after
-    /// this command exits; it re-publishes for `--hold-s` so that every
-    /// participant (a late joiner too) reads it.
+    /// dispatches nothing until every operator who engaged it resumed.
+    /// Latched: the stop holds after this command exits; it re-publishes
+    /// for `--hold-s` so that every participant (a late joiner too) reads it.
     Estop(EstopArgs),
 }
 
@@ -55,14 +55,22 @@ struct EstopArgs {
     /// Run id of the run to stop.
     #[arg(long)]
     run_id: String,
-    /// Release the stop instead of engaging it.
+    /// Release this operator's stop instead of engaging it (the stop lifts
+    /// once no other operator holds it).
     #[arg(long)]
     resume: bool,
+    /// With `--resume`: release every operator's stop (logged).
+    #[arg(long, requires = "resume")]
+    all: bool,
+    /// Who engages or releases (default: $USER): a resume releases only
+    /// the engagement of the same operator.
+    #[arg(long)]
+    operator: Option<String>,
     /// Why, for the logs (at most 32 bytes are sent).
     #[arg(long, default_value = "operator")]
     reason: String,
-    /// Seconds to keep re-publishing before exiting.
-    #[arg(long, default_value_t = 2.0)]
+    /// Seconds to keep re-publishing before exiting (0-3600).
+    #[arg(long, default_value_t = 2.0, value_parser = parse_hold_s)]
     hold_s: f64,
 }
 
@@ -316,45 +324,137 @@ fn clean_dead_runs(verbose: bool) {
     }
 }
 
-/// Publishes the operator stop (or its release) every 50 ms for `hold_s`.
-/// iceoryx2 hands its history to a late subscriber only when the publisher
-/// sends again, so one sample would not reach a participant that joins
-/// later; receivers latch the state, so exiting afterwards releases nothing.
+/// `--hold-s`: a finite number of seconds, 0-3600.
+fn parse_hold_s(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.0..=3600.0).contains(&v) => Ok(v),
+        _ => Err(format!("hold-s `{s}`: seconds from 0 to 3600")),
+    }
+}
+
+/// Who an operator is when `--operator` is not given.
+fn default_operator() -> String {
+    std::env::var("USER")
+        .or_else(|_| std::env::var("LOGNAME"))
+        .unwrap_or_else(|_| "operator".into())
+}
+
+/// Engages the operator stop (or releases this operator's own, or with
+/// `--all` every operator's) by two paths: the socket of the run's HAL
+/// provider, which no writer limit can refuse, and the latched `estop`
+/// service (the coordinator and relays read it), re-published every 50 ms
+/// for `hold_s` so a late joiner reads it too. A run id with no live node is
+/// refused before anything is created; the report says what the robots'
+/// frames showed.
 fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
     use anyhow::Context;
     use shared_types::bus::{Bus, Topic};
-    use shared_types::{Header, OperatorStop};
-    let run = RunId::new(&args.run_id)?;
+    use shared_types::estop::operator_id;
+    use shared_types::{Header, OperatorStop, StopAction};
+    let run = RunId::new(&args.run_id).map_err(|e| BadInput(e.to_string()))?;
+    if !shared_types::bus::run_is_live(&run) {
+        let live = shared_types::bus::live_runs();
+        return Err(BadInput(format!(
+            "no live run `{run}` on this host: nothing was stopped. Live runs: {}",
+            if live.is_empty() {
+                "none".to_string()
+            } else {
+                live.join(", ")
+            }
+        ))
+        .into());
+    }
+    let operator = args.operator.clone().unwrap_or_else(default_operator);
+    let action = match (args.resume, args.all) {
+        (false, _) => StopAction::Engage,
+        (true, false) => StopAction::Release,
+        (true, true) => StopAction::ReleaseAll,
+    };
+    if action == StopAction::ReleaseAll {
+        tracing::warn!(%operator, run = %run, "releasing every operator's stop (--resume --all)");
+    }
+    let header = Header::new(operator_id(&operator), 0, 0);
+    let stop = OperatorStop::with_action(header, action, &args.reason);
+    // Path 1: each local provider's own socket (this user only; never full).
+    let direct = match shared_types::hal::inbox::send_stop(&run, &stop) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("warning: {e}");
+            0
+        }
+    };
+    // Path 2: the latched service, for the coordinator, relays, late joiners.
     let node = format!("operator{}", std::process::id());
-    let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node)
-        .context("joining the run's bus")?;
-    let mut tx = bus
-        .publisher::<OperatorStop>(Topic::Estop)
-        .context("opening the operator-stop service")?;
-    let engaged = !args.resume;
-    let stop = OperatorStop::new(Header::new(std::process::id(), 0, 0), engaged, &args.reason);
-    let end = std::time::Instant::now() + Duration::from_secs_f64(args.hold_s.max(0.0));
-    let mut first = true;
-    loop {
-        tx.publish(|slot, seq| {
-            *slot = stop;
-            slot.header.seq = seq;
-            slot.header.stamp_ns = shared_types::monotonic_ns();
-        })
-        .context("publishing the operator stop")?;
-        if first {
-            first = false;
-            println!(
-                "estop {} on run {run}: {}",
-                if engaged { "engaged" } else { "released" },
-                stop.reason()
+    let opened = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node).and_then(|bus| {
+        let tx = bus.publisher::<OperatorStop>(Topic::Estop)?;
+        Ok((bus, tx))
+    });
+    let mut service = match opened {
+        Ok(p) => Some(p),
+        Err(e) if direct > 0 => {
+            eprintln!(
+                "warning: the operator-stop service refused this operator ({e}); the HAL \
+                 provider got the stop on its socket, the coordinator and relays did not"
             );
+            None
+        }
+        Err(e) => anyhow::bail!(
+            "the stop reached nobody: no HAL provider socket of run {run} on this host, and \
+             the operator-stop service refused: {e}"
+        ),
+    };
+    let what = match action {
+        StopAction::Engage => "engaged",
+        StopAction::Release => "released (this operator's)",
+        StopAction::ReleaseAll => "released (every operator's)",
+    };
+    println!(
+        "estop {what} on run {run} by operator `{operator}`: {} ({} provider socket{}{})",
+        stop.reason(),
+        direct,
+        if direct == 1 { "" } else { "s" },
+        if service.is_some() {
+            " and the estop service"
+        } else {
+            ""
+        }
+    );
+    let mut watch = service
+        .as_ref()
+        .and_then(|(bus, _)| harness::estop_watch::Watch::open(bus).ok());
+    let start = std::time::Instant::now();
+    let end = start + Duration::from_secs_f64(args.hold_s);
+    let mut reported = false;
+    loop {
+        if let Some((_, tx)) = &mut service {
+            tx.publish(|slot, seq| {
+                *slot = stop;
+                slot.header.seq = seq;
+                slot.header.stamp_ns = shared_types::monotonic_ns();
+            })
+            .context("publishing the operator stop")?;
+        }
+        if let Some(w) = &mut watch
+            && !reported
+        {
+            let seen = w.look();
+            if seen.settled(action == StopAction::Engage) {
+                println!("{}", seen.describe(start.elapsed()));
+                reported = true;
+            }
         }
         if std::time::Instant::now() >= end || shared_types::bus::shutdown_requested() {
-            return Ok(());
+            break;
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+    if !reported {
+        match &mut watch {
+            Some(w) => println!("{}", w.look().describe(start.elapsed())),
+            None => println!("robots not observed (no observer slot on their frames)"),
+        }
+    }
+    Ok(())
 }
 
 fn main() -> anyhow::Result<()> {
@@ -368,22 +468,26 @@ fn main() -> anyhow::Result<()> {
             clean_dead_runs(true);
             return Ok(());
         }
-        Command::Estop(a) => return cmd_estop(a),
         Command::Run(_) | Command::Bench(_) => clean_dead_runs(false),
-        Command::Coordinate(_) => {}
+        Command::Coordinate(_) | Command::Estop(_) => {}
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    let result = rt.block_on(async {
-        match cli.command {
-            Command::Run(a) => cmd_run(a).await,
-            Command::Bench(a) => bench::cmd_bench(a).await,
-            Command::Coordinate(a) => cmd_coordinate(a).await,
-            Command::Clean | Command::Estop(_) => Ok(()),
+    let result = match cli.command {
+        Command::Estop(a) => cmd_estop(a),
+        command => {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            rt.block_on(async {
+                match command {
+                    Command::Run(a) => cmd_run(a).await,
+                    Command::Bench(a) => bench::cmd_bench(a).await,
+                    Command::Coordinate(a) => cmd_coordinate(a).await,
+                    Command::Clean | Command::Estop(_) => Ok(()),
+                }
+            })
         }
-    });
+    };
     // A bad task file, flag value or output path: usage error, exit 2 (as
     // clap's own refusals), nothing started.
     if let Err(e) = &result

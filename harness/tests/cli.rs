@@ -315,3 +315,26 @@ fn mistake_levels_give_a_robustness_table_a_figure_and_a_folder_per_level() {
     assert_eq!(count(&high, "dispatched-infeasible"), 0);
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn an_estop_for_a_run_that_is_not_live_is_refused_and_leaves_nothing() {
+    let id = "nosuchrun-1234";
+    let (code, text) = elhplan(&["estop", "--run-id", id, "--hold-s", "0"]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("no live run `nosuchrun-1234`"), "{text}");
+    assert!(text.contains("nothing was stopped"), "{text}");
+    assert!(!text.contains("estop engaged"), "{text}");
+    let run = shared_types::bus::RunId::new(id).unwrap();
+    assert_eq!(
+        shared_types::bus::count_run_files(&run),
+        0,
+        "files left behind"
+    );
+    // releasing every operator's stop must be asked for explicitly
+    let (code, text) = elhplan(&["estop", "--run-id", id, "--all"]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("--resume"), "{text}");
+    let (code, text) = elhplan(&["estop", "--run-id", id, "--hold-s", "1e9"]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("hold-s"), "{text}");
+}

@@ -34,6 +34,9 @@ pub mod chain;
 pub mod clock;
 pub mod codec;
 pub mod deadman;
+pub mod estop;
+#[cfg(feature = "std")]
+pub mod hal;
 pub mod header;
 pub mod ids;
 pub mod link;

@@ -204,6 +204,7 @@ const ENUM_FIELDS: &[(&str, &str, &str)] = &[
     ("ActionCommand", "kind", "ActionKind"),
     ("TaskBrief", "suite", "SuiteKind"),
     ("GoalInfo", "relation", "Relation"),
+    ("OperatorStop", "engaged", "StopAction"),
 ];
 
 const ENUMS: &[&str] = &[
@@ -215,6 +216,7 @@ const ENUMS: &[&str] = &[
     "ActionKind",
     "SuiteKind",
     "Relation",
+    "StopAction",
 ];
 
 /// Bit sets carried in `u8` flag fields.

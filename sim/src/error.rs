@@ -93,6 +93,9 @@ pub enum SimError {
     /// The bus failed.
     #[error(transparent)]
     Bus(#[from] shared_types::bus::BusError),
+    /// The HAL kit refused the brief or a message it was handed.
+    #[error(transparent)]
+    Hal(shared_types::hal::HalError),
     /// Writing a picture failed.
     #[error("cannot draw `{path}`: {reason}")]
     Svg {
@@ -109,4 +112,14 @@ pub enum SimError {
         /// OS error.
         source: std::io::Error,
     },
+}
+
+impl From<shared_types::hal::HalError> for SimError {
+    /// A bus failure stays a bus failure, whichever layer met it.
+    fn from(e: shared_types::hal::HalError) -> SimError {
+        match e {
+            shared_types::hal::HalError::Bus(b) => SimError::Bus(b),
+            other => SimError::Hal(other),
+        }
+    }
 }

@@ -6,7 +6,6 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
-pub mod deadman;
 pub mod error;
 pub mod goals;
 pub mod grid;

@@ -1,28 +1,28 @@
-//! Serving the robot HAL over iceoryx2: the task brief (latched), a sensor
-//! frame per robot per tick, motor commands back, the episode status.
-//! Follows the lockstep protocol of ARCHITECTURE.md exactly, or ticks on
-//! the wall clock in realtime mode. Every command passes the safety layer
-//! (`deadman`) first: expired commands and the operator stop ramp robots down.
+//! The simulator as a HAL provider: world step + [`HalKit`]. The kit does
+//! the protocol every provider shares (the brief latched and re-sent,
+//! frames and status out, motor commands in, the deadman and the operator
+//! stop); this file adds only what a simulator has and a relay does not:
+//! the lockstep tick barrier of ARCHITECTURE.md (wait for every robot's
+//! command of the tick, or its stall), or ticking on the wall clock in
+//! realtime mode. Every command passes the kit's safety filter before the
+//! world sees it: expired commands and the operator stop ramp robots down.
 
-use crate::deadman::Guard;
 use crate::error::SimError;
 use crate::metrics::EpisodeMetrics;
 use crate::world::World;
 use iceoryx2::prelude::Service;
-use shared_types::bus::{Bus, HalPorts, RunId};
+use shared_types::MotorCommand;
+use shared_types::bus::RunId;
+use shared_types::deadman::Guard;
+use shared_types::hal::{HalKit, hold_still};
 use shared_types::physical::FRAME_DT_S;
 use shared_types::validate::Validate;
-use shared_types::{MotorCommand, OperatorStop, TaskBrief, monotonic_ns};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// How often a lockstep server repeats the brief and the frames of tick 0
 /// while robots and the coordinator join.
 const JOIN_REPEAT: Duration = Duration::from_millis(2);
 
-/// How often a realtime server repeats the brief in wall time, so a robot
-/// or planner that joins late waits at most this long for it, whatever the
-/// speed-up.
-pub const BRIEF_PERIOD: std::time::Duration = std::time::Duration::from_millis(200);
 use std::time::{Duration, Instant};
 
 pub use shared_types::ClockMode;
@@ -73,23 +73,19 @@ pub struct ServerStats {
     pub send_errors: u64,
     /// Ticks simulated with the operator stop engaged.
     pub estop_ticks: u64,
-    /// Operator-stop messages dropped by `validate()`.
+    /// Operator-stop messages dropped by `validate()` (the kit's count).
     pub rejected_estops: u64,
 }
 
 /// The simulator as a HAL server on one run's bus.
 pub struct SimServer<S: Service> {
     world: World,
-    bus: Bus<S>,
+    kit: HalKit<S>,
     cfg: ServerConfig,
-    ports: HalPorts<S>,
-    brief: TaskBrief,
-    brief_at: Instant,
     commands: Vec<MotorCommand>,
     /// What the world is given this tick: `commands` after the deadman and
     /// the operator stop (presized, so the tick allocates nothing).
     applied: Vec<MotorCommand>,
-    guard: Guard,
     have: Vec<bool>,
     absent: Vec<bool>,
     /// Last time anything (a keepalive included) came from a robot; `None`
@@ -103,7 +99,7 @@ pub struct SimServer<S: Service> {
 impl<S: Service> std::fmt::Debug for SimServer<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SimServer")
-            .field("run", self.bus.run())
+            .field("run", self.kit.run())
             .field("tick", &self.world.tick())
             .finish()
     }
@@ -122,33 +118,23 @@ pub enum TickOutcome {
 }
 
 impl<S: Service> SimServer<S> {
-    /// Joins the run's bus as node `sim`, opens every port and publishes the
-    /// task brief (latched, so late subscribers get it).
+    /// Opens the run as its HAL provider (node `sim`, every port) and
+    /// publishes the world's task brief (latched, so late subscribers get it).
     pub fn new(run: &RunId, world: World, cfg: ServerConfig) -> Result<SimServer<S>, SimError> {
-        let bus = Bus::<S>::join(run, "sim")?;
         let n = world.robot_count();
-        let mut ports = HalPorts::open(&bus, n)?;
         let mut brief = world.house().brief();
         // The HAL provider owns the clock; everyone else reads it here.
         brief.clock = cfg.clock.tag();
-        ports.brief.publish(|slot, seq| {
-            *slot = brief.clone();
-            slot.header.seq = seq;
-            slot.header.stamp_ns = monotonic_ns();
-        })?;
+        let kit = HalKit::open(run, brief)?;
         Ok(SimServer {
             commands: (0..n).map(|r| hold_still(r as u8, 0)).collect(),
             applied: (0..n).map(|r| hold_still(r as u8, 0)).collect(),
-            guard: Guard::new(n),
             have: vec![false; n],
             absent: vec![false; n],
             last_heard: vec![None; n],
             world,
-            bus,
+            kit,
             cfg,
-            ports,
-            brief,
-            brief_at: Instant::now(),
             frames_out_at: None,
             stats: ServerStats::default(),
             started: Instant::now(),
@@ -162,35 +148,36 @@ impl<S: Service> SimServer<S> {
 
     /// Bus counters.
     pub fn stats(&self) -> ServerStats {
-        self.stats
+        ServerStats {
+            rejected_estops: self.kit.stats().rejected_estops,
+            ..self.stats
+        }
     }
 
     /// The deadman and operator-stop state.
     pub fn guard(&self) -> &Guard {
-        &self.guard
+        self.kit.guard()
+    }
+
+    /// The HAL kit underneath (its counters, the brief as published).
+    pub fn kit(&self) -> &HalKit<S> {
+        &self.kit
     }
 
     /// The run this server belongs to.
     pub fn run_id(&self) -> &RunId {
-        self.bus.run()
+        self.kit.run()
     }
 
     /// Publishes the brief again. iceoryx2 hands its history to a late
     /// subscriber only when the publisher next sends, so the server repeats
     /// the brief at tick 0, every 100 ticks, while it waits for robots
-    /// (lockstep), and every [`BRIEF_PERIOD`] of wall time (realtime, where
+    /// (lockstep), and every [`shared_types::hal::BRIEF_PERIOD`] of wall time (realtime, where
     /// 100 ticks are 10 s at speed-up 1 and 40 s at 0.25).
     pub fn republish_brief(&mut self) {
-        let brief = &self.brief;
-        let sent = self.ports.brief.publish(|slot, seq| {
-            slot.clone_from(brief);
-            slot.header.seq = seq;
-            slot.header.stamp_ns = monotonic_ns();
-        });
-        if let Err(e) = sent {
+        if let Err(e) = self.kit.republish_brief() {
             self.send_error(&e);
         }
-        self.brief_at = Instant::now();
     }
 
     /// Lockstep phase 1: publishes `SensorFrame{tick=t}` to every robot and
@@ -200,26 +187,12 @@ impl<S: Service> SimServer<S> {
             return;
         }
         if self.world.tick().is_multiple_of(100)
-            || (self.cfg.clock == ClockMode::Realtime && self.brief_at.elapsed() >= BRIEF_PERIOD)
+            || (self.cfg.clock == ClockMode::Realtime && self.kit.brief_due())
         {
             self.republish_brief();
         }
-        for r in 0..self.ports.sensors.len() {
-            let frame = &self.world.frames()[r];
-            let (safety, stops) = (self.guard.flags(r), self.guard.stops(r));
-            let sent = self.ports.sensors[r].publish(|slot, seq| {
-                slot.clone_from(frame);
-                slot.safety = safety;
-                slot.deadman_stops = stops;
-                slot.header.seq = seq;
-                slot.header.stamp_ns = monotonic_ns();
-            });
-            if let Err(e) = sent
-                .map(|_| ())
-                .and_then(|()| self.ports.wake_robots[r].wake())
-            {
-                self.send_error(&e);
-            }
+        for r in 0..self.have.len() {
+            self.publish_frame(r);
         }
         self.have.iter_mut().for_each(|h| *h = false);
         self.frames_out_at = Some(Instant::now());
@@ -228,29 +201,22 @@ impl<S: Service> SimServer<S> {
     /// Publishes the current frame again to robots whose command for this
     /// tick has not arrived.
     fn resend_frames_to_silent(&mut self) {
-        for r in 0..self.ports.sensors.len() {
-            if self.have[r] {
-                continue;
-            }
-            let frame = &self.world.frames()[r];
-            let (safety, stops) = (self.guard.flags(r), self.guard.stops(r));
-            let sent = self.ports.sensors[r].publish(|slot, seq| {
-                slot.clone_from(frame);
-                slot.safety = safety;
-                slot.deadman_stops = stops;
-                slot.header.seq = seq;
-                slot.header.stamp_ns = monotonic_ns();
-            });
-            if let Err(e) = sent
-                .map(|_| ())
-                .and_then(|()| self.ports.wake_robots[r].wake())
-            {
-                self.send_error(&e);
+        for r in 0..self.have.len() {
+            if !self.have[r] {
+                self.publish_frame(r);
             }
         }
     }
 
-    fn send_error(&mut self, e: &shared_types::bus::BusError) {
+    /// Robot `r`'s current frame through the kit (safety flags added, its
+    /// agent woken); a failure is counted, never fatal.
+    fn publish_frame(&mut self, r: usize) {
+        if let Err(e) = self.kit.publish_frame(&self.world.frames()[r]) {
+            self.send_error(&e);
+        }
+    }
+
+    fn send_error(&mut self, e: &dyn std::fmt::Display) {
         self.stats.send_errors += 1;
         if self.stats.send_errors <= 10 {
             tracing::warn!("{e}");
@@ -262,12 +228,12 @@ impl<S: Service> SimServer<S> {
     fn drain_commands(&mut self, realtime: bool) {
         let t = self.world.tick();
         let limits = self.world.limits();
-        for r in 0..self.ports.motors.len() {
+        for r in 0..self.have.len() {
             let mut stale = 0;
             let mut rejected = 0;
             let mut got: Option<MotorCommand> = None;
             let mut heard = false;
-            let res = self.ports.motors[r].drain(|c| {
+            let res = self.kit.drain_motor(r, |c| {
                 heard = true;
                 if c.flags & shared_types::motor_flags::KEEPALIVE != 0 && !realtime {
                     // alive, still waiting for its planner: not a command
@@ -296,7 +262,7 @@ impl<S: Service> SimServer<S> {
                     tracing::debug!(robot = r, "received an invalid motor command");
                 }
                 self.commands[r] = c;
-                self.guard.received(r, t);
+                self.kit.received(r, t);
                 self.have[r] = true;
                 self.absent[r] = false;
             }
@@ -343,37 +309,12 @@ impl<S: Service> SimServer<S> {
         self.finish_tick()
     }
 
-    /// Latches the newest valid operator stop; logs every change.
-    fn poll_estop(&mut self) {
-        let mut newest: Option<OperatorStop> = None;
-        let mut rejected = 0;
-        let res = self
-            .ports
-            .estop
-            .drain(|m| match m.validate(&shared_types::Limits::MAX) {
-                Ok(()) => newest = Some(*m),
-                Err(_) => rejected += 1,
-            });
-        if let Err(e) = res {
+    fn finish_tick(&mut self) -> TickOutcome {
+        if let Err(e) = self.kit.poll_estop(self.world.tick()) {
             self.send_error(&e);
         }
-        self.stats.rejected_estops += rejected;
-        if let Some(m) = newest
-            && m.is_engaged() != self.guard.estop()
-        {
-            if m.is_engaged() {
-                tracing::warn!(tick = self.world.tick(), reason = %m.reason(), "operator stop engaged: all robots stop");
-            } else {
-                tracing::info!(tick = self.world.tick(), reason = %m.reason(), "operator stop released");
-            }
-            self.guard.set_estop(m.is_engaged());
-        }
-    }
-
-    fn finish_tick(&mut self) -> TickOutcome {
-        self.poll_estop();
         let tick = self.world.tick();
-        if self.guard.estop() {
+        if self.kit.estop() {
             self.stats.estop_ticks += 1;
         }
         for r in 0..self.commands.len() {
@@ -385,25 +326,15 @@ impl<S: Service> SimServer<S> {
             // The safety layer comes first: an expired command or an engaged
             // operator stop ramps the robot down instead.
             self.applied[r] = self.commands[r];
-            let pos = self.world.robots()[r].pos;
-            self.guard.filter(r, tick, pos, &mut self.applied[r]);
+            let pos = self.world.robots()[r].pos.to_array();
+            self.kit.filter(r, tick, pos, &mut self.applied[r]);
         }
         self.world.step(&self.applied);
         for r in 0..self.applied.len() {
-            self.guard.moved(r, self.world.robots()[r].pos);
+            self.kit.moved(r, self.world.robots()[r].pos.to_array());
         }
         let status = *self.world.status();
-        if let Err(e) = self
-            .ports
-            .status
-            .publish(|slot, seq| {
-                *slot = status;
-                slot.header.seq = seq;
-                slot.header.stamp_ns = monotonic_ns();
-            })
-            .map(|_| ())
-            .and_then(|()| self.ports.wake_coordinator.wake())
-        {
+        if let Err(e) = self.kit.publish_status(&status) {
             self.send_error(&e);
         }
         self.frames_out_at = None;
@@ -433,7 +364,7 @@ impl<S: Service> SimServer<S> {
             } else {
                 (Duration::from_millis(20), Duration::from_millis(50))
             };
-            if self.brief_at.elapsed() > repeat {
+            if self.kit.since_brief() > repeat {
                 self.republish_brief();
                 // A robot that joined after this tick's frames went out has
                 // none to answer: send the current frame again to every robot
@@ -442,9 +373,8 @@ impl<S: Service> SimServer<S> {
             }
             let waited = self.frames_out_at.map_or(Duration::ZERO, |t| t.elapsed());
             let left = self.cfg.stall_timeout.saturating_sub(waited);
-            self.ports
-                .wake_me
-                .wait(left.min(longest_wait).max(Duration::from_micros(100)))?;
+            self.kit
+                .wait_commands(left.min(longest_wait).max(Duration::from_micros(100)))?;
         }
     }
 
@@ -485,7 +415,7 @@ impl<S: Service> SimServer<S> {
                 while !shutdown.load(Ordering::Relaxed) {
                     let now = Instant::now();
                     if now < next {
-                        if self.brief_at.elapsed() >= BRIEF_PERIOD {
+                        if self.kit.brief_due() {
                             self.republish_brief();
                         }
                         std::thread::sleep((next - now).min(Duration::from_millis(20)));
@@ -508,16 +438,10 @@ impl<S: Service> SimServer<S> {
     pub fn end_episode(&mut self, shutdown: &AtomicBool) {
         if self.world.done() {
             let status = *self.world.status();
-            let _ = self.ports.status.publish(|slot, seq| {
-                *slot = status;
-                slot.header.seq = seq;
-            });
-            let _ = self.ports.wake_coordinator.wake();
+            let _ = self.kit.publish_status(&status);
             // Agents waiting for a frame or a command see the end now, not
             // at their next poll.
-            for w in &self.ports.wake_robots {
-                let _ = w.wake();
-            }
+            self.kit.wake_agents();
             let end = Instant::now() + self.cfg.grace;
             while Instant::now() < end && !shutdown.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(10));
@@ -530,17 +454,8 @@ impl<S: Service> SimServer<S> {
         let mut m = EpisodeMetrics::from_world(&self.world, self.started.elapsed().as_secs_f64());
         m.stalls = self.stats.stalls;
         m.stale_commands = self.stats.stale_commands;
-        m.deadman_stops = self.guard.expirations();
+        m.deadman_stops = self.kit.guard().expirations();
         m.estop_ticks = self.stats.estop_ticks;
         m
-    }
-}
-
-/// A valid "hold still" command for robot `r` at tick `t`.
-pub fn hold_still(r: u8, t: u64) -> MotorCommand {
-    MotorCommand {
-        header: shared_types::Header::new(r as u32, 0, t),
-        robot: r,
-        ..Default::default()
     }
 }

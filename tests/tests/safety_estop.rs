@@ -150,6 +150,22 @@ fn an_operator_stop_halts_every_robot_and_the_planner_until_resumed() {
         "the coordinator dispatched while stopped"
     );
 
+    // Another operator's resume releases only its own (it holds none): the
+    // stop engaged above still holds.
+    estop(&id, &["--resume", "--operator", "someone-else"]);
+    let other_resumed = Instant::now();
+    while other_resumed.elapsed() < Duration::from_millis(600) {
+        read_all(&mut tracks);
+        let _ = count_actions();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for (r, t) in tracks.iter().enumerate() {
+        let (_, f) = t.last().expect("frames");
+        assert!(
+            f.safety & safety_flags::ESTOP != 0,
+            "robot {r}: another operator's resume lifted the stop"
+        );
+    }
     estop(&id, &["--resume"]);
     let resumed = Instant::now();
     let status = loop {

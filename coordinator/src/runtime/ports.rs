@@ -155,6 +155,9 @@ fn inbound_loop<S: Service>(
 ) {
     let limits = *limits;
     let poll = Duration::from_millis(2);
+    // One latch rule for every receiver: the stop holds while any
+    // operator's engagement does (`shared_types::estop`).
+    let mut latch = shared_types::estop::StopLatch::default();
     let mut estop = false;
     loop {
         if bus::shutdown_requested() || to_loop.is_closed() {
@@ -167,7 +170,10 @@ fn inbound_loop<S: Service>(
         let mut newest = None;
         let mut bad = 0u32;
         let drained = ports.estop.drain(|m| match m.validate(&Limits::MAX) {
-            Ok(()) => newest = Some((m.is_engaged(), m.reason())),
+            Ok(()) => {
+                latch.apply(m);
+                newest = Some((latch.engaged(), m.reason()));
+            }
             Err(_) => bad += 1,
         });
         if let Err(e) = drained {

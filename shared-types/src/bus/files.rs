@@ -207,6 +207,30 @@ fn candidate_prefixes(name: &str) -> Vec<String> {
         .collect()
 }
 
+/// The runs of this host that have a live node, as run ids (`a-b`, or
+/// `a-b.domain` for a run in a bus domain), for messages that must say
+/// which runs exist (a mistyped `elhplan estop --run-id`). Read-only.
+pub fn live_runs() -> Vec<String> {
+    let mut prefixes = std::collections::BTreeSet::new();
+    for_each_file(RUN_PREFIX, &mut |p| {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        prefixes.extend(candidate_prefixes(&name));
+    });
+    prefixes
+        .into_iter()
+        .filter(|p| prefix_config(p).is_some_and(|c| !live_nodes::<ipc::Service>(&c).is_empty()))
+        .map(|p| {
+            // a run id has no `_`: the prefix maps its `-` to `_`, exactly invertible
+            p.trim_start_matches(RUN_PREFIX)
+                .trim_end_matches('_')
+                .replace('_', "-")
+        })
+        .collect()
+}
+
 /// Removes what dead runs left behind: dead nodes' resources, then every
 /// `elh_` file none of whose candidate runs has a live node. A parallel run
 /// that is alive keeps all its files.

@@ -17,7 +17,7 @@ mod watch;
 
 pub use bundles::{AgentPorts, CommandPorts, HalPorts, PlannerPorts};
 pub use files::{
-    CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes,
+    CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes, live_runs,
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,
 };
 pub use ports::{Rx, Tx, WaitPoint, Waker};

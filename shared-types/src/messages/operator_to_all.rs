@@ -3,6 +3,7 @@
 
 use crate::header::Header;
 use crate::validate::{self, Limits, Validate, WireError};
+use crate::wire_enum;
 #[cfg(feature = "std")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
@@ -10,18 +11,34 @@ use serde::{Deserialize, Serialize};
 /// Bytes of the free-text reason an operator gives.
 pub const STOP_REASON_BYTES: usize = 32;
 
-/// Operator stop: while `engaged == 1` every HAL provider brings all robots
-/// to rest within [`crate::physical::DEADMAN_DECEL_MPS2`] and refuses
-/// skills, and the planner dispatches nothing. `engaged == 0` resumes. The
-/// state holds until the next message says otherwise (receivers latch it).
+wire_enum!(
+    /// What an `OperatorStop` asks (its `engaged` byte).
+    StopAction {
+        /// Release the sender's own engagement (resume if no other holds).
+        Release = 0,
+        /// Engage: every robot stops until every engaging operator released.
+        Engage = 1,
+        /// Release every operator's engagement (`elhplan estop --resume --all`).
+        ReleaseAll = 2,
+    }
+);
+
+/// Operator stop: while any operator's engagement holds, every HAL provider
+/// brings all robots to rest within [`crate::physical::DEADMAN_DECEL_MPS2`]
+/// and refuses skills, and the planner dispatches nothing. Engagements are
+/// keyed by `header.source` (the operator, [`crate::estop::operator_id`]):
+/// a release lifts only its sender's own, a release-all every one
+/// (receivers latch them in a [`crate::estop::StopLatch`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "std", derive(ZeroCopySend))]
 #[cfg_attr(feature = "std", type_name("elhplan::OperatorStop/v1"))]
 #[repr(C)]
 pub struct OperatorStop {
-    /// Common header; `source` is the operator's process id.
+    /// Common header; `source` is the operator's id
+    /// ([`crate::estop::operator_id`] of the operator's name).
     pub header: Header,
-    /// 1: stop engaged; 0: released (resume).
+    /// A [`StopAction`] tag: 1 engage; 0 release the sender's own; 2
+    /// release every operator's.
     pub engaged: u8,
     /// Bytes of `reason` in use.
     pub reason_len: u8,
@@ -32,8 +49,19 @@ pub struct OperatorStop {
 }
 
 impl OperatorStop {
-    /// A stop (`engaged`) or a release with `reason` (truncated to fit).
+    /// A stop (`engaged`) or a release of the sender's own with `reason`
+    /// (truncated to fit).
     pub fn new(header: Header, engaged: bool, reason: &str) -> OperatorStop {
+        let action = if engaged {
+            StopAction::Engage
+        } else {
+            StopAction::Release
+        };
+        OperatorStop::with_action(header, action, reason)
+    }
+
+    /// An operator-stop message asking `action`, with `reason`.
+    pub fn with_action(header: Header, action: StopAction, reason: &str) -> OperatorStop {
         let mut end = reason.len().min(STOP_REASON_BYTES);
         while !reason.is_char_boundary(end) {
             end -= 1;
@@ -42,16 +70,22 @@ impl OperatorStop {
         bytes[..end].copy_from_slice(&reason.as_bytes()[..end]);
         OperatorStop {
             header,
-            engaged: engaged as u8,
+            engaged: action.tag(),
             reason_len: end as u8,
             _pad: [0; 6],
             reason: bytes,
         }
     }
 
-    /// Whether the stop is engaged.
+    /// Whether this message engages the stop.
     pub fn is_engaged(&self) -> bool {
-        self.engaged == 1
+        self.engaged == StopAction::Engage.tag()
+    }
+
+    /// What the message asks; `None` for an unknown tag (refused by
+    /// `validate`).
+    pub fn action(&self) -> Option<StopAction> {
+        StopAction::from_tag(self.engaged)
     }
 
     /// The reason text (lossy: a bad byte from another process is replaced).
@@ -65,7 +99,7 @@ impl OperatorStop {
 impl Validate for OperatorStop {
     fn validate(&self, _limits: &Limits) -> Result<(), WireError> {
         validate::header(&self.header)?;
-        validate::tag("engaged", self.engaged, 2)?;
+        validate::tag("engaged", self.engaged, StopAction::COUNT)?;
         validate::capacity("reason", self.reason_len as usize, STOP_REASON_BYTES)
     }
 }
@@ -82,8 +116,11 @@ mod tests {
         assert!(s.validate(&Limits::MAX).is_ok());
         let long = OperatorStop::new(Header::new(1, 1, 0), false, &"é".repeat(40));
         assert_eq!(long.reason().chars().count(), 16);
+        let all = OperatorStop::with_action(Header::new(1, 2, 0), StopAction::ReleaseAll, "");
+        assert_eq!(all.action(), Some(StopAction::ReleaseAll));
+        assert!(!all.is_engaged() && all.validate(&Limits::MAX).is_ok());
         let mut bad = s;
-        bad.engaged = 2;
+        bad.engaged = 3;
         assert!(bad.validate(&Limits::MAX).is_err());
     }
 }

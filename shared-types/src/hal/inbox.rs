@@ -1,0 +1,181 @@
+//! The operator stop's second path, which no publisher slot can refuse: a
+//! Unix datagram socket the HAL provider owns, in a 0700 directory of its
+//! run whose name has a random part (so only its user, and root, can reach
+//! it, and nobody can pre-create it to keep the provider from starting). `elhplan estop` sends
+//! each stop there as well as on the latched `estop` service; the service
+//! admits a fixed number of writers (`Topology::operators`) and a stray
+//! process holding them all would otherwise block every stop. The service
+//! still carries the stop to the coordinator and across hosts.
+//!
+//! Datagrams are postcard-encoded [`OperatorStop`]s (the wire codec): one
+//! that does not decode or validate is counted and dropped.
+
+use crate::OperatorStop;
+use crate::bus::{RunId, run_config};
+use crate::codec;
+use crate::validate::{Limits, Validate};
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+
+/// Largest datagram read (an encoded `OperatorStop` is well below it).
+const MAX_DATAGRAM: usize = 256;
+
+/// Where a run's control directories live: iceoryx2's root
+/// (`/tmp/iceoryx2`), each named `<run prefix>ctl.<random>` so `elhplan
+/// clean` and the run's own cleanup find them by the prefix.
+fn root(run: &RunId) -> PathBuf {
+    PathBuf::from(run_config(run).global.root_path().to_string())
+}
+
+fn control_prefix(run: &RunId) -> String {
+    format!("{}ctl.", run.prefix())
+}
+
+/// A random-enough tag (SipHash under a per-process random key, over the
+/// pid and the clock): unpredictable to another user, no extra crate.
+fn random_tag() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u32(std::process::id());
+    h.write_u64(crate::monotonic_ns());
+    h.finish()
+}
+
+/// The uid of this process, without libc: the owner of `/proc/self`.
+fn my_uid() -> Option<u32> {
+    std::fs::metadata("/proc/self").map(|m| m.uid()).ok()
+}
+
+/// The stop sockets of `run` on this host that this user's providers made
+/// (a directory of another owner, or one others can enter, is skipped).
+pub fn stop_sockets(run: &RunId) -> Vec<PathBuf> {
+    let prefix = control_prefix(run);
+    let me = my_uid();
+    let Ok(entries) = std::fs::read_dir(root(run)) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|e| {
+            std::fs::symlink_metadata(e.path())
+                .is_ok_and(|m| m.is_dir() && Some(m.uid()) == me && m.mode() & 0o077 == 0)
+        })
+        .map(|e| e.path().join("estop.sock"))
+        .filter(|p| p.exists())
+        .collect()
+}
+
+/// Why the inbox could not be opened or read.
+#[derive(Debug, thiserror::Error)]
+pub enum InboxError {
+    /// Creating the directory or the socket failed.
+    #[error("operator-stop socket {path}: {source}")]
+    Io {
+        /// The path.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// The provider's end: a non-blocking socket, removed when dropped.
+#[derive(Debug)]
+pub struct StopInbox {
+    sock: UnixDatagram,
+    dir: PathBuf,
+    path: PathBuf,
+    buf: [u8; MAX_DATAGRAM],
+    /// Datagrams that did not decode or validate.
+    pub rejected: u64,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> InboxError + '_ {
+    move |source| InboxError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+impl StopInbox {
+    /// Creates a fresh control directory of the run (0700, a random name:
+    /// one that exists already is never reused) and binds the socket in it
+    /// (0600).
+    pub fn open(run: &RunId) -> Result<StopInbox, InboxError> {
+        let root = root(run);
+        std::fs::create_dir_all(&root).map_err(io(&root))?;
+        let mut tries = 0;
+        let dir = loop {
+            let dir = root.join(format!("{}{:016x}", control_prefix(run), random_tag()));
+            match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+                Ok(()) => break dir,
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && tries < 8 => {
+                    tries += 1;
+                }
+                Err(e) => return Err(io(&dir)(e)),
+            }
+        };
+        let path = dir.join("estop.sock");
+        let sock = UnixDatagram::bind(&path).map_err(io(&path))?;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))
+            .map_err(io(&path))?;
+        sock.set_nonblocking(true).map_err(io(&path))?;
+        Ok(StopInbox {
+            sock,
+            dir,
+            path,
+            buf: [0; MAX_DATAGRAM],
+            rejected: 0,
+        })
+    }
+
+    /// Hands every valid stop that arrived to `f`, oldest first, without
+    /// waiting.
+    pub fn drain(&mut self, mut f: impl FnMut(&OperatorStop)) -> Result<(), InboxError> {
+        loop {
+            match self.sock.recv(&mut self.buf) {
+                Ok(n) => match codec::decode::<OperatorStop>(&self.buf[..n]) {
+                    Ok(m) if m.validate(&Limits::MAX).is_ok() => f(&m),
+                    _ => self.rejected += 1,
+                },
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io(&self.path)(e)),
+            }
+        }
+    }
+}
+
+impl Drop for StopInbox {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+        let _ = std::fs::remove_dir(&self.dir);
+    }
+}
+
+/// The operator's end: sends `stop` to every provider inbox of the run on
+/// this host; returns how many took it (0: none here, a remote provider or
+/// one of an older build, and the caller relies on the service).
+pub fn send_stop(run: &RunId, stop: &OperatorStop) -> Result<usize, InboxError> {
+    let mut buf = [0u8; MAX_DATAGRAM];
+    let bytes = codec::encode_into(stop, &mut buf).map_err(|e| InboxError::Io {
+        path: "(encoding)".into(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    let sock = UnixDatagram::unbound().map_err(io(Path::new("(unbound socket)")))?;
+    let mut sent = 0;
+    let mut last_err = None;
+    for path in stop_sockets(run) {
+        match sock.send_to(&*bytes, &path) {
+            Ok(_) => sent += 1,
+            // a dead provider's socket (ECONNREFUSED) is not an error
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+            Err(e) => last_err = Some(io(&path)(e)),
+        }
+    }
+    match (sent, last_err) {
+        (0, Some(e)) => Err(e),
+        _ => Ok(sent),
+    }
+}
