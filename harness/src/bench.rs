@@ -24,6 +24,8 @@ pub struct BenchPlan {
     pub robots: Vec<u8>,
     /// Trials per configuration; trial `k > 0` varies the house seed.
     pub trials: u32,
+    /// Horizon override for every task, frames (`None`: each task's own).
+    pub horizon: Option<u32>,
     /// Episodes in parallel.
     pub jobs: usize,
     /// Output directory.
@@ -84,6 +86,7 @@ impl BenchPlan {
                                 task: task.clone(),
                                 robots,
                                 seed,
+                                horizon: self.horizon,
                                 trial,
                                 planner: PlannerConfig {
                                     wait_defaults: self.wait_defaults,
@@ -468,17 +471,15 @@ mod tests {
         assert!(mean_std(&[]).0.is_nan());
     }
 
-    #[test]
-    fn episodes_vary_seed_by_trial_and_get_own_dirs() {
-        let plan = BenchPlan {
-            tasks: vec![TaskRef::Suite {
-                suite: shared_types::task::Suite::Household,
-                index: 0,
-            }],
-            planners: vec![PlannerMode::Elhplan, PlannerMode::Stepwise],
-            robots: vec![2, 3],
-            trials: 2,
-            jobs: 2,
+    /// One planner, 2 robots, one trial of `tasks`, lockstep.
+    fn test_plan(tasks: Vec<TaskRef>) -> BenchPlan {
+        BenchPlan {
+            tasks,
+            planners: vec![PlannerMode::Elhplan],
+            robots: vec![2],
+            trials: 1,
+            horizon: None,
+            jobs: 1,
             out: PathBuf::from("/tmp/x"),
             clock: ClockMode::Lockstep,
             timeout: Duration::from_secs(1),
@@ -488,6 +489,19 @@ mod tests {
             faults: Vec::new(),
             wait_defaults: true,
             early_insertion: false,
+        }
+    }
+
+    #[test]
+    fn episodes_vary_seed_by_trial_and_get_own_dirs() {
+        let plan = BenchPlan {
+            planners: vec![PlannerMode::Elhplan, PlannerMode::Stepwise],
+            robots: vec![2, 3],
+            trials: 2,
+            ..test_plan(vec![TaskRef::Suite {
+                suite: shared_types::task::Suite::Household,
+                index: 0,
+            }])
         };
         let eps = plan.episodes();
         assert_eq!(eps.len(), 8);
@@ -499,26 +513,11 @@ mod tests {
 
     #[test]
     fn task_files_with_the_same_name_get_their_own_folders() {
-        let plan = BenchPlan {
-            tasks: vec![
-                TaskRef::File(PathBuf::from("a/tea.json")),
-                TaskRef::File(PathBuf::from("b/tea.json")),
-                TaskRef::File(PathBuf::from("c/other.json")),
-            ],
-            planners: vec![PlannerMode::Elhplan],
-            robots: vec![2],
-            trials: 1,
-            jobs: 1,
-            out: PathBuf::from("/tmp/x"),
-            clock: ClockMode::Lockstep,
-            timeout: Duration::from_secs(1),
-            speedup: 1.0,
-            supervision: Default::default(),
-            extra_sim_args: Vec::new(),
-            faults: Vec::new(),
-            wait_defaults: true,
-            early_insertion: false,
-        };
+        let plan = test_plan(vec![
+            TaskRef::File(PathBuf::from("a/tea.json")),
+            TaskRef::File(PathBuf::from("b/tea.json")),
+            TaskRef::File(PathBuf::from("c/other.json")),
+        ]);
         let dirs: std::collections::BTreeSet<_> =
             plan.episodes().iter().map(|e| e.out_dir.clone()).collect();
         assert_eq!(dirs.len(), 3, "{dirs:?}");

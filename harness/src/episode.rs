@@ -69,6 +69,8 @@ pub struct EpisodeSpec {
     pub robots: u8,
     /// Seed override (trials vary it); `None` keeps the task's.
     pub seed: Option<u64>,
+    /// Horizon override in frames (`--horizon`); `None` keeps the task's.
+    pub horizon: Option<u32>,
     /// Trial number (for reports).
     pub trial: u32,
     /// Planner settings.
@@ -317,6 +319,9 @@ async fn run_inner(
     sim_args.extend(spec.extra_sim_args.iter().cloned());
     if let Some(seed) = spec.seed {
         sim_args.extend(["--seed".into(), seed.to_string()]);
+    }
+    if let Some(h) = spec.horizon {
+        sim_args.extend(["--horizon".into(), h.to_string()]);
     }
     if spec.clock == ClockMode::Realtime {
         sim_args.extend(["--speedup".into(), spec.speedup.to_string()]);

@@ -222,6 +222,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         task,
         robots: checked.0.robots,
         seed: args.seed,
+        horizon: None,
         trial: 0,
         planner: PlannerConfig {
             wait_defaults: !args.no_defaults,

@@ -117,6 +117,179 @@ pub fn paired_markdown(rows: &[PairedRow]) -> String {
     s
 }
 
+/// A paired difference with its 95 % interval: mean of (planner − reference)
+/// over episodes both ran, ± t·sd/√n (Student's t, n − 1 degrees of freedom).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Diff {
+    /// Mean difference.
+    pub mean: f64,
+    /// Half-width of the 95 % interval (NaN below two pairs).
+    pub half: f64,
+}
+
+impl Diff {
+    /// The mean difference and its interval over `d`.
+    pub fn of(d: &[f64]) -> Diff {
+        let n = d.len();
+        if n == 0 {
+            return Diff {
+                mean: f64::NAN,
+                half: f64::NAN,
+            };
+        }
+        let mean = d.iter().sum::<f64>() / n as f64;
+        if n < 2 {
+            return Diff {
+                mean,
+                half: f64::NAN,
+            };
+        }
+        let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        Diff {
+            mean,
+            half: t95(n - 1) * (var / n as f64).sqrt(),
+        }
+    }
+
+    /// Whether the interval excludes zero.
+    pub fn excludes_zero(&self) -> bool {
+        self.half.is_finite() && (self.mean - self.half > 0.0 || self.mean + self.half < 0.0)
+    }
+}
+
+/// Two-sided 95 % quantile of Student's t with `df` degrees of freedom.
+fn t95(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        31..=60 => 2.00,
+        61..=120 => 1.98,
+        _ => 1.96,
+    }
+}
+
+/// One planner against a reference planner at one team size: paired
+/// differences in the outcome metrics (planner − reference).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutcomeRow {
+    /// Planner mode.
+    pub planner: String,
+    /// The planner it is compared with.
+    pub reference: String,
+    /// Team size.
+    pub robots: u8,
+    /// Episodes both ran without error.
+    pub pairs: usize,
+    /// Transport rate (fraction of goal units), higher is better.
+    pub tr: Diff,
+    /// Simulation steps (frames), lower is better.
+    pub ss: Diff,
+    /// Metres moved by the team, lower is better.
+    pub md: Diff,
+    /// Pairs where the planner finished in fewer / the same / more frames.
+    pub ss_wins: (usize, usize, usize),
+    /// Mean distance of the planner over the reference's.
+    pub md_ratio: f64,
+}
+
+/// Pairs every planner but `reference` with `reference`'s run of the same
+/// task, trial and team (faulted or failed episodes are left out), so a
+/// difference is measured on the same houses, not between means.
+pub fn outcome_rows(results: &[EpisodeResult], reference: &str) -> Vec<OutcomeRow> {
+    type Key = (String, u32, u8);
+    let ok = |r: &&EpisodeResult| r.error.is_none() && r.faults.is_empty();
+    let base: BTreeMap<Key, &EpisodeResult> = results
+        .iter()
+        .filter(ok)
+        .filter(|r| r.planner == reference)
+        .map(|r| ((r.task.clone(), r.trial, r.robots), r))
+        .collect();
+    let mut groups: BTreeMap<(String, u8), Vec<(&EpisodeResult, &EpisodeResult)>> = BTreeMap::new();
+    for r in results.iter().filter(ok).filter(|r| r.planner != reference) {
+        if let Some(b) = base.get(&(r.task.clone(), r.trial, r.robots)) {
+            groups
+                .entry((r.planner.clone(), r.robots))
+                .or_default()
+                .push((r, b));
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((planner, robots), pairs)| {
+            let diff = |f: fn(&EpisodeResult) -> f64| {
+                Diff::of(&pairs.iter().map(|(p, b)| f(p) - f(b)).collect::<Vec<_>>())
+            };
+            let ss_wins = pairs
+                .iter()
+                .fold((0, 0, 0), |(w, t, l), (p, b)| match p.ss.cmp(&b.ss) {
+                    std::cmp::Ordering::Less => (w + 1, t, l),
+                    std::cmp::Ordering::Equal => (w, t + 1, l),
+                    std::cmp::Ordering::Greater => (w, t, l + 1),
+                });
+            let (md_p, md_b) = pairs
+                .iter()
+                .fold((0.0, 0.0), |(a, c), (p, b)| (a + p.md, c + b.md));
+            OutcomeRow {
+                planner,
+                reference: reference.to_string(),
+                robots,
+                pairs: pairs.len(),
+                tr: diff(|r| r.tr),
+                ss: diff(|r| r.ss as f64),
+                md: diff(|r| r.md),
+                ss_wins,
+                md_ratio: if md_b > 0.0 { md_p / md_b } else { f64::NAN },
+            }
+        })
+        .collect()
+}
+
+/// The outcome table as markdown (empty when `reference` did not run or
+/// nothing else did). A `*` marks an interval that excludes zero.
+pub fn outcome_markdown(rows: &[OutcomeRow]) -> String {
+    let Some(first) = rows.first() else {
+        return String::new();
+    };
+    let cell = |d: &Diff, digits: usize| {
+        format!(
+            "{:+.*} ± {:.*}{}",
+            digits,
+            d.mean,
+            digits,
+            d.half,
+            if d.excludes_zero() { " *" } else { "" }
+        )
+    };
+    let mut s = format!(
+        "\nOutcomes against `{}`, paired per episode (planner − {}; mean ± 95 % interval, \
+         * excludes 0):\n\n\
+         | planner | robots | pairs | ΔTR | ΔSS (frames) | SS fewer / same / more | ΔMD (m) | MD / MD(ref) |\n\
+         |---|---|---|---|---|---|---|---|\n",
+        first.reference, first.reference
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} / {} / {} | {} | {:.3} |\n",
+            r.planner,
+            r.robots,
+            r.pairs,
+            cell(&r.tr, 3),
+            cell(&r.ss, 0),
+            r.ss_wins.0,
+            r.ss_wins.1,
+            r.ss_wins.2,
+            cell(&r.md, 1),
+            r.md_ratio
+        ));
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,5 +326,41 @@ mod tests {
         assert!((r.per_unit.0 - 10_500.0 / 10.0).abs() < 1e-9);
         assert!((r.per_unit.1 - 102_000.0 / 12.0).abs() < 1e-9);
         assert!(paired_markdown(&rows).contains("| elhplan | 2 | 3 | 0.103 | 0.200 |"));
+    }
+
+    #[test]
+    fn outcome_differences_are_paired_with_an_interval() {
+        let mut rs = Vec::new();
+        for (i, (sb, se)) in [(1000, 900), (1100, 1000), (1200, 1150), (900, 800)]
+            .into_iter()
+            .enumerate()
+        {
+            let task = format!("t{i}");
+            let mut b = ep("stepwise", &task, 100, 4);
+            b.ss = sb;
+            b.md = 10.0;
+            let mut e = ep("elhplan", &task, 30, 4);
+            e.ss = se;
+            e.md = 12.0;
+            rs.extend([b, e]);
+        }
+        let rows = outcome_rows(&rs, BASELINE);
+        assert_eq!(rows.len(), 1);
+        let r = &rows[0];
+        assert_eq!((r.pairs, r.ss_wins), (4, (4, 0, 0)));
+        // differences -100, -100, -50, -100: mean -87.5, sd 25, t(3) 3.182
+        assert!((r.ss.mean + 87.5).abs() < 1e-9, "{r:?}");
+        assert!((r.ss.half - 3.182 * 25.0 / 2.0).abs() < 1e-6, "{r:?}");
+        assert!(r.ss.excludes_zero());
+        assert!((r.md_ratio - 1.2).abs() < 1e-9);
+        assert!(
+            !Diff::of(&[1.0]).excludes_zero(),
+            "one pair has no interval"
+        );
+        let md = outcome_markdown(&rows);
+        assert!(
+            md.contains("| elhplan | 2 | 4 | +0.000 ± 0.000 | -88 ± 40 * | 4 / 0 / 0 |"),
+            "{md}"
+        );
     }
 }

@@ -37,7 +37,7 @@ pub fn check_spec(spec: &EpisodeSpec) -> Result<(TaskSpec, sim::House), BadInput
     let overrides = sim::TaskOverrides {
         robots: Some(spec.robots),
         seed: spec.seed,
-        horizon: None,
+        horizon: spec.horizon,
     };
     sim::prepare_task(&spec.task.source(), overrides).map_err(|e| bad_task(&spec.task, e))
 }

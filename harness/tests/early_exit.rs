@@ -37,6 +37,7 @@ async fn a_child_that_dies_before_ready_is_reported_at_once_with_its_message() {
         },
         robots: 2,
         seed: None,
+        horizon: None,
         trial: 0,
         planner: PlannerConfig::for_mode(PlannerMode::Elhplan),
         clock: ClockMode::Lockstep,

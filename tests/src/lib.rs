@@ -133,6 +133,7 @@ pub fn spec(
         task: harness::episode::TaskRef::Suite { suite, index },
         robots,
         seed: None,
+        horizon: None,
         trial: 0,
         planner: coordinator::planner::PlannerConfig::for_mode(mode),
         clock: coordinator::runtime::ClockMode::Lockstep,

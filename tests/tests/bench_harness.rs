@@ -31,6 +31,7 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
         planners: vec![PlannerMode::Elhplan],
         robots: vec![2],
         trials: 1,
+        horizon: None,
         jobs: 2,
         out: out.clone(),
         clock: ClockMode::Lockstep,

@@ -38,6 +38,10 @@ pub struct BenchArgs {
     /// Trials per configuration (the house seed varies per trial).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub trials: u32,
+    /// Horizon of every task, frames (default: each task's own; transport
+    /// is 1200, TDW-MAT's own budget is 3000).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub horizon: Option<u32>,
     /// Episodes in parallel (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -302,6 +306,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         planners: args.planner.clone(),
         robots: args.robots.clone(),
         trials: args.trials,
+        horizon: args.horizon,
         jobs: args
             .jobs
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
@@ -351,6 +356,19 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     let mut md = summary_markdown(&rows, &title);
     md.push_str(&harness::paired::paired_markdown(
         &harness::paired::paired_rows(&results),
+    ));
+    // Outcomes paired per episode: every planner against the one-step
+    // baseline, and the ablations against full ELHPlan.
+    md.push_str(&harness::paired::outcome_markdown(
+        &harness::paired::outcome_rows(&results, harness::paired::BASELINE),
+    ));
+    let ablations: Vec<_> = results
+        .iter()
+        .filter(|r| r.planner != harness::paired::BASELINE)
+        .cloned()
+        .collect();
+    md.push_str(&harness::paired::outcome_markdown(
+        &harness::paired::outcome_rows(&ablations, "elhplan"),
     ));
     md.push_str(&harness::fault_table::fault_markdown(
         &harness::fault_table::fault_rows(&results),
