@@ -74,7 +74,7 @@ impl BenchPlan {
             for &robots in &self.robots {
                 for (ti, task) in self.tasks.iter().enumerate() {
                     for trial in 0..self.trials {
-                        let seed = (trial > 0).then(|| 1_000_003 * trial as u64 + 7919 * ti as u64);
+                        let seed = trial_seed(task, trial);
                         let name = format!("{}-{}-r{robots}-t{trial}", mode, labels[ti]);
                         let variants: &[(&str, bool)] = if self.faults.is_empty() {
                             &[("", false)]
@@ -112,6 +112,26 @@ impl BenchPlan {
         }
         v
     }
+}
+
+/// The house seed of `trial` of `task`: `None` (the task's own) for trial
+/// 0, else a function of the task and the trial alone, so a subset of a
+/// suite (`--tasks 12-23`) re-runs the very episodes the full suite ran. A
+/// suite task is keyed by its index in the suite, a task file by a stable
+/// hash (FNV-1a) of its file stem.
+pub fn trial_seed(task: &TaskRef, trial: u32) -> Option<u64> {
+    let key = match task {
+        TaskRef::Suite { index, .. } => *index as u64,
+        TaskRef::File(_) => {
+            task.label()
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                })
+                % 1_000_003
+        }
+    };
+    (trial > 0).then(|| 1_000_003 * u64::from(trial) + 7919 * key)
 }
 
 /// Runs every episode, `jobs` at a time, appending each result to
@@ -509,6 +529,40 @@ mod tests {
         assert!(eps[1].seed.is_some());
         let dirs: std::collections::BTreeSet<_> = eps.iter().map(|e| e.out_dir.clone()).collect();
         assert_eq!(dirs.len(), 8);
+    }
+
+    #[test]
+    fn a_trials_seed_depends_on_the_task_and_trial_not_the_selection() {
+        let suite = shared_types::task::Suite::Transport;
+        let full: Vec<TaskRef> = (0..24)
+            .map(|index| TaskRef::Suite { suite, index })
+            .collect();
+        let part: Vec<TaskRef> = (12..24)
+            .map(|index| TaskRef::Suite { suite, index })
+            .collect();
+        let plan = |tasks: Vec<TaskRef>| BenchPlan {
+            trials: 3,
+            ..test_plan(tasks)
+        };
+        let seeds = |p: BenchPlan| -> BTreeMap<(String, u32), Option<u64>> {
+            p.episodes()
+                .into_iter()
+                .map(|e| ((e.task.label(), e.trial), e.seed))
+                .collect()
+        };
+        let (full, part) = (seeds(plan(full)), seeds(plan(part)));
+        for (k, s) in &part {
+            assert_eq!(full.get(k), Some(s), "{k:?}");
+        }
+        // (transport-12, trial 1) was 1000003 in a `--tasks 12-23` run
+        let key = ("transport-12".to_string(), 1);
+        assert_eq!(part[&key], Some(1_000_003 + 7919 * 12));
+        // task files: by name, wherever they sit in the selection
+        let f = TaskRef::File(PathBuf::from("a/variety-003-x.json"));
+        let g = TaskRef::File(PathBuf::from("b/variety-003-x.json"));
+        assert_eq!(trial_seed(&f, 1), trial_seed(&g, 1));
+        assert_ne!(trial_seed(&f, 1), trial_seed(&f, 2));
+        assert_eq!(trial_seed(&f, 0), None);
     }
 
     #[test]
