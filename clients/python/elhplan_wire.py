@@ -496,7 +496,7 @@ class OperatorStop(ctypes.Structure):
     @staticmethod
     def type_name():
         """The iceoryx2 type name both ends must agree on."""
-        return 'elhplan::OperatorStop/v1'
+        return 'elhplan::OperatorStop/v2'
 
 MESSAGES = {
     'SensorFrame': SensorFrame,

@@ -376,7 +376,26 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
     }
     let header = Header::new(operator_id(&operator), 0, 0);
     let stop = OperatorStop::with_action(header, action, &args.reason);
-    // Path 1: each local provider's own socket (this user only; never full).
+    let start = std::time::Instant::now();
+    let publish =
+        |tx: &mut shared_types::bus::Tx<iceoryx2::prelude::ipc::Service, OperatorStop>| {
+            tx.publish(|slot, seq| {
+                *slot = stop;
+                slot.header.seq = seq;
+                slot.header.stamp_ns = shared_types::monotonic_ns();
+            })
+            .map(|_| ())
+        };
+    // Path 1: the latched service, for the coordinator, relays, late
+    // joiners; published at once, before anything that may wait.
+    let node = format!("operator{}", std::process::id());
+    let opened = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node).and_then(|bus| {
+        let mut tx = bus.publisher::<OperatorStop>(Topic::Estop)?;
+        publish(&mut tx)?;
+        Ok((bus, tx))
+    });
+    // Path 2: each local provider's own socket (this user only; never
+    // blocks, never refused for lack of a slot).
     let direct = match shared_types::hal::inbox::send_stop(&run, &stop) {
         Ok(n) => n,
         Err(e) => {
@@ -384,12 +403,6 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
             0
         }
     };
-    // Path 2: the latched service, for the coordinator, relays, late joiners.
-    let node = format!("operator{}", std::process::id());
-    let opened = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node).and_then(|bus| {
-        let tx = bus.publisher::<OperatorStop>(Topic::Estop)?;
-        Ok((bus, tx))
-    });
     let mut service = match opened {
         Ok(p) => Some(p),
         Err(e) if direct > 0 => {
@@ -420,40 +433,41 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
             ""
         }
     );
-    let mut watch = service
+    // The robots' frames, read as an observer until they tell (then the
+    // observer slots are given back).
+    let mut watch = match service
         .as_ref()
-        .and_then(|(bus, _)| harness::estop_watch::Watch::open(bus).ok());
-    let start = std::time::Instant::now();
-    let end = start + Duration::from_secs_f64(args.hold_s);
-    let mut reported = false;
-    loop {
-        if let Some((_, tx)) = &mut service {
-            tx.publish(|slot, seq| {
-                *slot = stop;
-                slot.header.seq = seq;
-                slot.header.stamp_ns = shared_types::monotonic_ns();
-            })
-            .context("publishing the operator stop")?;
+        .map(|(bus, _)| harness::estop_watch::Watch::open(bus))
+    {
+        Some(Ok(w)) => Some(w),
+        Some(Err(e)) => {
+            println!("robots not observed: {e}");
+            None
         }
-        if let Some(w) = &mut watch
-            && !reported
-        {
+        None => {
+            println!("robots not observed (not on the bus)");
+            None
+        }
+    };
+    let end = start + Duration::from_secs_f64(args.hold_s);
+    loop {
+        if let Some(w) = &mut watch {
             let seen = w.look();
             if seen.settled(action == StopAction::Engage) {
                 println!("{}", seen.describe(start.elapsed()));
-                reported = true;
+                watch = None;
             }
         }
         if std::time::Instant::now() >= end || shared_types::bus::shutdown_requested() {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
-    }
-    if !reported {
-        match &mut watch {
-            Some(w) => println!("{}", w.look().describe(start.elapsed())),
-            None => println!("robots not observed (no observer slot on their frames)"),
+        if let Some((_, tx)) = &mut service {
+            publish(tx).context("publishing the operator stop")?;
         }
+    }
+    if let Some(w) = &mut watch {
+        println!("{}", w.look().describe(start.elapsed()));
     }
     Ok(())
 }

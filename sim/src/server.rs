@@ -375,6 +375,13 @@ impl<S: Service> SimServer<S> {
             let left = self.cfg.stall_timeout.saturating_sub(waited);
             self.kit
                 .wait_commands(left.min(longest_wait).max(Duration::from_micros(100)))?;
+            // An operator stop is latched while the tick waits too (its
+            // socket queue and the service's buffer are finite; the stop
+            // itself is applied in finish_tick, so lockstep results do not
+            // depend on when it was read).
+            if let Err(e) = self.kit.poll_estop(self.world.tick()) {
+                self.send_error(&e);
+            }
         }
     }
 

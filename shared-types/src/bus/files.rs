@@ -146,8 +146,18 @@ fn remove_file_and_node_dir(path: &StdPath) -> bool {
 pub fn run_files(run: &RunId) -> Vec<PathBuf> {
     let mut out = Vec::new();
     for_each_file(&run.prefix(), &mut |p| out.push(p.to_path_buf()));
+    // the HAL providers' operator-stop sockets (`hal::inbox`)
+    out.extend(crate::hal::inbox::stop_dir_entries(
+        &iceoryx2_root(&run_config(run)),
+        &run.prefix(),
+    ));
     out.sort();
     out
+}
+
+/// iceoryx2's root directory (`/tmp/iceoryx2`) under `config`.
+fn iceoryx2_root(config: &Config) -> PathBuf {
+    PathBuf::from(config.global.root_path().to_string())
 }
 
 /// Removes every file of a run (call after all its processes ended, or to
@@ -166,7 +176,7 @@ pub fn remove_run_files(run: &RunId) -> usize {
             removed += 1;
         }
     });
-    removed
+    removed + crate::hal::inbox::remove_dead_stop_dirs(&iceoryx2_root(&config), &run.prefix())
 }
 
 /// Counts the files a run still has on disk (tests use it to prove cleanup).
@@ -272,6 +282,9 @@ pub fn clean_dead_runs() -> CleanReport {
             }
         }
     }
+    // operator-stop sockets of killed providers (a live one refuses nothing)
+    report.removed_files +=
+        crate::hal::inbox::remove_dead_stop_dirs(&iceoryx2_root(&Config::default()), RUN_PREFIX);
     report.removed_runs = removed.into_iter().collect();
     report.live_runs = live
         .into_iter()

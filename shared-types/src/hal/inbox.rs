@@ -21,9 +21,14 @@ use std::path::{Path, PathBuf};
 /// Largest datagram read (an encoded `OperatorStop` is well below it).
 const MAX_DATAGRAM: usize = 256;
 
+/// Datagrams one [`StopInbox::drain`] reads at most, so a flood from the
+/// same user cannot hold a control loop; the rest wait for the next call.
+const MAX_PER_DRAIN: usize = 32;
+
 /// Where a run's control directories live: iceoryx2's root
-/// (`/tmp/iceoryx2`), each named `<run prefix>ctl.<random>` so `elhplan
-/// clean` and the run's own cleanup find them by the prefix.
+/// (`/tmp/iceoryx2`), each named `<run prefix>ctl.<random>`; a provider
+/// removes its own on the way out, and [`remove_dead_stop_dirs`] (the run's
+/// cleanup, `elhplan clean`) those of providers that were killed.
 fn root(run: &RunId) -> PathBuf {
     PathBuf::from(run_config(run).global.root_path().to_string())
 }
@@ -130,10 +135,10 @@ impl StopInbox {
         })
     }
 
-    /// Hands every valid stop that arrived to `f`, oldest first, without
-    /// waiting.
+    /// Hands the valid stops that arrived to `f`, oldest first, without
+    /// waiting (at most [`MAX_PER_DRAIN`] a call).
     pub fn drain(&mut self, mut f: impl FnMut(&OperatorStop)) -> Result<(), InboxError> {
-        loop {
+        for _ in 0..MAX_PER_DRAIN {
             match self.sock.recv(&mut self.buf) {
                 Ok(n) => match codec::decode::<OperatorStop>(&self.buf[..n]) {
                     Ok(m) if m.validate(&Limits::MAX).is_ok() => f(&m),
@@ -144,6 +149,7 @@ impl StopInbox {
                 Err(e) => return Err(io(&self.path)(e)),
             }
         }
+        Ok(())
     }
 }
 
@@ -155,8 +161,9 @@ impl Drop for StopInbox {
 }
 
 /// The operator's end: sends `stop` to every provider inbox of the run on
-/// this host; returns how many took it (0: none here, a remote provider or
-/// one of an older build, and the caller relies on the service).
+/// this host, never waiting (a provider whose queue is full, or that is
+/// wedged, is skipped: the caller still has the service); returns how many
+/// took it (0: none here, a remote provider or one of an older build).
 pub fn send_stop(run: &RunId, stop: &OperatorStop) -> Result<usize, InboxError> {
     let mut buf = [0u8; MAX_DATAGRAM];
     let bytes = codec::encode_into(stop, &mut buf).map_err(|e| InboxError::Io {
@@ -164,6 +171,8 @@ pub fn send_stop(run: &RunId, stop: &OperatorStop) -> Result<usize, InboxError> 
         source: std::io::Error::other(e.to_string()),
     })?;
     let sock = UnixDatagram::unbound().map_err(io(Path::new("(unbound socket)")))?;
+    sock.set_nonblocking(true)
+        .map_err(io(Path::new("(unbound socket)")))?;
     let mut sent = 0;
     let mut last_err = None;
     for path in stop_sockets(run) {
@@ -171,6 +180,12 @@ pub fn send_stop(run: &RunId, stop: &OperatorStop) -> Result<usize, InboxError> 
             Ok(_) => sent += 1,
             // a dead provider's socket (ECONNREFUSED) is not an error
             Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                tracing::warn!(
+                    socket = %path.display(),
+                    "a HAL provider's stop queue is full (provider busy or wedged): not sent there"
+                );
+            }
             Err(e) => last_err = Some(io(&path)(e)),
         }
     }
@@ -178,4 +193,64 @@ pub fn send_stop(run: &RunId, stop: &OperatorStop) -> Result<usize, InboxError> 
         (0, Some(e)) => Err(e),
         _ => Ok(sent),
     }
+}
+
+/// Whether nobody is bound to the socket at `path` any more (its provider
+/// died without removing it).
+fn is_dead(path: &Path) -> bool {
+    match UnixDatagram::unbound().and_then(|s| s.connect(path)) {
+        Ok(()) => false,
+        Err(e) => matches!(
+            e.kind(),
+            std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::NotFound
+        ),
+    }
+}
+
+/// Removes the control directories under iceoryx2's `root` whose name
+/// starts with `prefix` (a run's, or every run's `elh_`) and whose provider
+/// is gone (a SIGKILLed provider skips its own cleanup). This user's only;
+/// a live provider's socket is kept. Returns how many went.
+pub fn remove_dead_stop_dirs(root: &Path, prefix: &str) -> usize {
+    let me = my_uid();
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(prefix) || !name.contains("ctl.") {
+            continue;
+        }
+        let dir = e.path();
+        let ours = std::fs::symlink_metadata(&dir).is_ok_and(|m| m.is_dir() && Some(m.uid()) == me);
+        let sock = dir.join("estop.sock");
+        if ours && is_dead(&sock) {
+            let _ = std::fs::remove_file(&sock);
+            if std::fs::remove_dir(&dir).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
+/// The stop sockets (or their empty directories) under `root` whose
+/// directory name starts with `prefix`, live or dead: what a run's file
+/// listing must show so a leak is seen.
+pub(crate) fn stop_dir_entries(root: &Path, prefix: &str) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.starts_with(prefix) && name.contains("ctl.")
+        })
+        .map(|e| {
+            let sock = e.path().join("estop.sock");
+            if sock.exists() { sock } else { e.path() }
+        })
+        .collect()
 }

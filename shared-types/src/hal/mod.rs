@@ -114,6 +114,9 @@ pub struct HalKit<S: Service> {
     /// The operator stop's path that no writer limit can refuse (`None`
     /// when it could not be made: the service still carries stops).
     inbox: Option<inbox::StopInbox>,
+    /// The operator whose refused release was last logged (an `estop`
+    /// command re-publishes 20 times a second: one line, not forty).
+    kept_logged: Option<u32>,
     stats: HalStats,
 }
 
@@ -161,6 +164,7 @@ impl<S: Service> HalKit<S> {
             guard: Guard::new(n),
             latch: StopLatch::default(),
             inbox,
+            kept_logged: None,
             stats: HalStats::default(),
         };
         kit.republish_brief()?;
@@ -245,9 +249,16 @@ impl<S: Service> HalKit<S> {
     /// provider's `tick`. Returns the new state when it changed.
     pub fn poll_estop(&mut self, tick: u64) -> Result<Option<bool>, BusError> {
         let was = self.guard.estop();
-        let (latch, mut rejected) = (&mut self.latch, 0);
+        let (latch, kept_logged, mut rejected) = (&mut self.latch, &mut self.kept_logged, 0);
         let mut apply = |m: &OperatorStop| {
             let applied = latch.apply(m);
+            let who = m.header.source;
+            match applied {
+                Applied::Kept if *kept_logged == Some(who) => return,
+                Applied::Kept => *kept_logged = Some(who),
+                Applied::Engaged | Applied::Released => *kept_logged = None,
+                Applied::StillEngaged | Applied::Idle => {}
+            }
             log_stop(tick, m, applied, latch);
         };
         if let Some(inbox) = &mut self.inbox {

@@ -286,3 +286,43 @@ fn an_inbox_directory_is_private_and_never_reused() {
     drop((a, b));
     assert!(inbox::stop_sockets(&run).is_empty());
 }
+
+#[test]
+fn a_provider_with_a_full_stop_queue_never_blocks_the_sender() {
+    let run = RunId::fresh("halfull");
+    let _inbox = inbox::StopInbox::open(&run).unwrap();
+    let stop = OperatorStop::new(Header::new(crate::estop::operator_id("a"), 1, 0), true, "a");
+    // nobody drains: the kernel queue fills (10 datagrams here), then the
+    // sender skips this provider instead of waiting for it
+    let t0 = std::time::Instant::now();
+    let sent: usize = (0..200)
+        .map(|_| inbox::send_stop(&run, &stop).unwrap())
+        .sum();
+    assert!(sent < 200, "the queue never filled");
+    assert!(t0.elapsed() < Duration::from_secs(5), "the sender waited");
+}
+
+#[test]
+fn a_killed_providers_stop_socket_is_listed_and_removed_with_the_run() {
+    use std::os::unix::fs::DirBuilderExt;
+    let run = RunId::fresh("haldead");
+    let root =
+        std::path::PathBuf::from(crate::bus::run_config(&run).global.root_path().to_string());
+    // what SIGKILL leaves: the directory and a socket nobody is bound to
+    let dir = root.join(format!("{}ctl.dead", run.prefix()));
+    std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+    drop(std::os::unix::net::UnixDatagram::bind(dir.join("estop.sock")).unwrap());
+    let live = inbox::StopInbox::open(&run).unwrap();
+    assert_eq!(
+        crate::bus::count_run_files(&run),
+        2,
+        "{:?}",
+        crate::bus::run_files(&run)
+    );
+    // a live provider's socket stays; the dead one goes
+    assert_eq!(inbox::remove_dead_stop_dirs(&root, &run.prefix()), 1);
+    assert!(!dir.exists());
+    assert_eq!(inbox::stop_sockets(&run).len(), 1);
+    drop(live);
+    assert_eq!(crate::bus::count_run_files(&run), 0);
+}

@@ -28,10 +28,12 @@ wire_enum!(
 /// and refuses skills, and the planner dispatches nothing. Engagements are
 /// keyed by `header.source` (the operator, [`crate::estop::operator_id`]):
 /// a release lifts only its sender's own, a release-all every one
-/// (receivers latch them in a [`crate::estop::StopLatch`]).
+/// (receivers latch them in a [`crate::estop::StopLatch`]). Type `/v2`: in
+/// `/v1` a release lifted every stop, so a build of one kind must not read
+/// the other's (iceoryx2 refuses the mismatched type when the port opens).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "std", derive(ZeroCopySend))]
-#[cfg_attr(feature = "std", type_name("elhplan::OperatorStop/v1"))]
+#[cfg_attr(feature = "std", type_name("elhplan::OperatorStop/v2"))]
 #[repr(C)]
 pub struct OperatorStop {
     /// Common header; `source` is the operator's id
