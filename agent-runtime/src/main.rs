@@ -37,12 +37,7 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    shared_types::logging::init_logging("info");
     let args = Args::parse();
     // Register SIGINT/SIGTERM before anything can block.
     let _ = shared_types::bus::shutdown_flag();

@@ -68,13 +68,7 @@ struct Health {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    shared_types::logging::init_logging("info");
     let args = Args::parse();
     let text = std::fs::read_to_string(&args.brief)
         .with_context(|| format!("reading the brief {}", args.brief.display()))?;

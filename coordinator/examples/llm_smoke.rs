@@ -18,9 +18,7 @@ use shared_types::{Action, ActionChain, RobotId, SubGoal};
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .init();
+    shared_types::logging::init_logging("warn");
     let cfg = LlmConfig::default();
     println!("config: {cfg:?}");
     let r = LlmReasoner::with_core(cfg)?;

@@ -15,12 +15,7 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
-    let filter =
-        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    shared_types::logging::init_logging("warn");
     let _ = shared_types::bus::shutdown_flag();
     let args = Args::parse();
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -140,6 +140,27 @@ pub enum SetupError {
     Client(String),
 }
 
+/// An LLM base URL the client can POST to: absolute, http(s), with a host.
+/// Checked before anything runs (a URL reqwest cannot build a request for
+/// failed only at the first call, after the episode had started).
+fn check_base_url(url: &str) -> Result<(), SetupError> {
+    let bad = |reason: String| SetupError::Flag {
+        flag: "llm-base-url",
+        reason,
+    };
+    let parsed = reqwest::Url::parse(url.trim()).map_err(|e| {
+        bad(format!(
+            "`{url}` is not a URL ({e}); e.g. http://127.0.0.1:8080/v1"
+        ))
+    })?;
+    if !matches!(parsed.scheme(), "http" | "https") || parsed.host_str().is_none() {
+        return Err(bad(format!(
+            "`{url}`: needs http:// or https:// and a host, e.g. http://127.0.0.1:8080/v1"
+        )));
+    }
+    Ok(())
+}
+
 impl ReasonerArgs {
     /// The LLM settings: the file if given, then the flags on top.
     pub fn llm_config(&self) -> Result<LlmConfig, SetupError> {
@@ -150,6 +171,7 @@ impl ReasonerArgs {
         if let Some(url) = &self.llm_base_url {
             cfg.base_url = url.clone();
         }
+        check_base_url(&cfg.base_url)?;
         if let Some(model) = &self.llm_model {
             cfg.model = model.clone();
         }

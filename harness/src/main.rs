@@ -105,8 +105,8 @@ struct RunArgs {
     /// Output directory (metrics JSON, trajectory SVG, logs).
     #[arg(long, default_value = "out/run")]
     out: PathBuf,
-    /// Wall-clock limit for the episode, seconds.
-    #[arg(long, default_value_t = 900)]
+    /// Wall-clock limit for the episode, seconds (at least 1).
+    #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u64).range(1..))]
     timeout_s: u64,
     /// No progress bar.
     #[arg(long)]
@@ -193,12 +193,7 @@ impl RunnerArg {
 pub(crate) use coordinator::setup::parse_mode;
 
 fn init_tracing() {
-    let filter =
-        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    shared_types::logging::init_logging("warn");
 }
 
 async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
@@ -255,7 +250,12 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let reasoner = args.reasoner.make_reasoner()?;
+    // A bad reasoner flag (URL, latency, config file) is refused here,
+    // before the lock or any file, as a usage error.
+    let reasoner = args
+        .reasoner
+        .make_reasoner()
+        .map_err(|e| BadInput(e.to_string()))?;
     let runner = args.runner.runner()?;
     // Another live run writing here would mix results: refused.
     let _lock = OutLock::acquire(&args.out)?;

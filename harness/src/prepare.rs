@@ -46,7 +46,10 @@ pub fn check_spec(spec: &EpisodeSpec) -> Result<(TaskSpec, sim::House), BadInput
 /// not already name it.
 pub fn bad_task(task: &TaskRef, e: sim::TaskError) -> BadInput {
     match (task, &e) {
-        (TaskRef::File(p), sim::TaskError::Io { .. } | sim::TaskError::Json { .. }) => {
+        (
+            TaskRef::File(p),
+            sim::TaskError::Io { .. } | sim::TaskError::Json { .. } | sim::TaskError::Field { .. },
+        ) => {
             let _ = p;
             BadInput(e.to_string())
         }

@@ -338,3 +338,51 @@ fn an_estop_for_a_run_that_is_not_live_is_refused_and_leaves_nothing() {
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("hold-s"), "{text}");
 }
+
+#[test]
+fn timeouts_urls_and_latencies_are_refused_before_anything_runs() {
+    let out = std::env::temp_dir().join(format!("elhplan-cli-refuse-{}", std::process::id()));
+    let o = out.to_string_lossy().to_string();
+    for (args, needle) in [
+        (vec!["run", "--timeout-s", "0", "--out", &o], "--timeout-s"),
+        (
+            vec!["bench", "--timeout-s", "0", "--out", &o],
+            "--timeout-s",
+        ),
+        (
+            vec![
+                "run",
+                "--reasoner",
+                "llm",
+                "--llm-base-url",
+                "not a url",
+                "--out",
+                &o,
+            ],
+            "llm-base-url",
+        ),
+        (
+            vec![
+                "run",
+                "--reasoner",
+                "llm",
+                "--llm-base-url",
+                "ftp://host/v1",
+                "--out",
+                &o,
+            ],
+            "llm-base-url",
+        ),
+        (
+            vec!["run", "--reasoner-latency", "1e9s", "--out", &o],
+            "--reasoner-latency",
+        ),
+    ] {
+        let t0 = Instant::now();
+        let (code, text) = elhplan(&args);
+        assert_eq!(code, 2, "{args:?}: {text}");
+        assert!(text.contains(needle), "{args:?}: {text}");
+        assert!(t0.elapsed() < Duration::from_secs(10), "{args:?} took long");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+}

@@ -88,13 +88,7 @@ fn parse_robots(s: &str) -> Result<Vec<RobotId>> {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,zenoh=warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    shared_types::logging::init_logging("info,zenoh=warn");
     let args = Args::parse();
     let run = RunId::new(&args.run_id)?;
     let robots = parse_robots(&args.robots)?;

@@ -40,6 +40,8 @@ pub mod hal;
 pub mod header;
 pub mod ids;
 pub mod link;
+#[cfg(feature = "logging")]
+pub mod logging;
 pub mod messages;
 #[cfg(feature = "std")]
 pub mod outfile;

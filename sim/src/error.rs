@@ -22,6 +22,16 @@ pub enum TaskError {
         /// serde's reason, with line and column.
         source: serde_json::Error,
     },
+    /// A field's value has the wrong type or is out of its type's range.
+    #[error("task file `{path}`: field `{field}`: {source}")]
+    Field {
+        /// File path (or `<memory>`).
+        path: String,
+        /// Field path, e.g. `goal[0].count`.
+        field: String,
+        /// serde's reason.
+        source: serde_json::Error,
+    },
     /// A class name is not in the catalogue.
     #[error("field `{field}`: unknown class `{name}`")]
     UnknownClass {

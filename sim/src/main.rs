@@ -69,13 +69,7 @@ struct Args {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    shared_types::logging::init_logging("info");
     let args = Args::parse();
     if let Some(dir) = &args.write_suites {
         let paths = suite::write_suites(dir)?;

@@ -389,7 +389,7 @@ pub fn parse_task(text: &str, origin: &str) -> Result<TaskSpec, TaskError> {
     };
     let value: serde_json::Value = serde_json::from_str(text).map_err(json_err)?;
     check_room_names(&value)?;
-    let spec: TaskSpec = serde_json::from_value(value).map_err(json_err)?;
+    let spec = typed(value, origin)?;
     // Building the house checks every class, role, count and capacity.
     house::build(&spec)?;
     Ok(spec)
@@ -514,9 +514,15 @@ fn read_task(path: &Path) -> Result<TaskSpec, TaskError> {
             source,
         })?;
     check_room_names(&value)?;
-    serde_json::from_value(value).map_err(|source| TaskError::Json {
-        path: origin,
-        source,
+    typed(value, &origin)
+}
+
+/// The task spec in `value`, a bad value's error naming its field.
+fn typed(value: serde_json::Value, origin: &str) -> Result<TaskSpec, TaskError> {
+    serde_path_to_error::deserialize(value).map_err(|e| TaskError::Field {
+        path: origin.to_string(),
+        field: e.path().to_string(),
+        source: e.into_inner(),
     })
 }
 

@@ -503,7 +503,8 @@ fn field_of(e: TaskError) -> String {
         | TaskError::WrongRole { field, .. }
         | TaskError::MissingLocation { field, .. }
         | TaskError::TooMany { field, .. }
-        | TaskError::OutOfRange { field, .. } => field,
+        | TaskError::OutOfRange { field, .. }
+        | TaskError::Field { field, .. } => field,
         other => panic!("unexpected error {other}"),
     }
 }
@@ -552,6 +553,14 @@ fn bad_task_files_are_rejected_naming_the_field() {
     let mut v = base_json();
     v["placement"] = serde_json::json!([{"room": "Kitchen", "targets": 40}]);
     assert_eq!(reject(v), "placement.targets");
+
+    // a value out of its type's range names its field
+    let mut v = base_json();
+    v["goal"][0]["count"] = (-1).into();
+    assert_eq!(reject(v), "goal[0].count");
+    let mut v = base_json();
+    v["horizon"] = (1u64 << 40).into();
+    assert_eq!(reject(v), "horizon");
 
     // malformed JSON is a Json error with a position
     assert!(matches!(

@@ -106,10 +106,10 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
         );
         std::thread::sleep(Duration::from_millis(5));
     };
+    let before = bus::count_run_files(&run);
     eprintln!(
-        "no process of the run alive {} ms after SIGKILL; {} files left before clean",
+        "no process of the run alive {} ms after SIGKILL; {before} files left before clean",
         gone.as_millis(),
-        bus::count_run_files(&run)
     );
 
     // A second, live run: a node of this test with a publisher.
@@ -126,7 +126,19 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
     std::thread::sleep(Duration::from_millis(200));
     let clean = Command::new(&elhplan).arg("clean").output().unwrap();
     assert!(clean.status.success(), "{clean:?}");
-    eprintln!("clean: {}", String::from_utf8_lossy(&clean.stdout).trim());
+    let said = String::from_utf8_lossy(&clean.stdout).trim().to_string();
+    eprintln!("clean: {said}");
+    // it counts what went, iceoryx2's own dead-node cleanup included (it
+    // said "removed 1 files" after 161 went)
+    let removed: usize = said
+        .strip_prefix("removed ")
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("clean says how many files it removed");
+    assert!(
+        removed >= before,
+        "clean said {removed}, the run had {before}"
+    );
     let left = bus::run_files(&run);
     assert!(left.is_empty(), "files of the dead run left: {left:?}");
     assert_eq!(

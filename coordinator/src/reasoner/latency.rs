@@ -118,20 +118,24 @@ impl fmt::Display for LatencyModel {
 /// Why a `--reasoner-latency` value does not parse.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "`{0}`: expected local-cpu, local-8b, hosted, a fixed time (`2s`, `500ms`) or \
+    "`{0}`: expected local-cpu, local-8b, hosted, a fixed time up to an hour (`2s`, `500ms`) or \
      overhead=S,prefill=TPS,decode=TPS,jitter=SIGMA,slots=N"
 )]
 pub struct LatencySpecError(String);
 
-/// `2s`, `1.5s`, `500ms` as seconds (finite, not negative); `None` for
-/// anything else. The one duration syntax of the CLI's values.
+/// The longest modelled call, seconds: past an hour a "latency" is a typo
+/// (`1e9s`) that would hang every episode, not a reasoner.
+pub const MAX_LATENCY_S: f64 = 3600.0;
+
+/// `2s`, `1.5s`, `500ms` as seconds (finite, 0 to [`MAX_LATENCY_S`]);
+/// `None` for anything else. The one duration syntax of the CLI's values.
 pub fn parse_seconds(v: &str) -> Option<f64> {
     let x = if let Some(ms) = v.strip_suffix("ms") {
         ms.parse::<f64>().ok()? / 1000.0
     } else {
         v.strip_suffix('s')?.parse::<f64>().ok()?
     };
-    (x.is_finite() && x >= 0.0).then_some(x)
+    (x.is_finite() && (0.0..=MAX_LATENCY_S).contains(&x)).then_some(x)
 }
 
 impl FromStr for LatencyModel {

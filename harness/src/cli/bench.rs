@@ -51,8 +51,8 @@ pub struct BenchArgs {
     /// Output directory.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
-    /// Wall limit per episode, seconds.
-    #[arg(long, default_value_t = 600)]
+    /// Wall limit per episode, seconds (at least 1).
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..))]
     pub timeout_s: u64,
     /// How episodes run: `in-process` (threads over iceoryx2's local
     /// service, fastest) or `process` (child processes, as `run` does).
@@ -199,7 +199,9 @@ async fn run_or_read(
         }
         return Ok(r);
     }
-    let reasoner = reasoner_args.make_reasoner()?;
+    let reasoner = reasoner_args
+        .make_reasoner()
+        .map_err(|e| harness::prepare::BadInput(e.to_string()))?;
     let runner = runner_arg.runner()?;
     let total = plan.episodes().len() as u64;
     let bar = ProgressBar::new(total);

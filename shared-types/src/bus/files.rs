@@ -270,12 +270,16 @@ pub fn clean_dead_runs() -> CleanReport {
     }
     let mut report = CleanReport::default();
     let mut removed = BTreeSet::new();
-    for (path, cands) in files {
+    for (path, cands) in &files {
         let held = cands.is_empty() || cands.iter().any(|c| live.get(c) != Some(&false));
-        if held {
-            continue;
+        if !held {
+            remove_file_and_node_dir(path);
         }
-        if remove_file_and_node_dir(&path) {
+    }
+    // Counted by what is gone, whoever removed it: iceoryx2's dead-node
+    // cleanup above takes most of a dead run's files itself.
+    for (path, cands) in &files {
+        if !path.exists() {
             report.removed_files += 1;
             if let Some(c) = cands.last() {
                 removed.insert(c.clone());
