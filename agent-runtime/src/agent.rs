@@ -103,6 +103,12 @@ pub struct Agent {
     have_frame: bool,
     /// A full state was asked for and its first report is not out yet.
     full_pending: bool,
+    /// Lockstep: the coordinator's newest tick mark (every tick below it
+    /// handled, `command_flags::TICK_DONE`), once it sent one.
+    done_below: Option<u64>,
+    /// A mark below the newest arrived: the coordinator restarted (its
+    /// marks begin at 0) and knows nothing of this robot yet.
+    coordinator_new: bool,
 }
 
 impl Agent {
@@ -122,6 +128,8 @@ impl Agent {
             last_frame: SensorFrame::default(),
             have_frame: false,
             full_pending: false,
+            done_below: None,
+            coordinator_new: false,
         })
     }
 
@@ -150,6 +158,26 @@ impl Agent {
         self.counters
     }
 
+    /// Lockstep: whether the coordinator has handled every tick before
+    /// `tick` (its tick mark says so), so frame `tick` may be stepped. True
+    /// until a coordinator sent a mark at all (a scripted driver, an older
+    /// coordinator: the robot is not held for marks that never come).
+    pub fn coordinator_done(&self, tick: u64) -> bool {
+        self.done_below.is_none_or(|d| d >= tick)
+    }
+
+    /// Whether a restarted coordinator showed itself (a tick mark older than
+    /// the newest) since the last call: it hears nothing of a robot held at
+    /// the barrier until that robot reports again.
+    pub fn take_coordinator_restart(&mut self) -> bool {
+        std::mem::take(&mut self.coordinator_new)
+    }
+
+    /// Whether a full state was asked for and is not reported yet.
+    pub fn full_state_pending(&self) -> bool {
+        self.full_pending
+    }
+
     /// Whether the robot has no action to run (lockstep waits for a command).
     pub fn needs_command(&self) -> bool {
         self.exec.needs_command()
@@ -170,6 +198,10 @@ impl Agent {
         if cmd.is_heartbeat() {
             // The coordinator is alive; never an action (and never stale).
             self.counters.heartbeats += 1;
+            if let Some(m) = cmd.done_below() {
+                self.coordinator_new |= self.done_below.is_some_and(|d| m < d);
+                self.done_below = Some(self.done_below.map_or(m, |d| d.max(m)));
+            }
             if cmd.wants_resync() {
                 self.request_full_state();
             }

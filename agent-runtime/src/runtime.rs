@@ -104,6 +104,8 @@ pub struct LoopCounters {
     pub stale_frame_stops: u64,
     /// Lockstep waits for a command that ran out.
     pub command_wait_timeouts: u64,
+    /// Lockstep: polls spent holding a frame for the coordinator's tick mark.
+    pub tick_mark_waits: u64,
     /// Iterations that held still because an operator stop is engaged.
     pub estop_holds: u64,
     /// Iterations that held still because the coordinator fell silent (realtime).

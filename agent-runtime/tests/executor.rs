@@ -579,3 +579,31 @@ fn idle_reports_are_heartbeats() {
     assert_eq!(r.status().unwrap(), ActionStatus::Idle);
     assert!(rig.agent.needs_command());
 }
+
+#[test]
+fn tick_marks_arm_the_lockstep_barrier_and_only_ever_advance() {
+    let brief = two_room_brief();
+    let mut agent = Agent::new(RobotId(0), &brief, AgentConfig::default()).unwrap();
+    // no mark yet (a scripted driver, an older coordinator): never held
+    assert!(agent.coordinator_done(5));
+    let mark = |m: u64| {
+        ActionCommand::heartbeat(Header::new(u32::MAX, 1, 0), 0, 0, false).with_done_below(m)
+    };
+    assert_eq!(
+        agent.offer_command(&mark(3)),
+        Verdict::Stale,
+        "a mark is no action"
+    );
+    assert!(agent.coordinator_done(3) && !agent.coordinator_done(4));
+    // a restarted coordinator starts its marks at 0: the newest one holds
+    agent.offer_command(&mark(0));
+    assert!(agent.coordinator_done(3));
+    agent.offer_command(&mark(7));
+    assert!(agent.coordinator_done(7) && !agent.coordinator_done(8));
+    // a plain heartbeat says nothing about ticks
+    let plain = ActionCommand::heartbeat(Header::new(u32::MAX, 2, 99), 0, 0, false);
+    assert_eq!(plain.done_below(), None);
+    agent.offer_command(&plain);
+    assert!(!agent.coordinator_done(8));
+    assert!(agent.needs_command(), "marks never start an action");
+}

@@ -140,6 +140,7 @@ class ACTIONCOMMAND_FLAGS:
     """Bits of `ActionCommand.flags`: set by the coordinator: a heartbeat carries no action."""
     HEARTBEAT = 1
     RESYNC = 2
+    TICK_DONE = 4
 
 class SEENOBJECT_FLAGS:
     """Bits of `SeenObject.flags`: what the sensor tells about the object."""

@@ -256,6 +256,7 @@ fn flag_sets() -> Vec<FlagSet> {
             vec![
                 ("HEARTBEAT", command_flags::HEARTBEAT),
                 ("RESYNC", command_flags::RESYNC),
+                ("TICK_DONE", command_flags::TICK_DONE),
             ],
         ),
         (

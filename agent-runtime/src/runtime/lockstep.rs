@@ -28,6 +28,55 @@ pub enum LockstepHalf {
 }
 
 impl<S: Service> AgentRuntime<S> {
+    /// Holds frame `tick` until the coordinator has handled the tick before
+    /// it (its `TICK_DONE` mark), as TDW-MAT's frames wait for the planner:
+    /// what a reasoner call decides lands at the next tick whatever its
+    /// latency or the host's load. Meanwhile the sim is told the robot is
+    /// alive (keepalive-flagged stops), and a coordinator that restarted
+    /// gets the last tick's report again (then the full state it asks for);
+    /// nothing else is re-sent, so the number of waits changes nothing.
+    /// `Some` ends the iteration (shutdown, episode over).
+    fn wait_for_tick_mark(&mut self, tick: u64) -> Option<StepOutcome> {
+        if tick == 0 {
+            return None;
+        }
+        self.poll_actions();
+        let (t0, mut keepalive_at) = (Instant::now(), Instant::now());
+        while !self.agent.coordinator_done(tick) {
+            if t0.elapsed() > self.config.command_wait_timeout {
+                self.counters.command_wait_timeouts += 1;
+                break;
+            }
+            if self.stopping() {
+                self.stop_robot();
+                return Some(StepOutcome::Shutdown);
+            }
+            if self.episode_over() {
+                self.finish_episode();
+                return Some(StepOutcome::EpisodeOver);
+            }
+            if keepalive_at.elapsed() >= KEEPALIVE {
+                keepalive_at = Instant::now();
+                let mut alive = self.agent.stop_command(tick);
+                alive.flags |= shared_types::motor_flags::KEEPALIVE;
+                self.send_motor(&alive, true);
+            }
+            // A restarted coordinator hears of this robot only when it
+            // reports (then it asks for the full state, which goes out too).
+            if (self.agent.take_coordinator_restart() || self.agent.full_state_pending())
+                && let Some(last) = self.last_tick
+            {
+                self.send_report(last);
+            }
+            if self.ports.wake_me.wait(self.config.poll).is_err() {
+                self.counters.receive_errors += 1;
+            }
+            self.poll_actions();
+            self.counters.tick_mark_waits += 1;
+        }
+        None
+    }
+
     /// One lockstep iteration: waits (one poll interval at most) for the next
     /// frame, steps, reports, waits for a command if idle, sends the motor
     /// command for that tick and wakes the sim.
@@ -59,6 +108,9 @@ impl<S: Service> AgentRuntime<S> {
             }
         }
         let tick = self.frame.header.tick;
+        if let Some(outcome) = self.wait_for_tick_mark(tick) {
+            return Ok(LockstepHalf::Done(outcome));
+        }
         self.last_tick = Some(tick);
         self.poll_actions();
         if self.agent.ingest(&self.frame).is_err() {
@@ -106,7 +158,11 @@ impl<S: Service> AgentRuntime<S> {
                     self.stop_robot();
                     return Ok(StepOutcome::Shutdown);
                 }
-                if self.poll_actions() && !self.agent.needs_command() {
+                // A command alone is not enough: every command of this tick
+                // must be in (the mark for the next tick), or the robot would
+                // start on the first of two, by timing.
+                self.poll_actions();
+                if !self.agent.needs_command() && self.agent.coordinator_done(tick + 1) {
                     motor = self.drive(tick);
                     break;
                 }

@@ -363,6 +363,8 @@ pub async fn run_coordinator_on<S: Service>(
         started,
         late: false,
         tick_seen: (0, Instant::now(), false),
+        marked: 0,
+        handled_any: false,
     };
     let mut shown = Progress {
         horizon: brief.horizon,

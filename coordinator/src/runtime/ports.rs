@@ -23,6 +23,9 @@ pub(super) enum BusIn {
 pub(super) enum BusOut {
     /// A command, and when the event that decided it arrived.
     Command(ActionCommand, Instant),
+    /// Lockstep: every tick below this one is handled and its commands are
+    /// queued ahead of this: mark it to every robot (`TICK_DONE`).
+    Handled(u64),
 }
 
 /// What the outbound thread's heartbeats carry, set by the event loop.
@@ -116,7 +119,8 @@ pub(super) fn bus_thread<S: Service>(
             match opened {
                 Ok((_bus, ports)) => {
                     let _ = ready_tx.send(Ok(()));
-                    command_thread(ports, from_loop, &beat, &out_fail, |e| {
+                    let lockstep = clock == ClockMode::Lockstep;
+                    command_thread(ports, from_loop, &beat, lockstep, &out_fail, |e| {
                         let _ = out_fail.blocking_send(BusIn::Failed(e));
                     });
                 }
@@ -232,12 +236,17 @@ fn inbound_loop<S: Service>(
 /// The outbound side: publishes each queued command at once and wakes its
 /// robot, and every `HEARTBEAT_PERIOD_MS` a heartbeat to every robot (no
 /// wake-up: agents poll their action service anyway), so agents know the
-/// coordinator is alive and a late one can ask for full states. Ends when
-/// the event loop drops its sender.
+/// coordinator is alive and a late one can ask for full states. In lockstep
+/// every heartbeat is also a tick mark (`TICK_DONE`, the newest mark this
+/// thread published, so it never runs ahead of the commands queued before
+/// it), each `Handled` is marked to every robot at once with a wake-up, and
+/// a robot's first command is preceded by a mark, so an agent is armed
+/// before it ever runs an action. Ends when the event loop drops its sender.
 fn command_thread<S: Service>(
     mut ports: CommandPorts<S>,
     from_loop: std::sync::mpsc::Receiver<BusOut>,
     beat: &Beat,
+    lockstep: bool,
     to_loop: &mpsc::Sender<BusIn>,
     fail: impl Fn(String),
 ) {
@@ -246,23 +255,38 @@ fn command_thread<S: Service>(
     let mut last_seq = vec![0u32; ports.actions.len()];
     let mut beat_at: Option<Instant> = None;
     let mut beat_failed = false;
+    let mut done_below = 0u64;
+    // One heartbeat (a tick mark in lockstep) to robot `r`; `wake` wakes it.
+    let heartbeat = |ports: &mut CommandPorts<S>,
+                     r: usize,
+                     seq: u32,
+                     done_below: u64,
+                     wake: bool|
+     -> Result<(), String> {
+        let resync = beat.resync.load(Ordering::Relaxed) & (1 << r) != 0;
+        let tick = beat.tick.load(Ordering::Relaxed);
+        let mut hb = ActionCommand::heartbeat(Header::new(u32::MAX, 0, tick), r as u8, seq, resync);
+        if lockstep {
+            hb = hb.with_done_below(done_below);
+        }
+        let Some(tx) = ports.actions.get_mut(r) else {
+            return Ok(());
+        };
+        tx.publish(|slot, s| {
+            *slot = hb;
+            slot.header.seq = s;
+        })
+        .map_err(|e| e.to_string())?;
+        if wake && let Some(w) = ports.wake_robots.get(r) {
+            w.wake().map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    };
     loop {
         if beat_at.is_none_or(|t| t.elapsed() >= period) {
             beat_at = Some(Instant::now());
-            let resync = beat.resync.load(Ordering::Relaxed);
-            let tick = beat.tick.load(Ordering::Relaxed);
-            for (r, tx) in ports.actions.iter_mut().enumerate() {
-                let hb = ActionCommand::heartbeat(
-                    Header::new(u32::MAX, 0, tick),
-                    r as u8,
-                    last_seq[r],
-                    resync & (1 << r) != 0,
-                );
-                let sent = tx.publish(|slot, seq| {
-                    *slot = hb;
-                    slot.header.seq = seq;
-                });
-                if let Err(e) = sent
+            for (r, &seq) in last_seq.iter().enumerate() {
+                if let Err(e) = heartbeat(&mut ports, r, seq, done_below, false)
                     && !beat_failed
                 {
                     // Not fatal: commands still go out; logged once.
@@ -274,10 +298,26 @@ fn command_thread<S: Service>(
         let wait = beat_at.map_or(Duration::ZERO, |t| period.saturating_sub(t.elapsed()));
         let (cmd, decided_at) = match from_loop.recv_timeout(wait) {
             Ok(BusOut::Command(cmd, decided_at)) => (cmd, decided_at),
+            Ok(BusOut::Handled(m)) => {
+                done_below = done_below.max(m);
+                for (r, &seq) in last_seq.iter().enumerate() {
+                    if let Err(e) = heartbeat(&mut ports, r, seq, done_below, true) {
+                        // the robot would wait for it: the run cannot go on
+                        return fail(format!("cannot mark tick {m} to robot {r}: {e}"));
+                    }
+                }
+                continue;
+            }
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
         };
         let r = cmd.robot as usize;
+        if lockstep && last_seq.get(r) == Some(&0) {
+            // arms the agent before its first action (see TICK_DONE)
+            if let Err(e) = heartbeat(&mut ports, r, 0, done_below, false) {
+                return fail(format!("cannot mark robot {r}: {e}"));
+            }
+        }
         if let Some(s) = last_seq.get_mut(r) {
             *s = (*s).max(cmd.command_seq);
         }

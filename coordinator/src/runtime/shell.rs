@@ -77,6 +77,12 @@ pub(super) struct Shell {
     /// Lockstep: the tick last handled and since when (the stuck-tick
     /// diagnostic), and whether it was reported.
     pub(super) tick_seen: (u64, Instant, bool),
+    /// Lockstep: the newest tick mark sent (every tick below it handled,
+    /// its commands queued ahead of the mark): agents step a frame only
+    /// once marked, so answers land at ticks no timing can move.
+    pub(super) marked: u64,
+    /// Lockstep: a tick has been handled (tick 0 included).
+    pub(super) handled_any: bool,
 }
 
 impl Shell {
@@ -375,6 +381,12 @@ impl Shell {
                 self.poll();
                 continue;
             }
+            // Every call of `self.tick` is back and applied and what it
+            // decided is queued: mark it, so the robots step the next frame.
+            if self.handled_any && self.tick + 1 > self.marked {
+                self.marked = self.tick + 1;
+                let _ = self.out.send(BusOut::Handled(self.marked));
+            }
             // Lost robots are not waited for (and their reports were dropped),
             // nor, by a late coordinator, robots not heard yet.
             let (lost, late, heard) = (&self.lost, self.late, &self.heard_at);
@@ -412,6 +424,7 @@ impl Shell {
                 }
             }
             self.poll();
+            self.handled_any = true;
             if let Some(h) = &self.handled_tick {
                 h.store(next, Ordering::Release);
             }

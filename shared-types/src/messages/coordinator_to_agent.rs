@@ -19,6 +19,13 @@ pub mod command_flags {
     /// `report_flags::FULL`. A coordinator that started late or restarted
     /// asks until it sees that flag.
     pub const RESYNC: u8 = 1 << 1;
+    /// With [`HEARTBEAT`], lockstep only: the coordinator has handled every
+    /// tick below `header.tick` and published every command it decided
+    /// there before this heartbeat. An agent that has seen one steps frame
+    /// `t` only once it holds the mark for `t` (`header.tick >= t`), so an
+    /// answer lands at the tick after the one it was asked at, however long
+    /// the reasoner took and however loaded the host is.
+    pub const TICK_DONE: u8 = 1 << 2;
     /// Period of coordinator heartbeats, milliseconds.
     pub const HEARTBEAT_PERIOD_MS: u64 = 200;
     /// A realtime agent that saw a heartbeat and none for this long holds
@@ -101,6 +108,20 @@ impl ActionCommand {
     /// Whether this is a heartbeat (no action to execute).
     pub fn is_heartbeat(&self) -> bool {
         self.flags & command_flags::HEARTBEAT != 0
+    }
+
+    /// The heartbeat as a lockstep tick mark: every tick below `done_below`
+    /// is handled ([`command_flags::TICK_DONE`]).
+    pub fn with_done_below(mut self, done_below: u64) -> Self {
+        self.flags |= command_flags::TICK_DONE;
+        self.header.tick = done_below;
+        self
+    }
+
+    /// The ticks a lockstep tick mark says are handled (all below it).
+    pub fn done_below(&self) -> Option<u64> {
+        (self.is_heartbeat() && self.flags & command_flags::TICK_DONE != 0)
+            .then_some(self.header.tick)
     }
 
     /// Whether this heartbeat asks for the robot's full state.
