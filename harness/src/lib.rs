@@ -13,6 +13,7 @@ pub mod faults;
 pub mod figures;
 mod hal_check;
 pub mod inproc;
+pub mod latency;
 pub mod launch;
 pub mod paired;
 pub mod prepare;

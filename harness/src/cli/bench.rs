@@ -372,6 +372,9 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     md.push_str(&harness::paired::outcome_markdown(
         &harness::paired::outcome_rows(&ablations, "elhplan"),
     ));
+    md.push_str(&harness::latency::latency_markdown(
+        &harness::latency::latency_rows(&results),
+    ));
     md.push_str(&harness::fault_table::fault_markdown(
         &harness::fault_table::fault_rows(&results),
     ));
