@@ -1,7 +1,7 @@
 //! The control loop over the bus, generic over the iceoryx2 service type so
 //! an in-process driver can use `local::Service` and processes `ipc::Service`.
 //!
-//! * lockstep: one iteration per sim tick, following ARCHITECTURE.md (wait
+//! * lockstep: one iteration per sim tick, following docs/architecture.md (wait
 //!   for the frame; report every tick; with nothing to run, wait for a newer
 //!   command before sending the motor command of that tick).
 //! * realtime: a fixed-rate loop (sleep, then spin to the deadline) on the

@@ -393,7 +393,7 @@ async fn run_inner(
     let deadline = tokio::time::sleep(spec.timeout);
     tokio::pin!(deadline);
     // iceoryx2 creates some files group/world writable; tighten this run's
-    // once its services exist (ARCHITECTURE.md, safety).
+    // once its services exist (docs/architecture.md, safety).
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
     let mut supervisor = crate::supervise::Supervisor::new(spec.supervision, spec.robots);

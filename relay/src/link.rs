@@ -79,7 +79,7 @@ impl LinkConfig {
         // TLS rides on QUIC, not on zenoh's TLS-over-TCP link: that one
         // reads and writes one rustls stream from two tasks at once
         // (eclipse-zenoh/zenoh#2557), which crashed a relay under two-way
-        // load here (see ARCHITECTURE.md); QUIC keeps the two apart.
+        // load here (see docs/architecture.md); QUIC keeps the two apart.
         let proto = if self.tls.is_some() { "quic/" } else { "tcp/" };
         for e in self.listen.iter().chain(&self.connect) {
             let ok = e.strip_prefix(proto).is_some_and(|rest| {

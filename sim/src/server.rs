@@ -2,7 +2,7 @@
 //! the protocol every provider shares (the brief latched and re-sent,
 //! frames and status out, motor commands in, the deadman and the operator
 //! stop); this file adds only what a simulator has and a relay does not:
-//! the lockstep tick barrier of ARCHITECTURE.md (wait for every robot's
+//! the lockstep tick barrier of docs/architecture.md (wait for every robot's
 //! command of the tick, or its stall), or ticking on the wall clock in
 //! realtime mode. Every command passes the kit's safety filter before the
 //! world sees it: expired commands and the operator stop ramp robots down.

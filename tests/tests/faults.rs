@@ -134,7 +134,7 @@ fn start_team(run: &RunId, clock: &str, out: &Path) -> (Proc, Vec<Proc>) {
         sim.args(["--horizon", "2400"]);
     }
     let sim = Proc::spawn("sim", sim).unwrap();
-    // Agents once the HAL serves its brief (ARCHITECTURE.md, known limit).
+    // Agents once the HAL serves its brief (docs/architecture.md, known limit).
     std::thread::sleep(Duration::from_millis(500));
     let agents = (0..ROBOTS)
         .map(|r| {

@@ -651,7 +651,7 @@ fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
 }
 
 /// The planner's cycle needs ŝ_t, the action space and the fallback rules,
-/// never prompt rendering or token counting (ARCHITECTURE.md); ŝ_t itself
+/// never prompt rendering or token counting (docs/architecture.md); ŝ_t itself
 /// knows nothing of reasoners.
 #[test]
 fn planner_and_memory_do_not_import_the_prompt_side() {

@@ -299,7 +299,7 @@ pub fn clean_dead_runs() -> CleanReport {
 }
 
 /// Tightens a live run's files to owner-only (0600 files; iceoryx2 creates
-/// some shared ones group/world accessible, see ARCHITECTURE.md's safety
+/// some shared ones group/world accessible, see docs/architecture.md's safety
 /// section). Only files of `run` owned by this user are touched. Returns how
 /// many modes were changed.
 pub fn restrict_run_files(run: &RunId) -> usize {
