@@ -89,7 +89,9 @@ fn main() -> anyhow::Result<()> {
         "agent stopped cleanly"
     );
     if let Some(path) = &args.metrics {
-        std::fs::write(path, c.to_json()).with_context(|| format!("writing {}", path.display()))?;
+        // atomic: a full disk leaves no 0-byte metrics for the launcher to read
+        shared_types::outfile::write_atomic(path, c.to_json().as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

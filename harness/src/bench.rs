@@ -148,7 +148,7 @@ pub async fn run_bench(
         |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
     std::fs::create_dir_all(&plan.out).map_err(named)?;
     let file = Arc::new(std::sync::Mutex::new(
-        std::fs::File::create(&path).map_err(named)?,
+        shared_types::outfile::create_private(&path, false).map_err(named)?,
     ));
     let sem = Arc::new(tokio::sync::Semaphore::new(plan.jobs.max(1)));
     let on_done = Arc::new(on_done);

@@ -231,7 +231,10 @@ async fn run_inner(
             let mut rt = AgentRuntime::with_shutdown(bus, RobotId(r), config, stop)?;
             rt.run()?;
             // the counters an agent process writes with `--metrics`
-            std::fs::write(&metrics_path, rt.agent().counters().to_json())?;
+            shared_types::outfile::write_atomic(
+                &metrics_path,
+                rt.agent().counters().to_json().as_bytes(),
+            )?;
             Ok(())
         })?;
     }

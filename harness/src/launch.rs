@@ -274,7 +274,7 @@ impl Children {
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        match log.and_then(|p| create_private(p, append).ok()) {
+        match log.and_then(|p| shared_types::outfile::create_private(p, append).ok()) {
             Some(f) => cmd.stderr(f),
             None => cmd.stderr(Stdio::null()),
         };
@@ -419,21 +419,6 @@ impl Children {
             }
         }
     }
-}
-
-/// Creates (truncates, or appends to) a log file readable by its owner only.
-fn create_private(path: &Path, append: bool) -> std::io::Result<std::fs::File> {
-    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
-    let f = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(!append)
-        .append(append)
-        .mode(0o600)
-        .open(path)?;
-    // An existing file keeps its old mode under `mode()`; tighten it.
-    f.set_permissions(std::fs::Permissions::from_mode(0o600))?;
-    Ok(f)
 }
 
 impl Drop for Children {

@@ -2,9 +2,29 @@
 //! go to a temporary file beside the target, are flushed to disk, and only
 //! then renamed over it, so a full disk or a crash leaves the old file (or
 //! none), never a 0-byte or truncated one. Every error names the path.
+//! Results are the operator's alone: every file made here is 0600 (a
+//! result can quote prompts, reasons and paths), whatever the umask.
 
 use std::io::Write;
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
+
+/// Creates (truncates, or with `append` appends to) `path` for writing,
+/// owner-only (0600), for the files that grow as a run goes (logs,
+/// results.jsonl, exchanges.jsonl).
+pub fn create_private(path: &Path, append: bool) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::PermissionsExt;
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(!append)
+        .append(append)
+        .mode(0o600)
+        .open(path)?;
+    // An existing file keeps its old mode under `mode()`; tighten it.
+    f.set_permissions(std::fs::Permissions::from_mode(0o600))?;
+    Ok(f)
+}
 
 /// Writes `bytes` to `path` atomically (temp file in the same folder, fsync,
 /// rename). The error says which path failed and why.
@@ -21,7 +41,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         std::io::Error::new(e.kind(), format!("{what} {}: {e}", p.display()))
     };
     let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = create_private(&tmp, false)?;
         f.write_all(bytes)?;
         f.sync_all()
     })();
@@ -77,6 +97,11 @@ mod tests {
         write_atomic(&p, b"one").unwrap();
         write_atomic(&p, b"two").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "two");
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600, "results are the owner's alone");
+        }
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert_eq!(left.len(), 1, "{left:?}");
         let e = write_atomic(&dir.join("no/such/m.json"), b"x").unwrap_err();

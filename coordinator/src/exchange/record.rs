@@ -52,9 +52,11 @@ impl Sink {
 impl Recorder {
     /// Records `inner`'s exchanges into `path` (created or truncated).
     pub fn create(inner: Arc<dyn Reasoner>, path: &Path) -> Result<Recorder, ExchangeError> {
-        let file = std::fs::File::create(path).map_err(|source| ExchangeError::Io {
-            path: path.display().to_string(),
-            source,
+        let file = shared_types::outfile::create_private(path, false).map_err(|source| {
+            ExchangeError::Io {
+                path: path.display().to_string(),
+                source,
+            }
         })?;
         inner.keep_transcripts();
         let (tx, rx) = sync_channel(CHANNEL_SLOTS);
