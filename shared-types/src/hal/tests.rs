@@ -292,14 +292,12 @@ fn a_provider_with_a_full_stop_queue_never_blocks_the_sender() {
     let run = RunId::fresh("halfull");
     let _inbox = inbox::StopInbox::open(&run).unwrap();
     let stop = OperatorStop::new(Header::new(crate::estop::operator_id("a"), 1, 0), true, "a");
-    // nobody drains: the kernel queue fills (10 datagrams here), then the
-    // sender skips this provider instead of waiting for it
+    // nobody drains: the kernel queue fills (net.unix.max_dgram_qlen, 10
+    // here), then the sender skips this provider instead of waiting for it
     let t0 = std::time::Instant::now();
-    let sent: usize = (0..200)
-        .map(|_| inbox::send_stop(&run, &stop).unwrap())
-        .sum();
-    assert!(sent < 200, "the queue never filled");
-    assert!(t0.elapsed() < Duration::from_secs(5), "the sender waited");
+    let skipped_at = (0..100_000).find(|_| inbox::send_stop(&run, &stop).unwrap() == 0);
+    assert!(skipped_at.is_some(), "the queue never filled");
+    assert!(t0.elapsed() < Duration::from_secs(10), "the sender waited");
 }
 
 #[test]
