@@ -301,7 +301,7 @@ fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
     let out = scratch("faultcli");
     let status = Command::new(bin_path("elhplan"))
         .args(["run", "--suite", "household", "--robots", "3", "--quiet"])
-        .args(["--fault", "kill-agent:0@100", "--restart", "never"])
+        .args(["--fault", "kill-agent:0@200", "--restart", "never"])
         .arg("--out")
         .arg(&out)
         .env("ELHPLAN_NO_BUILD", "1")
@@ -313,13 +313,20 @@ fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
     let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
     let r: EpisodeResult = serde_json::from_str(&text).expect("a result");
     let f = &r.faults[0];
-    assert_eq!(f.fault, "kill-agent:0@100");
+    assert_eq!(f.fault, "kill-agent:0@200");
     let fired = f.fired_tick.expect("fired");
-    assert!((100..110).contains(&fired), "fired at {fired}");
+    assert!((200..210).contains(&fired), "fired at {fired}");
     // Lockstep: the sim's 2 s stall timeout, then the coordinator's 1 s.
     let detect = f.detect_ms.expect("robot 0 declared lost");
     assert!(detect < 6000, "detected after {detect} ms");
-    assert!(r.lost.iter().any(|e| e.robot == 0));
+    let lost = r.lost.iter().find(|e| e.robot == 0).expect("robot 0 lost");
+    // at tick 200 robot 0 carries a target (lockstep: every run alike);
+    // the result says so, as the summary does
+    assert!(
+        lost.held.iter().any(|h| h.contains('#')),
+        "what the lost robot held: {:?}",
+        lost.held
+    );
     assert!(r.tr >= 0.5, "TR {}", r.tr);
 }
 

@@ -53,7 +53,7 @@ pub const LOST_BEHIND_LOCKSTEP: Duration = Duration::from_secs(2);
 pub const LOST_IF_NEVER_HEARD: Duration = Duration::from_secs(10);
 
 /// A robot declared lost or back, for results and fault benchmarks.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, rename_all = "kebab-case")]
 pub struct RobotEvent {
     /// The robot.
@@ -63,6 +63,10 @@ pub struct RobotEvent {
     /// Wall clock, milliseconds since the Unix epoch (comparable across
     /// processes: a test or a fault injector knows when it killed).
     pub unix_ms: u64,
+    /// A lost robot: what ŝ_t says it held then (`class#id`, hands and
+    /// carry-container), which the team cannot deliver unless it rejoins.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub held: Vec<String>,
 }
 
 impl RobotEvent {
@@ -71,6 +75,7 @@ impl RobotEvent {
             robot: robot as u8,
             tick,
             unix_ms: shared_types::header::unix_ms(),
+            held: Vec::new(),
         }
     }
 }

@@ -272,7 +272,16 @@ impl Shell {
             self.pending[r].clear();
             self.idle_since[r] = None;
             self.waiting_since[r] = None;
-            self.lost_events.push(RobotEvent::now(r, self.tick));
+            let mut event = RobotEvent::now(r, self.tick);
+            event.held = self.held_by(r);
+            if !event.held.is_empty() {
+                tracing::warn!(
+                    robot = r,
+                    held = ?event.held,
+                    "the lost robot holds these: the goal units they serve cannot be met unless it rejoins"
+                );
+            }
+            self.lost_events.push(event);
             self.planner.robot_lost(RobotId(r as u8));
             any = true;
         }
@@ -368,6 +377,27 @@ impl Shell {
         {
             self.idle_since[r] = Some(report.header.tick);
         }
+    }
+
+    /// What ŝ_t says robot `r` holds (hands, then a held container's
+    /// contents), as `class#id`.
+    fn held_by(&self, r: usize) -> Vec<String> {
+        let state = self.planner.state();
+        let Some(rb) = state.robots.get(r) else {
+            return Vec::new();
+        };
+        rb.held
+            .iter()
+            .flatten()
+            .chain(rb.carried.iter())
+            .map(|o| {
+                let class = state
+                    .objects
+                    .get(o)
+                    .map_or("object", |b| shared_types::catalog::class_name(b.class));
+                format!("{class}#{}", o.0)
+            })
+            .collect()
     }
 
     /// Handles complete ticks in order, robot by robot, never while a

@@ -112,7 +112,16 @@ pub fn print_episode(r: &EpisodeResult) {
         );
     }
     for e in &r.lost {
-        println!("  robot {} lost at tick {}", e.robot, e.tick);
+        if e.held.is_empty() {
+            println!("  robot {} lost at tick {}", e.robot, e.tick);
+        } else {
+            println!(
+                "  robot {} lost at tick {}, holding {}: the goal units those serve cannot be met unless it rejoins",
+                e.robot,
+                e.tick,
+                e.held.join(", ")
+            );
+        }
     }
     for e in &r.rejoined {
         println!("  robot {} re-joined at tick {}", e.robot, e.tick);
