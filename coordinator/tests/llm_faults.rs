@@ -108,6 +108,27 @@ async fn consecutive_failures_open_the_circuit() {
 }
 
 #[tokio::test]
+async fn a_refusal_with_a_huge_body_is_still_a_loud_refusal() {
+    // a 401 whose error page is over 1 MiB fell back quietly ("too large")
+    let m = mock().await;
+    m.push(Reply::Body(401, "<html>denied</html>".repeat(80_000)));
+    let cfg = LlmConfig {
+        max_response_bytes: 64 * 1024,
+        ..config(&m.base_url())
+    };
+    let err = reasoner(cfg)
+        .call(construct(1))
+        .await
+        .expect_err("a refused configuration");
+    let ReasonerError::Config(msg) = &err else {
+        panic!("{err}")
+    };
+    assert!(msg.contains("401"), "{msg}");
+    assert!(msg.len() < 4096, "the error quotes a snippet, not the page");
+    assert_eq!(m.requests().len(), 1, "not retried");
+}
+
+#[tokio::test]
 async fn a_huge_response_is_refused_not_read_whole() {
     let m = mock().await;
     m.push(Reply::Text("x".repeat(300_000)));

@@ -466,7 +466,15 @@ impl ChatClient {
             .and_then(|v| v.to_str().ok())
             .and_then(|v| retry_after(v, std::time::SystemTime::now()))
             .map(|d| d.min(Duration::from_millis(self.cfg.backoff_cap_ms.max(1000))));
-        let text = match self.read_capped(resp).await {
+        // A refusal is read only as far as its explanation goes: a 401 with
+        // a megabyte of HTML is still a 401, loud, not a "too large" answer
+        // that falls back quietly.
+        let read = if (200..=299).contains(&status) {
+            self.read_capped(resp).await
+        } else {
+            read_prefix(resp, ERROR_BODY_BYTES).await.map_err(Err)
+        };
+        let text = match read {
             Ok(t) => t,
             Err(Ok(e)) => return Attempt::Fail(e),
             Err(Err(e)) => return self.classify_transport(e),
@@ -578,6 +586,24 @@ fn names_the_other_token_field(body: &str, sent: MaxTokensField) -> bool {
         MaxTokensField::MaxTokens => b.contains("max_completion_tokens"),
         MaxTokensField::MaxCompletionTokens => b.contains("max_completion_tokens") && refused,
     }
+}
+
+/// How much of an error response is read: enough for any server's
+/// explanation (and the schema / token-field checks that read it), never a
+/// whole error page.
+const ERROR_BODY_BYTES: usize = 16 * 1024;
+
+/// The first `limit` bytes of the body (the rest is dropped unread).
+async fn read_prefix(mut resp: reqwest::Response, limit: usize) -> Result<String, reqwest::Error> {
+    let mut body = Vec::new();
+    while body.len() < limit {
+        let Some(chunk) = resp.chunk().await? else {
+            break;
+        };
+        let take = chunk.len().min(limit - body.len());
+        body.extend_from_slice(&chunk[..take]);
+    }
+    Ok(String::from_utf8_lossy(&body).into_owned())
 }
 
 /// A refusal that may be about the schema sent (too large, a keyword the
