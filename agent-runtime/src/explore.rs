@@ -2,7 +2,7 @@
 //! counts as seen once it was within sensor range and line of sight (walls
 //! and tall furniture occlude) of the robot. Fixed size, allocation-free.
 
-use crate::grid::{Grid, HARD, OCCLUDES};
+use floorplan::grid::{Grid, HARD, OCCLUDES};
 use shared_types::messages::RoomInfo;
 use shared_types::physical::SENSOR_RANGE_M;
 

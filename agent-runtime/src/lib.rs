@@ -3,7 +3,7 @@
 //! and the coordinator. The control loop keeps its rate whatever the
 //! coordinator and the LLM are doing.
 //!
-//! Layers, innermost first: [`grid`] (the shared `floorplan` grid, re-exported)
+//! Layers, innermost first: the shared grid (`floorplan::grid`, used directly)
 //! and [`nav`] (A* from `floorplan`, smoothing, follower),
 //! [`executor`] (pure per-action state machine), [`agent::Agent`] (bus-free
 //! core an in-process driver calls per tick), [`runtime::AgentRuntime`] (the
@@ -15,7 +15,6 @@ pub mod agent;
 pub mod config;
 pub mod executor;
 pub mod explore;
-pub use floorplan::grid;
 pub mod map;
 pub mod nav;
 /// Real-time scheduling (shared with the bridge).

@@ -1,7 +1,7 @@
 //! The building map as the executor needs it: the inflated grid plus the
 //! rooms and static furniture of the brief, copied into fixed-size tables.
 
-use crate::grid::{Grid, GridError};
+use floorplan::grid::{Grid, GridError};
 use shared_types::messages::{FurnitureInfo, RoomInfo};
 use shared_types::validate::{Limits, Validate, WireError};
 use shared_types::{MAX_FURNITURE, MAX_ROOMS, TaskBrief};

@@ -5,7 +5,7 @@
 //! needed; that is outside the steady-state tick. Following a path (one call
 //! per tick) never allocates: waypoints live in a presized buffer.
 
-use crate::grid::{BLOCKED, Grid};
+use floorplan::grid::{BLOCKED, Grid};
 use shared_types::physical::{FRAME_DT_S, ROBOT_SPEED_MPS};
 
 /// A* and its goal regions live in the shared `floorplan` crate (the planner
@@ -160,8 +160,8 @@ pub fn wrap_angle(a: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::HARD;
     use crate::testkit::{closed_wall_brief, two_room_brief};
+    use floorplan::grid::HARD;
     use shared_types::physical::ROOM_INSET_M;
 
     fn grid() -> Grid {

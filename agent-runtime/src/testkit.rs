@@ -3,7 +3,7 @@
 //! the commanded velocity, answers skills by the HAL's rules). Not a
 //! simulator: no physics, no occlusion, just enough to exercise the agent.
 
-use crate::grid::{Grid, HARD};
+use floorplan::grid::{Grid, HARD};
 use iceoryx2_bb_container::vector::Vector;
 use shared_types::catalog::{self, role};
 use shared_types::messages::{DoorInfo, FurnitureInfo, RoomInfo, SeenObject, seen_flags};
