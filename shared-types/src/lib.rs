@@ -65,26 +65,9 @@ pub use ids::{ClassId, ObjectId, RobotId, RoomId};
 pub use messages::*;
 pub use validate::{Limits, Validate, WireError};
 
-/// Most robots in one run. 16 keeps `EpisodeStatus` at 112 bytes (one
-/// `f32` per robot) and the per-robot services of a run under 100.
-pub const MAX_ROBOTS: usize = 16;
-/// Most rooms in one floor plan.
-pub const MAX_ROOMS: usize = 12;
-/// Object ids of one house are `0..MAX_OBJECTS`.
-pub const MAX_OBJECTS: usize = 512;
-/// Most objects one frame or report lists.
-pub const MAX_SEEN: usize = 48;
-/// Most objects a held carry-container holds.
-pub const MAX_CARRIED: usize = 3;
-/// Most door gaps in one plan.
-pub const MAX_DOORS: usize = 24;
-/// Most static furniture pieces and closed containers in one house.
-pub const MAX_FURNITURE: usize = 96;
-/// Most goal predicates in one task.
-pub const MAX_GOALS: usize = 12;
-
-/// Largest message on the bus; shared-memory segments are sized from it.
-pub const MAX_MESSAGE_BYTES: usize = 8192;
+/// The wire's hard limits (`MAX_*`), in one place; re-exported at the root.
+pub mod limits;
+pub use limits::*;
 
 const _: () = assert!(core::mem::size_of::<SensorFrame>() <= 2048);
 const _: () = assert!(core::mem::size_of::<AgentReport>() <= 2048);
