@@ -5,7 +5,6 @@
 //! module runs the mechanics the same way for all of them.
 
 use super::common::room_bounds;
-use super::machine::{ActionMachine, Inputs};
 use super::{ExecConfig, ExecOutput};
 use crate::map::Map;
 use crate::nav::{ARRIVE_SLACK_M, Follower, GoalRegion, NavError};
@@ -352,5 +351,66 @@ impl Base {
             );
         }
         machine.skill_done(self, kind, result, i)
+    }
+}
+
+/// What one tick sees: bundled so every hook takes the same three inputs.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Inputs<'a> {
+    /// The building map.
+    pub(super) map: &'a Map,
+    /// What the robot has seen so far.
+    pub(super) seen: &'a Sightings,
+    /// The validated frame of this tick.
+    pub(super) frame: &'a SensorFrame,
+}
+
+/// One action kind's state machine: the hooks the shared phases call.
+///
+/// A hook returning `None` has changed the phase and wants another pass in
+/// the same tick; `Some(out)` is this tick's output. The defaults are what
+/// an action that never navigates, dwells or requests a skill should do if
+/// that ever happened anyway.
+pub(super) trait ActionMachine {
+    /// Frames the action may take before it fails with `Timeout`.
+    fn budget(&self, config: &ExecConfig) -> u64 {
+        config.action_budget_frames
+    }
+
+    /// Every running tick, before the phase passes (after the budget check).
+    fn observe(&mut self, _i: Inputs<'_>) {}
+
+    /// `Begin`: check preconditions and start the first phase.
+    fn begin(&mut self, base: &mut Base, i: Inputs<'_>) -> Option<ExecOutput>;
+
+    /// `Go`, before arrival is checked: `Break` ends or redirects the trip.
+    fn en_route(
+        &mut self,
+        _base: &mut Base,
+        _goal: GoalRegion,
+        _i: Inputs<'_>,
+    ) -> ControlFlow<Option<ExecOutput>> {
+        ControlFlow::Continue(())
+    }
+
+    /// `Go` reached its goal region.
+    fn arrived(&mut self, base: &mut Base, _i: Inputs<'_>) -> Option<ExecOutput> {
+        Some(base.fail(FailReason::UnknownTarget))
+    }
+
+    /// `Skill`: the HAL echoed the request of `kind` with `result`.
+    fn skill_done(
+        &mut self,
+        base: &mut Base,
+        _kind: SkillKind,
+        _result: SkillResult,
+        _i: Inputs<'_>,
+    ) -> Option<ExecOutput> {
+        Some(base.fail(FailReason::SkillRejected))
+    }
+
+    /// `Dwell` is over.
+    fn dwell_done(&mut self, base: &mut Base, _i: Inputs<'_>) -> Option<ExecOutput> {
+        Some(base.succeed())
     }
 }

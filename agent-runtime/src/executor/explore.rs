@@ -13,7 +13,7 @@
 use super::ExecConfig;
 use super::ExecOutput;
 use super::base::Base;
-use super::machine::{ActionMachine, Inputs};
+use super::base::{ActionMachine, Inputs};
 use crate::explore::Coverage;
 use crate::nav::GoalRegion;
 use shared_types::{ActionStatus, FailReason, RoomId};

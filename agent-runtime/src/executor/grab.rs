@@ -14,8 +14,8 @@
 
 use super::ExecOutput;
 use super::base::Base;
+use super::base::{ActionMachine, Inputs};
 use super::common::{fail_reason, room_bounds};
-use super::machine::{ActionMachine, Inputs};
 use crate::nav::GoalRegion;
 use shared_types::messages::seen_flags;
 use shared_types::physical::REACH_M;

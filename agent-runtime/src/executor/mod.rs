@@ -31,8 +31,8 @@ pub use common::fail_reason;
 use crate::map::Map;
 use crate::nav::Velocity;
 use crate::sightings::Sightings;
-use base::{Base, Hint, Phase};
-use machine::{Inputs, Machine};
+use base::{Base, Hint, Inputs, Phase};
+use machine::Machine;
 use shared_types::{
     Action, ActionCommand, ActionStatus, FailReason, MotionMode, SensorFrame, SkillRequest,
 };

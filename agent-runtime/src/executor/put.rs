@@ -16,8 +16,8 @@
 
 use super::ExecOutput;
 use super::base::Base;
+use super::base::{ActionMachine, Inputs};
 use super::common::{PutMode, fail_reason, fill_put_queue, put_mode};
-use super::machine::{ActionMachine, Inputs};
 use shared_types::catalog::{self, role};
 use shared_types::messages::seen_flags;
 use shared_types::{ClassId, FailReason, ObjectId, SensorFrame, SkillKind, SkillResult};

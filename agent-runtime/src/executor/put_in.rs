@@ -9,8 +9,8 @@
 
 use super::ExecOutput;
 use super::base::Base;
+use super::base::{ActionMachine, Inputs};
 use super::common::fail_reason;
-use super::machine::{ActionMachine, Inputs};
 use shared_types::{FailReason, ObjectId, SkillKind, SkillResult};
 
 /// State of one put-in action.

@@ -8,7 +8,7 @@
 
 use super::ExecOutput;
 use super::base::Base;
-use super::machine::{ActionMachine, Inputs};
+use super::base::{ActionMachine, Inputs};
 use shared_types::FailReason;
 
 /// The replan placeholder (no state).

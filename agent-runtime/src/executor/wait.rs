@@ -8,7 +8,7 @@
 use super::ExecConfig;
 use super::ExecOutput;
 use super::base::Base;
-use super::machine::{ActionMachine, Inputs};
+use super::base::{ActionMachine, Inputs};
 use shared_types::physical::WAIT_FRAMES;
 
 /// The wait action (no state of its own).
