@@ -3,103 +3,17 @@
 //! the run's shared memory, and return the episode's numbers.
 
 use crate::launch::{Binaries, Children};
-use coordinator::planner::PlannerConfig;
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{
-    ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, RuntimeError, run_coordinator,
+    ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator,
 };
-use serde::{Deserialize, Serialize};
 use shared_types::bus::{self, RunId};
-use shared_types::task::Suite;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-pub use crate::hal_check::{Inconsistency, SeenOutcome};
-pub use crate::result::{EpisodeResult, TokenTotals};
-
-/// Which task to run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TaskRef {
-    /// A task file (JSON, see the README).
-    File(PathBuf),
-    /// Task `index` of a built-in suite.
-    Suite {
-        /// The suite.
-        suite: Suite,
-        /// Index in it.
-        index: usize,
-    },
-}
-
-impl TaskRef {
-    /// Short label for reports.
-    pub fn label(&self) -> String {
-        match self {
-            TaskRef::File(p) => p.file_stem().map_or_else(
-                || p.display().to_string(),
-                |s| s.to_string_lossy().into_owned(),
-            ),
-            TaskRef::Suite { suite, index } => format!("{}-{index:02}", suite.name()),
-        }
-    }
-
-    fn sim_args(&self) -> Vec<String> {
-        match self {
-            TaskRef::File(p) => vec!["--task".into(), p.display().to_string()],
-            TaskRef::Suite { suite, index } => {
-                vec![
-                    "--suite".into(),
-                    suite.name().into(),
-                    "--index".into(),
-                    index.to_string(),
-                ]
-            }
-        }
-    }
-}
-
-/// Everything that defines one episode.
-#[derive(Clone, Debug)]
-pub struct EpisodeSpec {
-    /// The task.
-    pub task: TaskRef,
-    /// Team size.
-    pub robots: u8,
-    /// Seed override (trials vary it); `None` keeps the task's.
-    pub seed: Option<u64>,
-    /// Horizon override in frames (`--horizon`); `None` keeps the task's.
-    pub horizon: Option<u32>,
-    /// Trial number (for reports).
-    pub trial: u32,
-    /// Planner settings.
-    pub planner: PlannerConfig,
-    /// Clock mode.
-    pub clock: ClockMode,
-    /// Directory for this episode's files (logs, SVG, sim metrics).
-    pub out_dir: PathBuf,
-    /// Wall-clock limit for the whole episode.
-    pub timeout: Duration,
-    /// Realtime speed-up factor passed to the sim.
-    pub speedup: f32,
-    /// More flags for the sim (e.g. `--stall-timeout-s 0.5`).
-    pub extra_sim_args: Vec<String>,
-    /// What happens to an agent (or the coordinator) that ends before the
-    /// episode does (process runner only).
-    pub supervision: crate::supervise::Supervision,
-    /// Faults to inject (process runner only; see [`crate::faults`]).
-    pub faults: Vec<crate::faults::Fault>,
-}
-
-/// Version string written into every result.
-pub fn version() -> String {
-    format!(
-        "elhplan-rs {}, schema {}",
-        env!("CARGO_PKG_VERSION"),
-        shared_types::SCHEMA_VERSION
-    )
-}
+pub(crate) use crate::coordinator_task::{AbortOnDrop, coordinator_ready};
+pub use crate::result::{EpisodeResult, Inconsistency, SeenOutcome, TokenTotals};
+pub use crate::spec::{EpisodeSpec, TaskRef, version};
 
 /// How an episode's components are run.
 #[derive(Clone, Debug)]
@@ -472,32 +386,4 @@ async fn run_inner(
     // The sim writes its SVG and metrics after `done`, then exits.
     children.wait_for("sim", Duration::from_secs(10)).await;
     Ok(outcome)
-}
-
-/// Waits until the coordinator listens on every robot's services (agents
-/// may start then); its own error if it ended first.
-pub(crate) async fn coordinator_ready(
-    coordinator: &mut tokio::task::JoinHandle<Result<EpisodeOutcome, RuntimeError>>,
-    ready: tokio::sync::oneshot::Receiver<()>,
-    hint: &str,
-) -> anyhow::Result<()> {
-    if let Ok(Ok(())) = tokio::time::timeout(Duration::from_secs(40), ready).await {
-        return Ok(());
-    }
-    if coordinator.is_finished() {
-        return match coordinator.await {
-            Ok(Err(e)) => Err(e.into()),
-            _ => Err(anyhow::anyhow!("coordinator ended before it was ready")),
-        };
-    }
-    anyhow::bail!("coordinator not ready within 40 s{hint}");
-}
-
-/// Aborts the coordinator task when the episode ends early.
-pub(crate) struct AbortOnDrop(pub(crate) tokio::task::AbortHandle);
-
-impl Drop for AbortOnDrop {
-    fn drop(&mut self) {
-        self.0.abort();
-    }
 }

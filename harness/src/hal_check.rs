@@ -4,34 +4,12 @@
 //! counters, and the partial progress of an episode that failed (goals
 //! from the sim, tokens and calls from the recording of its exchanges).
 
-use crate::episode::{EpisodeResult, EpisodeSpec};
-use crate::result::TokenTotals;
+use crate::result::{EpisodeResult, Inconsistency, SeenOutcome, TokenTotals};
+use crate::spec::EpisodeSpec;
 use coordinator::exchange;
 use coordinator::reasoner::Usage;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::path::Path;
-
-/// The outcome one side of an episode saw.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct SeenOutcome {
-    /// Goal units satisfied.
-    pub satisfied: u16,
-    /// Goal units in total.
-    pub total: u16,
-    /// Frame count at which every goal first held (SS), if it did.
-    pub finished_frame: Option<u32>,
-}
-
-/// Both sides of a disagreement between the coordinator and the HAL provider.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct Inconsistency {
-    /// What the coordinator's final `EpisodeStatus` said.
-    pub coordinator: SeenOutcome,
-    /// What the sim wrote into `sim-metrics.json`; `None` if it wrote nothing.
-    pub sim: Option<SeenOutcome>,
-}
 
 /// The part of the sim's `sim-metrics.json` the launcher checks and reports.
 #[derive(Clone, Debug, Default, Deserialize)]

@@ -9,8 +9,10 @@
 //! calls are asynchronous). Realtime runs one thread per component, as
 //! processes would.
 
-use crate::episode::{AbortOnDrop, EpisodeResult, EpisodeSpec, coordinator_ready};
+use crate::coordinator_task::{AbortOnDrop, coordinator_ready};
 use crate::hal_check::agent_metrics_path;
+use crate::result::EpisodeResult;
+use crate::spec::EpisodeSpec;
 use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};

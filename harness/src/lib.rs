@@ -6,6 +6,7 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod bench;
+mod coordinator_task;
 pub mod episode;
 pub mod estop_watch;
 pub mod fault_table;
@@ -19,4 +20,5 @@ pub mod paired;
 pub mod prepare;
 pub mod result;
 pub mod robustness;
+pub mod spec;
 pub mod supervise;

@@ -4,7 +4,7 @@
 //! run). A refusal is a [`BadInput`] naming the field, flag or path; the
 //! `elhplan` binary exits with code 2 on it and leaves no file behind.
 
-use crate::episode::{EpisodeSpec, TaskRef};
+use crate::spec::{EpisodeSpec, TaskRef};
 use shared_types::task::TaskSpec;
 use std::path::{Path, PathBuf};
 use thiserror::Error;

@@ -1,12 +1,32 @@
 //! What one episode produced: the JSON line of results (`results.jsonl`,
 //! `metrics.json`), built from the coordinator's outcome or from a failure.
 
-use crate::episode::{EpisodeSpec, TaskRef, version};
+use crate::spec::{EpisodeSpec, TaskRef, version};
 use coordinator::metrics::PlannerMetrics;
 use coordinator::runtime::EpisodeOutcome;
 use serde::{Deserialize, Serialize};
 
-pub use crate::hal_check::Inconsistency;
+/// The outcome one side of an episode saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct SeenOutcome {
+    /// Goal units satisfied.
+    pub satisfied: u16,
+    /// Goal units in total.
+    pub total: u16,
+    /// Frame count at which every goal first held (SS), if it did.
+    pub finished_frame: Option<u32>,
+}
+
+/// Both sides of a disagreement between the coordinator and the HAL provider.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Inconsistency {
+    /// What the coordinator's final `EpisodeStatus` said.
+    pub coordinator: SeenOutcome,
+    /// What the sim wrote into `sim-metrics.json`; `None` if it wrote nothing.
+    pub sim: Option<SeenOutcome>,
+}
 
 /// Token totals of an episode.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

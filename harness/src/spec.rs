@@ -1,0 +1,94 @@
+//! What defines an episode, as data: the task ([`TaskRef`]), the
+//! [`EpisodeSpec`] a runner executes, and the version string results carry.
+//! Kept apart from the runners so results, checks and preparation can name
+//! an episode without depending on how it is run.
+
+use coordinator::planner::PlannerConfig;
+use coordinator::runtime::ClockMode;
+use serde::{Deserialize, Serialize};
+use shared_types::task::Suite;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Which task to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskRef {
+    /// A task file (JSON, see the README).
+    File(PathBuf),
+    /// Task `index` of a built-in suite.
+    Suite {
+        /// The suite.
+        suite: Suite,
+        /// Index in it.
+        index: usize,
+    },
+}
+
+impl TaskRef {
+    /// Short label for reports.
+    pub fn label(&self) -> String {
+        match self {
+            TaskRef::File(p) => p.file_stem().map_or_else(
+                || p.display().to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            ),
+            TaskRef::Suite { suite, index } => format!("{}-{index:02}", suite.name()),
+        }
+    }
+
+    pub(crate) fn sim_args(&self) -> Vec<String> {
+        match self {
+            TaskRef::File(p) => vec!["--task".into(), p.display().to_string()],
+            TaskRef::Suite { suite, index } => {
+                vec![
+                    "--suite".into(),
+                    suite.name().into(),
+                    "--index".into(),
+                    index.to_string(),
+                ]
+            }
+        }
+    }
+}
+
+/// Everything that defines one episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeSpec {
+    /// The task.
+    pub task: TaskRef,
+    /// Team size.
+    pub robots: u8,
+    /// Seed override (trials vary it); `None` keeps the task's.
+    pub seed: Option<u64>,
+    /// Horizon override in frames (`--horizon`); `None` keeps the task's.
+    pub horizon: Option<u32>,
+    /// Trial number (for reports).
+    pub trial: u32,
+    /// Planner settings.
+    pub planner: PlannerConfig,
+    /// Clock mode.
+    pub clock: ClockMode,
+    /// Directory for this episode's files (logs, SVG, sim metrics).
+    pub out_dir: PathBuf,
+    /// Wall-clock limit for the whole episode.
+    pub timeout: Duration,
+    /// Realtime speed-up factor passed to the sim.
+    pub speedup: f32,
+    /// More flags for the sim (e.g. `--stall-timeout-s 0.5`).
+    pub extra_sim_args: Vec<String>,
+    /// What happens to an agent (or the coordinator) that ends before the
+    /// episode does (process runner only).
+    pub supervision: crate::supervise::Supervision,
+    /// Faults to inject (process runner only; see [`crate::faults`]).
+    pub faults: Vec<crate::faults::Fault>,
+}
+
+/// Version string written into every result.
+pub fn version() -> String {
+    format!(
+        "elhplan-rs {}, schema {}",
+        env!("CARGO_PKG_VERSION"),
+        shared_types::SCHEMA_VERSION
+    )
+}
