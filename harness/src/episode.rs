@@ -125,6 +125,8 @@ pub async fn run_episode_as(
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
     let name = reasoner.name();
+    // asked again when the episode is over: by then it knows what answered
+    let labeller = Arc::clone(&reasoner);
     let run = run.clone();
     // Nothing starts (and nothing is written) for a task the sim would refuse.
     let checked = {
@@ -175,7 +177,8 @@ pub async fn run_episode_as(
     let mut r = match result {
         Ok(outcome) => {
             faults.finish(&outcome.lost, &outcome.rejoined);
-            let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
+            let label = crate::result::reasoner_label(labeller.as_ref());
+            let mut r = EpisodeResult::from_outcome(spec, &label, &outcome);
             r.check_against_hal(&spec.out_dir, spec.robots);
             r
         }

@@ -46,13 +46,15 @@ pub async fn run_episode_inproc(
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
     let name = reasoner.name();
+    let labeller = Arc::clone(&reasoner);
     let stop = Arc::new(AtomicBool::new(false));
     let result = run_inner(spec, reasoner, progress, run, &stop).await;
     stop.store(true, Ordering::Relaxed);
     bus::remove_run_files(run);
     let mut r = match result {
         Ok(outcome) => {
-            let mut r = EpisodeResult::from_outcome(spec, &name, &outcome);
+            let label = crate::result::reasoner_label(labeller.as_ref());
+            let mut r = EpisodeResult::from_outcome(spec, &label, &outcome);
             // the sim thread wrote `sim-metrics.json` as the sim process does
             r.check_against_hal(&spec.out_dir, spec.robots);
             r

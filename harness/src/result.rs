@@ -44,6 +44,18 @@ pub struct TokenTotals {
     pub estimated: bool,
 }
 
+/// The reasoner as results name it: an LLM by the model that answered (or
+/// that the server lists), not only the one configured: with the local
+/// server and no `--llm-model`, results said `llm:gpt-4o-mini` while the
+/// provenance said `served-model: smollm2-135m`.
+pub(crate) fn reasoner_label(reasoner: &dyn coordinator::reasoner::Reasoner) -> String {
+    let name = reasoner.name();
+    match (name.strip_prefix("llm:"), reasoner.served_model()) {
+        (Some(configured), Some(served)) if served != configured => format!("llm:{served}"),
+        _ => name,
+    }
+}
+
 impl From<&coordinator::reasoner::Usage> for TokenTotals {
     fn from(u: &coordinator::reasoner::Usage) -> TokenTotals {
         TokenTotals {

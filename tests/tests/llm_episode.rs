@@ -50,7 +50,9 @@ async fn llm_episode_against_the_mock_survives_faults_and_counts_real_tokens() {
     .await;
     assert!(r.error.is_none(), "{:?}", r.error);
     assert!(r.finished, "TR {} SS {}", r.tr, r.ss);
-    assert!(r.reasoner.starts_with("llm:"));
+    // configured `mock-model`, answered (and listed) by the server as
+    // `mock`: results name what answered, as the provenance does
+    assert_eq!(r.reasoner, "llm:mock");
     // Real numbers from the server, summed over every HTTP call.
     let reported = mock.reported_usage();
     assert!(
