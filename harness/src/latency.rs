@@ -6,6 +6,7 @@
 //! the max, not as the typical figure (issue 26 item 7's method).
 
 use crate::episode::EpisodeResult;
+use crate::paired::median;
 use std::collections::BTreeMap;
 
 /// One planner and team size.
@@ -25,19 +26,6 @@ pub struct LatencyRow {
     pub max_us: f64,
     /// Median over episodes of the coordinator's per-tick cost p99, µs.
     pub tick_p99_us: f64,
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
 }
 
 /// The rows of `results` (failed episodes and those with no dispatch left out).

@@ -27,7 +27,39 @@ pub struct PairedRow {
     pub per_unit: (f64, f64),
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// Episode pairs `(planner's, reference's)` by planner and team size.
+type Pairs<'a> = BTreeMap<(String, u8), Vec<(&'a EpisodeResult, &'a EpisodeResult)>>;
+
+/// Pairs every episode of a planner other than `reference` (and those in
+/// `leave_out`) with `reference`'s run of the same task, trial and team
+/// size; faulted or failed episodes are left out.
+fn pairs_with<'a>(results: &'a [EpisodeResult], reference: &str, leave_out: &[&str]) -> Pairs<'a> {
+    type Key = (String, u32, u8);
+    let ok = |r: &&EpisodeResult| r.error.is_none() && r.faults.is_empty();
+    let base: BTreeMap<Key, &EpisodeResult> = results
+        .iter()
+        .filter(ok)
+        .filter(|r| r.planner == reference)
+        .map(|r| ((r.task.clone(), r.trial, r.robots), r))
+        .collect();
+    let mut groups = Pairs::new();
+    for r in results
+        .iter()
+        .filter(ok)
+        .filter(|r| r.planner != reference && !leave_out.contains(&r.planner.as_str()))
+    {
+        if let Some(b) = base.get(&(r.task.clone(), r.trial, r.robots)) {
+            groups
+                .entry((r.planner.clone(), r.robots))
+                .or_default()
+                .push((r, b));
+        }
+    }
+    groups
+}
+
+/// The median of `v` (sorted in place); NaN when empty.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -43,24 +75,7 @@ fn median(v: &mut [f64]) -> f64 {
 /// Pairs every non-baseline episode with the baseline's run of the same
 /// task, trial and team size (faulted episodes are left out).
 pub fn paired_rows(results: &[EpisodeResult]) -> Vec<PairedRow> {
-    type Key = (String, u32, u8);
-    let ok = |r: &&EpisodeResult| r.error.is_none() && r.faults.is_empty();
-    let base: BTreeMap<Key, &EpisodeResult> = results
-        .iter()
-        .filter(ok)
-        .filter(|r| r.planner == BASELINE)
-        .map(|r| ((r.task.clone(), r.trial, r.robots), r))
-        .collect();
-    let mut groups: BTreeMap<(String, u8), Vec<(&EpisodeResult, &EpisodeResult)>> = BTreeMap::new();
-    for r in results.iter().filter(ok).filter(|r| r.planner != BASELINE) {
-        if let Some(b) = base.get(&(r.task.clone(), r.trial, r.robots)) {
-            groups
-                .entry((r.planner.clone(), r.robots))
-                .or_default()
-                .push((r, b));
-        }
-    }
-    groups
+    pairs_with(results, BASELINE, &[])
         .into_iter()
         .map(|((planner, robots), pairs)| {
             let sum = |f: &dyn Fn(&(&EpisodeResult, &EpisodeResult)) -> f64| {
@@ -197,28 +212,16 @@ pub struct OutcomeRow {
     pub md_ratio: f64,
 }
 
-/// Pairs every planner but `reference` with `reference`'s run of the same
-/// task, trial and team (faulted or failed episodes are left out), so a
-/// difference is measured on the same houses, not between means.
-pub fn outcome_rows(results: &[EpisodeResult], reference: &str) -> Vec<OutcomeRow> {
-    type Key = (String, u32, u8);
-    let ok = |r: &&EpisodeResult| r.error.is_none() && r.faults.is_empty();
-    let base: BTreeMap<Key, &EpisodeResult> = results
-        .iter()
-        .filter(ok)
-        .filter(|r| r.planner == reference)
-        .map(|r| ((r.task.clone(), r.trial, r.robots), r))
-        .collect();
-    let mut groups: BTreeMap<(String, u8), Vec<(&EpisodeResult, &EpisodeResult)>> = BTreeMap::new();
-    for r in results.iter().filter(ok).filter(|r| r.planner != reference) {
-        if let Some(b) = base.get(&(r.task.clone(), r.trial, r.robots)) {
-            groups
-                .entry((r.planner.clone(), r.robots))
-                .or_default()
-                .push((r, b));
-        }
-    }
-    groups
+/// Pairs every planner but `reference` (and those in `leave_out`) with
+/// `reference`'s run of the same task, trial and team (faulted or failed
+/// episodes are left out), so a difference is measured on the same houses,
+/// not between means.
+pub fn outcome_rows(
+    results: &[EpisodeResult],
+    reference: &str,
+    leave_out: &[&str],
+) -> Vec<OutcomeRow> {
+    pairs_with(results, reference, leave_out)
         .into_iter()
         .map(|((planner, robots), pairs)| {
             let diff = |f: fn(&EpisodeResult) -> f64| {
@@ -344,7 +347,7 @@ mod tests {
             e.md = 12.0;
             rs.extend([b, e]);
         }
-        let rows = outcome_rows(&rs, BASELINE);
+        let rows = outcome_rows(&rs, BASELINE, &[]);
         assert_eq!(rows.len(), 1);
         let r = &rows[0];
         assert_eq!((r.pairs, r.ss_wins), (4, (4, 0, 0)));

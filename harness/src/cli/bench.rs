@@ -362,15 +362,10 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
     // Outcomes paired per episode: every planner against the one-step
     // baseline, and the ablations against full ELHPlan.
     md.push_str(&harness::paired::outcome_markdown(
-        &harness::paired::outcome_rows(&results, harness::paired::BASELINE),
+        &harness::paired::outcome_rows(&results, harness::paired::BASELINE, &[]),
     ));
-    let ablations: Vec<_> = results
-        .iter()
-        .filter(|r| r.planner != harness::paired::BASELINE)
-        .cloned()
-        .collect();
     md.push_str(&harness::paired::outcome_markdown(
-        &harness::paired::outcome_rows(&ablations, "elhplan"),
+        &harness::paired::outcome_rows(&results, "elhplan", &[harness::paired::BASELINE]),
     ));
     md.push_str(&harness::latency::latency_markdown(
         &harness::latency::latency_rows(&results),
