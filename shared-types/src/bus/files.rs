@@ -298,14 +298,19 @@ pub fn clean_dead_runs() -> CleanReport {
     report
 }
 
+/// The uid of this process, without libc: the owner of `/proc/self`.
+pub(crate) fn my_uid() -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata("/proc/self").map(|m| m.uid()).ok()
+}
+
 /// Tightens a live run's files to owner-only (0600 files; iceoryx2 creates
 /// some shared ones group/world accessible, see docs/architecture.md's safety
 /// section). Only files of `run` owned by this user are touched. Returns how
 /// many modes were changed.
 pub fn restrict_run_files(run: &RunId) -> usize {
     use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    // Our uid without libc: the owner of our own /proc entry.
-    let me = std::fs::metadata("/proc/self").map(|m| m.uid()).ok();
+    let me = my_uid();
     let mut changed = 0;
     for_each_file(&run.prefix(), &mut |p| {
         let Ok(meta) = std::fs::symlink_metadata(p) else {

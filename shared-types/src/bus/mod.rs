@@ -16,6 +16,7 @@ mod signals;
 mod watch;
 
 pub use bundles::{AgentPorts, CommandPorts, HalPorts, PlannerPorts};
+pub(crate) use files::my_uid;
 pub use files::{
     CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes, live_runs,
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,

@@ -11,7 +11,7 @@
 //! that does not decode or validate is counted and dropped.
 
 use crate::OperatorStop;
-use crate::bus::{RunId, run_config};
+use crate::bus::{RunId, my_uid, run_config};
 use crate::codec;
 use crate::validate::{Limits, Validate};
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
@@ -47,27 +47,36 @@ fn random_tag() -> u64 {
     h.finish()
 }
 
-/// The uid of this process, without libc: the owner of `/proc/self`.
-fn my_uid() -> Option<u32> {
-    std::fs::metadata("/proc/self").map(|m| m.uid()).ok()
+/// The control directories under `root` whose name starts with `prefix`
+/// (a run's prefix, or every run's `elh_`), with their metadata (not
+/// followed through a link): the one scan every use below filters.
+fn control_dirs(root: &Path, prefix: &str) -> Vec<(PathBuf, std::fs::Metadata)> {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.starts_with(prefix) && name.contains("ctl.")
+        })
+        .filter_map(|e| {
+            std::fs::symlink_metadata(e.path())
+                .ok()
+                .map(|m| (e.path(), m))
+        })
+        .filter(|(_, m)| m.is_dir())
+        .collect()
 }
 
 /// The stop sockets of `run` on this host that this user's providers made
 /// (a directory of another owner, or one others can enter, is skipped).
 pub fn stop_sockets(run: &RunId) -> Vec<PathBuf> {
-    let prefix = control_prefix(run);
     let me = my_uid();
-    let Ok(entries) = std::fs::read_dir(root(run)) else {
-        return Vec::new();
-    };
-    entries
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .filter(|e| {
-            std::fs::symlink_metadata(e.path())
-                .is_ok_and(|m| m.is_dir() && Some(m.uid()) == me && m.mode() & 0o077 == 0)
-        })
-        .map(|e| e.path().join("estop.sock"))
+    control_dirs(&root(run), &control_prefix(run))
+        .into_iter()
+        .filter(|(_, m)| Some(m.uid()) == me && m.mode() & 0o077 == 0)
+        .map(|(dir, _)| dir.join("estop.sock"))
         .filter(|p| p.exists())
         .collect()
 }
@@ -213,19 +222,10 @@ fn is_dead(path: &Path) -> bool {
 /// a live provider's socket is kept. Returns how many went.
 pub fn remove_dead_stop_dirs(root: &Path, prefix: &str) -> usize {
     let me = my_uid();
-    let Ok(entries) = std::fs::read_dir(root) else {
-        return 0;
-    };
     let mut removed = 0;
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if !name.starts_with(prefix) || !name.contains("ctl.") {
-            continue;
-        }
-        let dir = e.path();
-        let ours = std::fs::symlink_metadata(&dir).is_ok_and(|m| m.is_dir() && Some(m.uid()) == me);
+    for (dir, meta) in control_dirs(root, prefix) {
         let sock = dir.join("estop.sock");
-        if ours && is_dead(&sock) {
+        if Some(meta.uid()) == me && is_dead(&sock) {
             let _ = std::fs::remove_file(&sock);
             if std::fs::remove_dir(&dir).is_ok() {
                 removed += 1;
@@ -239,18 +239,11 @@ pub fn remove_dead_stop_dirs(root: &Path, prefix: &str) -> usize {
 /// directory name starts with `prefix`, live or dead: what a run's file
 /// listing must show so a leak is seen.
 pub(crate) fn stop_dir_entries(root: &Path, prefix: &str) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(root) else {
-        return Vec::new();
-    };
-    entries
-        .flatten()
-        .filter(|e| {
-            let name = e.file_name().to_string_lossy().into_owned();
-            name.starts_with(prefix) && name.contains("ctl.")
-        })
-        .map(|e| {
-            let sock = e.path().join("estop.sock");
-            if sock.exists() { sock } else { e.path() }
+    control_dirs(root, prefix)
+        .into_iter()
+        .map(|(dir, _)| {
+            let sock = dir.join("estop.sock");
+            if sock.exists() { sock } else { dir }
         })
         .collect()
 }
