@@ -28,6 +28,14 @@ pub enum LockstepHalf {
 }
 
 impl<S: Service> AgentRuntime<S> {
+    /// Tells the sim the robot is alive while it waits (a KEEPALIVE-flagged
+    /// stop for `tick`, never taken as the tick's command); `wake` wakes it.
+    fn send_keepalive(&mut self, tick: u64, wake: bool) {
+        let mut alive = self.agent.stop_command(tick);
+        alive.flags |= shared_types::motor_flags::KEEPALIVE;
+        self.send_motor(&alive, wake);
+    }
+
     /// Holds frame `tick` until the coordinator has handled the tick before
     /// it (its `TICK_DONE` mark), as TDW-MAT's frames wait for the planner:
     /// what a reasoner call decides lands at the next tick whatever its
@@ -57,9 +65,7 @@ impl<S: Service> AgentRuntime<S> {
             }
             if keepalive_at.elapsed() >= KEEPALIVE {
                 keepalive_at = Instant::now();
-                let mut alive = self.agent.stop_command(tick);
-                alive.flags |= shared_types::motor_flags::KEEPALIVE;
-                self.send_motor(&alive, true);
+                self.send_keepalive(tick, true);
             }
             // A restarted coordinator hears of this robot only when it
             // reports (then it asks for the full state, which goes out too).
@@ -126,9 +132,7 @@ impl<S: Service> AgentRuntime<S> {
         if waits {
             // A hold-still (keepalive-flagged: not this tick's command) goes
             // out before the wait; the report was just sent.
-            let mut alive = self.agent.stop_command(tick);
-            alive.flags |= shared_types::motor_flags::KEEPALIVE;
-            self.send_motor(&alive, false);
+            self.send_keepalive(tick, false);
         }
         Ok(LockstepHalf::Motor { tick, motor, waits })
     }
@@ -149,9 +153,7 @@ impl<S: Service> AgentRuntime<S> {
                 // and repeat the report, so a late coordinator still gets it.
                 if keepalive_at.elapsed() >= KEEPALIVE {
                     keepalive_at = Instant::now();
-                    let mut alive = self.agent.stop_command(tick);
-                    alive.flags |= shared_types::motor_flags::KEEPALIVE;
-                    self.send_motor(&alive, true);
+                    self.send_keepalive(tick, true);
                     self.send_report(tick);
                 }
                 if self.stopping() {
