@@ -78,24 +78,30 @@ fn variety_files_equal_generator_output() {
         (suite::variety_dir(), suite::variety_tasks()),
         (suite::unseen_dir(), suite::unseen_tasks()),
     ] {
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-            .collect();
-        files.sort();
-        let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
-        names.sort();
-        assert_eq!(
-            files, names,
-            "regenerate with elhplan-sim --write-suites sim/suites"
-        );
-        for t in &tasks {
-            let path = dir.join(task_file_name(t));
-            let text = std::fs::read_to_string(&path).unwrap();
-            assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
-            let loaded = suite::load_task(&path).unwrap_or_else(|e| panic!("{}: {e}", t.name));
-            assert_eq!(&loaded, t);
-        }
+        assert_committed_files_equal(&dir, &tasks);
+    }
+}
+
+/// The files in `dir` are exactly `tasks`' (names and text), and each one
+/// loads (which validates it and builds its house) back into its task.
+fn assert_committed_files_equal(dir: &std::path::Path, tasks: &[shared_types::task::TaskSpec]) {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    files.sort();
+    let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
+    names.sort();
+    assert_eq!(
+        files, names,
+        "regenerate with elhplan-sim --write-suites sim/suites"
+    );
+    for t in tasks {
+        let path = dir.join(task_file_name(t));
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
+        let loaded = suite::load_task(&path).unwrap_or_else(|e| panic!("{}: {e}", t.name));
+        assert_eq!(&loaded, t);
     }
 }
 
@@ -470,25 +476,7 @@ fn generation_is_deterministic() {
 #[test]
 fn suite_files_equal_generator_output() {
     for s in [Suite::Transport, Suite::Household] {
-        let dir = suite::suite_dir(s);
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-            .collect();
-        files.sort();
-        let tasks = suite_tasks(s);
-        let mut names: Vec<String> = tasks.iter().map(task_file_name).collect();
-        names.sort();
-        assert_eq!(
-            files, names,
-            "regenerate with elhplan-sim --write-suites sim/suites"
-        );
-        for t in &tasks {
-            let text = std::fs::read_to_string(dir.join(task_file_name(t))).unwrap();
-            assert_eq!(text, task_json(t), "{} differs from the generator", t.name);
-            let loaded = suite::load_task(&dir.join(task_file_name(t))).unwrap();
-            assert_eq!(&loaded, t);
-        }
+        assert_committed_files_equal(&suite::suite_dir(s), &suite_tasks(s));
     }
 }
 
