@@ -69,7 +69,7 @@ class Run:
             self.node.service_builder(iox2.ServiceName.new(full))
             .publish_subscribe(payload)
             .history_size(sdef["history"])
-            .subscriber_max_buffer_size(sdef["buffer"])
+            .subscriber_max_buffer_size(sdef.get("observer_buffer") or sdef["buffer"])
             .enable_safe_overflow(sdef["safe_overflow"])
             .max_publishers(sdef["max_writers"])
             .max_subscribers(sdef["max_readers"])

@@ -520,6 +520,7 @@ SERVICES = [
         "max_readers": 20,
         "max_writers": 1,
         "name": "brief",
+        "observer_buffer": 2,
         "payload": "TaskBrief",
         "per_robot": False,
         "readers": [
@@ -545,6 +546,7 @@ SERVICES = [
         "max_readers": 20,
         "max_writers": 1,
         "name": "status",
+        "observer_buffer": 64,
         "payload": "EpisodeStatus",
         "per_robot": False,
         "readers": [
@@ -570,6 +572,7 @@ SERVICES = [
         "max_readers": 3,
         "max_writers": 1,
         "name": "{robot}/sensor",
+        "observer_buffer": 64,
         "payload": "SensorFrame",
         "per_robot": True,
         "readers": [
@@ -593,6 +596,7 @@ SERVICES = [
         "max_readers": 3,
         "max_writers": 1,
         "name": "{robot}/motor",
+        "observer_buffer": 64,
         "payload": "MotorCommand",
         "per_robot": True,
         "readers": [
@@ -616,6 +620,7 @@ SERVICES = [
         "max_readers": 3,
         "max_writers": 1,
         "name": "{robot}/report",
+        "observer_buffer": 64,
         "payload": "AgentReport",
         "per_robot": True,
         "readers": [
@@ -639,6 +644,7 @@ SERVICES = [
         "max_readers": 3,
         "max_writers": 1,
         "name": "{robot}/action",
+        "observer_buffer": 64,
         "payload": "ActionCommand",
         "per_robot": True,
         "readers": [
@@ -662,6 +668,7 @@ SERVICES = [
         "max_readers": 1,
         "max_writers": 16,
         "name": "sim/wake",
+        "observer_buffer": None,
         "payload": None,
         "per_robot": False,
         "readers": [
@@ -683,6 +690,7 @@ SERVICES = [
         "max_readers": 1,
         "max_writers": 2,
         "name": "{robot}/wake",
+        "observer_buffer": None,
         "payload": None,
         "per_robot": True,
         "readers": [
@@ -705,6 +713,7 @@ SERVICES = [
         "max_readers": 1,
         "max_writers": 17,
         "name": "coordinator/wake",
+        "observer_buffer": None,
         "payload": None,
         "per_robot": False,
         "readers": [
@@ -727,6 +736,7 @@ SERVICES = [
         "max_readers": 5,
         "max_writers": 2,
         "name": "estop",
+        "observer_buffer": 8,
         "payload": "OperatorStop",
         "per_robot": False,
         "readers": [

@@ -43,6 +43,8 @@ pub struct BenchPlan {
     /// Faults injected in every episode; each episode then also runs
     /// without them (the baseline its losses are measured against).
     pub faults: Vec<crate::faults::Fault>,
+    /// Record each episode into `recording.mcap` in its folder (`--record`).
+    pub record: bool,
     /// Realtime: defaults for robots waiting on a call (see
     /// `PlannerConfig::wait_defaults`).
     pub wait_defaults: bool,
@@ -104,6 +106,12 @@ impl BenchPlan {
                                 } else {
                                     Vec::new()
                                 },
+                                record: self.record.then(|| {
+                                    self.out
+                                        .join("episodes")
+                                        .join(format!("{name}{suffix}"))
+                                        .join(crate::recording::FILE_NAME)
+                                }),
                             });
                         }
                     }
@@ -507,6 +515,7 @@ mod tests {
             supervision: Default::default(),
             extra_sim_args: Vec::new(),
             faults: Vec::new(),
+            record: false,
             wait_defaults: true,
             early_insertion: false,
         }

@@ -7,6 +7,7 @@ use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{
     ClockMode, CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator,
 };
+use iceoryx2::prelude::{ipc, local};
 use shared_types::bus::{self, RunId};
 use std::sync::Arc;
 use std::time::Duration;
@@ -48,17 +49,33 @@ impl Runner {
     ) -> EpisodeResult {
         // What the server serves, asked once; then every exchange recorded.
         reasoner.prepare().await;
-        let recorder = record_exchanges(spec, &reasoner);
+        // `--record`: started before anything publishes, on the runner's bus
+        let started = match self {
+            Runner::Processes(_) => crate::recording::start::<ipc::Service>(spec, &run),
+            Runner::InProcess => crate::recording::start::<local::Service>(spec, &run),
+        };
+        let recorder =
+            record_exchanges(spec, &reasoner, crate::recording::exchange_mirror(&started));
         let answering = recorder.as_ref().map_or_else(
             |_| reasoner.clone(),
             |r| Arc::new(r.clone()) as Arc<dyn Reasoner>,
         );
-        let mut result = self.run_recorded(spec, run, answering, progress).await;
+        let mut result = self
+            .run_recorded(spec, run, answering, progress, started)
+            .await;
         let mut provenance = coordinator::provenance::Provenance::of(reasoner.as_ref());
         match &recorder {
             Ok(r) => {
                 provenance.exchanges = Some(coordinator::exchange::FILE_NAME.into());
                 provenance.recording_error = r.finish();
+                if r.dropped() > 0 {
+                    let dropped =
+                        format!("{} exchanges dropped: the writer was behind", r.dropped());
+                    provenance.recording_error = Some(match provenance.recording_error.take() {
+                        Some(e) => format!("{e}; {dropped}"),
+                        None => dropped,
+                    });
+                }
             }
             Err(e) => provenance.recording_error = Some(e.clone()),
         }
@@ -72,16 +89,24 @@ impl Runner {
         run: RunId,
         reasoner: Arc<dyn Reasoner>,
         progress: Option<tokio::sync::watch::Sender<Progress>>,
+        started: crate::recording::Started,
     ) -> EpisodeResult {
         match self {
-            Runner::Processes(bins) => run_episode_as(spec, bins, &run, reasoner, progress).await,
-            Runner::InProcess if !spec.faults.is_empty() => EpisodeResult::failed(
-                spec,
-                &reasoner.name(),
-                "faults need the process runner (they kill, pause and restart processes)".into(),
-            ),
+            Runner::Processes(bins) => {
+                run_episode_with(spec, bins, &run, reasoner, progress, started).await
+            }
+            Runner::InProcess if !spec.faults.is_empty() => {
+                let mut r = EpisodeResult::failed(
+                    spec,
+                    &reasoner.name(),
+                    "faults need the process runner (they kill, pause and restart processes)"
+                        .into(),
+                );
+                r.recording = crate::recording::finish(started);
+                r
+            }
             Runner::InProcess => {
-                crate::inproc::run_episode_inproc(spec, &run, reasoner, progress).await
+                crate::inproc::run_episode_inproc(spec, &run, reasoner, progress, started).await
             }
         }
     }
@@ -93,11 +118,13 @@ impl Runner {
 fn record_exchanges(
     spec: &EpisodeSpec,
     reasoner: &Arc<dyn Reasoner>,
+    mirror: Option<coordinator::exchange::Mirror>,
 ) -> Result<coordinator::exchange::Recorder, String> {
     std::fs::create_dir_all(&spec.out_dir)
         .map_err(|e| format!("{}: {e}", spec.out_dir.display()))?;
     let path = spec.out_dir.join(coordinator::exchange::FILE_NAME);
-    coordinator::exchange::Recorder::create(reasoner.clone(), &path).map_err(|e| e.to_string())
+    coordinator::exchange::Recorder::create_mirrored(reasoner.clone(), &path, mirror)
+        .map_err(|e| e.to_string())
 }
 
 /// A new run id for an episode of `spec` (its task label as the prefix).
@@ -116,7 +143,7 @@ pub async fn run_episode(
     run_episode_as(spec, bins, &fresh_run_id(spec), reasoner, progress).await
 }
 
-/// [`run_episode`] on a given run id.
+/// [`run_episode`] on a given run id (recorded when the spec says so).
 pub async fn run_episode_as(
     spec: &EpisodeSpec,
     bins: &Binaries,
@@ -124,6 +151,22 @@ pub async fn run_episode_as(
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
 ) -> EpisodeResult {
+    let started = crate::recording::start::<ipc::Service>(spec, run);
+    run_episode_with(spec, bins, run, reasoner, progress, started).await
+}
+
+async fn run_episode_with(
+    spec: &EpisodeSpec,
+    bins: &Binaries,
+    run: &RunId,
+    reasoner: Arc<dyn Reasoner>,
+    progress: Option<tokio::sync::watch::Sender<Progress>>,
+    started: crate::recording::Started,
+) -> EpisodeResult {
+    let mut started = Some(started);
+    let unstarted = |started: &mut Option<crate::recording::Started>| {
+        crate::recording::finish(started.take().flatten())
+    };
     let name = reasoner.name();
     // asked again when the episode is over: by then it knows what answered
     let labeller = Arc::clone(&reasoner);
@@ -133,13 +176,18 @@ pub async fn run_episode_as(
         let spec = spec.clone();
         tokio::task::spawn_blocking(move || crate::prepare::check_spec(&spec)).await
     };
+    let early = |e: String, started: &mut Option<crate::recording::Started>| {
+        let mut r = EpisodeResult::failed(spec, &name, e);
+        r.recording = unstarted(started);
+        r
+    };
     let (task, _) = match checked {
         Ok(Ok(t)) => t,
-        Ok(Err(e)) => return EpisodeResult::failed(spec, &name, e.to_string()),
-        Err(e) => return EpisodeResult::failed(spec, &name, format!("checking the task: {e}")),
+        Ok(Err(e)) => return early(e.to_string(), &mut started),
+        Err(e) => return early(format!("checking the task: {e}"), &mut started),
     };
     if let Err(e) = crate::faults::check_faults(&spec.faults, spec.robots) {
-        return EpisodeResult::failed(spec, &name, e.to_string());
+        return early(e.to_string(), &mut started);
     }
     let (mut faults, reasoner) = crate::faults::FaultState::new(
         &spec.faults,
@@ -166,6 +214,8 @@ pub async fn run_episode_as(
     // Every path stops the children (SIGTERM, SIGKILL after 2 s) before
     // the run's files go; agents write their counters on the way out.
     children.stop_all(Duration::from_secs(2)).await;
+    // the recorder leaves the run before its files go
+    let recording = unstarted(&mut started);
     // An aborted coordinator's bus thread notices within a poll period; let
     // it drop its node before the files go (files of a run with a live node
     // are never removed; the next `run` or `elhplan clean` takes them).
@@ -190,6 +240,7 @@ pub async fn run_episode_as(
     r.run_id = run.to_string();
     r.restarts = restarts;
     r.faults = faults.records;
+    r.recording = recording;
     r
 }
 

@@ -44,12 +44,15 @@ pub async fn run_episode_inproc(
     run: &RunId,
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
+    started: crate::recording::Started,
 ) -> EpisodeResult {
     let name = reasoner.name();
     let labeller = Arc::clone(&reasoner);
     let stop = Arc::new(AtomicBool::new(false));
     let result = run_inner(spec, reasoner, progress, run, &stop).await;
     stop.store(true, Ordering::Relaxed);
+    // the recorder leaves the run before its files go
+    let recording = crate::recording::finish(started);
     bus::remove_run_files(run);
     let mut r = match result {
         Ok(outcome) => {
@@ -62,6 +65,7 @@ pub async fn run_episode_inproc(
         Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),
     };
     r.run_id = run.to_string();
+    r.recording = recording;
     r
 }
 

@@ -18,6 +18,7 @@ pub mod latency;
 pub mod launch;
 pub mod paired;
 pub mod prepare;
+pub mod recording;
 pub mod result;
 pub mod robustness;
 pub mod spec;

@@ -48,6 +48,20 @@ enum Command {
     /// Latched: the stop holds after this command exits; it re-publishes
     /// for `--hold-s` so that every participant (a late joiner too) reads it.
     Estop(EstopArgs),
+    /// Read a recording (`--record`): per channel count, rate, gaps, sizes
+    /// and schema misfits, report -> action latency per robot, goal
+    /// progress, calls, failures and stops. Exits 2 for a file that is not
+    /// a recording or was cut off (after reporting what is readable).
+    Inspect(InspectArgs),
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// The MCAP file.
+    file: PathBuf,
+    /// Print the report as JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -131,6 +145,11 @@ struct RunArgs {
     /// `llm-outage@300+10s`. The run exits 0 when the episode still completes.
     #[arg(long)]
     fault: Vec<harness::faults::Fault>,
+    /// Record every sample of the run (HAL, planning, operator stop,
+    /// status, brief) and the reasoner exchanges into this MCAP file;
+    /// `elhplan inspect FILE` reads it, so does any MCAP reader.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 /// Restart policy and stall timeout, shared by `run` and `bench`.
@@ -231,6 +250,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         extra_sim_args: args.supervision.sim_args(),
         supervision: args.supervision.supervision(),
         faults: args.fault.clone(),
+        record: args.record.clone(),
     };
     harness::faults::check_faults(&spec.faults, spec.robots)
         .map_err(|e| BadInput(e.to_string()))?;
@@ -472,6 +492,34 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `elhplan inspect`: 0 for a finished recording, 2 for one cut off (its
+/// readable part reported first) or a file that is not one.
+fn cmd_inspect(a: &InspectArgs) -> i32 {
+    match record::inspect(&a.file) {
+        Ok(i) => {
+            if a.json {
+                match serde_json::to_string_pretty(&i) {
+                    Ok(j) => println!("{j}"),
+                    Err(e) => eprintln!("error: {e}"),
+                }
+            } else {
+                print!("{}", i.render());
+            }
+            match &i.cut {
+                Some(why) => {
+                    eprintln!("error: {} is incomplete: {why}", a.file.display());
+                    2
+                }
+                None => 0,
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            2
+        }
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     init_tracing();
     // Our own SIGINT/SIGTERM handling: loops see the flag and stop cleanly,
@@ -485,6 +533,7 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Run(_) | Command::Bench(_) => clean_dead_runs(false),
         Command::Coordinate(_) | Command::Estop(_) => {}
+        Command::Inspect(a) => std::process::exit(cmd_inspect(&a)),
     }
     let result = match cli.command {
         Command::Estop(a) => cmd_estop(a),
@@ -498,7 +547,7 @@ fn main() -> anyhow::Result<()> {
                     Command::Run(a) => cmd_run(a).await,
                     Command::Bench(a) => bench::cmd_bench(a).await,
                     Command::Coordinate(a) => cmd_coordinate(a).await,
-                    Command::Clean | Command::Estop(_) => Ok(()),
+                    Command::Clean | Command::Estop(_) | Command::Inspect(_) => Ok(()),
                 }
             })
         }

@@ -191,6 +191,10 @@ pub struct EpisodeResult {
     /// Faults injected and what each cost (left out while none).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::faults::FaultRecord>,
+    /// The run's MCAP recording (`--record`): what it holds and what it
+    /// dropped, or why there is none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<record::RecordStats>,
 }
 
 impl EpisodeResult {
@@ -295,6 +299,7 @@ impl EpisodeResult {
             rejoined: o.rejoined.clone(),
             restarts: Default::default(),
             faults: Vec::new(),
+            recording: None,
             provenance: None,
         }
     }

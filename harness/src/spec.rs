@@ -82,6 +82,8 @@ pub struct EpisodeSpec {
     pub supervision: crate::supervise::Supervision,
     /// Faults to inject (process runner only; see [`crate::faults`]).
     pub faults: Vec<crate::faults::Fault>,
+    /// Record every sample of the run into this MCAP file (`--record`).
+    pub record: Option<PathBuf>,
 }
 
 /// Version string written into every result.

@@ -587,7 +587,7 @@ fn render() -> Rendered {
         TOPOLOGY.operators,
         TOPOLOGY.nodes()
     );
-    md.push_str("| name | kind | payload | history | buffer | overflow | writers (max) | readers (max) | hosts | purpose |\n|---|---|---|---:|---:|---|---|---|---|---|\n");
+    md.push_str("| name | kind | payload | history | buffer | observer buffer | overflow | writers (max) | readers (max) | hosts | purpose |\n|---|---|---|---:|---:|---:|---|---|---|---|---|\n");
     let mut services_json = Vec::new();
     for s in SERVICES {
         let (kind, payload, qos) = match s.pattern {
@@ -611,13 +611,14 @@ fn render() -> Rendered {
         };
         let _ = writeln!(
             md,
-            "| `{}` | {kind} | {} | {hist} | {buf} | {over} | {} ({}) | {} ({}) | {} | {} |",
+            "| `{}` | {kind} | {} | {hist} | {buf} | {} | {over} | {} ({}) | {} ({}) | {} | {} |",
             s.name,
             if payload == "-" {
                 "-".to_string()
             } else {
                 format!("`{payload}`")
             },
+            qos.map_or("-".to_string(), |q| s.reader_max_buffer(q).to_string()),
             w.join(", "),
             s.max_writers(),
             r.join(", "),
@@ -629,6 +630,7 @@ fn render() -> Rendered {
             "name": s.name, "per_robot": s.per_robot, "kind": kind,
             "payload": if payload == "-" { Value::Null } else { json!(payload) },
             "history": qos.map(|q| q.history), "buffer": qos.map(|q| q.buffer),
+            "observer_buffer": qos.map(|q| s.reader_max_buffer(q)),
             "safe_overflow": qos.map(|q| q.safe_overflow),
             "writers": w, "readers": r, "max_writers": s.max_writers(), "max_readers": s.max_readers(),
             "max_nodes": s.max_nodes(), "hosts": s.span.as_str(), "doc": s.doc,

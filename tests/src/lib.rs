@@ -143,6 +143,7 @@ pub fn spec(
         extra_sim_args: Vec::new(),
         supervision: Default::default(),
         faults: Vec::new(),
+        record: None,
     }
 }
 

@@ -40,6 +40,7 @@ async fn tiny_bench_writes_consistent_results_and_records_failures() {
         supervision: Default::default(),
         extra_sim_args: Vec::new(),
         faults: Vec::new(),
+        record: false,
         wait_defaults: true,
         early_insertion: false,
     };

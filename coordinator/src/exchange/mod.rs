@@ -13,7 +13,7 @@
 mod record;
 mod replay;
 
-pub use record::Recorder;
+pub use record::{Mirror, Recorder};
 pub use replay::Replay;
 
 use crate::reasoner::{

@@ -1,9 +1,11 @@
 //! [`Recorder`]: a reasoner that asks another and writes every exchange to
 //! a JSONL file as it ends. Lines go through a bounded channel to a writer
-//! thread (nothing is held beyond the channel's slots); each line is
-//! flushed, so a crashed episode keeps what it said. A write error is
-//! logged once and kept for the results ([`Recorder::error`]), never a panic,
-//! and the episode goes on.
+//! thread; a full channel drops the line and counts it
+//! ([`Recorder::dropped`]): a slow disk never holds up an answer. Each
+//! line is flushed, so a crashed episode keeps what it said, and handed to
+//! an optional mirror (a run's MCAP recording). A write error is logged
+//! once and kept for the results ([`Recorder::error`]), never a panic, and
+//! the episode goes on.
 
 use super::{Exchange, ExchangeError, Header, Line, Outcome, RecordedAnswer, RecordedError};
 use crate::prompt::{self, CaseLibrary};
@@ -16,8 +18,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::sync::{Arc, Mutex};
 
-/// Lines waiting for the writer thread before a recording caller waits.
-const CHANNEL_SLOTS: usize = 64;
+/// Lines waiting for the writer thread before new ones are dropped.
+const CHANNEL_SLOTS: usize = 256;
+
+/// Where else each exchange's JSON line goes (a run recording's channel);
+/// called on the writer thread, never on the caller's.
+pub type Mirror = Box<dyn FnMut(&str) + Send>;
 
 /// Records every exchange of the reasoner it wraps.
 #[derive(Clone)]
@@ -33,6 +39,7 @@ struct Sink {
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
     error: Arc<Mutex<Option<String>>>,
     systems: Mutex<HashSet<String>>,
+    dropped: AtomicU64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -43,8 +50,18 @@ impl Sink {
     fn send(&self, line: Line) {
         let tx = lock(&self.tx).clone();
         if let Some(tx) = tx {
-            // The writer thread ended only after an error, already kept.
-            let _ = tx.send(line);
+            match tx.try_send(line) {
+                Ok(()) => {}
+                Err(std::sync::mpsc::TrySendError::Full(_)) => {
+                    if self.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                        tracing::warn!(
+                            "the exchange recording is behind; dropping lines (counted)"
+                        );
+                    }
+                }
+                // The writer thread ended only after an error, already kept.
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {}
+            }
         }
     }
 }
@@ -52,6 +69,15 @@ impl Sink {
 impl Recorder {
     /// Records `inner`'s exchanges into `path` (created or truncated).
     pub fn create(inner: Arc<dyn Reasoner>, path: &Path) -> Result<Recorder, ExchangeError> {
+        Recorder::create_mirrored(inner, path, None)
+    }
+
+    /// [`Recorder::create`], handing each exchange's line to `mirror` too.
+    pub fn create_mirrored(
+        inner: Arc<dyn Reasoner>,
+        path: &Path,
+        mirror: Option<Mirror>,
+    ) -> Result<Recorder, ExchangeError> {
         let file = shared_types::outfile::create_private(path, false).map_err(|source| {
             ExchangeError::Io {
                 path: path.display().to_string(),
@@ -66,7 +92,7 @@ impl Recorder {
             let shown = path.display().to_string();
             std::thread::Builder::new()
                 .name("exchanges".into())
-                .spawn(move || write_lines(file, rx, &shown, &error))
+                .spawn(move || write_lines(file, rx, &shown, &error, mirror))
                 .map_err(|source| ExchangeError::Io {
                     path: path.display().to_string(),
                     source,
@@ -77,6 +103,7 @@ impl Recorder {
             thread: Mutex::new(Some(thread)),
             error,
             systems: Mutex::new(HashSet::new()),
+            dropped: AtomicU64::new(0),
         });
         sink.send(Line::Header(Header {
             format: super::FORMAT,
@@ -101,6 +128,11 @@ impl Recorder {
             let _ = t.join();
         }
         self.error()
+    }
+
+    /// Lines dropped because the writer was behind.
+    pub fn dropped(&self) -> u64 {
+        self.sink.dropped.load(Ordering::Relaxed)
     }
 
     /// The first write error so far.
@@ -149,11 +181,27 @@ impl Drop for Pending {
     }
 }
 
-fn write_lines(file: std::fs::File, rx: Receiver<Line>, path: &str, error: &Mutex<Option<String>>) {
+fn write_lines(
+    file: std::fs::File,
+    rx: Receiver<Line>,
+    path: &str,
+    error: &Mutex<Option<String>>,
+    mut mirror: Option<Mirror>,
+) {
     let mut w = std::io::BufWriter::new(file);
     for line in rx {
-        let r = serde_json::to_writer(&mut w, &line)
-            .map_err(std::io::Error::other)
+        let text = match serde_json::to_string(&line) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::error!("encoding an exchange: {e}");
+                continue;
+            }
+        };
+        if let (Some(m), Line::Exchange(_)) = (mirror.as_mut(), &line) {
+            m(&text);
+        }
+        let r = w
+            .write_all(text.as_bytes())
             .and_then(|()| w.write_all(b"\n"))
             .and_then(|()| w.flush());
         if let Err(e) = r {

@@ -82,6 +82,10 @@ pub struct BenchArgs {
     /// (the default when faults are given).
     #[arg(long, value_delimiter = ',')]
     pub faults: Vec<harness::faults::Fault>,
+    /// Record each episode into `recording.mcap` in its folder
+    /// (`elhplan inspect` reads them).
+    #[arg(long)]
+    pub record: bool,
     /// Robustness curves: the whole bench once per mistake level of
     /// `--reasoner synthetic` (presets, or one `kind=rate` each), e.g.
     /// `none,low,medium,high`; each level in `--out/mistakes-LEVEL/`, and a
@@ -319,6 +323,7 @@ pub async fn cmd_bench(args: BenchArgs) -> anyhow::Result<()> {
         supervision: args.supervision.supervision(),
         extra_sim_args: args.supervision.sim_args(),
         faults: args.faults.clone(),
+        record: args.record,
         wait_defaults: !args.no_defaults,
         early_insertion: args.early_insertion,
     };

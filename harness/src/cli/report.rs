@@ -42,6 +42,22 @@ pub fn print_episode(r: &EpisodeResult) {
             println!("  exchanges not recorded: {e}");
         }
     }
+    if let Some(rec) = &r.recording {
+        match &rec.error {
+            Some(e) if rec.messages == 0 => println!("  NOT RECORDED: {e}"),
+            Some(e) => println!(
+                "  recording {}: {} messages, then stopped: {e}",
+                rec.path, rec.messages
+            ),
+            None => println!(
+                "  recording {}: {} messages, {} dropped, {} KiB",
+                rec.path,
+                rec.messages,
+                rec.dropped,
+                rec.bytes / 1024
+            ),
+        }
+    }
     if let Some(e) = &r.error {
         println!("  FAILED: {e}");
         return;

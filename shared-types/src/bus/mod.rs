@@ -220,7 +220,7 @@ impl<S: Service> Bus<S> {
             .node
             .service_builder(&sname)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
             .history_size(qos.history)
             .enable_safe_overflow(qos.safe_overflow)
             .max_publishers(def.max_writers())
@@ -250,7 +250,7 @@ impl<S: Service> Bus<S> {
                 (
                     "subscriber buffer",
                     sc.subscriber_max_buffer_size(),
-                    qos.buffer,
+                    def.reader_max_buffer(qos),
                 ),
                 (
                     "safe overflow",
@@ -401,10 +401,33 @@ impl<S: Service> Bus<S> {
     where
         T: Debug + ZeroCopySend + 'static,
     {
+        self.subscriber_buffered(topic, qos, qos.buffer)
+    }
+
+    /// An observer's subscriber (a recorder): it may keep the service's
+    /// [`ServiceDef::observer_buffer`](services::ServiceDef) samples unread,
+    /// where participants keep the latest few.
+    pub fn observer_subscriber<T>(&self, topic: Topic) -> Result<Rx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        let qos = topic.qos();
+        self.subscriber_buffered(topic, qos, topic.def().reader_max_buffer(qos))
+    }
+
+    fn subscriber_buffered<T>(
+        &self,
+        topic: Topic,
+        qos: Qos,
+        buffer: usize,
+    ) -> Result<Rx<S, T>, BusError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
         let (factory, service) = self.pubsub::<T>(topic, qos)?;
         let subscriber = factory
             .subscriber_builder()
-            .buffer_size(qos.buffer)
+            .buffer_size(buffer)
             .create()
             .map_err(|e| BusError::Port {
                 port: "subscriber",
@@ -616,7 +639,7 @@ mod tests {
             .node()
             .service_builder(&ServiceName::new(&name).unwrap())
             .publish_subscribe::<crate::EpisodeStatus>()
-            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
             .history_size(qos.history)
             .enable_safe_overflow(qos.safe_overflow)
             .max_publishers(8)

@@ -163,6 +163,11 @@ pub struct ServiceDef {
     pub span: Span,
     /// What the service is for, in one line (rendered into the wire docs).
     pub doc: &'static str,
+    /// Samples an observer (a recorder) may keep unread: the service's
+    /// reader maximum, above the participants' `buffer` where they read
+    /// only the latest, so a recorder misses nothing a tick burst brings.
+    /// 0 for events.
+    pub observer_buffer: usize,
 }
 
 impl ServiceDef {
@@ -190,6 +195,12 @@ impl ServiceDef {
     /// Nodes that may attach to the service.
     pub fn max_nodes(&self) -> usize {
         TOPOLOGY.nodes()
+    }
+
+    /// The most samples any reader of the service may keep with `qos`
+    /// (the service's setting; participants read with `qos.buffer`).
+    pub fn reader_max_buffer(&self, qos: Qos) -> usize {
+        qos.buffer.max(self.observer_buffer)
     }
 
     /// The delivery settings (events have none).
@@ -236,6 +247,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Agent, Coordinator, Launcher, Observer, Relay],
         span: Span::Carried,
         doc: "the task as everyone may know it (map, goal, horizon, clock); latched",
+        observer_buffer: 2,
     },
     ServiceDef {
         name: "status",
@@ -252,6 +264,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Agent, Coordinator, Launcher, Observer, Relay],
         span: Span::Carried,
         doc: "ground-truth progress after each tick; metrics only, never planning",
+        observer_buffer: 64,
     },
     ServiceDef {
         name: "{robot}/sensor",
@@ -264,6 +277,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Agent, Observer, Relay],
         span: Span::Local,
         doc: "what one robot senses this tick, and the result of its last skill request",
+        observer_buffer: 64,
     },
     ServiceDef {
         name: "{robot}/motor",
@@ -276,6 +290,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Hal, Observer, Relay],
         span: Span::Local,
         doc: "base motion and skill request of one robot for one tick",
+        observer_buffer: 64,
     },
     ServiceDef {
         name: "{robot}/report",
@@ -288,6 +303,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Coordinator, Observer, Relay],
         span: Span::Carried,
         doc: "action status, pose, holdings and new sightings of one robot",
+        observer_buffer: 64,
     },
     ServiceDef {
         name: "{robot}/action",
@@ -300,6 +316,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Agent, Observer, Relay],
         span: Span::Carried,
         doc: "the validated high-level action one robot executes next",
+        observer_buffer: 64,
     },
     ServiceDef {
         name: "sim/wake",
@@ -309,6 +326,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Hal],
         span: Span::Local,
         doc: "wakes the HAL provider: a motor command arrived (lockstep; a bridge relays it at once)",
+        observer_buffer: 0,
     },
     ServiceDef {
         name: "{robot}/wake",
@@ -318,6 +336,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Agent],
         span: Span::Raised,
         doc: "wakes one robot's agent: a frame or an action arrived",
+        observer_buffer: 0,
     },
     ServiceDef {
         name: "coordinator/wake",
@@ -327,6 +346,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Coordinator],
         span: Span::Raised,
         doc: "wakes the coordinator: a report or a status arrived",
+        observer_buffer: 0,
     },
     ServiceDef {
         name: "estop",
@@ -343,6 +363,7 @@ pub const SERVICES: &[ServiceDef] = &[
         readers: &[Hal, Coordinator, Launcher, Observer, Relay],
         span: Span::Carried,
         doc: "operator stop: all robots come to rest and nothing is dispatched while engaged; latched",
+        observer_buffer: 8,
     },
 ];
 

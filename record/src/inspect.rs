@@ -1,0 +1,518 @@
+//! Reading a recording back: per channel counts, rates, gaps and sizes,
+//! the report → action latency per robot, the episode's timeline and its
+//! failures, each message checked against its channel's schema. Reads
+//! what is readable of a file cut off mid-write (the recorder ends a chunk
+//! every [`crate::recorder::FLUSH_EVERY`]).
+
+use crate::recorder::{EXCHANGES_TOPIC, RUN_METADATA, STATS_METADATA};
+use serde::Serialize;
+use serde_json::Value;
+use shared_types::{command_flags, report_flags, safety_flags};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Why a file could not be inspected at all.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not an MCAP file (wrong magic, or not even a header).
+    #[error("{path} is not an MCAP file: {why}")]
+    NotMcap {
+        /// The file.
+        path: String,
+        /// What the reader said.
+        why: String,
+    },
+    /// An MCAP file, but not an elhplan recording.
+    #[error(
+        "{path} is an MCAP file but not an elhplan recording (profile `{profile}`, {channels} channels, none of ours)"
+    )]
+    Foreign {
+        /// The file.
+        path: String,
+        /// Its profile.
+        profile: String,
+        /// Channels it has.
+        channels: usize,
+    },
+}
+
+/// One channel of a recording.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ChannelReport {
+    /// Topic.
+    pub topic: String,
+    /// Schema name.
+    pub schema: String,
+    /// Messages read.
+    pub count: u64,
+    /// Messages per second between the first and the last.
+    pub rate_hz: f64,
+    /// Longest time between two messages, seconds.
+    pub max_gap_s: f64,
+    /// Smallest, median and largest message, bytes.
+    pub bytes: [usize; 3],
+    /// Messages that do not fit the channel's schema.
+    pub invalid: u64,
+    /// The first misfit, with its path.
+    pub first_invalid: Option<String>,
+}
+
+/// Report → action latency of one robot: from the robot's last report to
+/// each action the coordinator sent it (what the robot waited; reasoner
+/// calls included).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RobotLatency {
+    /// The robot.
+    pub robot: u8,
+    /// Actions with a report before them.
+    pub samples: usize,
+    /// Median, µs.
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Largest, µs.
+    pub max_us: f64,
+    /// Ticks the robot waited in all (action tick − report tick).
+    pub waited_ticks: u64,
+}
+
+/// Something that went wrong, at its tick.
+#[derive(Clone, Debug, Serialize)]
+pub struct Event {
+    /// The tick.
+    pub tick: u64,
+    /// What.
+    pub what: String,
+}
+
+/// What a recording holds.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Inspection {
+    /// The file.
+    pub path: String,
+    /// Whether the file ends as a finished recording does.
+    pub complete: bool,
+    /// Why reading stopped before the end, for a file cut off mid-write.
+    pub cut: Option<String>,
+    /// The run's provenance (`elhplan.run` metadata).
+    pub provenance: BTreeMap<String, String>,
+    /// The recorder's own counts (`elhplan.recorder`; absent when cut off).
+    pub recorder: BTreeMap<String, String>,
+    /// Per channel.
+    pub channels: Vec<ChannelReport>,
+    /// Per robot.
+    pub latency: Vec<RobotLatency>,
+    /// Goal progress: (tick, satisfied, total) each time it changed.
+    pub progress: Vec<(u64, u64, u64)>,
+    /// The last status: done, finished tick (u32::MAX: not finished), horizon.
+    pub last_status: Option<(bool, u64, u64)>,
+    /// Reasoner calls by stage.
+    pub calls: BTreeMap<String, u64>,
+    /// Failures and safety stops, in order.
+    pub events: Vec<Event>,
+    /// Time from the first to the last message, seconds.
+    pub span_s: f64,
+    /// Log time of the last message read (monotonic ns), for how close to
+    /// a crash a cut-off file reaches.
+    pub last_log_ns: Option<u64>,
+}
+
+/// The `p`th percentile (0-100) of sorted `v`, nearest rank.
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
+#[derive(Default)]
+struct Chan {
+    topic: String,
+    schema: Option<Value>,
+    schema_name: String,
+    times: Vec<u64>,
+    sizes: Vec<usize>,
+    invalid: u64,
+    first_invalid: Option<String>,
+}
+
+#[derive(Default)]
+struct Reading {
+    schemas: BTreeMap<u16, (String, Option<Value>)>,
+    chans: BTreeMap<u16, Chan>,
+    ours: bool,
+    profile: String,
+    complete: bool,
+    insp: Inspection,
+    // per robot: (publish time, tick) of the last report
+    last_report: BTreeMap<u8, (u64, u64)>,
+    waits: BTreeMap<u8, (Vec<f64>, u64)>,
+    safety: BTreeMap<u8, u8>,
+    satisfied: Option<u64>,
+}
+
+/// Reads `path`; a file cut off mid-write comes back with `cut` set.
+pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
+    let shown = path.display().to_string();
+    let buf = std::fs::read(path).map_err(|source| InspectError::Io {
+        path: shown.clone(),
+        source,
+    })?;
+    let not_mcap = |why: String| InspectError::NotMcap {
+        path: shown.clone(),
+        why,
+    };
+    let reader = mcap::read::LinearReader::new_with_options(
+        &buf,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map_err(|e| not_mcap(e.to_string()))?;
+    let mut r = Reading::default();
+    r.insp.path = shown.clone();
+    let mut seen_header = false;
+    for rec in reader {
+        match rec {
+            Ok(rec) => {
+                if let mcap::records::Record::Header(h) = &rec {
+                    seen_header = true;
+                    r.profile = h.profile.clone();
+                    // ours even when cut off before its first channel
+                    r.ours |= h.profile == "elhplan";
+                }
+                if let Err(e) = r.record(rec) {
+                    r.insp.cut = Some(e);
+                    break;
+                }
+            }
+            Err(e) => {
+                r.insp.cut = Some(format!(
+                    "the file ends inside a record ({e}); cut off mid-write?"
+                ));
+                break;
+            }
+        }
+    }
+    if !seen_header {
+        return Err(not_mcap("no MCAP header record".into()));
+    }
+    if !r.ours {
+        return Err(InspectError::Foreign {
+            path: shown,
+            profile: r.profile.clone(),
+            channels: r.chans.len(),
+        });
+    }
+    if !r.complete && r.insp.cut.is_none() {
+        r.insp.cut = Some("the file has no footer: the recording was not finished".into());
+    }
+    Ok(r.finish())
+}
+
+impl Reading {
+    fn record(&mut self, rec: mcap::records::Record<'_>) -> Result<(), String> {
+        use mcap::records::Record;
+        match rec {
+            Record::Schema { header, data } => {
+                // the summary section repeats every schema: keep the first
+                self.schemas
+                    .entry(header.id)
+                    .or_insert_with(|| (header.name, serde_json::from_slice(&data).ok()));
+            }
+            Record::Channel(c) => {
+                let (schema_name, schema) =
+                    self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                if c.topic.starts_with("/elhplan/") {
+                    self.ours = true;
+                }
+                // the summary section repeats every channel: keep the first
+                self.chans.entry(c.id).or_insert(Chan {
+                    topic: c.topic,
+                    schema,
+                    schema_name,
+                    ..Chan::default()
+                });
+            }
+            Record::Message { header, data } => self.message(&header, &data),
+            Record::Chunk { header, data } => {
+                let chunk =
+                    mcap::read::ChunkReader::new(header, &data).map_err(|e| e.to_string())?;
+                for inner in chunk {
+                    match inner {
+                        Ok(rec) => self.record(rec)?,
+                        Err(e) => return Err(format!("a damaged chunk ({e})")),
+                    }
+                }
+            }
+            Record::Metadata(m) if m.name == RUN_METADATA => self.insp.provenance = m.metadata,
+            Record::Metadata(m) if m.name == STATS_METADATA => self.insp.recorder = m.metadata,
+            Record::Footer(_) => self.complete = true,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn message(&mut self, h: &mcap::records::MessageHeader, data: &[u8]) {
+        let Some(chan) = self.chans.get_mut(&h.channel_id) else {
+            return;
+        };
+        chan.times.push(h.log_time);
+        chan.sizes.push(data.len());
+        let value: Value = match serde_json::from_slice(data) {
+            Ok(v) => v,
+            Err(e) => {
+                chan.invalid += 1;
+                chan.first_invalid
+                    .get_or_insert_with(|| format!("not JSON: {e}"));
+                return;
+            }
+        };
+        if let Some(schema) = &chan.schema
+            && let Err(why) = crate::schema::check(schema, &value)
+        {
+            chan.invalid += 1;
+            chan.first_invalid.get_or_insert(why);
+        }
+        let topic = chan.topic.clone();
+        let tick = value["header"]["tick"].as_u64().unwrap_or(0);
+        let num = |k: &str| value[k].as_u64().unwrap_or(0);
+        let robot = num("robot") as u8;
+        if topic == EXCHANGES_TOPIC {
+            let stage = value["stage"].as_str().unwrap_or("?").to_string();
+            *self.insp.calls.entry(stage).or_default() += 1;
+        } else if topic.ends_with("/report") {
+            let flags = num("flags") as u8;
+            if flags & report_flags::HEARTBEAT == 0 {
+                self.last_report.insert(robot, (h.publish_time, tick));
+            }
+            if flags & report_flags::STATUS != 0 && num("status") == 3 {
+                self.insp.events.push(Event {
+                    tick,
+                    what: format!(
+                        "robot {robot}: action {} failed (reason tag {})",
+                        num("command_seq"),
+                        num("reason")
+                    ),
+                });
+            }
+        } else if topic.ends_with("/action") {
+            if num("flags") as u8 & command_flags::HEARTBEAT == 0
+                && let Some((t, rt)) = self.last_report.get(&robot)
+            {
+                {
+                    let w = self.waits.entry(robot).or_default();
+                    w.0.push(h.publish_time.saturating_sub(*t) as f64 / 1e3);
+                    w.1 += tick.saturating_sub(*rt);
+                }
+            }
+        } else if topic.ends_with("/sensor") {
+            let now = num("safety") as u8;
+            let before = self.safety.insert(robot, now).unwrap_or(0);
+            for (bit, name) in [
+                (safety_flags::DEADMAN, "deadman"),
+                (safety_flags::ESTOP, "operator stop"),
+            ] {
+                if now & bit != 0 && before & bit == 0 {
+                    self.insp.events.push(Event {
+                        tick,
+                        what: format!("robot {robot}: {name} engaged"),
+                    });
+                }
+            }
+        } else if topic == "/elhplan/status" {
+            let (sat, total) = (num("satisfied"), num("total"));
+            if self.satisfied != Some(sat) {
+                self.satisfied = Some(sat);
+                self.insp.progress.push((tick, sat, total));
+            }
+            self.insp.last_status = Some((num("done") == 1, num("finished_tick"), num("horizon")));
+        } else if topic == "/elhplan/estop" {
+            self.insp.events.push(Event {
+                tick,
+                what: format!("operator stop message (action tag {})", num("action")),
+            });
+        }
+    }
+
+    fn finish(mut self) -> Inspection {
+        let (mut first, mut last) = (u64::MAX, 0);
+        for c in self.chans.values_mut() {
+            let n = c.times.len();
+            let (rate_hz, max_gap_s) = if n >= 2 {
+                let mut t = c.times.clone();
+                t.sort_unstable();
+                first = first.min(t[0]);
+                last = last.max(t[n - 1]);
+                let span = (t[n - 1] - t[0]) as f64 / 1e9;
+                let gap = t.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+                (
+                    if span > 0.0 {
+                        (n - 1) as f64 / span
+                    } else {
+                        0.0
+                    },
+                    gap as f64 / 1e9,
+                )
+            } else {
+                if let Some(t) = c.times.first() {
+                    first = first.min(*t);
+                    last = last.max(*t);
+                }
+                (0.0, 0.0)
+            };
+            c.sizes.sort_unstable();
+            let bytes = if n == 0 {
+                [0; 3]
+            } else {
+                [c.sizes[0], c.sizes[n / 2], c.sizes[n - 1]]
+            };
+            self.insp.channels.push(ChannelReport {
+                topic: c.topic.clone(),
+                schema: c.schema_name.clone(),
+                count: n as u64,
+                rate_hz,
+                max_gap_s,
+                bytes,
+                invalid: c.invalid,
+                first_invalid: c.first_invalid.clone(),
+            });
+        }
+        self.insp.span_s = if last > first {
+            (last - first) as f64 / 1e9
+        } else {
+            0.0
+        };
+        self.insp.last_log_ns = (first != u64::MAX).then_some(last);
+        for (robot, (mut v, waited_ticks)) in std::mem::take(&mut self.waits) {
+            v.sort_by(f64::total_cmp);
+            self.insp.latency.push(RobotLatency {
+                robot,
+                samples: v.len(),
+                p50_us: percentile(&v, 50.0),
+                p99_us: percentile(&v, 99.0),
+                max_us: v.last().copied().unwrap_or(0.0),
+                waited_ticks,
+            });
+        }
+        self.insp.events.sort_by_key(|e| e.tick);
+        self.insp.complete = self.complete;
+        self.insp
+    }
+}
+
+impl Inspection {
+    /// Messages that did not fit their schema, all channels.
+    pub fn invalid(&self) -> u64 {
+        self.channels.iter().map(|c| c.invalid).sum()
+    }
+
+    /// The report a person reads.
+    pub fn render(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{}: {:.2} s recorded{}",
+            self.path,
+            self.span_s,
+            if self.complete { "" } else { " (not finished)" }
+        );
+        for k in [
+            "run_id",
+            "task",
+            "planner",
+            "seed",
+            "robots",
+            "commit",
+            "served_model",
+            "prompts_hash",
+        ] {
+            if let Some(v) = self.provenance.get(k) {
+                let _ = writeln!(s, "  {k}: {v}");
+            }
+        }
+        if let (Some(m), Some(d)) = (self.recorder.get("messages"), self.recorder.get("dropped")) {
+            let _ = writeln!(s, "  recorder: {m} messages written, {d} dropped");
+        }
+        let _ = writeln!(
+            s,
+            "\n{:<34} {:>7} {:>9} {:>9} {:>17} {:>7}",
+            "channel", "count", "rate Hz", "max gap s", "bytes min/med/max", "invalid"
+        );
+        for c in &self.channels {
+            let _ = writeln!(
+                s,
+                "{:<34} {:>7} {:>9.1} {:>9.3} {:>17} {:>7}",
+                c.topic,
+                c.count,
+                c.rate_hz,
+                c.max_gap_s,
+                format!("{}/{}/{}", c.bytes[0], c.bytes[1], c.bytes[2]),
+                c.invalid
+            );
+            if let Some(w) = &c.first_invalid {
+                let _ = writeln!(s, "    first misfit: {w}");
+            }
+        }
+        if !self.latency.is_empty() {
+            let _ = writeln!(s, "\nreport -> action, per robot (reasoner calls included)");
+            let _ = writeln!(
+                s,
+                "{:>5} {:>8} {:>11} {:>11} {:>11} {:>13}",
+                "robot", "actions", "p50 µs", "p99 µs", "max µs", "waited ticks"
+            );
+            for l in &self.latency {
+                let _ = writeln!(
+                    s,
+                    "{:>5} {:>8} {:>11.0} {:>11.0} {:>11.0} {:>13}",
+                    l.robot, l.samples, l.p50_us, l.p99_us, l.max_us, l.waited_ticks
+                );
+            }
+        }
+        if !self.progress.is_empty() {
+            let steps: Vec<String> = self
+                .progress
+                .iter()
+                .map(|(t, a, b)| format!("{a}/{b}@{t}"))
+                .collect();
+            let _ = writeln!(
+                s,
+                "\ngoal progress (satisfied/total@tick): {}",
+                steps.join(" ")
+            );
+        }
+        if let Some((done, fin, horizon)) = self.last_status {
+            let fin = if fin == u64::from(u32::MAX) {
+                "not finished".to_string()
+            } else {
+                format!("finished at tick {fin}")
+            };
+            let _ = writeln!(s, "last status: done {done}, {fin}, horizon {horizon}");
+        }
+        if !self.calls.is_empty() {
+            let calls: Vec<String> = self.calls.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            let _ = writeln!(s, "reasoner calls: {}", calls.join(", "));
+        }
+        if !self.events.is_empty() {
+            let _ = writeln!(s, "\nfailures and stops ({}):", self.events.len());
+            for e in self.events.iter().take(40) {
+                let _ = writeln!(s, "  tick {:>6}: {}", e.tick, e.what);
+            }
+            if self.events.len() > 40 {
+                let _ = writeln!(s, "  … {} more", self.events.len() - 40);
+            }
+        }
+        if let Some(why) = &self.cut {
+            let _ = writeln!(s, "\nincomplete: {why}");
+        }
+        s
+    }
+}

@@ -1,0 +1,16 @@
+//! Recordings of runs: every sample of every bus service, and the
+//! reasoner exchanges, into one MCAP file a foreign reader opens with the
+//! JSON Schemas it carries ([`recorder`]), and the report a person reads
+//! from one ([`inspect`]).
+//!
+//! The recorder is one more subscriber of the run (the service table's
+//! `Observer` role): it never blocks a publisher or a control loop, and
+//! it counts what it misses.
+
+pub mod channels;
+pub mod inspect;
+pub mod recorder;
+pub mod schema;
+
+pub use inspect::{InspectError, Inspection, inspect};
+pub use recorder::{EventTap, RecordError, RecordOptions, RecordStats, Recording};

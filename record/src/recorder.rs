@@ -1,0 +1,606 @@
+//! The recorder: one more subscriber of every sample service of a run (the
+//! `Observer` role of the service table), and a writer thread that owns
+//! the MCAP file.
+//!
+//! Nothing here can hold up a publisher or a control loop: the recorder's
+//! subscribers are plain readers (a service that keeps up with its slowest
+//! reader publishes without waiting on it: every publisher of the run
+//! discards for a full reader, `bus/mod.rs`), the tap copies each sample
+//! into a bounded queue and drops (and counts) when the writer is behind,
+//! and the writer alone touches the disk. What the bus overwrote before
+//! the tap read it shows as a gap in the publisher's sequence numbers and
+//! is counted too. Both counts go into the file's metadata and the stats.
+
+use crate::channels::{ENCODING, SCHEMA_ENCODING, Sample, bus_topics, topic_of};
+use crate::schema::WireSchemas;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+use shared_types::bus::{Bus, BusError, RunId, Rx, Topic};
+use shared_types::monotonic_ns;
+use std::collections::{BTreeMap, HashMap};
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Samples waiting for the writer before the tap drops.
+pub const QUEUE_SLOTS: usize = 8192;
+
+/// How often the writer ends a chunk and flushes: a recording cut off by
+/// SIGKILL is readable up to this long before the kill.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
+
+/// The tap's pause between reads while samples were seen in the last 20.
+const BUSY_POLL: Duration = Duration::from_micros(50);
+
+/// The tap's longest pause: four lockstep ticks at their fastest.
+const IDLE_POLL: Duration = Duration::from_micros(100);
+
+/// The MCAP metadata record that holds the recorder's counts.
+pub const STATS_METADATA: &str = "elhplan.recorder";
+
+/// The MCAP metadata record that holds the run's provenance.
+pub const RUN_METADATA: &str = "elhplan.run";
+
+/// Channel of the reasoner exchanges (one JSON object per exchange, the
+/// `exchanges.jsonl` line).
+pub const EXCHANGES_TOPIC: &str = "/elhplan/reasoner/exchanges";
+
+/// Why a recording could not start or was cut short.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created or written.
+    #[error("recording to {path}: {reason}")]
+    File {
+        /// The recording's path.
+        path: String,
+        /// What failed.
+        reason: String,
+    },
+    /// The run's services could not be read.
+    #[error("recording: {0}")]
+    Bus(#[from] BusError),
+    /// The wire description did not give schemas.
+    #[error("recording: {0}")]
+    Schema(#[from] crate::schema::SchemaError),
+}
+
+/// What to record and where.
+#[derive(Clone, Debug)]
+pub struct RecordOptions {
+    /// The MCAP file (created or truncated, mode 0600).
+    pub path: PathBuf,
+    /// Robots of the run (one set of per-robot channels each).
+    pub robots: usize,
+    /// The run's provenance (commit, task, seed, planner, served model).
+    pub provenance: BTreeMap<String, String>,
+    /// While set, the writer writes nothing (a stalled disk, for fault
+    /// drills and tests): the tap keeps reading and drops what does not fit.
+    pub writer_paused: Option<Arc<AtomicBool>>,
+}
+
+/// Per-channel counts of a recording.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ChannelCounts {
+    /// Samples written.
+    pub written: u64,
+    /// Samples the bus overwrote before the tap read them (sequence gaps).
+    pub missed_on_bus: u64,
+    /// Samples dropped because the writer was behind.
+    pub dropped_queue: u64,
+}
+
+/// What a recording holds and lost, for the run's summary.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecordStats {
+    /// The file.
+    pub path: String,
+    /// Messages written, all channels.
+    pub messages: u64,
+    /// Samples lost in all (bus gaps, a full queue, dropped events).
+    pub dropped: u64,
+    /// Bytes of the file.
+    pub bytes: u64,
+    /// The first write error (the rest of the run then goes unrecorded).
+    pub error: Option<String>,
+    /// Counts by channel topic.
+    pub channels: BTreeMap<String, ChannelCounts>,
+}
+
+enum Item {
+    Bus {
+        chan: u16,
+        log_time: u64,
+        sample: Sample,
+    },
+    Event {
+        chan: u16,
+        log_time: u64,
+        json: String,
+    },
+    /// Counts of the tap (missed, dropped) per channel index, sent once at the end.
+    Counts(Vec<(u16, u64, u64)>),
+}
+
+/// A cheap, cloneable handle that puts JSON events (reasoner exchanges) on
+/// their channel without ever waiting: a full queue drops and counts.
+#[derive(Clone)]
+pub struct EventTap {
+    tx: Arc<Mutex<Option<SyncSender<Item>>>>,
+    chan: u16,
+    dropped: Arc<AtomicU64>,
+}
+
+impl std::fmt::Debug for EventTap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EventTap")
+            .field("chan", &self.chan)
+            .finish()
+    }
+}
+
+impl EventTap {
+    /// Records one event (a JSON object's text), stamped now.
+    pub fn send(&self, json: String) {
+        let tx = self.tx.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let Some(tx) = tx else {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        let item = Item::Event {
+            chan: self.chan,
+            log_time: monotonic_ns(),
+            json,
+        };
+        if tx.try_send(item).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// A recording in progress: [`Recording::finish`] ends it.
+pub struct Recording {
+    stop: Arc<AtomicBool>,
+    tap: Option<JoinHandle<Vec<(u16, u64, u64)>>>,
+    writer: Option<JoinHandle<RecordStats>>,
+    tx: Arc<Mutex<Option<SyncSender<Item>>>>,
+    events: EventTap,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording").finish_non_exhaustive()
+    }
+}
+
+impl Recording {
+    /// Joins `run` as a recorder and starts writing `opts.path`. Start it
+    /// before the run's providers publish, or the first samples are not
+    /// in the file (the latched brief and status are, from their history).
+    pub fn start<S: Service + 'static>(
+        run: &RunId,
+        opts: &RecordOptions,
+    ) -> Result<Recording, RecordError> {
+        let schemas = WireSchemas::of_this_build()?;
+        let file_err = |reason: String| RecordError::File {
+            path: opts.path.display().to_string(),
+            reason,
+        };
+        let file = shared_types::outfile::create_private(&opts.path, false)
+            .map_err(|e| file_err(e.to_string()))?;
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .profile("elhplan")
+            .library(concat!("elhplan-record ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|e| file_err(e.to_string()))?;
+        let topics = bus_topics(opts.robots);
+        let mut names = Vec::new();
+        let mut schema_ids = HashMap::new();
+        for (topic, message) in &topics {
+            let sid = match schema_ids.get(message) {
+                Some(id) => *id,
+                None => {
+                    let schema = schemas
+                        .message(message)
+                        .ok_or_else(|| file_err(format!("no schema for {message}")))?;
+                    let text = serde_json::to_vec(schema).map_err(|e| file_err(e.to_string()))?;
+                    let id = w
+                        .add_schema(&format!("elhplan.{message}"), SCHEMA_ENCODING, &text)
+                        .map_err(|e| file_err(e.to_string()))?;
+                    schema_ids.insert(*message, id);
+                    id
+                }
+            };
+            let name = topic_of(*topic);
+            let meta = BTreeMap::from([
+                ("service".to_string(), topic.service_name(run)),
+                ("message".to_string(), (*message).to_string()),
+                ("per_robot".to_string(), topic.robot().is_some().to_string()),
+            ]);
+            let chan = w
+                .add_channel(sid, &name, ENCODING, &meta)
+                .map_err(|e| file_err(e.to_string()))?;
+            names.push((chan, name));
+        }
+        let loose = serde_json::to_vec(&serde_json::json!({
+            "$schema": crate::schema::DIALECT,
+            "title": "reasoner exchange",
+            "type": "object",
+            "required": ["seq", "stage", "outcome"],
+        }))
+        .map_err(|e| file_err(e.to_string()))?;
+        let esid = w
+            .add_schema("elhplan.Exchange", SCHEMA_ENCODING, &loose)
+            .map_err(|e| file_err(e.to_string()))?;
+        let echan = w
+            .add_channel(esid, EXCHANGES_TOPIC, ENCODING, &BTreeMap::new())
+            .map_err(|e| file_err(e.to_string()))?;
+        names.push((echan, EXCHANGES_TOPIC.to_string()));
+        let mut provenance = opts.provenance.clone();
+        provenance.insert("run_id".into(), run.to_string());
+        provenance.insert("robots".into(), opts.robots.to_string());
+        provenance.insert(
+            "clock".into(),
+            "CLOCK_MONOTONIC ns (log and publish time)".into(),
+        );
+        w.write_metadata(&mcap::records::Metadata {
+            name: RUN_METADATA.into(),
+            metadata: provenance,
+        })
+        .map_err(|e| file_err(e.to_string()))?;
+        // schemas, channels and provenance on disk before any sample, so a
+        // file cut off at any later point still says what it holds
+        w.flush().map_err(|e| file_err(e.to_string()))?;
+
+        // the bus side first: a run nobody can join fails before the file
+        // fills (iceoryx2 nodes stay on the thread that made them)
+        let (tx, rx) = sync_channel(QUEUE_SLOTS);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (opened_tx, opened_rx) = sync_channel::<Result<(), BusError>>(1);
+        let tap = {
+            let stop = Arc::clone(&stop);
+            let tx = tx.clone();
+            let run = run.clone();
+            let plan: Vec<(Topic, u16)> = topics
+                .iter()
+                .zip(&names)
+                .map(|((t, _), (c, _))| (*t, *c))
+                .collect();
+            std::thread::Builder::new()
+                .name("record-tap".into())
+                .spawn(move || {
+                    let opened = Bus::<S>::join(&run, "recorder").and_then(|bus| {
+                        let ports = plan
+                            .iter()
+                            .map(|(t, c)| Port::open(&bus, *t, *c))
+                            .collect::<Result<Vec<_>, _>>()?;
+                        Ok((bus, ports))
+                    });
+                    match opened {
+                        Ok((bus, ports)) => {
+                            let _ = opened_tx.send(Ok(()));
+                            run_tap(bus, ports, &tx, &stop)
+                        }
+                        Err(e) => {
+                            let _ = opened_tx.send(Err(e));
+                            Vec::new()
+                        }
+                    }
+                })
+                .map_err(|e| file_err(e.to_string()))?
+        };
+        match opened_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                let _ = tap.join();
+                return Err(RecordError::Bus(e));
+            }
+            Err(_) => return Err(file_err("the recorder thread ended at start".into())),
+        }
+        let path = opts.path.clone();
+        let paused = opts.writer_paused.clone();
+        let writer = std::thread::Builder::new()
+            .name("record-write".into())
+            .spawn(move || run_writer(w, rx, names, &path, paused))
+            .map_err(|e| file_err(e.to_string()))?;
+        let tx = Arc::new(Mutex::new(Some(tx)));
+        Ok(Recording {
+            stop,
+            tap: Some(tap),
+            writer: Some(writer),
+            events: EventTap {
+                tx: Arc::clone(&tx),
+                chan: echan,
+                dropped: Arc::new(AtomicU64::new(0)),
+            },
+            tx,
+        })
+    }
+
+    /// The handle for reasoner exchanges.
+    pub fn exchanges(&self) -> EventTap {
+        self.events.clone()
+    }
+
+    /// Reads what is still waiting, leaves the run, writes the summary and
+    /// closes the file.
+    pub fn finish(mut self) -> RecordStats {
+        self.finish_inner()
+    }
+
+    fn finish_inner(&mut self) -> RecordStats {
+        self.stop.store(true, Ordering::Relaxed);
+        let mut counts = self
+            .tap
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        // events the tap handle could not queue, counted on their channel
+        let events_dropped = self.events.dropped.load(Ordering::Relaxed);
+        counts.push((self.events.chan, 0, events_dropped));
+        let tx = self.tx.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(tx) = tx {
+            // blocking here is fine: the run is over, the writer drains
+            let _ = tx.send(Item::Counts(counts));
+        }
+        self.writer
+            .take()
+            .and_then(|w| w.join().ok())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Recording {
+    fn drop(&mut self) {
+        if self.tap.is_some() {
+            let _ = self.finish_inner();
+        }
+    }
+}
+
+enum Rxs<S: Service> {
+    Brief(Rx<S, shared_types::TaskBrief>),
+    Status(Rx<S, shared_types::EpisodeStatus>),
+    Stop(Rx<S, shared_types::OperatorStop>),
+    Frame(Rx<S, shared_types::SensorFrame>),
+    Motor(Rx<S, shared_types::MotorCommand>),
+    Report(Rx<S, shared_types::AgentReport>),
+    Action(Rx<S, shared_types::ActionCommand>),
+}
+
+struct Port<S: Service> {
+    rx: Rxs<S>,
+    chan: u16,
+    /// Last sequence number per publisher (`header.source`).
+    last: HashMap<u32, u64>,
+    missed: u64,
+    dropped: u64,
+}
+
+impl<S: Service> Port<S> {
+    fn open(bus: &Bus<S>, topic: Topic, chan: u16) -> Result<Port<S>, BusError> {
+        let rx = match topic {
+            Topic::Brief => Rxs::Brief(bus.observer_subscriber(topic)?),
+            Topic::Status => Rxs::Status(bus.observer_subscriber(topic)?),
+            Topic::Estop => Rxs::Stop(bus.observer_subscriber(topic)?),
+            Topic::Sensor(_) => Rxs::Frame(bus.observer_subscriber(topic)?),
+            Topic::Motor(_) => Rxs::Motor(bus.observer_subscriber(topic)?),
+            Topic::Report(_) => Rxs::Report(bus.observer_subscriber(topic)?),
+            Topic::Action(_) => Rxs::Action(bus.observer_subscriber(topic)?),
+            Topic::WakeSim | Topic::WakeRobot(_) | Topic::WakeCoordinator => {
+                return Err(BusError::Port {
+                    port: "subscriber",
+                    service: format!("{topic:?}"),
+                    reason: "an event service carries no samples to record".into(),
+                });
+            }
+        };
+        Ok(Port {
+            rx,
+            chan,
+            last: HashMap::new(),
+            missed: 0,
+            dropped: 0,
+        })
+    }
+
+    /// Copies every waiting sample into the queue; how many there were.
+    fn drain(&mut self, tx: &SyncSender<Item>) -> usize {
+        let mut got = Vec::new();
+        let read = match &self.rx {
+            Rxs::Brief(rx) => rx.drain(|m| got.push(Sample::Brief(Box::new(m.clone())))),
+            Rxs::Status(rx) => rx.drain(|m| got.push(Sample::Status(*m))),
+            Rxs::Stop(rx) => rx.drain(|m| got.push(Sample::Stop(*m))),
+            Rxs::Frame(rx) => rx.drain(|m| got.push(Sample::Frame(Box::new(m.clone())))),
+            Rxs::Motor(rx) => rx.drain(|m| got.push(Sample::Motor(*m))),
+            Rxs::Report(rx) => rx.drain(|m| got.push(Sample::Report(Box::new(m.clone())))),
+            Rxs::Action(rx) => rx.drain(|m| got.push(Sample::Action(*m))),
+        };
+        if let Err(e) = read {
+            tracing::debug!("recorder: {e}");
+        }
+        let log_time = monotonic_ns();
+        let n = got.len();
+        for sample in got {
+            let h = sample.header();
+            match self.last.insert(h.source, h.seq) {
+                Some(prev) if h.seq > prev + 1 => self.missed += h.seq - prev - 1,
+                _ => {}
+            }
+            let item = Item::Bus {
+                chan: self.chan,
+                log_time,
+                sample,
+            };
+            match tx.try_send(item) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                    self.dropped += 1
+                }
+            }
+        }
+        n
+    }
+}
+
+fn run_tap<S: Service>(
+    bus: Bus<S>,
+    mut ports: Vec<Port<S>>,
+    tx: &SyncSender<Item>,
+    stop: &AtomicBool,
+) -> Vec<(u16, u64, u64)> {
+    // Frame services keep 4 samples and lockstep steps a tick in tens of
+    // µs: the tap reads again at once while samples flow and never sleeps
+    // longer than IDLE_POLL, so a burst after a pause finds it awake.
+    let mut idle_rounds = 0u32;
+    loop {
+        let stopping = stop.load(Ordering::Relaxed);
+        let got: usize = ports.iter_mut().map(|p| p.drain(tx)).sum();
+        if stopping {
+            break;
+        }
+        if got > 0 {
+            idle_rounds = 0;
+            std::thread::yield_now();
+        } else {
+            idle_rounds = idle_rounds.saturating_add(1);
+            let pause = if idle_rounds < 20 {
+                BUSY_POLL
+            } else {
+                IDLE_POLL
+            };
+            std::thread::sleep(pause);
+        }
+    }
+    drop(bus);
+    ports
+        .iter()
+        .map(|p| (p.chan, p.missed, p.dropped))
+        .collect()
+}
+
+fn run_writer(
+    mut w: mcap::Writer<BufWriter<std::fs::File>>,
+    rx: Receiver<Item>,
+    names: Vec<(u16, String)>,
+    path: &Path,
+    paused: Option<Arc<AtomicBool>>,
+) -> RecordStats {
+    let name_of: HashMap<u16, String> = names.iter().cloned().collect();
+    let mut stats = RecordStats {
+        path: path.display().to_string(),
+        channels: names
+            .iter()
+            .map(|(_, n)| (n.clone(), ChannelCounts::default()))
+            .collect(),
+        ..RecordStats::default()
+    };
+    let mut seq: HashMap<u16, u32> = HashMap::new();
+    let mut last_flush = Instant::now();
+    let mut failed = false;
+    let fail = |stats: &mut RecordStats, e: String| {
+        if stats.error.is_none() {
+            tracing::error!(
+                "recording to {}: {e}; the run goes on unrecorded",
+                path.display()
+            );
+            stats.error = Some(e);
+        }
+    };
+    loop {
+        while paused.as_ref().is_some_and(|p| p.load(Ordering::Relaxed)) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let item = match rx.recv_timeout(FLUSH_EVERY) {
+            Ok(item) => Some(item),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        match item {
+            Some(Item::Counts(counts)) => {
+                for (chan, missed, dropped) in counts {
+                    if let Some(c) = name_of.get(&chan).and_then(|n| stats.channels.get_mut(n)) {
+                        c.missed_on_bus += missed;
+                        c.dropped_queue += dropped;
+                    }
+                    stats.dropped += missed + dropped;
+                }
+            }
+            Some(item) if !failed => {
+                let (chan, log_time, publish_time, data) = match item {
+                    Item::Bus {
+                        chan,
+                        log_time,
+                        sample,
+                    } => {
+                        let stamp = sample.header().stamp_ns;
+                        (chan, log_time, stamp, sample.to_json())
+                    }
+                    Item::Event {
+                        chan,
+                        log_time,
+                        json,
+                    } => (chan, log_time, log_time, Ok(json.into_bytes())),
+                    Item::Counts(_) => continue,
+                };
+                let data = match data {
+                    Ok(d) => d,
+                    Err(e) => {
+                        fail(&mut stats, format!("encoding a sample: {e}"));
+                        continue;
+                    }
+                };
+                let s = seq.entry(chan).or_insert(0);
+                *s = s.wrapping_add(1);
+                let header = mcap::records::MessageHeader {
+                    channel_id: chan,
+                    sequence: *s,
+                    log_time,
+                    publish_time,
+                };
+                if let Err(e) = w.write_to_known_channel(&header, &data) {
+                    fail(&mut stats, e.to_string());
+                    failed = true;
+                    continue;
+                }
+                stats.messages += 1;
+                if let Some(c) = name_of.get(&chan).and_then(|n| stats.channels.get_mut(n)) {
+                    c.written += 1;
+                }
+            }
+            Some(_) => {} // after a write error: keep the queue moving, write nothing
+            None => {}
+        }
+        if !failed && last_flush.elapsed() >= FLUSH_EVERY {
+            last_flush = Instant::now();
+            if let Err(e) = w.flush() {
+                fail(&mut stats, e.to_string());
+                failed = true;
+            }
+        }
+    }
+    if !failed {
+        let counts = serde_json::to_string(&stats.channels).unwrap_or_default();
+        let meta = mcap::records::Metadata {
+            name: STATS_METADATA.into(),
+            metadata: BTreeMap::from([
+                ("messages".to_string(), stats.messages.to_string()),
+                ("dropped".to_string(), stats.dropped.to_string()),
+                ("channels".to_string(), counts),
+            ]),
+        };
+        let end = w
+            .write_metadata(&meta)
+            .and_then(|()| w.finish().map(|_| ()));
+        if let Err(e) = end {
+            fail(&mut stats, e.to_string());
+        }
+    }
+    drop(w);
+    stats.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    stats
+}

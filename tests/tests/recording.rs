@@ -1,0 +1,145 @@
+//! `--record`: a recorded lockstep episode is the episode it would have
+//! been unrecorded, in both runners; its file holds every channel, each
+//! message fits its schema (our reader, and the `mcap` + `jsonschema`
+//! packages from PyPI when `.ci/run` provides them); and a run killed with
+//! SIGKILL leaves a file that reads to within a second of the kill.
+#![allow(clippy::unwrap_used)]
+
+use coordinator::heuristic::HeuristicReasoner;
+use coordinator::planner::PlannerMode;
+use elhplan_tests::{Proc, bin_path, binaries, scratch, sigkill, spec};
+use harness::episode::{EpisodeResult, Runner};
+use shared_types::task::Suite;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn key(r: &EpisodeResult) -> impl PartialEq + std::fmt::Debug {
+    (
+        r.tr,
+        r.ss,
+        r.md,
+        r.finished,
+        r.tc,
+        r.calls,
+        r.commands,
+        r.metrics.stages.clone(),
+        r.rejected.clone(),
+    )
+}
+
+async fn episode(runner: &Runner, dir: &Path, record: Option<PathBuf>) -> EpisodeResult {
+    let mut s = spec(Suite::Household, 0, 2, PlannerMode::Elhplan, dir);
+    s.record = record;
+    let r = runner
+        .run(&s, Arc::new(HeuristicReasoner::new()), None)
+        .await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    r
+}
+
+/// Runs the Python checker when `.ci/run` made a venv with `mcap` and
+/// `jsonschema` (`ELHPLAN_PYTHON_MCAP`); says so otherwise.
+fn foreign_reader(file: &Path) {
+    let Some(python) = std::env::var_os("ELHPLAN_PYTHON_MCAP") else {
+        eprintln!(
+            "ELHPLAN_PYTHON_MCAP is not set (a python with mcap and jsonschema): foreign reader check not run"
+        );
+        return;
+    };
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../clients/python/check_recording.py");
+    let out = Command::new(python)
+        .arg(script)
+        .arg(file)
+        .args([
+            "--min-channels",
+            "11",
+            "--require",
+            "/elhplan/reasoner/exchanges",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "the PyPI mcap reader refused {}:\n{}{}",
+        file.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+async fn recorded_equals_unrecorded(runner: Runner, tag: &str) {
+    let dir = scratch(&format!("rec-{tag}"));
+    let file = dir.join("with").join("run.mcap");
+    let plain = episode(&runner, &dir.join("without"), None).await;
+    let rec = episode(&runner, &dir.join("with"), Some(file.clone())).await;
+    assert_eq!(key(&plain), key(&rec), "recording changed the episode");
+    let stats = rec.recording.clone().expect("recording stats");
+    assert_eq!(stats.error, None);
+    assert!(stats.messages > 1000, "{stats:?}");
+    // dropped samples are counted, never silent; on an idle machine none
+    assert!(stats.dropped * 100 <= stats.messages, "{stats:?}");
+
+    let i = record::inspect(&file).unwrap();
+    assert!(i.complete && i.cut.is_none(), "{:?}", i.cut);
+    assert_eq!(i.invalid(), 0, "{}", i.render());
+    let total: u64 = i.channels.iter().map(|c| c.count).sum();
+    assert_eq!(total, stats.messages);
+    assert!(
+        i.channels.iter().filter(|c| c.count > 0).count() >= 11,
+        "{}",
+        i.render()
+    );
+    assert_eq!(i.provenance["task"], "household-00");
+    assert_eq!(i.last_status.map(|s| s.0), Some(true));
+    assert!(!i.calls.is_empty(), "exchanges on their channel");
+    assert_eq!(i.latency.len(), 2);
+    foreign_reader(&file);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorded_episode_is_the_same_episode_in_process() {
+    recorded_equals_unrecorded(Runner::InProcess, "inproc").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorded_episode_is_the_same_episode_with_processes() {
+    recorded_equals_unrecorded(Runner::Processes(binaries()), "proc").await;
+}
+
+#[test]
+fn a_sigkilled_run_leaves_a_recording_readable_to_within_a_second() {
+    let dir = scratch("rec-kill");
+    let file = dir.join("run.mcap");
+    let mut cmd = Command::new(bin_path("elhplan"));
+    cmd.args(["run", "--quiet", "--clock", "realtime", "--speedup", "2"]);
+    cmd.arg("--out").arg(&dir).arg("--record").arg(&file);
+    let mut p = Proc::spawn("elhplan run", cmd).unwrap();
+    // well into the episode: the recorder has flushed several times
+    let start = Instant::now();
+    while std::fs::metadata(&file).map_or(0, |m| m.len()) < 400_000 {
+        if let Some(status) = p.child.try_wait().unwrap() {
+            panic!("elhplan run ended before the kill: {status}");
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(90),
+            "no 400 kB of recording within 90 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let killed_at = shared_types::monotonic_ns();
+    sigkill(p.child.id());
+    let _ = p.wait_timeout(Duration::from_secs(5));
+    let i = record::inspect(&file).unwrap();
+    assert!(i.cut.is_some(), "a killed recording is not finished");
+    let last = i.last_log_ns.expect("messages before the kill");
+    let behind = killed_at.saturating_sub(last) as f64 / 1e9;
+    assert!(behind <= 1.0, "the file ends {behind:.2} s before the kill");
+    assert!(
+        i.channels
+            .iter()
+            .any(|c| c.topic == "/elhplan/robot0/sensor" && c.count > 10)
+    );
+}
