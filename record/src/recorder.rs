@@ -106,6 +106,10 @@ pub struct RecordStats {
     pub bytes: u64,
     /// The first write error (the rest of the run then goes unrecorded).
     pub error: Option<String>,
+    /// CPU seconds of the recorder's two threads (tap and writer), at the
+    /// kernel's 10 ms resolution.
+    #[serde(default)]
+    pub cpu_s: f64,
     /// Counts by channel topic.
     pub channels: BTreeMap<String, ChannelCounts>,
 }
@@ -121,8 +125,28 @@ enum Item {
         log_time: u64,
         json: String,
     },
-    /// Counts of the tap (missed, dropped) per channel index, sent once at the end.
-    Counts(Vec<(u16, u64, u64)>),
+    /// Counts of the tap (missed, dropped) per channel index and its CPU
+    /// seconds, sent once at the end.
+    Counts(Vec<(u16, u64, u64)>, f64),
+}
+
+/// What the tap hands back at the end: (channel, missed on the bus,
+/// dropped at the queue) per channel, and its CPU seconds.
+type TapEnd = (Vec<(u16, u64, u64)>, f64);
+
+/// CPU seconds this thread has used (`/proc/thread-self/stat`, utime +
+/// stime in USER_HZ = 100 ticks); 0 where it cannot be read.
+fn thread_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+        return 0.0;
+    };
+    // fields after the command name, which may itself hold spaces
+    let Some((_, rest)) = stat.rsplit_once(')') else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+    (tick(11) + tick(12)) as f64 / 100.0
 }
 
 /// A cheap, cloneable handle that puts JSON events (reasoner exchanges) on
@@ -164,7 +188,7 @@ impl EventTap {
 /// A recording in progress: [`Recording::finish`] ends it.
 pub struct Recording {
     stop: Arc<AtomicBool>,
-    tap: Option<JoinHandle<Vec<(u16, u64, u64)>>>,
+    tap: Option<JoinHandle<TapEnd>>,
     writer: Option<JoinHandle<RecordStats>>,
     tx: Arc<Mutex<Option<SyncSender<Item>>>>,
     events: EventTap,
@@ -287,7 +311,7 @@ impl Recording {
                         }
                         Err(e) => {
                             let _ = opened_tx.send(Err(e));
-                            Vec::new()
+                            (Vec::new(), 0.0)
                         }
                     }
                 })
@@ -334,7 +358,7 @@ impl Recording {
 
     fn finish_inner(&mut self) -> RecordStats {
         self.stop.store(true, Ordering::Relaxed);
-        let mut counts = self
+        let (mut counts, tap_cpu) = self
             .tap
             .take()
             .and_then(|t| t.join().ok())
@@ -345,7 +369,7 @@ impl Recording {
         let tx = self.tx.lock().unwrap_or_else(|p| p.into_inner()).take();
         if let Some(tx) = tx {
             // blocking here is fine: the run is over, the writer drains
-            let _ = tx.send(Item::Counts(counts));
+            let _ = tx.send(Item::Counts(counts, tap_cpu));
         }
         self.writer
             .take()
@@ -452,7 +476,7 @@ fn run_tap<S: Service>(
     mut ports: Vec<Port<S>>,
     tx: &SyncSender<Item>,
     stop: &AtomicBool,
-) -> Vec<(u16, u64, u64)> {
+) -> TapEnd {
     // Frame services keep 4 samples and lockstep steps a tick in tens of
     // µs: the tap reads again at once while samples flow and never sleeps
     // longer than IDLE_POLL, so a burst after a pause finds it awake.
@@ -477,10 +501,11 @@ fn run_tap<S: Service>(
         }
     }
     drop(bus);
-    ports
+    let counts = ports
         .iter()
         .map(|p| (p.chan, p.missed, p.dropped))
-        .collect()
+        .collect();
+    (counts, thread_cpu_s())
 }
 
 fn run_writer(
@@ -521,7 +546,8 @@ fn run_writer(
             Err(RecvTimeoutError::Disconnected) => break,
         };
         match item {
-            Some(Item::Counts(counts)) => {
+            Some(Item::Counts(counts, tap_cpu)) => {
+                stats.cpu_s += tap_cpu;
                 for (chan, missed, dropped) in counts {
                     if let Some(c) = name_of.get(&chan).and_then(|n| stats.channels.get_mut(n)) {
                         c.missed_on_bus += missed;
@@ -545,7 +571,7 @@ fn run_writer(
                         log_time,
                         json,
                     } => (chan, log_time, log_time, Ok(json.into_bytes())),
-                    Item::Counts(_) => continue,
+                    Item::Counts(..) => continue,
                 };
                 let data = match data {
                     Ok(d) => d,
@@ -590,6 +616,7 @@ fn run_writer(
             metadata: BTreeMap::from([
                 ("messages".to_string(), stats.messages.to_string()),
                 ("dropped".to_string(), stats.dropped.to_string()),
+                ("tap_cpu_s".to_string(), format!("{:.2}", stats.cpu_s)),
                 ("channels".to_string(), counts),
             ]),
         };
@@ -602,5 +629,6 @@ fn run_writer(
     }
     drop(w);
     stats.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    stats.cpu_s += thread_cpu_s();
     stats
 }

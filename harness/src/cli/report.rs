@@ -50,11 +50,12 @@ pub fn print_episode(r: &EpisodeResult) {
                 rec.path, rec.messages
             ),
             None => println!(
-                "  recording {}: {} messages, {} dropped, {} KiB",
+                "  recording {}: {} messages, {} dropped, {} KiB, recorder CPU {:.2} s",
                 rec.path,
                 rec.messages,
                 rec.dropped,
-                rec.bytes / 1024
+                rec.bytes / 1024,
+                rec.cpu_s
             ),
         }
     }
