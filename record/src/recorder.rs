@@ -34,10 +34,11 @@ pub const QUEUE_SLOTS: usize = 8192;
 pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
 
 /// The tap's pause between reads while samples were seen in the last 20.
-const BUSY_POLL: Duration = Duration::from_micros(50);
+const BUSY_POLL: Duration = Duration::from_micros(100);
 
-/// The tap's longest pause: four lockstep ticks at their fastest.
-const IDLE_POLL: Duration = Duration::from_micros(100);
+/// The tap's longest pause: well inside the observer buffer (64 samples)
+/// at lockstep's fastest tick rate, 2 000 wake-ups a second when idle.
+const IDLE_POLL: Duration = Duration::from_micros(500);
 
 /// The MCAP metadata record that holds the recorder's counts.
 pub const STATS_METADATA: &str = "elhplan.recorder";
@@ -477,9 +478,9 @@ fn run_tap<S: Service>(
     tx: &SyncSender<Item>,
     stop: &AtomicBool,
 ) -> TapEnd {
-    // Frame services keep 4 samples and lockstep steps a tick in tens of
-    // µs: the tap reads again at once while samples flow and never sleeps
-    // longer than IDLE_POLL, so a burst after a pause finds it awake.
+    // Lockstep steps a tick in tens of µs and the observer buffer holds 64:
+    // the tap reads again soon while samples flow and never sleeps longer
+    // than IDLE_POLL, so a burst after a pause finds room.
     let mut idle_rounds = 0u32;
     loop {
         let stopping = stop.load(Ordering::Relaxed);
