@@ -21,10 +21,26 @@ fn elhplan(args: &[&str]) -> (i32, String) {
 }
 
 #[test]
+fn inspect_refuses_what_is_not_a_recording_with_exit_2() {
+    let dir = std::env::temp_dir().join(format!("elhplan-cli-inspect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"not a bag at all").unwrap();
+    let (code, text) = elhplan(&["inspect", junk.to_str().unwrap()]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("is not an MCAP file"), "{text}");
+    let absent = dir.join("absent.mcap");
+    let (code, text) = elhplan(&["inspect", absent.to_str().unwrap()]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("absent.mcap"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn help_lists_every_subcommand() {
     let (code, text) = elhplan(&["--help"]);
     assert_eq!(code, 0, "{text}");
-    for sub in ["run", "bench", "coordinate", "estop", "clean"] {
+    for sub in ["run", "bench", "coordinate", "estop", "clean", "inspect"] {
         assert!(text.contains(sub), "{sub} missing from: {text}");
     }
 }
