@@ -112,6 +112,7 @@ impl BenchPlan {
                                         .join(format!("{name}{suffix}"))
                                         .join(crate::recording::FILE_NAME)
                                 }),
+                                replay: None,
                             });
                         }
                     }

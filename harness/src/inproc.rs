@@ -160,7 +160,52 @@ async fn run_inner(
         let metrics_path = spec.out_dir.join("sim-metrics.json");
         let out_dir = spec.out_dir.clone();
         let robots = spec.robots;
+        let replay = spec.replay.clone();
         threads.spawn("sim".into(), move || {
+            if let Some(rec) = replay {
+                // bag play: the recorded frames, through the same server
+                let out = Arc::new(std::sync::Mutex::new(crate::bagplay::Comparison::default()));
+                let world = crate::bagplay::ReplayWorld::new((*rec).clone(), Arc::clone(&out));
+                let mut server = match SimServer::<local::Service, _>::new(&run, world, server_cfg)
+                {
+                    Ok(s) => {
+                        let _ = sim_ready_tx.send(Ok(()));
+                        s
+                    }
+                    Err(e) => {
+                        let msg = e.to_string();
+                        let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
+                        anyhow::bail!("{msg}");
+                    }
+                };
+                if cooperative {
+                    lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
+                } else {
+                    server.serve(&stop)?;
+                }
+                // what the recorded world reached, where the sim writes its
+                // metrics, so the episode's result is checked against it
+                let end = *sim::Stepper::status(server.world());
+                let finished = (end.finished_tick != u32::MAX).then(|| end.finished_tick + 1);
+                let metrics = serde_json::json!({
+                    "satisfied": end.satisfied,
+                    "total": end.total,
+                    "finished_frame": finished,
+                    "horizon": end.horizon,
+                    "total_distance_m": end.distance_m.iter().sum::<f32>(),
+                    "replayed": true,
+                });
+                shared_types::outfile::write_atomic(
+                    &metrics_path,
+                    (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
+                )?;
+                let compared = out.lock().map(|c| c.clone()).unwrap_or_default();
+                shared_types::outfile::write_atomic(
+                    &out_dir.join(crate::bagplay::FILE_NAME),
+                    (serde_json::to_string_pretty(&compared)? + "\n").as_bytes(),
+                )?;
+                return Ok(());
+            }
             // building the physics world is blocking work: it runs here,
             // not on a tokio worker another episode needs
             let world = World::new(house, WorldConfig::default());
@@ -312,8 +357,8 @@ const MAX_LEAD_TICKS: u64 = 24;
 /// holds every report, sends its command), and steps; never more than
 /// [`MAX_LEAD_TICKS`] ahead of the coordinator. Returns the agents so their
 /// counters can be written.
-fn lockstep_team(
-    server: &mut SimServer<local::Service>,
+fn lockstep_team<W: sim::Stepper>(
+    server: &mut SimServer<local::Service, W>,
     run: &RunId,
     robots: u8,
     stop: &Arc<AtomicBool>,

@@ -5,6 +5,7 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod bagplay;
 pub mod bench;
 mod coordinator_task;
 pub mod episode;

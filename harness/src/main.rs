@@ -18,6 +18,8 @@ use std::time::Duration;
 
 #[path = "cli/bench.rs"]
 mod bench;
+#[path = "cli/replay.rs"]
+mod replay;
 #[path = "cli/report.rs"]
 mod report;
 
@@ -53,6 +55,11 @@ enum Command {
     /// progress, calls, failures and stops. Exits 2 for a file that is not
     /// a recording or was cut off (after reporting what is readable).
     Inspect(InspectArgs),
+    /// Play a lockstep recording back (bag play): the recorded brief,
+    /// frames and status, tick by tick, to the unchanged agents and
+    /// coordinator, in-process; their commands are compared with the
+    /// recorded ones, tick for tick.
+    Replay(replay::ReplayArgs),
 }
 
 #[derive(Args)]
@@ -251,6 +258,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         supervision: args.supervision.supervision(),
         faults: args.fault.clone(),
         record: args.record.clone(),
+        replay: None,
     };
     harness::faults::check_faults(&spec.faults, spec.robots)
         .map_err(|e| BadInput(e.to_string()))?;
@@ -531,7 +539,7 @@ fn main() -> anyhow::Result<()> {
             clean_dead_runs(true);
             return Ok(());
         }
-        Command::Run(_) | Command::Bench(_) => clean_dead_runs(false),
+        Command::Run(_) | Command::Bench(_) | Command::Replay(_) => clean_dead_runs(false),
         Command::Coordinate(_) | Command::Estop(_) => {}
         Command::Inspect(a) => std::process::exit(cmd_inspect(&a)),
     }
@@ -547,6 +555,7 @@ fn main() -> anyhow::Result<()> {
                     Command::Run(a) => cmd_run(a).await,
                     Command::Bench(a) => bench::cmd_bench(a).await,
                     Command::Coordinate(a) => cmd_coordinate(a).await,
+                    Command::Replay(a) => replay::cmd_replay(a).await,
                     Command::Clean | Command::Estop(_) | Command::Inspect(_) => Ok(()),
                 }
             })

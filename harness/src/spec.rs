@@ -84,6 +84,9 @@ pub struct EpisodeSpec {
     pub faults: Vec<crate::faults::Fault>,
     /// Record every sample of the run into this MCAP file (`--record`).
     pub record: Option<PathBuf>,
+    /// Serve this recording's frames instead of simulating (`elhplan
+    /// replay`; in-process runner only).
+    pub replay: Option<std::sync::Arc<record::Recorded>>,
 }
 
 /// Version string written into every result.

@@ -159,10 +159,41 @@ struct Reading {
     waits: BTreeMap<u8, (Vec<f64>, u64)>,
     safety: BTreeMap<u8, u8>,
     satisfied: Option<u64>,
+    /// Every message as (topic, bytes), when a caller asked for them.
+    raw: Option<Vec<(String, Vec<u8>)>>,
 }
 
 /// Reads `path`; a file cut off mid-write comes back with `cut` set.
 pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
+    Ok(read(path, false)?.finish())
+}
+
+/// What [`for_each_message`] read besides the messages.
+#[derive(Clone, Debug, Default)]
+pub struct Walked {
+    /// The run's provenance.
+    pub provenance: BTreeMap<String, String>,
+    /// Why the file ended early, if it did.
+    pub cut: Option<String>,
+}
+
+/// Calls `f` with each message's topic and bytes, in file order (what is
+/// readable of a file cut off mid-write).
+pub fn for_each_message(
+    path: &Path,
+    mut f: impl FnMut(&str, &[u8]),
+) -> Result<Walked, InspectError> {
+    let mut r = read(path, true)?;
+    for (topic, data) in r.raw.take().unwrap_or_default() {
+        f(&topic, &data);
+    }
+    Ok(Walked {
+        provenance: std::mem::take(&mut r.insp.provenance),
+        cut: r.insp.cut.take(),
+    })
+}
+
+fn read(path: &Path, keep_raw: bool) -> Result<Reading, InspectError> {
     let shown = path.display().to_string();
     let buf = std::fs::read(path).map_err(|source| InspectError::Io {
         path: shown.clone(),
@@ -177,7 +208,10 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
         mcap::read::Options::IgnoreEndMagic.into(),
     )
     .map_err(|e| not_mcap(e.to_string()))?;
-    let mut r = Reading::default();
+    let mut r = Reading {
+        raw: keep_raw.then(Vec::new),
+        ..Reading::default()
+    };
     r.insp.path = shown.clone();
     let mut seen_header = false;
     for rec in reader {
@@ -215,7 +249,7 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
     if !r.complete && r.insp.cut.is_none() {
         r.insp.cut = Some("the file has no footer: the recording was not finished".into());
     }
-    Ok(r.finish())
+    Ok(r)
 }
 
 impl Reading {
@@ -267,6 +301,9 @@ impl Reading {
         };
         chan.times.push(h.log_time);
         chan.sizes.push(data.len());
+        if let Some(raw) = self.raw.as_mut() {
+            raw.push((chan.topic.clone(), data.to_vec()));
+        }
         let value: Value = match serde_json::from_slice(data) {
             Ok(v) => v,
             Err(e) => {

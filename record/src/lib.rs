@@ -1,7 +1,8 @@
 //! Recordings of runs: every sample of every bus service, and the
 //! reasoner exchanges, into one MCAP file a foreign reader opens with the
 //! JSON Schemas it carries ([`recorder`]), and the report a person reads
-//! from one ([`inspect`]).
+//! from one ([`inspect`]), and its samples typed for playing it back
+//! ([`playback`]).
 //!
 //! The recorder is one more subscriber of the run (the service table's
 //! `Observer` role): it never blocks a publisher or a control loop, and
@@ -9,8 +10,10 @@
 
 pub mod channels;
 pub mod inspect;
+pub mod playback;
 pub mod recorder;
 pub mod schema;
 
 pub use inspect::{InspectError, Inspection, inspect};
+pub use playback::{PlaybackError, Recorded, read_recorded};
 pub use recorder::{EventTap, RecordError, RecordOptions, RecordStats, Recording};

@@ -18,6 +18,7 @@ pub use error::{SimError, TaskError};
 pub use house::House;
 pub mod metrics;
 pub mod server;
+pub mod stepper;
 pub mod suite;
 pub mod svg;
 
@@ -25,6 +26,7 @@ pub use world::{World, WorldConfig};
 
 pub use metrics::EpisodeMetrics;
 pub use server::{ClockMode, ServerConfig, SimServer};
+pub use stepper::Stepper;
 pub use suite::{TaskOverrides, TaskSource, load_task, parse_speedup, prepare_task, suite_tasks};
 #[cfg(any(test, feature = "testing"))]
 pub mod scripted;

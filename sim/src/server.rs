@@ -9,6 +9,7 @@
 
 use crate::error::SimError;
 use crate::metrics::EpisodeMetrics;
+use crate::stepper::Stepper;
 use crate::world::World;
 use iceoryx2::prelude::Service;
 use shared_types::MotorCommand;
@@ -77,9 +78,10 @@ pub struct ServerStats {
     pub rejected_estops: u64,
 }
 
-/// The simulator as a HAL server on one run's bus.
-pub struct SimServer<S: Service> {
-    world: World,
+/// The simulator as a HAL server on one run's bus; `W` is what it steps
+/// (the physics world, or a recording played back).
+pub struct SimServer<S: Service, W: Stepper = World> {
+    world: W,
     kit: HalKit<S>,
     cfg: ServerConfig,
     commands: Vec<MotorCommand>,
@@ -96,7 +98,7 @@ pub struct SimServer<S: Service> {
     started: Instant,
 }
 
-impl<S: Service> std::fmt::Debug for SimServer<S> {
+impl<S: Service, W: Stepper> std::fmt::Debug for SimServer<S, W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SimServer")
             .field("run", self.kit.run())
@@ -117,12 +119,12 @@ pub enum TickOutcome {
     },
 }
 
-impl<S: Service> SimServer<S> {
+impl<S: Service, W: Stepper> SimServer<S, W> {
     /// Opens the run as its HAL provider (node `sim`, every port) and
     /// publishes the world's task brief (latched, so late subscribers get it).
-    pub fn new(run: &RunId, world: World, cfg: ServerConfig) -> Result<SimServer<S>, SimError> {
+    pub fn new(run: &RunId, world: W, cfg: ServerConfig) -> Result<SimServer<S, W>, SimError> {
         let n = world.robot_count();
-        let mut brief = world.house().brief();
+        let mut brief = world.brief();
         // The HAL provider owns the clock; everyone else reads it here.
         brief.clock = cfg.clock.tag();
         let kit = HalKit::open(run, brief)?;
@@ -141,8 +143,8 @@ impl<S: Service> SimServer<S> {
         })
     }
 
-    /// The simulated world.
-    pub fn world(&self) -> &World {
+    /// The world it steps.
+    pub fn world(&self) -> &W {
         &self.world
     }
 
@@ -326,12 +328,12 @@ impl<S: Service> SimServer<S> {
             // The safety layer comes first: an expired command or an engaged
             // operator stop ramps the robot down instead.
             self.applied[r] = self.commands[r];
-            let pos = self.world.robots()[r].pos.to_array();
+            let pos = self.world.position(r);
             self.kit.filter(r, tick, pos, &mut self.applied[r]);
         }
         self.world.step(&self.applied);
         for r in 0..self.applied.len() {
-            self.kit.moved(r, self.world.robots()[r].pos.to_array());
+            self.kit.moved(r, self.world.position(r));
         }
         let status = *self.world.status();
         if let Err(e) = self.kit.publish_status(&status) {
@@ -403,7 +405,7 @@ impl<S: Service> SimServer<S> {
 
     /// Runs the episode to the end (or shutdown), then publishes the final
     /// status once more and waits the grace period.
-    pub fn run(&mut self, shutdown: &AtomicBool) -> Result<EpisodeMetrics, SimError> {
+    pub fn serve(&mut self, shutdown: &AtomicBool) -> Result<(), SimError> {
         self.started = Instant::now();
         match self.cfg.clock {
             ClockMode::Lockstep => {
@@ -436,7 +438,7 @@ impl<S: Service> SimServer<S> {
             }
         }
         self.end_episode(shutdown);
-        Ok(self.metrics())
+        Ok(())
     }
 
     /// After the last tick: the final status again (a coordinator that
@@ -454,6 +456,14 @@ impl<S: Service> SimServer<S> {
                 std::thread::sleep(Duration::from_millis(10));
             }
         }
+    }
+}
+
+impl<S: Service> SimServer<S, World> {
+    /// [`SimServer::serve`], then the episode's metrics.
+    pub fn run(&mut self, shutdown: &AtomicBool) -> Result<EpisodeMetrics, SimError> {
+        self.serve(shutdown)?;
+        Ok(self.metrics())
     }
 
     /// Metrics so far, with the bus counters.

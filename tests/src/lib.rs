@@ -144,6 +144,7 @@ pub fn spec(
         supervision: Default::default(),
         faults: Vec::new(),
         record: None,
+        replay: None,
     }
 }
 

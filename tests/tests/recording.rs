@@ -143,3 +143,43 @@ fn a_sigkilled_run_leaves_a_recording_readable_to_within_a_second() {
             .any(|c| c.topic == "/elhplan/robot0/sensor" && c.count > 10)
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replayed_lockstep_recording_gives_the_same_commands_tick_for_tick() {
+    let dir = scratch("rec-replay");
+    let file = dir.join("orig").join("run.mcap");
+    let orig = episode(&Runner::InProcess, &dir.join("orig"), Some(file.clone())).await;
+    let rec = Arc::new(record::read_recorded(&file).unwrap());
+    assert_eq!(rec.provenance["task"], "household-00");
+    let replay = |mode: PlannerMode, out: PathBuf| {
+        let mut s = spec(Suite::Household, 0, 2, mode, &out);
+        s.replay = Some(Arc::clone(&rec));
+        s
+    };
+    let same = replay(PlannerMode::Elhplan, dir.join("same"));
+    let r = Runner::InProcess
+        .run(&same, Arc::new(HeuristicReasoner::new()), None)
+        .await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(key(&orig), key(&r), "the replay is the recorded episode");
+    let cmp = read_comparison(&same.out_dir);
+    assert!(cmp.identical(), "{cmp:?}");
+    assert_eq!(cmp.compared, 2 * cmp.ticks);
+    assert_eq!(cmp.ticks, orig.ss, "every recorded tick replayed");
+
+    // another planner: what it would have commanded, against a world that
+    // does not react
+    let other = replay(PlannerMode::Stepwise, dir.join("other"));
+    let r = Runner::InProcess
+        .run(&other, Arc::new(HeuristicReasoner::new()), None)
+        .await;
+    assert!(r.error.is_none(), "{:?}", r.error);
+    let cmp = read_comparison(&other.out_dir);
+    assert!(cmp.compared > 0 && !cmp.identical(), "{cmp:?}");
+    assert!(cmp.first_difference.is_some());
+}
+
+fn read_comparison(dir: &Path) -> harness::bagplay::Comparison {
+    let text = std::fs::read_to_string(dir.join(harness::bagplay::FILE_NAME)).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
