@@ -27,6 +27,9 @@ def main() -> int:
                     help="channels that must hold at least one message")
     ap.add_argument("--require", action="append", default=[],
                     help="a topic that must hold at least one message")
+    ap.add_argument("--foxglove-schemas", metavar="DIR",
+                    help="a folder of Foxglove's published JSON schemas (foxglove.SceneUpdate.json, ...): "
+                         "messages on foxglove.* channels are validated against them too")
     args = ap.parse_args()
     try:
         f = open(args.file, "rb")
@@ -41,8 +44,10 @@ def main() -> int:
             print(f"error: profile {header.profile!r}, not an elhplan recording", file=sys.stderr)
             return 2
         validators = {}
+        published = {}
         counts = {}
         bad = 0
+        foxglove_checked = 0
         for schema, channel, message in reader.iter_messages():
             if schema is None or schema.encoding != "jsonschema":
                 print(f"{channel.topic}: no JSON Schema", file=sys.stderr)
@@ -60,6 +65,16 @@ def main() -> int:
                 v = validators[schema.id] = cls(doc)
             value = json.loads(message.data)
             errors = list(v.iter_errors(value))
+            if args.foxglove_schemas and schema.name.startswith("foxglove."):
+                pv = published.get(schema.name)
+                if pv is None:
+                    with open(f"{args.foxglove_schemas}/{schema.name}.json") as sf:
+                        doc = json.load(sf)
+                    cls = jsonschema.validators.validator_for(doc, default=jsonschema.Draft7Validator)
+                    cls.check_schema(doc)
+                    pv = published[schema.name] = cls(doc)
+                errors += list(pv.iter_errors(value))
+                foxglove_checked += 1
             if errors:
                 bad += 1
                 if bad <= 5:
@@ -76,6 +91,11 @@ def main() -> int:
     total = sum(counts.values())
     stats = summary.statistics if summary else None
     print(f"messages {total}, channels with data {len(counts)}, invalid {bad}")
+    if args.foxglove_schemas:
+        print(f"{foxglove_checked} messages checked against Foxglove's published schemas")
+        if foxglove_checked == 0:
+            print("error: no foxglove.* message to check", file=sys.stderr)
+            return 1
     if stats is not None and stats.message_count != total:
         print(f"error: statistics say {stats.message_count} messages, read {total}", file=sys.stderr)
         return 1

@@ -154,9 +154,10 @@ struct Reading {
     profile: String,
     complete: bool,
     insp: Inspection,
-    // per robot: (publish time, tick) of the last report
-    last_report: BTreeMap<u8, (u64, u64)>,
-    waits: BTreeMap<u8, (Vec<f64>, u64)>,
+    /// Reports and actions as (publish time, robot, is an action, tick):
+    /// ordered by publish time at the end, since the tap may read a
+    /// robot's action before the report published just before it.
+    hops: Vec<(u64, u8, bool, u64)>,
     safety: BTreeMap<u8, u8>,
     satisfied: Option<u64>,
     /// Every message as (topic, bytes), when a caller asked for them.
@@ -329,7 +330,7 @@ impl Reading {
         } else if topic.ends_with("/report") {
             let flags = num("flags") as u8;
             if flags & report_flags::HEARTBEAT == 0 {
-                self.last_report.insert(robot, (h.publish_time, tick));
+                self.hops.push((h.publish_time, robot, false, tick));
             }
             if flags & report_flags::STATUS != 0 && num("status") == 3 {
                 self.insp.events.push(Event {
@@ -342,14 +343,8 @@ impl Reading {
                 });
             }
         } else if topic.ends_with("/action") {
-            if num("flags") as u8 & command_flags::HEARTBEAT == 0
-                && let Some((t, rt)) = self.last_report.get(&robot)
-            {
-                {
-                    let w = self.waits.entry(robot).or_default();
-                    w.0.push(h.publish_time.saturating_sub(*t) as f64 / 1e3);
-                    w.1 += tick.saturating_sub(*rt);
-                }
+            if num("flags") as u8 & command_flags::HEARTBEAT == 0 {
+                self.hops.push((h.publish_time, robot, true, tick));
             }
         } else if topic.ends_with("/sensor") {
             let now = num("safety") as u8;
@@ -429,7 +424,20 @@ impl Reading {
             0.0
         };
         self.insp.last_log_ns = (first != u64::MAX).then_some(last);
-        for (robot, (mut v, waited_ticks)) in std::mem::take(&mut self.waits) {
+        let mut hops = std::mem::take(&mut self.hops);
+        hops.sort_by_key(|h| (h.0, h.2));
+        let mut last_report: BTreeMap<u8, (u64, u64)> = BTreeMap::new();
+        let mut waits: BTreeMap<u8, (Vec<f64>, u64)> = BTreeMap::new();
+        for (at, robot, is_action, tick) in hops {
+            if !is_action {
+                last_report.insert(robot, (at, tick));
+            } else if let Some((t, rt)) = last_report.get(&robot) {
+                let w = waits.entry(robot).or_default();
+                w.0.push(at.saturating_sub(*t) as f64 / 1e3);
+                w.1 += tick.saturating_sub(*rt);
+            }
+        }
+        for (robot, (mut v, waited_ticks)) in waits {
             v.sort_by(f64::total_cmp);
             self.insp.latency.push(RobotLatency {
                 robot,

@@ -12,7 +12,9 @@ pub mod channels;
 pub mod inspect;
 pub mod playback;
 pub mod recorder;
+pub mod scene;
 pub mod schema;
+mod writer;
 
 pub use inspect::{InspectError, Inspection, inspect};
 pub use playback::{PlaybackError, Recorded, read_recorded};

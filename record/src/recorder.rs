@@ -19,12 +19,12 @@ use shared_types::bus::{Bus, BusError, RunId, Rx, Topic};
 use shared_types::monotonic_ns;
 use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Samples waiting for the writer before the tap drops.
 pub const QUEUE_SLOTS: usize = 8192;
@@ -115,7 +115,7 @@ pub struct RecordStats {
     pub channels: BTreeMap<String, ChannelCounts>,
 }
 
-enum Item {
+pub(crate) enum Item {
     Bus {
         chan: u16,
         log_time: u64,
@@ -137,7 +137,7 @@ type TapEnd = (Vec<(u16, u64, u64)>, f64);
 
 /// CPU seconds this thread has used (`/proc/thread-self/stat`, utime +
 /// stime in USER_HZ = 100 ticks); 0 where it cannot be read.
-fn thread_cpu_s() -> f64 {
+pub(crate) fn thread_cpu_s() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
         return 0.0;
     };
@@ -265,6 +265,8 @@ impl Recording {
             .add_channel(esid, EXCHANGES_TOPIC, ENCODING, &BTreeMap::new())
             .map_err(|e| file_err(e.to_string()))?;
         names.push((echan, EXCHANGES_TOPIC.to_string()));
+        let scene = crate::writer::SceneChannels::add(&mut w, opts.robots, &mut names)
+            .map_err(|e| file_err(e.to_string()))?;
         let mut provenance = opts.provenance.clone();
         provenance.insert("run_id".into(), run.to_string());
         provenance.insert("robots".into(), opts.robots.to_string());
@@ -330,7 +332,7 @@ impl Recording {
         let paused = opts.writer_paused.clone();
         let writer = std::thread::Builder::new()
             .name("record-write".into())
-            .spawn(move || run_writer(w, rx, names, &path, paused))
+            .spawn(move || crate::writer::run_writer(w, rx, names, scene, &path, paused))
             .map_err(|e| file_err(e.to_string()))?;
         let tx = Arc::new(Mutex::new(Some(tx)));
         Ok(Recording {
@@ -507,129 +509,4 @@ fn run_tap<S: Service>(
         .map(|p| (p.chan, p.missed, p.dropped))
         .collect();
     (counts, thread_cpu_s())
-}
-
-fn run_writer(
-    mut w: mcap::Writer<BufWriter<std::fs::File>>,
-    rx: Receiver<Item>,
-    names: Vec<(u16, String)>,
-    path: &Path,
-    paused: Option<Arc<AtomicBool>>,
-) -> RecordStats {
-    let name_of: HashMap<u16, String> = names.iter().cloned().collect();
-    let mut stats = RecordStats {
-        path: path.display().to_string(),
-        channels: names
-            .iter()
-            .map(|(_, n)| (n.clone(), ChannelCounts::default()))
-            .collect(),
-        ..RecordStats::default()
-    };
-    let mut seq: HashMap<u16, u32> = HashMap::new();
-    let mut last_flush = Instant::now();
-    let mut failed = false;
-    let fail = |stats: &mut RecordStats, e: String| {
-        if stats.error.is_none() {
-            tracing::error!(
-                "recording to {}: {e}; the run goes on unrecorded",
-                path.display()
-            );
-            stats.error = Some(e);
-        }
-    };
-    loop {
-        while paused.as_ref().is_some_and(|p| p.load(Ordering::Relaxed)) {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let item = match rx.recv_timeout(FLUSH_EVERY) {
-            Ok(item) => Some(item),
-            Err(RecvTimeoutError::Timeout) => None,
-            Err(RecvTimeoutError::Disconnected) => break,
-        };
-        match item {
-            Some(Item::Counts(counts, tap_cpu)) => {
-                stats.cpu_s += tap_cpu;
-                for (chan, missed, dropped) in counts {
-                    if let Some(c) = name_of.get(&chan).and_then(|n| stats.channels.get_mut(n)) {
-                        c.missed_on_bus += missed;
-                        c.dropped_queue += dropped;
-                    }
-                    stats.dropped += missed + dropped;
-                }
-            }
-            Some(item) if !failed => {
-                let (chan, log_time, publish_time, data) = match item {
-                    Item::Bus {
-                        chan,
-                        log_time,
-                        sample,
-                    } => {
-                        let stamp = sample.header().stamp_ns;
-                        (chan, log_time, stamp, sample.to_json())
-                    }
-                    Item::Event {
-                        chan,
-                        log_time,
-                        json,
-                    } => (chan, log_time, log_time, Ok(json.into_bytes())),
-                    Item::Counts(..) => continue,
-                };
-                let data = match data {
-                    Ok(d) => d,
-                    Err(e) => {
-                        fail(&mut stats, format!("encoding a sample: {e}"));
-                        continue;
-                    }
-                };
-                let s = seq.entry(chan).or_insert(0);
-                *s = s.wrapping_add(1);
-                let header = mcap::records::MessageHeader {
-                    channel_id: chan,
-                    sequence: *s,
-                    log_time,
-                    publish_time,
-                };
-                if let Err(e) = w.write_to_known_channel(&header, &data) {
-                    fail(&mut stats, e.to_string());
-                    failed = true;
-                    continue;
-                }
-                stats.messages += 1;
-                if let Some(c) = name_of.get(&chan).and_then(|n| stats.channels.get_mut(n)) {
-                    c.written += 1;
-                }
-            }
-            Some(_) => {} // after a write error: keep the queue moving, write nothing
-            None => {}
-        }
-        if !failed && last_flush.elapsed() >= FLUSH_EVERY {
-            last_flush = Instant::now();
-            if let Err(e) = w.flush() {
-                fail(&mut stats, e.to_string());
-                failed = true;
-            }
-        }
-    }
-    if !failed {
-        let counts = serde_json::to_string(&stats.channels).unwrap_or_default();
-        let meta = mcap::records::Metadata {
-            name: STATS_METADATA.into(),
-            metadata: BTreeMap::from([
-                ("messages".to_string(), stats.messages.to_string()),
-                ("dropped".to_string(), stats.dropped.to_string()),
-                ("tap_cpu_s".to_string(), format!("{:.2}", stats.cpu_s)),
-                ("channels".to_string(), counts),
-            ]),
-        };
-        let end = w
-            .write_metadata(&meta)
-            .and_then(|()| w.finish().map(|_| ()));
-        if let Err(e) = end {
-            fail(&mut stats, e.to_string());
-        }
-    }
-    drop(w);
-    stats.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    stats.cpu_s += thread_cpu_s();
-    stats
 }

@@ -144,7 +144,10 @@ fn every_channel_round_trips_and_fits_its_schema() {
     let stats = rec.finish();
     assert_eq!(stats.error, None);
     assert_eq!(stats.dropped, 0, "{stats:?}");
-    assert_eq!(stats.messages, sent + 1, "{stats:?}");
+    // the scene: house once, a transform per frame, each robot's pose and
+    // entity every 5th frame, a log line for the operator stop
+    let scene = 1 + 2 * 50 + 2 * 10 + 2 * 10 + 1;
+    assert_eq!(stats.messages, sent + 1 + scene, "{stats:?}");
 
     let i = inspect(&path).expect("inspect");
     assert!(i.complete && i.cut.is_none(), "{:?}", i.cut);
@@ -168,6 +171,11 @@ fn every_channel_round_trips_and_fits_its_schema() {
     assert_eq!(count("/elhplan/brief"), 1);
     assert_eq!(count("/elhplan/estop"), 1);
     assert_eq!(count(EXCHANGES_TOPIC), 1);
+    assert_eq!(count("/scene/house"), 1);
+    assert_eq!(count("/tf"), 100);
+    assert_eq!(count("/elhplan/robot1/pose"), 10);
+    assert_eq!(count("/scene/robots"), 20);
+    assert_eq!(count("/log"), 1);
     assert_eq!(i.calls["construct"], 1);
     // every action followed its robot's report: one latency sample each
     assert_eq!(i.latency.len(), 2);
@@ -283,7 +291,12 @@ fn a_stalled_writer_drops_and_counts_and_never_holds_up_a_publisher() {
     assert!(queue > 0, "{stats:?}");
     // what was not written was counted, in the file as in the stats
     let missed: u64 = stats.channels.values().map(|c| c.missed_on_bus).sum();
-    assert_eq!(stats.messages + queue + missed, sent, "{stats:?}");
+    // bus samples only (the scene is derived from those written)
+    let written: u64 = record::channels::bus_topics(2)
+        .iter()
+        .map(|(t, _)| stats.channels[&record::channels::topic_of(*t)].written)
+        .sum();
+    assert_eq!(written + queue + missed, sent, "{stats:?}");
     let i = inspect(&path).expect("inspect");
     assert_eq!(i.recorder["dropped"], stats.dropped.to_string());
 }

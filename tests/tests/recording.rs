@@ -1,8 +1,10 @@
 //! `--record`: a recorded lockstep episode is the episode it would have
 //! been unrecorded, in both runners; its file holds every channel, each
 //! message fits its schema (our reader, and the `mcap` + `jsonschema`
-//! packages from PyPI when `.ci/run` provides them); and a run killed with
-//! SIGKILL leaves a file that reads to within a second of the kill.
+//! packages from PyPI when `.ci/run` provides them; the scene also against
+//! Foxglove's published schemas from npm); a run killed with SIGKILL
+//! leaves a file that reads to within a second of the kill; and a lockstep
+//! recording replays to the same commands, tick for tick.
 #![allow(clippy::unwrap_used)]
 
 use coordinator::heuristic::HeuristicReasoner;
