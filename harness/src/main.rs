@@ -60,6 +60,21 @@ enum Command {
     /// coordinator, in-process; their commands are compared with the
     /// recorded ones, tick for tick.
     Replay(replay::ReplayArgs),
+    /// A site instead of a generated house: a ROS map_server map plus a
+    /// semantic file (rooms, doors, furniture, objects, robot starts).
+    #[command(subcommand)]
+    Site(SiteCommand),
+}
+
+#[derive(Subcommand)]
+enum SiteCommand {
+    /// Check a site file and its map against each other and against what
+    /// the task brief carries; errors name the field and, for the map, the
+    /// cell. Exit 0 when sound, 2 otherwise.
+    Check {
+        /// The semantic file (JSON), e.g. sites/example/site.json.
+        file: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -542,6 +557,19 @@ fn main() -> anyhow::Result<()> {
         Command::Run(_) | Command::Bench(_) | Command::Replay(_) => clean_dead_runs(false),
         Command::Coordinate(_) | Command::Estop(_) => {}
         Command::Inspect(a) => std::process::exit(cmd_inspect(&a)),
+        Command::Site(SiteCommand::Check { file }) => match harness::site::check(&file) {
+            Ok(site) => {
+                println!("{}", site.describe());
+                return Ok(());
+            }
+            Err(e) => {
+                eprintln!("error: {}:", e.path);
+                for line in &e.errors {
+                    eprintln!("  {line}");
+                }
+                std::process::exit(2);
+            }
+        },
     }
     let result = match cli.command {
         Command::Estop(a) => cmd_estop(a),
@@ -556,7 +584,9 @@ fn main() -> anyhow::Result<()> {
                     Command::Bench(a) => bench::cmd_bench(a).await,
                     Command::Coordinate(a) => cmd_coordinate(a).await,
                     Command::Replay(a) => replay::cmd_replay(a).await,
-                    Command::Clean | Command::Estop(_) | Command::Inspect(_) => Ok(()),
+                    Command::Clean | Command::Estop(_) | Command::Inspect(_) | Command::Site(_) => {
+                        Ok(())
+                    }
                 }
             })
         }
