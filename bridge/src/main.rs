@@ -53,6 +53,10 @@ struct Args {
     /// scheduler). Refusal (no privilege) is logged, not fatal.
     #[arg(long, default_value_t = 0)]
     rt_priority: i32,
+    /// Record every sample of the run into this MCAP file (`elhplan
+    /// inspect` reads it).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 /// Link health, as logged.
@@ -94,6 +98,25 @@ fn main() -> Result<()> {
     {
         tracing::warn!("SCHED_FIFO {} refused: {e}", args.rt_priority);
     }
+    let recording = args.record.as_ref().and_then(|path| {
+        let opts = record::RecordOptions {
+            path: path.clone(),
+            robots: usize::from(kit.brief().robots),
+            provenance: std::collections::BTreeMap::from([
+                ("provider".to_string(), "elhplan-bridge".to_string()),
+                ("seed".to_string(), kit.brief().seed.to_string()),
+                ("clock".to_string(), "realtime".to_string()),
+            ]),
+            writer_paused: None,
+        };
+        match record::Recording::start::<ipc::Service>(&run, &opts) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                tracing::error!("{e}; relaying unrecorded");
+                None
+            }
+        }
+    });
     tracing::info!(run = %run, robots = kit.brief().robots, "bridge up: waiting for the far side");
     let shutdown = shutdown_flag();
     let (mut h, mut beats, mut beat_at) = (Health::default(), 0u32, Instant::now());
@@ -225,6 +248,10 @@ fn main() -> Result<()> {
         if done_at.is_some_and(|t| t.elapsed() >= Duration::from_millis(args.grace_ms)) {
             break;
         }
+    }
+    if let Some(r) = recording {
+        let st = r.finish();
+        tracing::info!(messages = st.messages, dropped = st.dropped, path = %st.path, "recording closed");
     }
     let s = kit.stats();
     println!(

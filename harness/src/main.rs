@@ -41,7 +41,7 @@ enum Command {
     /// Run many episodes and summarise them (the paper's tables and figures).
     Bench(bench::BenchArgs),
     /// Only the coordinator, joining a run whose sim/bridge and agents run elsewhere.
-    Coordinate(CoordinateArgs),
+    Coordinate(CoordinateCli),
     /// Remove what dead runs left in /tmp/iceoryx2 and /dev/shm (`elh_*`);
     /// a run with a live node keeps every file.
     Clean,
@@ -75,6 +75,16 @@ enum SiteCommand {
         /// The semantic file (JSON), e.g. sites/example/site.json.
         file: PathBuf,
     },
+}
+
+#[derive(Args)]
+struct CoordinateCli {
+    #[command(flatten)]
+    inner: CoordinateArgs,
+    /// Record every sample of the run into this MCAP file, from the brief
+    /// on (the robots come from it).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -341,8 +351,50 @@ fn same_folder(replay: &std::path::Path, out: &std::path::Path) -> bool {
     }
 }
 
-async fn cmd_coordinate(args: CoordinateArgs) -> anyhow::Result<()> {
-    println!("{}", args.coordinate().await?);
+async fn cmd_coordinate(args: CoordinateCli) -> anyhow::Result<()> {
+    let recording = match &args.record {
+        Some(path) => {
+            let run = RunId::new(&args.inner.run_id).map_err(|e| BadInput(e.to_string()))?;
+            let opts = record::RecordOptions {
+                path: path.clone(),
+                robots: 0,
+                provenance: std::collections::BTreeMap::from([
+                    ("planner".to_string(), args.inner.planner.to_string()),
+                    ("clock".to_string(), args.inner.clock.to_string()),
+                    (
+                        "commit".to_string(),
+                        coordinator::provenance::GIT_COMMIT.to_string(),
+                    ),
+                    (
+                        "prompts_hash".to_string(),
+                        coordinator::provenance::prompts_hash(),
+                    ),
+                ]),
+                writer_paused: None,
+            };
+            let wait = Duration::from_secs(args.inner.brief_timeout_s);
+            Some(tokio::task::spawn_blocking(move || {
+                record::Recording::start_on_brief::<iceoryx2::prelude::ipc::Service>(
+                    &run, opts, wait,
+                )
+            }))
+        }
+        None => None,
+    };
+    let result = args.inner.coordinate().await;
+    if let Some(started) = recording {
+        match started.await? {
+            Ok(r) => {
+                let s = r.finish();
+                println!(
+                    "recording {}: {} messages, {} dropped",
+                    s.path, s.messages, s.dropped
+                );
+            }
+            Err(e) => eprintln!("warning: not recorded: {e}"),
+        }
+    }
+    println!("{}", result?);
     Ok(())
 }
 

@@ -348,6 +348,38 @@ impl Recording {
         })
     }
 
+    /// [`Recording::start`] for a run someone else opened (`elhplan
+    /// coordinate`): waits up to `timeout` for the run's brief to learn its
+    /// robots, then starts. What was published before that is not in the
+    /// file (the latched brief and status are, from their history).
+    pub fn start_on_brief<S: Service + 'static>(
+        run: &RunId,
+        mut opts: RecordOptions,
+        timeout: Duration,
+    ) -> Result<Recording, RecordError> {
+        let robots = {
+            let bus = Bus::<S>::join(run, "recorder")?;
+            let rx = bus.observer_subscriber::<shared_types::TaskBrief>(Topic::Brief)?;
+            let start = std::time::Instant::now();
+            loop {
+                let mut robots = None;
+                rx.drain(|b| robots = Some(usize::from(b.robots)))?;
+                if let Some(r) = robots {
+                    break r;
+                }
+                if start.elapsed() > timeout {
+                    return Err(RecordError::File {
+                        path: opts.path.display().to_string(),
+                        reason: format!("no task brief on run {run} within {timeout:?}"),
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        };
+        opts.robots = robots;
+        Recording::start::<S>(run, &opts)
+    }
+
     /// The handle for reasoner exchanges.
     pub fn exchanges(&self) -> EventTap {
         self.events.clone()

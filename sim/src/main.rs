@@ -60,6 +60,10 @@ struct Args {
     /// Write episode metrics (JSON) at the end.
     #[arg(long)]
     metrics: Option<PathBuf>,
+    /// Record every sample of the run into this MCAP file (`elhplan
+    /// inspect` reads it), from before the first frame.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
     /// Regenerate the suite files under DIR (e.g. sim/suites) and exit.
     #[arg(long, value_name = "DIR")]
     write_suites: Option<PathBuf>,
@@ -135,8 +139,40 @@ fn main() -> Result<()> {
         Duration::from_secs(1),
     );
     tracing::info!(run = %run, task = %spec.name, robots = spec.robots, "serving the HAL");
+    let recording = args.record.as_ref().and_then(|path| {
+        let opts = record::RecordOptions {
+            path: path.clone(),
+            robots: usize::from(spec.robots),
+            provenance: std::collections::BTreeMap::from([
+                ("task".to_string(), spec.name.clone()),
+                ("seed".to_string(), spec.house.seed.to_string()),
+                (
+                    "clock".to_string(),
+                    format!("{:?}", args.clock).to_lowercase(),
+                ),
+                ("provider".to_string(), "elhplan-sim".to_string()),
+            ]),
+            writer_paused: None,
+        };
+        match record::Recording::start::<ipc::Service>(&run, &opts) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                tracing::error!("{e}; serving unrecorded");
+                None
+            }
+        }
+    });
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
     let metrics = server.run(&shutdown)?;
+    if let Some(r) = recording {
+        let stats = r.finish();
+        tracing::info!(
+            messages = stats.messages,
+            dropped = stats.dropped,
+            path = %stats.path,
+            "recording closed"
+        );
+    }
     tracing::info!(
         satisfied = metrics.satisfied,
         total = metrics.total,
