@@ -334,6 +334,7 @@ impl CoordinateArgs {
             brief_timeout: std::time::Duration::from_secs(self.brief_timeout_s),
             silence_timeout: std::time::Duration::from_secs(120),
             handled_tick: None,
+            events: None,
         };
         let reasoner = self.reasoner.make_reasoner()?;
         reasoner.prepare().await;

@@ -198,6 +198,7 @@ async fn run_episode_with(
     );
     let mut children = Children::default();
     let mut restarts = std::collections::BTreeMap::new();
+    let events = started.as_ref().and_then(crate::recording::planner_tap);
     let result = run_inner(
         spec,
         bins,
@@ -207,6 +208,7 @@ async fn run_episode_with(
         &mut children,
         &mut restarts,
         &mut faults,
+        events,
     )
     .await;
     // A paused agent is continued first, so it can stop as the others do.
@@ -260,6 +262,7 @@ async fn run_inner(
     children: &mut Children,
     restarts: &mut std::collections::BTreeMap<String, u32>,
     faults: &mut crate::faults::FaultState,
+    events: Option<coordinator::runtime::PlannerTap>,
 ) -> anyhow::Result<EpisodeOutcome> {
     crate::prepare::check_writable(&spec.out_dir)?;
     // A metrics file left by an earlier episode in the same directory must
@@ -309,6 +312,7 @@ async fn run_inner(
         brief_timeout: Duration::from_secs(30),
         silence_timeout: Duration::from_secs(30),
         handled_tick: None,
+        events,
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let mut coordinator = tokio::spawn(run_coordinator(

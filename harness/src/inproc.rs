@@ -49,7 +49,8 @@ pub async fn run_episode_inproc(
     let name = reasoner.name();
     let labeller = Arc::clone(&reasoner);
     let stop = Arc::new(AtomicBool::new(false));
-    let result = run_inner(spec, reasoner, progress, run, &stop).await;
+    let events = crate::recording::planner_tap(&started);
+    let result = run_inner(spec, reasoner, progress, run, &stop, events).await;
     stop.store(true, Ordering::Relaxed);
     // the recorder leaves the run before its files go
     let recording = crate::recording::finish(started);
@@ -124,6 +125,7 @@ async fn run_inner(
     progress: Option<tokio::sync::watch::Sender<Progress>>,
     run: &RunId,
     stop: &Arc<AtomicBool>,
+    events: Option<coordinator::runtime::PlannerTap>,
 ) -> anyhow::Result<EpisodeOutcome> {
     let t0 = std::time::Instant::now();
     // the sim's validator, on a blocking thread (it generates the house),
@@ -253,6 +255,7 @@ async fn run_inner(
         brief_timeout: Duration::from_secs(30),
         silence_timeout: Duration::from_secs(30),
         handled_tick: cooperative.then(|| Arc::clone(&handled)),
+        events,
     };
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let mut coordinator = tokio::spawn(run_coordinator_on::<local::Service>(

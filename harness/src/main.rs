@@ -18,6 +18,8 @@ use std::time::Duration;
 
 #[path = "cli/bench.rs"]
 mod bench;
+#[path = "cli/files.rs"]
+mod files;
 #[path = "cli/replay.rs"]
 mod replay;
 #[path = "cli/report.rs"]
@@ -54,7 +56,7 @@ enum Command {
     /// and schema misfits, report -> action latency per robot, goal
     /// progress, calls, failures and stops. Exits 2 for a file that is not
     /// a recording or was cut off (after reporting what is readable).
-    Inspect(InspectArgs),
+    Inspect(files::InspectArgs),
     /// Play a lockstep recording back (bag play): the recorded brief,
     /// frames and status, tick by tick, to the unchanged agents and
     /// coordinator, in-process; their commands are compared with the
@@ -63,18 +65,7 @@ enum Command {
     /// A site instead of a generated house: a ROS map_server map plus a
     /// semantic file (rooms, doors, furniture, objects, robot starts).
     #[command(subcommand)]
-    Site(SiteCommand),
-}
-
-#[derive(Subcommand)]
-enum SiteCommand {
-    /// Check a site file and its map against each other and against what
-    /// the task brief carries; errors name the field and, for the map, the
-    /// cell. Exit 0 when sound, 2 otherwise.
-    Check {
-        /// The semantic file (JSON), e.g. sites/example/site.json.
-        file: PathBuf,
-    },
+    Site(files::SiteCommand),
 }
 
 #[derive(Args)]
@@ -85,15 +76,6 @@ struct CoordinateCli {
     /// on (the robots come from it).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
-}
-
-#[derive(Args)]
-struct InspectArgs {
-    /// The MCAP file.
-    file: PathBuf,
-    /// Print the report as JSON instead of text.
-    #[arg(long)]
-    json: bool,
 }
 
 #[derive(Args)]
@@ -567,34 +549,6 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `elhplan inspect`: 0 for a finished recording, 2 for one cut off (its
-/// readable part reported first) or a file that is not one.
-fn cmd_inspect(a: &InspectArgs) -> i32 {
-    match record::inspect(&a.file) {
-        Ok(i) => {
-            if a.json {
-                match serde_json::to_string_pretty(&i) {
-                    Ok(j) => println!("{j}"),
-                    Err(e) => eprintln!("error: {e}"),
-                }
-            } else {
-                print!("{}", i.render());
-            }
-            match &i.cut {
-                Some(why) => {
-                    eprintln!("error: {} is incomplete: {why}", a.file.display());
-                    2
-                }
-                None => 0,
-            }
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            2
-        }
-    }
-}
-
 fn main() -> anyhow::Result<()> {
     init_tracing();
     // Our own SIGINT/SIGTERM handling: loops see the flag and stop cleanly,
@@ -608,20 +562,8 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Run(_) | Command::Bench(_) | Command::Replay(_) => clean_dead_runs(false),
         Command::Coordinate(_) | Command::Estop(_) => {}
-        Command::Inspect(a) => std::process::exit(cmd_inspect(&a)),
-        Command::Site(SiteCommand::Check { file }) => match harness::site::check(&file) {
-            Ok(site) => {
-                println!("{}", site.describe());
-                return Ok(());
-            }
-            Err(e) => {
-                eprintln!("error: {}:", e.path);
-                for line in &e.errors {
-                    eprintln!("  {line}");
-                }
-                std::process::exit(2);
-            }
-        },
+        Command::Inspect(a) => std::process::exit(files::cmd_inspect(&a)),
+        Command::Site(c) => std::process::exit(files::cmd_site(&c)),
     }
     let result = match cli.command {
         Command::Estop(a) => cmd_estop(a),

@@ -8,6 +8,7 @@ use coordinator::exchange::Mirror;
 use record::{EventTap, RecordOptions, RecordStats, Recording};
 use shared_types::bus::RunId;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// The file of each episode's recording in a bench (`--record`).
 pub const FILE_NAME: &str = "recording.mcap";
@@ -40,6 +41,14 @@ where
 pub fn exchange_mirror(started: &Started) -> Option<Mirror> {
     let tap: EventTap = started.as_ref()?.as_ref().ok()?.exchanges();
     Some(Box::new(move |line: &str| tap.send(line.to_string())))
+}
+
+/// The tap that puts the planner's events on the recording's channel.
+pub fn planner_tap(started: &Started) -> Option<coordinator::runtime::PlannerTap> {
+    let tap: EventTap = started.as_ref()?.as_ref().ok()?.planner_events();
+    Some(coordinator::runtime::PlannerTap(Arc::new(
+        move |line: String| tap.send(line),
+    )))
 }
 
 /// Ends the recording; what it holds (or why there is none) for the result.

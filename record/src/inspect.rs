@@ -4,7 +4,7 @@
 //! what is readable of a file cut off mid-write (the recorder ends a chunk
 //! every [`crate::recorder::FLUSH_EVERY`]).
 
-use crate::recorder::{EXCHANGES_TOPIC, RUN_METADATA, STATS_METADATA};
+use crate::recorder::{EXCHANGES_TOPIC, PLANNER_TOPIC, RUN_METADATA, STATS_METADATA};
 use serde::Serialize;
 use serde_json::Value;
 use shared_types::{command_flags, report_flags, safety_flags};
@@ -117,6 +117,8 @@ pub struct Inspection {
     pub last_status: Option<(bool, u64, u64)>,
     /// Reasoner calls by stage.
     pub calls: BTreeMap<String, u64>,
+    /// The planner's events by kind (`dispatch`, `ask construction`, `cancel`).
+    pub planner: BTreeMap<String, u64>,
     /// Failures and safety stops, in order.
     pub events: Vec<Event>,
     /// Time from the first to the last message, seconds.
@@ -324,7 +326,14 @@ impl Reading {
         let tick = value["header"]["tick"].as_u64().unwrap_or(0);
         let num = |k: &str| value[k].as_u64().unwrap_or(0);
         let robot = num("robot") as u8;
-        if topic == EXCHANGES_TOPIC {
+        if topic == PLANNER_TOPIC {
+            let kind = match (value["event"].as_str(), value["stage"].as_str()) {
+                (Some("ask"), Some(stage)) => format!("ask {stage}"),
+                (Some(e), _) => e.to_string(),
+                (None, _) => "?".to_string(),
+            };
+            *self.insp.planner.entry(kind).or_default() += 1;
+        } else if topic == EXCHANGES_TOPIC {
             let stage = value["stage"].as_str().unwrap_or("?").to_string();
             *self.insp.calls.entry(stage).or_default() += 1;
         } else if topic.ends_with("/report") {
@@ -545,6 +554,14 @@ impl Inspection {
         if !self.calls.is_empty() {
             let calls: Vec<String> = self.calls.iter().map(|(k, v)| format!("{k} {v}")).collect();
             let _ = writeln!(s, "reasoner calls: {}", calls.join(", "));
+        }
+        if !self.planner.is_empty() {
+            let ev: Vec<String> = self
+                .planner
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect();
+            let _ = writeln!(s, "planner events: {}", ev.join(", "));
         }
         if !self.events.is_empty() {
             let _ = writeln!(s, "\nfailures and stops ({}):", self.events.len());

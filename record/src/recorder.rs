@@ -50,6 +50,10 @@ pub const RUN_METADATA: &str = "elhplan.run";
 /// `exchanges.jsonl` line).
 pub const EXCHANGES_TOPIC: &str = "/elhplan/reasoner/exchanges";
 
+/// Channel of the planner's events (dispatches with the robot's chain and
+/// intention, reasoner calls asked and why, cancels).
+pub const PLANNER_TOPIC: &str = "/elhplan/planner/events";
+
 /// Why a recording could not start or was cut short.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -193,6 +197,7 @@ pub struct Recording {
     writer: Option<JoinHandle<RecordStats>>,
     tx: Arc<Mutex<Option<SyncSender<Item>>>>,
     events: EventTap,
+    planner: EventTap,
 }
 
 impl std::fmt::Debug for Recording {
@@ -265,6 +270,24 @@ impl Recording {
             .add_channel(esid, EXCHANGES_TOPIC, ENCODING, &BTreeMap::new())
             .map_err(|e| file_err(e.to_string()))?;
         names.push((echan, EXCHANGES_TOPIC.to_string()));
+        let planner_schema = serde_json::to_vec(&serde_json::json!({
+            "$schema": crate::schema::DIALECT,
+            "title": "planner event",
+            "type": "object",
+            "required": ["event", "tick"],
+            "properties": {
+                "event": {"enum": ["dispatch", "ask", "cancel"]},
+                "tick": {"type": "integer", "minimum": 0},
+            },
+        }))
+        .map_err(|e| file_err(e.to_string()))?;
+        let psid = w
+            .add_schema("elhplan.PlannerEvent", SCHEMA_ENCODING, &planner_schema)
+            .map_err(|e| file_err(e.to_string()))?;
+        let pchan = w
+            .add_channel(psid, PLANNER_TOPIC, ENCODING, &BTreeMap::new())
+            .map_err(|e| file_err(e.to_string()))?;
+        names.push((pchan, PLANNER_TOPIC.to_string()));
         let scene = crate::writer::SceneChannels::add(&mut w, opts.robots, &mut names)
             .map_err(|e| file_err(e.to_string()))?;
         let mut provenance = opts.provenance.clone();
@@ -344,6 +367,11 @@ impl Recording {
                 chan: echan,
                 dropped: Arc::new(AtomicU64::new(0)),
             },
+            planner: EventTap {
+                tx: Arc::clone(&tx),
+                chan: pchan,
+                dropped: Arc::new(AtomicU64::new(0)),
+            },
             tx,
         })
     }
@@ -385,6 +413,11 @@ impl Recording {
         self.events.clone()
     }
 
+    /// The handle for the planner's events.
+    pub fn planner_events(&self) -> EventTap {
+        self.planner.clone()
+    }
+
     /// Reads what is still waiting, leaves the run, writes the summary and
     /// closes the file.
     pub fn finish(mut self) -> RecordStats {
@@ -401,6 +434,8 @@ impl Recording {
         // events the tap handle could not queue, counted on their channel
         let events_dropped = self.events.dropped.load(Ordering::Relaxed);
         counts.push((self.events.chan, 0, events_dropped));
+        let planner_dropped = self.planner.dropped.load(Ordering::Relaxed);
+        counts.push((self.planner.chan, 0, planner_dropped));
         let tx = self.tx.lock().unwrap_or_else(|p| p.into_inner()).take();
         if let Some(tx) = tx {
             // blocking here is fine: the run is over, the writer drains

@@ -228,6 +228,7 @@ async fn a_late_coordinator_resyncs_the_sightings_made_before_it() {
         brief_timeout: Duration::from_secs(10),
         silence_timeout: Duration::from_secs(30),
         handled_tick: None,
+        events: None,
     };
     let outcome = run_coordinator(config, Arc::new(HeuristicReasoner::new()), None, None)
         .await

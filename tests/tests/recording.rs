@@ -97,6 +97,20 @@ async fn recorded_equals_unrecorded(runner: Runner, tag: &str) {
     assert_eq!(i.provenance["task"], "household-00");
     assert_eq!(i.last_status.map(|s| s.0), Some(true));
     assert!(!i.calls.is_empty(), "exchanges on their channel");
+    // every dispatch and every call on the planner's channel
+    assert_eq!(
+        i.planner.get("dispatch").copied(),
+        Some(rec.commands),
+        "{:?}",
+        i.planner
+    );
+    let asks: u64 = i
+        .planner
+        .iter()
+        .filter(|(k, _)| k.starts_with("ask"))
+        .map(|(_, v)| v)
+        .sum();
+    assert_eq!(asks, rec.calls, "{:?}", i.planner);
     assert_eq!(i.latency.len(), 2);
     foreign_reader(&file);
 }

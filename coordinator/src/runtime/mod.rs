@@ -24,6 +24,8 @@ use tokio::task::AbortHandle;
 
 pub use shared_types::ClockMode;
 
+mod events;
+mod outputs;
 mod ports;
 mod shell;
 
@@ -99,6 +101,23 @@ pub struct CoordinatorConfig {
     /// itself on it, so it never runs further ahead than the report buffers
     /// hold (the in-process runner). `None` everywhere else.
     pub handled_tick: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// Where the planner's events go as they happen (a run's recording):
+    /// each dispatch with the robot's chain and intention, each reasoner
+    /// call asked and why, each cancelled call, as one JSON object.
+    pub events: Option<PlannerTap>,
+}
+
+/// A receiver of the planner's events (JSON text). Called on the
+/// coordinator's event loop after the command it describes was handed to
+/// the outbound thread, so a dispatch is never later for it; it must not
+/// block (a recording's tap drops and counts).
+#[derive(Clone)]
+pub struct PlannerTap(pub Arc<dyn Fn(String) + Send + Sync>);
+
+impl std::fmt::Debug for PlannerTap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PlannerTap")
+    }
 }
 
 /// Why the coordinator stopped without a finished episode.
@@ -359,6 +378,7 @@ pub async fn run_coordinator_on<S: Service>(
         fatal: None,
         beat,
         handled_tick: config.handled_tick.clone(),
+        events: config.events.clone(),
         heard_at: vec![None; robots],
         report_seq: vec![None; robots],
         lost: vec![false; robots],

@@ -11,6 +11,8 @@ use std::sync::atomic::Ordering;
 pub(super) struct Shell {
     /// See [`super::CoordinatorConfig::handled_tick`].
     pub(super) handled_tick: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// See [`super::CoordinatorConfig::events`].
+    pub(super) events: Option<super::PlannerTap>,
     pub(super) clock: ClockMode,
     pub(super) planner: Planner,
     pub(super) reasoner: Arc<dyn Reasoner>,
@@ -86,80 +88,6 @@ pub(super) struct Shell {
 }
 
 impl Shell {
-    pub(super) fn handle_outputs(&mut self, outputs: Vec<PlannerOutput>) {
-        for out in outputs {
-            match out {
-                PlannerOutput::Dispatch {
-                    robot,
-                    action,
-                    chain_iteration,
-                    hint,
-                    command_seq,
-                } => {
-                    let r = robot.index();
-                    if let Some(since) = self.idle_since.get_mut(r).and_then(Option::take) {
-                        self.idle_frames[r] += self.tick.saturating_sub(since);
-                    }
-                    let mut cmd = ActionCommand::new(
-                        Header::new(u32::MAX, 0, self.tick),
-                        robot.0,
-                        command_seq,
-                        chain_iteration,
-                        &action,
-                    );
-                    if let Some((room, x, y)) = hint {
-                        cmd = cmd.with_hint(room.0, x, y);
-                    }
-                    tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
-                    self.commands += 1;
-                    let _ = self.out.send(BusOut::Command(cmd, self.event_at));
-                    if let Some(last) = self.last_command.get_mut(r) {
-                        *last = Some((cmd, Instant::now()));
-                    }
-                }
-                PlannerOutput::Ask(req) => {
-                    let id = req.id;
-                    let fut = self.reasoner.call(req);
-                    let tx = self.answers_tx.clone();
-                    // The call runs in its own task; a supervisor turns a panic
-                    // into an error answer, so a broken reasoner can never
-                    // leave a request in flight forever (lockstep would stall).
-                    let call = tokio::spawn(fut);
-                    let abort = call.abort_handle();
-                    tokio::spawn(async move {
-                        let result = match call.await {
-                            Ok(r) => r,
-                            Err(e) if e.is_cancelled() => return,
-                            Err(e) => Err(ReasonerError::Unusable(format!(
-                                "reasoner task failed: {e}"
-                            ))),
-                        };
-                        let _ = tx.send((id, result)).await;
-                    });
-
-                    if self.in_flight.is_empty() {
-                        self.inflight_since = Some(Instant::now());
-                    }
-                    self.in_flight.insert(id, (abort, Instant::now()));
-                }
-                PlannerOutput::Cancel(id) => {
-                    if let Some((h, _)) = self.in_flight.remove(&id) {
-                        h.abort();
-                        self.close_inflight_window();
-                    }
-                }
-            }
-        }
-    }
-
-    pub(super) fn close_inflight_window(&mut self) {
-        if self.in_flight.is_empty()
-            && let Some(since) = self.inflight_since.take()
-        {
-            self.it_wall += since.elapsed();
-        }
-    }
-
     pub(super) fn poll(&mut self) {
         if self.estop {
             return;
