@@ -42,7 +42,9 @@ pub fn write_svg(world: &World, path: &Path) -> Result<(), SimError> {
         ((b.max.x - b.min.x) * SCALE) as u32 + 20,
         ((b.max.y - b.min.y) * SCALE) as u32 + 40,
     );
-    let root = SVGBackend::new(path, size).into_drawing_area();
+    // drawn into memory, then written whole (a full disk leaves no cut file)
+    let mut text = String::new();
+    let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(format!("{e:?}")))?;
     let mut chart = ChartBuilder::on(&root)
         .margin(10)
@@ -150,5 +152,7 @@ pub fn write_svg(world: &World, path: &Path) -> Result<(), SimError> {
         }
     }
     root.present().map_err(|e| err(format!("{e:?}")))?;
-    Ok(())
+    drop(chart);
+    drop(root);
+    shared_types::outfile::write_atomic(path, text.as_bytes()).map_err(|e| err(e.to_string()))
 }
