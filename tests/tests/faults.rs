@@ -124,7 +124,10 @@ fn start_team(run: &RunId, clock: &str, out: &Path) -> (Proc, Vec<Proc>) {
         clock,
     ])
     .args(["--suite", "transport", "--index", "0", "--grace-ms", "50"])
-    .args(["--speedup", "10"])
+    // realtime at x5, not x10: with the other tests of this binary beside
+    // it on 2 cores, a loaded debug build at x10 lost most frames and the
+    // team made no progress after the restart (1 CI run in 4)
+    .args(["--speedup", if clock == "realtime" { "5" } else { "10" }])
     .arg("--metrics")
     .arg(out.join("sim-metrics.json"))
     .stdin(Stdio::null());
@@ -177,7 +180,7 @@ fn coordinator_restart(clock: &str, tag: &str) {
         _ => at_kill,
     };
     let mut second = coordinator_process(&run.id, clock);
-    let status = sim.wait_timeout(Duration::from_secs(60)).unwrap();
+    let status = sim.wait_timeout(Duration::from_secs(120)).unwrap();
     assert!(status.success(), "sim: {status}");
     let _ = second.wait_timeout(Duration::from_secs(5));
     let (satisfied, total, finished) = sim_outcome(&out).expect("sim metrics");

@@ -199,3 +199,65 @@ fn read_comparison(dir: &Path) -> harness::bagplay::Comparison {
     let text = std::fs::read_to_string(dir.join(harness::bagplay::FILE_NAME)).unwrap();
     serde_json::from_str(&text).unwrap()
 }
+
+#[test]
+fn the_sim_and_a_coordinator_started_by_hand_record_the_same_samples() {
+    let run = elhplan_tests::TestRun::new("recby");
+    let id = run.id.as_str().to_string();
+    let dir = scratch("rec-by-hand");
+    let (sim_file, coord_file) = (dir.join("sim.mcap"), dir.join("coord.mcap"));
+    let mut sim = Command::new(bin_path("elhplan-sim"));
+    sim.args([
+        "--run-id",
+        &id,
+        "--suite",
+        "household",
+        "--index",
+        "0",
+        "--robots",
+        "2",
+    ]);
+    sim.arg("--record").arg(&sim_file);
+    let mut sim = Proc::spawn("sim", sim).unwrap();
+    let mut coord = Command::new(bin_path("elhplan"));
+    coord.args(["coordinate", "--run-id", &id]);
+    coord.arg("--record").arg(&coord_file);
+    let mut coord = Proc::spawn("coordinator", coord).unwrap();
+    let _agents: Vec<Proc> = (0..2)
+        .map(|r| {
+            let mut a = Command::new(bin_path("elhplan-agent"));
+            a.args(["--run-id", &id, "--robot", &r.to_string()]);
+            Proc::spawn(&format!("agent{r}"), a).unwrap()
+        })
+        .collect();
+    assert!(
+        coord
+            .wait_timeout(Duration::from_secs(180))
+            .unwrap()
+            .success()
+    );
+    assert!(sim.wait_timeout(Duration::from_secs(30)).unwrap().success());
+    let (a, b) = (
+        record::inspect(&sim_file).unwrap(),
+        record::inspect(&coord_file).unwrap(),
+    );
+    for i in [&a, &b] {
+        assert!(i.complete, "{}", i.render());
+        assert_eq!(i.invalid(), 0, "{}", i.render());
+        assert_eq!(i.recorder["dropped"], "0", "{}", i.render());
+        assert_eq!(i.last_status.map(|s| s.0), Some(true), "{}", i.render());
+    }
+    assert_eq!(a.provenance["provider"], "elhplan-sim");
+    assert_eq!(b.provenance["planner"], "elhplan");
+    // two recorders of one run: the same actions seen, every one of them
+    let count = |i: &record::Inspection, t: &str| {
+        i.channels
+            .iter()
+            .find(|c| c.topic == t)
+            .map_or(0, |c| c.count)
+    };
+    for t in ["/elhplan/robot0/action", "/elhplan/robot1/report"] {
+        assert_eq!(count(&a, t), count(&b, t), "{t}");
+        assert!(count(&a, t) > 0, "{t}");
+    }
+}
