@@ -236,7 +236,8 @@ fn read_pgm(path: &Path) -> Result<(usize, usize, u16, Vec<u16>), String> {
             }
         }
         "P2" => {
-            let mut v = Vec::with_capacity(n);
+            // no more than the file could hold: a header may claim anything
+            let mut v = Vec::with_capacity(n.min(bytes.len() / 2));
             for i in 0..n {
                 let t =
                     token().map_err(|_| format!("image {shown}: pixel {i} of {n} is missing"))?;
