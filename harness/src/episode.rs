@@ -161,12 +161,8 @@ async fn run_episode_with(
     run: &RunId,
     reasoner: Arc<dyn Reasoner>,
     progress: Option<tokio::sync::watch::Sender<Progress>>,
-    started: crate::recording::Started,
+    mut started: crate::recording::Started,
 ) -> EpisodeResult {
-    let mut started = Some(started);
-    let unstarted = |started: &mut Option<crate::recording::Started>| {
-        crate::recording::finish(started.take().flatten())
-    };
     let name = reasoner.name();
     // asked again when the episode is over: by then it knows what answered
     let labeller = Arc::clone(&reasoner);
@@ -176,9 +172,9 @@ async fn run_episode_with(
         let spec = spec.clone();
         tokio::task::spawn_blocking(move || crate::prepare::check_spec(&spec)).await
     };
-    let early = |e: String, started: &mut Option<crate::recording::Started>| {
+    let early = |e: String, started: &mut crate::recording::Started| {
         let mut r = EpisodeResult::failed(spec, &name, e);
-        r.recording = unstarted(started);
+        r.recording = crate::recording::finish(started.take());
         r
     };
     let (task, _) = match checked {
@@ -198,7 +194,7 @@ async fn run_episode_with(
     );
     let mut children = Children::default();
     let mut restarts = std::collections::BTreeMap::new();
-    let events = started.as_ref().and_then(crate::recording::planner_tap);
+    let events = crate::recording::planner_tap(&started);
     let result = run_inner(
         spec,
         bins,
@@ -217,7 +213,7 @@ async fn run_episode_with(
     // the run's files go; agents write their counters on the way out.
     children.stop_all(Duration::from_secs(2)).await;
     // the recorder leaves the run before its files go
-    let recording = unstarted(&mut started);
+    let recording = crate::recording::finish(started.take());
     // An aborted coordinator's bus thread notices within a poll period; let
     // it drop its node before the files go (files of a run with a live node
     // are never removed; the next `run` or `elhplan clean` takes them).

@@ -168,18 +168,7 @@ async fn run_inner(
                 // bag play: the recorded frames, through the same server
                 let out = Arc::new(std::sync::Mutex::new(crate::bagplay::Comparison::default()));
                 let world = crate::bagplay::ReplayWorld::new((*rec).clone(), Arc::clone(&out));
-                let mut server = match SimServer::<local::Service, _>::new(&run, world, server_cfg)
-                {
-                    Ok(s) => {
-                        let _ = sim_ready_tx.send(Ok(()));
-                        s
-                    }
-                    Err(e) => {
-                        let msg = e.to_string();
-                        let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
-                        anyhow::bail!("{msg}");
-                    }
-                };
+                let mut server = open_server(&run, world, server_cfg, &sim_ready_tx)?;
                 if cooperative {
                     lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
                 } else {
@@ -211,17 +200,7 @@ async fn run_inner(
             // building the physics world is blocking work: it runs here,
             // not on a tokio worker another episode needs
             let world = World::new(house, WorldConfig::default());
-            let mut server = match SimServer::<local::Service>::new(&run, world, server_cfg) {
-                Ok(s) => {
-                    let _ = sim_ready_tx.send(Ok(()));
-                    s
-                }
-                Err(e) => {
-                    let msg = e.to_string();
-                    let _ = sim_ready_tx.send(Err(anyhow::anyhow!("{msg}")));
-                    anyhow::bail!("{msg}");
-                }
-            };
+            let mut server = open_server(&run, world, server_cfg, &sim_ready_tx)?;
             let metrics = if cooperative {
                 let agents = lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
                 for (r, a) in (0..).zip(&agents) {
@@ -338,6 +317,27 @@ async fn run_inner(
         anyhow::bail!("sim: {e:#}");
     }
     Ok(outcome)
+}
+
+/// Opens the run's HAL server over `world` and tells the waiting episode
+/// whether it could (its ports and latched brief exist before anyone joins).
+fn open_server<W: sim::Stepper>(
+    run: &RunId,
+    world: W,
+    cfg: ServerConfig,
+    ready: &std::sync::mpsc::Sender<anyhow::Result<()>>,
+) -> anyhow::Result<SimServer<local::Service, W>> {
+    match SimServer::<local::Service, W>::new(run, world, cfg) {
+        Ok(s) => {
+            let _ = ready.send(Ok(()));
+            Ok(s)
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            let _ = ready.send(Err(anyhow::anyhow!("{msg}")));
+            anyhow::bail!("{msg}")
+        }
+    }
 }
 
 /// Largest lockstep team stepped on the sim's thread. Larger teams get a
