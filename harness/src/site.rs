@@ -8,7 +8,7 @@
 //! rectangle per room, at most 12 rooms, 24 doors and 96 pieces of
 //! furniture. No DDS here: the harness links none.
 
-use crate::site_map::{Cell, OccupancyMap};
+use crate::site_map::OccupancyMap;
 use serde::Deserialize;
 use shared_types::catalog::{RoomKind, class, class_id, role};
 use std::collections::{BTreeMap, BTreeSet};
@@ -260,10 +260,7 @@ fn check_against(f: &SiteFile, map: &OccupancyMap) -> Vec<String> {
                 d.x, d.y
             ));
         }
-        if !matches!(
-            map.cell_at(d.x, d.y).map(|(x, y)| map.get(x, y)),
-            Some(Cell::Free)
-        ) {
+        if !map.is_free(d.x, d.y) {
             e.push(format!(
                 "`{at}`: the doorway is not free ({})",
                 cell_text(map, d.x, d.y)
@@ -323,10 +320,7 @@ fn check_against(f: &SiteFile, map: &OccupancyMap) -> Vec<String> {
                 None => e.push(format!("`{at}.on`: no furniture `{name}`")),
             },
             None => {
-                if !matches!(
-                    map.cell_at(o.x, o.y).map(|(x, y)| map.get(x, y)),
-                    Some(Cell::Free)
-                ) {
+                if !map.is_free(o.x, o.y) {
                     e.push(format!(
                         "`{at}`: on the floor but {}",
                         cell_text(map, o.x, o.y)
@@ -344,10 +338,7 @@ fn check_against(f: &SiteFile, map: &OccupancyMap) -> Vec<String> {
                 r.namespace
             ));
         }
-        if !matches!(
-            map.cell_at(r.x, r.y).map(|(x, y)| map.get(x, y)),
-            Some(Cell::Free)
-        ) {
+        if !map.is_free(r.x, r.y) {
             e.push(format!(
                 "`{at}`: the start is not free ({})",
                 cell_text(map, r.x, r.y)

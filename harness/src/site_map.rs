@@ -54,6 +54,12 @@ impl OccupancyMap {
             .unwrap_or(Cell::Unknown)
     }
 
+    /// Whether map coordinates fall on a free cell (outside the map: no).
+    pub fn is_free(&self, x: f64, y: f64) -> bool {
+        self.cell_at(x, y)
+            .is_some_and(|(cx, cy)| self.get(cx, cy) == Cell::Free)
+    }
+
     /// The map's extent: min and max corners, metres.
     pub fn extent(&self) -> ([f64; 2], [f64; 2]) {
         let max = [
