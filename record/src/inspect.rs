@@ -7,6 +7,7 @@
 use crate::recorder::{EXCHANGES_TOPIC, PLANNER_TOPIC, RUN_METADATA, STATS_METADATA};
 use serde::Serialize;
 use serde_json::Value;
+use shared_types::percentiles::Percentiles;
 use shared_types::{command_flags, report_flags, safety_flags};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -128,15 +129,6 @@ pub struct Inspection {
     pub last_log_ns: Option<u64>,
 }
 
-/// The `p`th percentile (0-100) of sorted `v`, nearest rank.
-pub fn percentile(v: &[f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
-    v[rank.clamp(1, v.len()) - 1]
-}
-
 #[derive(Default)]
 struct Chan {
     topic: String,
@@ -171,26 +163,23 @@ pub fn inspect(path: &Path) -> Result<Inspection, InspectError> {
     Ok(read(path, false)?.finish())
 }
 
-/// What [`for_each_message`] read besides the messages.
+/// Every message of a recording, and what was read besides them.
 #[derive(Clone, Debug, Default)]
-pub struct Walked {
+pub struct Messages {
+    /// (topic, bytes) in file order (what is readable of a file cut off
+    /// mid-write).
+    pub messages: Vec<(String, Vec<u8>)>,
     /// The run's provenance.
     pub provenance: BTreeMap<String, String>,
     /// Why the file ended early, if it did.
     pub cut: Option<String>,
 }
 
-/// Calls `f` with each message's topic and bytes, in file order (what is
-/// readable of a file cut off mid-write).
-pub fn for_each_message(
-    path: &Path,
-    mut f: impl FnMut(&str, &[u8]),
-) -> Result<Walked, InspectError> {
+/// Reads `path`'s messages with their topics.
+pub fn read_messages(path: &Path) -> Result<Messages, InspectError> {
     let mut r = read(path, true)?;
-    for (topic, data) in r.raw.take().unwrap_or_default() {
-        f(&topic, &data);
-    }
-    Ok(Walked {
+    Ok(Messages {
+        messages: r.raw.take().unwrap_or_default(),
         provenance: std::mem::take(&mut r.insp.provenance),
         cut: r.insp.cut.take(),
     })
@@ -436,24 +425,24 @@ impl Reading {
         let mut hops = std::mem::take(&mut self.hops);
         hops.sort_by_key(|h| (h.0, h.2));
         let mut last_report: BTreeMap<u8, (u64, u64)> = BTreeMap::new();
-        let mut waits: BTreeMap<u8, (Vec<f64>, u64)> = BTreeMap::new();
+        let mut waits: BTreeMap<u8, (Vec<u64>, u64)> = BTreeMap::new();
         for (at, robot, is_action, tick) in hops {
             if !is_action {
                 last_report.insert(robot, (at, tick));
             } else if let Some((t, rt)) = last_report.get(&robot) {
                 let w = waits.entry(robot).or_default();
-                w.0.push(at.saturating_sub(*t) as f64 / 1e3);
+                w.0.push(at.saturating_sub(*t));
                 w.1 += tick.saturating_sub(*rt);
             }
         }
         for (robot, (mut v, waited_ticks)) in waits {
-            v.sort_by(f64::total_cmp);
+            let p = Percentiles::of(&mut v);
             self.insp.latency.push(RobotLatency {
                 robot,
                 samples: v.len(),
-                p50_us: percentile(&v, 50.0),
-                p99_us: percentile(&v, 99.0),
-                max_us: v.last().copied().unwrap_or(0.0),
+                p50_us: p.p50_us,
+                p99_us: p.p99_us,
+                max_us: p.max_us,
                 waited_ticks,
             });
         }

@@ -45,6 +45,8 @@ pub mod logging;
 pub mod messages;
 #[cfg(feature = "std")]
 pub mod outfile;
+#[cfg(feature = "std")]
+pub mod percentiles;
 pub mod physical;
 #[cfg(feature = "std")]
 pub mod rt;
