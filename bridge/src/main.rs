@@ -109,13 +109,7 @@ fn main() -> Result<()> {
             ]),
             writer_paused: None,
         };
-        match record::Recording::start::<ipc::Service>(&run, &opts) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                tracing::error!("{e}; relaying unrecorded");
-                None
-            }
-        }
+        record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     tracing::info!(run = %run, robots = kit.brief().robots, "bridge up: waiting for the far side");
     let shutdown = shutdown_flag();
@@ -250,8 +244,7 @@ fn main() -> Result<()> {
         }
     }
     if let Some(r) = recording {
-        let st = r.finish();
-        tracing::info!(messages = st.messages, dropped = st.dropped, path = %st.path, "recording closed");
+        r.finish_logged();
     }
     let s = kit.stats();
     println!(

@@ -58,18 +58,13 @@ fn decode<T: DeserializeOwned + Validate>(data: &[u8], limits: &shared_types::Li
 /// Reads `path` into typed samples; invalid samples are skipped and counted.
 pub fn read_recorded(path: &Path) -> Result<Recorded, PlaybackError> {
     let shown = path.display().to_string();
-    let mut brief: Option<TaskBrief> = None;
-    let mut pending: Vec<(String, Vec<u8>)> = Vec::new();
-    let reading = crate::inspect::for_each_message(path, |topic, data| {
-        if topic == "/elhplan/brief" {
-            if brief.is_none() {
-                brief = decode::<TaskBrief>(data, &shared_types::Limits::MAX);
-            }
-        } else {
-            pending.push((topic.to_string(), data.to_vec()));
-        }
-    })?;
-    let brief = brief.ok_or_else(|| PlaybackError::NoBrief(shown.clone()))?;
+    let reading = crate::inspect::read_messages(path)?;
+    let brief = reading
+        .messages
+        .iter()
+        .filter(|(topic, _)| topic == "/elhplan/brief")
+        .find_map(|(_, data)| decode::<TaskBrief>(data, &shared_types::Limits::MAX))
+        .ok_or_else(|| PlaybackError::NoBrief(shown.clone()))?;
     let limits = brief.limits();
     let n = usize::from(brief.robots);
     let mut rec = Recorded {
@@ -81,19 +76,19 @@ pub fn read_recorded(path: &Path) -> Result<Recorded, PlaybackError> {
         skipped: 0,
         cut: reading.cut,
     };
-    for (topic, data) in pending {
+    for (topic, data) in &reading.messages {
         let robot = topic
             .strip_prefix("/elhplan/robot")
             .and_then(|rest| rest.split('/').next())
             .and_then(|r| r.parse::<usize>().ok());
         match (robot, topic.rsplit('/').next()) {
-            (Some(r), Some("sensor")) if r < n => match decode::<SensorFrame>(&data, &limits) {
+            (Some(r), Some("sensor")) if r < n => match decode::<SensorFrame>(data, &limits) {
                 Some(f) => {
                     rec.frames[r].entry(f.header.tick).or_insert(f);
                 }
                 None => rec.skipped += 1,
             },
-            (Some(r), Some("motor")) if r < n => match decode::<MotorCommand>(&data, &limits) {
+            (Some(r), Some("motor")) if r < n => match decode::<MotorCommand>(data, &limits) {
                 Some(c) if c.flags & motor_flags::KEEPALIVE != 0 => {}
                 Some(c) => {
                     rec.motor[r].insert(c.header.tick, c);
@@ -101,7 +96,7 @@ pub fn read_recorded(path: &Path) -> Result<Recorded, PlaybackError> {
                 None => rec.skipped += 1,
             },
             (None, _) if topic == "/elhplan/status" => {
-                match decode::<EpisodeStatus>(&data, &limits) {
+                match decode::<EpisodeStatus>(data, &limits) {
                     Some(s) => {
                         rec.statuses.insert(s.header.tick, s);
                     }

@@ -256,38 +256,41 @@ impl Recording {
                 .map_err(|e| file_err(e.to_string()))?;
             names.push((chan, name));
         }
-        let loose = serde_json::to_vec(&serde_json::json!({
-            "$schema": crate::schema::DIALECT,
-            "title": "reasoner exchange",
-            "type": "object",
-            "required": ["seq", "stage", "outcome"],
-        }))
-        .map_err(|e| file_err(e.to_string()))?;
-        let esid = w
-            .add_schema("elhplan.Exchange", SCHEMA_ENCODING, &loose)
-            .map_err(|e| file_err(e.to_string()))?;
-        let echan = w
-            .add_channel(esid, EXCHANGES_TOPIC, ENCODING, &BTreeMap::new())
-            .map_err(|e| file_err(e.to_string()))?;
-        names.push((echan, EXCHANGES_TOPIC.to_string()));
-        let planner_schema = serde_json::to_vec(&serde_json::json!({
-            "$schema": crate::schema::DIALECT,
-            "title": "planner event",
-            "type": "object",
-            "required": ["event", "tick"],
-            "properties": {
-                "event": {"enum": ["dispatch", "ask", "cancel"]},
-                "tick": {"type": "integer", "minimum": 0},
-            },
-        }))
-        .map_err(|e| file_err(e.to_string()))?;
-        let psid = w
-            .add_schema("elhplan.PlannerEvent", SCHEMA_ENCODING, &planner_schema)
-            .map_err(|e| file_err(e.to_string()))?;
-        let pchan = w
-            .add_channel(psid, PLANNER_TOPIC, ENCODING, &BTreeMap::new())
-            .map_err(|e| file_err(e.to_string()))?;
-        names.push((pchan, PLANNER_TOPIC.to_string()));
+        let mut event_channel = |schema: &str, topic: &str, doc: serde_json::Value| {
+            let text = serde_json::to_vec(&doc).map_err(|e| file_err(e.to_string()))?;
+            let sid = w
+                .add_schema(schema, SCHEMA_ENCODING, &text)
+                .map_err(|e| file_err(e.to_string()))?;
+            let chan = w
+                .add_channel(sid, topic, ENCODING, &BTreeMap::new())
+                .map_err(|e| file_err(e.to_string()))?;
+            names.push((chan, topic.to_string()));
+            Ok::<u16, RecordError>(chan)
+        };
+        let echan = event_channel(
+            "elhplan.Exchange",
+            EXCHANGES_TOPIC,
+            serde_json::json!({
+                "$schema": crate::schema::DIALECT,
+                "title": "reasoner exchange",
+                "type": "object",
+                "required": ["seq", "stage", "outcome"],
+            }),
+        )?;
+        let pchan = event_channel(
+            "elhplan.PlannerEvent",
+            PLANNER_TOPIC,
+            serde_json::json!({
+                "$schema": crate::schema::DIALECT,
+                "title": "planner event",
+                "type": "object",
+                "required": ["event", "tick"],
+                "properties": {
+                    "event": {"enum": ["dispatch", "ask", "cancel"]},
+                    "tick": {"type": "integer", "minimum": 0},
+                },
+            }),
+        )?;
         let scene = crate::writer::SceneChannels::add(&mut w, opts.robots, &mut names)
             .map_err(|e| file_err(e.to_string()))?;
         let mut provenance = opts.provenance.clone();
@@ -374,6 +377,33 @@ impl Recording {
             },
             tx,
         })
+    }
+
+    /// [`Recording::start`], or the error logged and `None`: for a process
+    /// whose recording is a side job (a provider), which serves unrecorded.
+    pub fn start_or_log<S: Service + 'static>(
+        run: &RunId,
+        opts: &RecordOptions,
+    ) -> Option<Recording> {
+        match Recording::start::<S>(run, opts) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                tracing::error!("{e}; going on unrecorded");
+                None
+            }
+        }
+    }
+
+    /// [`Recording::finish`], with what the file holds logged.
+    pub fn finish_logged(self) -> RecordStats {
+        let stats = self.finish();
+        tracing::info!(
+            messages = stats.messages,
+            dropped = stats.dropped,
+            path = %stats.path,
+            "recording closed"
+        );
+        stats
     }
 
     /// [`Recording::start`] for a run someone else opened (`elhplan

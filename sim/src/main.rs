@@ -154,24 +154,12 @@ fn main() -> Result<()> {
             ]),
             writer_paused: None,
         };
-        match record::Recording::start::<ipc::Service>(&run, &opts) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                tracing::error!("{e}; serving unrecorded");
-                None
-            }
-        }
+        record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
     let metrics = server.run(&shutdown)?;
     if let Some(r) = recording {
-        let stats = r.finish();
-        tracing::info!(
-            messages = stats.messages,
-            dropped = stats.dropped,
-            path = %stats.path,
-            "recording closed"
-        );
+        r.finish_logged();
     }
     tracing::info!(
         satisfied = metrics.satisfied,
