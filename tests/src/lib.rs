@@ -113,6 +113,16 @@ pub fn bin_path(name: &str) -> std::path::PathBuf {
     p
 }
 
+/// The `elhplan` binary of this build, told not to build anything: a test
+/// inherits cargo's `CARGO` variable, under which `elhplan run` would first
+/// rebuild the sim and agent with another feature set (minutes on a clean
+/// clone: CI once spent a recording test's whole 90 s budget in that build).
+pub fn elhplan_command() -> Command {
+    let mut cmd = Command::new(bin_path("elhplan"));
+    cmd.env("ELHPLAN_NO_BUILD", "1");
+    cmd
+}
+
 /// The sim and agent binaries of this build, for `harness::episode`.
 pub fn binaries() -> harness::launch::Binaries {
     harness::launch::Binaries {

@@ -6,7 +6,7 @@
 //! relay that cuts the link both ways mid-episode.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use elhplan_tests::{Proc, TestRun, bin_path, scratch};
+use elhplan_tests::{Proc, TestRun, bin_path, elhplan_command, scratch};
 use shared_types::link::{self, LINK_MAX_FRAME, LinkMsg};
 use shared_types::physical::DEADMAN_STOP_BOUND_M;
 use std::io::{BufRead, BufReader};
@@ -233,7 +233,7 @@ fn episode(tag: &str, via: Via) -> Episode {
     let mut bridge = Proc::spawn("bridge", bridge).unwrap();
     let bridge_out = lines(&mut bridge);
 
-    let mut coord = Command::new(bin_path("elhplan"));
+    let mut coord = elhplan_command();
     coord.args(["coordinate", "--run-id", &id, "--clock", "realtime"]);
     let mut coord = Proc::spawn("coordinator", coord).unwrap();
     std::thread::sleep(Duration::from_millis(1000));

@@ -9,8 +9,8 @@ use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::{PlannerConfig, PlannerMode};
 use coordinator::runtime::{ClockMode, CoordinatorConfig, run_coordinator};
 use elhplan_tests::{
-    Proc, TestRun, bin_path, binaries, pids_of_run, scratch, sigkill, sim_outcome, spec,
-    status_at_tick, unix_ms, wait_for_tick,
+    Proc, TestRun, bin_path, binaries, elhplan_command, pids_of_run, scratch, sigkill, sim_outcome,
+    spec, status_at_tick, unix_ms, wait_for_tick,
 };
 use harness::episode::{EpisodeResult, run_episode_as};
 use harness::supervise::{RestartPolicy, Supervision};
@@ -303,12 +303,11 @@ async fn faulted(
 #[test]
 fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
     let out = scratch("faultcli");
-    let status = Command::new(bin_path("elhplan"))
+    let status = elhplan_command()
         .args(["run", "--suite", "household", "--robots", "3", "--quiet"])
         .args(["--fault", "kill-agent:0@200", "--restart", "never"])
         .arg("--out")
         .arg(&out)
-        .env("ELHPLAN_NO_BUILD", "1")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .status()

@@ -9,7 +9,7 @@
 //! binding); with it, any failure fails.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use elhplan_tests::{Proc, TestRun, bin_path};
+use elhplan_tests::{Proc, TestRun, bin_path, elhplan_command};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -55,7 +55,7 @@ fn watch_py_follows_a_live_episode() {
     sim.args(["--robots", "2", "--clock", "realtime", "--speedup", "8"]);
     sim.args(["--grace-ms", "1000"]);
     let _sim = Proc::spawn("sim", sim).unwrap();
-    let mut coord = Command::new(bin_path("elhplan"));
+    let mut coord = elhplan_command();
     coord.args(["coordinate", "--run-id", &id, "--clock", "realtime"]);
     let _coord = Proc::spawn("coordinator", coord).unwrap();
     std::thread::sleep(Duration::from_millis(1500));

@@ -9,7 +9,7 @@
 
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::PlannerMode;
-use elhplan_tests::{Proc, bin_path, binaries, scratch, sigkill, spec};
+use elhplan_tests::{Proc, bin_path, binaries, elhplan_command, scratch, sigkill, spec};
 use harness::episode::{EpisodeResult, Runner};
 use shared_types::task::Suite;
 use std::path::{Path, PathBuf};
@@ -129,7 +129,7 @@ async fn a_recorded_episode_is_the_same_episode_with_processes() {
 fn a_sigkilled_run_leaves_a_recording_readable_to_within_a_second() {
     let dir = scratch("rec-kill");
     let file = dir.join("run.mcap");
-    let mut cmd = Command::new(bin_path("elhplan"));
+    let mut cmd = elhplan_command();
     cmd.args(["run", "--quiet", "--clock", "realtime", "--speedup", "2"]);
     cmd.arg("--out").arg(&dir).arg("--record").arg(&file);
     let mut p = Proc::spawn("elhplan run", cmd).unwrap();
@@ -219,7 +219,7 @@ fn the_sim_and_a_coordinator_started_by_hand_record_the_same_samples() {
     ]);
     sim.arg("--record").arg(&sim_file);
     let mut sim = Proc::spawn("sim", sim).unwrap();
-    let mut coord = Command::new(bin_path("elhplan"));
+    let mut coord = elhplan_command();
     coord.args(["coordinate", "--run-id", &id]);
     coord.arg("--record").arg(&coord_file);
     let mut coord = Proc::spawn("coordinator", coord).unwrap();

@@ -5,7 +5,7 @@
 //! to completion.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use elhplan_tests::{Proc, TestRun, Track, bin_path, read_new, speed};
+use elhplan_tests::{Proc, TestRun, Track, bin_path, elhplan_command, read_new, speed};
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{Bus, Topic};
 use shared_types::physical::{DEADMAN_DECEL_MPS2, FRAME_DT_S};
@@ -17,7 +17,7 @@ const ROBOTS: u8 = 2;
 const SPEEDUP: f32 = 5.0;
 
 fn estop(run: &str, args: &[&str]) {
-    let mut cmd = Command::new(bin_path("elhplan"));
+    let mut cmd = elhplan_command();
     cmd.args(["estop", "--run-id", run, "--hold-s", "0.5"])
         .args(args);
     let ok = cmd.status().unwrap().success();
@@ -33,7 +33,7 @@ fn an_operator_stop_halts_every_robot_and_the_planner_until_resumed() {
     sim.args(["--robots", &ROBOTS.to_string(), "--clock", "realtime"]);
     sim.args(["--speedup", &SPEEDUP.to_string(), "--grace-ms", "200"]);
     let _sim = Proc::spawn("sim", sim).unwrap();
-    let mut coord = Command::new(bin_path("elhplan"));
+    let mut coord = elhplan_command();
     coord.args(["coordinate", "--run-id", &id, "--clock", "realtime"]);
     let mut coord = Proc::spawn("coordinator", coord).unwrap();
     // The coordinator listens on the report services before agents start.
