@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fetches Foxglove's published message schemas (@foxglove/schemas from the
-# npm registry) and writes the JSON Schemas the recordings' scene channels
-# use as DIR/foxglove.<Name>.json, for clients/python/check_recording.py
+# npm registry) and writes the JSON Schemas of the recordings' JSON scene
+# channels (SceneUpdate, Log; the poses are Protobuf, checked against PyPI's
+# foxglove-schemas-protobuf) as DIR/foxglove.<Name>.json, for clients/python/check_recording.py
 # --foxglove-schemas DIR (a definition that is not ours to check against).
 #   scripts/foxglove-schemas.sh DIR [VERSION]
 set -euo pipefail
@@ -14,7 +15,7 @@ mkdir -p "$dir"
 node -e '
 const all = require(process.argv[1]);
 const fs = require("fs");
-for (const name of ["SceneUpdate", "FrameTransforms", "PoseInFrame", "Log"]) {
+for (const name of ["SceneUpdate", "Log"]) {
   if (!all[name]) { console.error("no schema " + name); process.exit(1); }
   fs.writeFileSync(`${process.argv[2]}/foxglove.${name}.json`, JSON.stringify(all[name]));
 }

@@ -99,16 +99,15 @@ fn main() -> Result<()> {
         tracing::warn!("SCHED_FIFO {} refused: {e}", args.rt_priority);
     }
     let recording = args.record.as_ref().and_then(|path| {
-        let opts = record::RecordOptions {
-            path: path.clone(),
-            robots: usize::from(kit.brief().robots),
-            provenance: std::collections::BTreeMap::from([
+        let opts = record::RecordOptions::new(
+            path.clone(),
+            usize::from(kit.brief().robots),
+            std::collections::BTreeMap::from([
                 ("provider".to_string(), "elhplan-bridge".to_string()),
                 ("seed".to_string(), kit.brief().seed.to_string()),
                 ("clock".to_string(), "realtime".to_string()),
             ]),
-            writer_paused: None,
-        };
+        );
         record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     tracing::info!(run = %run, robots = kit.brief().robots, "bridge up: waiting for the far side");

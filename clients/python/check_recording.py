@@ -20,6 +20,59 @@ from mcap.reader import make_reader
 import jsonschema
 
 
+class Protobuf:
+    """Decoders for protobuf channels, from the schema the file carries."""
+
+    def __init__(self):
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+        self.pb2, self.pool_mod, self.factory = descriptor_pb2, descriptor_pool, message_factory
+        self.classes = {}
+        self.published = {}
+        try:
+            import foxglove_schemas_protobuf  # noqa: F401
+            self.foxglove = True
+        except ImportError:
+            self.foxglove = False
+        self.foxglove_checked = 0
+
+    def check_schema(self, schema) -> str:
+        """'' or what is wrong with the schema's FileDescriptorSet."""
+        fds = self.pb2.FileDescriptorSet.FromString(schema.data)
+        pool = self.pool_mod.DescriptorPool()
+        for f in fds.file:
+            pool.Add(f)
+        desc = pool.FindMessageTypeByName(schema.name)
+        self.classes[schema.id] = self.factory.GetMessageClass(desc)
+        if self.foxglove and schema.name.startswith("foxglove."):
+            import importlib
+            short = schema.name.split(".", 1)[1]
+            mod = importlib.import_module(f"foxglove_schemas_protobuf.{short}_pb2")
+            cls = getattr(mod, short)
+            theirs = self.pb2.FileDescriptorProto()
+            cls.DESCRIPTOR.file.CopyToProto(theirs)
+            ours = next((f for f in fds.file if f.name == theirs.name), None)
+            if ours != theirs:
+                return f"{schema.name}: the carried schema differs from foxglove-schemas-protobuf's"
+            self.published[schema.id] = cls
+        return ""
+
+    def check(self, schema, data: bytes) -> str:
+        """'' or why the message does not decode."""
+        from google.protobuf.message import DecodeError
+        try:
+            m = self.classes[schema.id].FromString(data)
+            if schema.id in self.published:
+                p = self.published[schema.id].FromString(data)
+                self.foxglove_checked += 1
+                if p.SerializeToString(deterministic=True) != m.SerializeToString(deterministic=True):
+                    return "Foxglove's class reads it differently"
+                if not p.ListFields():
+                    return "an empty message"
+        except DecodeError as e:
+            return f"not {schema.name}: {e}"
+        return ""
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("file")
@@ -30,6 +83,9 @@ def main() -> int:
     ap.add_argument("--foxglove-schemas", metavar="DIR",
                     help="a folder of Foxglove's published JSON schemas (foxglove.SceneUpdate.json, ...): "
                          "messages on foxglove.* channels are validated against them too")
+    ap.add_argument("--foxglove-protobuf", action="store_true",
+                    help="require foxglove-schemas-protobuf: every protobuf message must also parse with "
+                         "Foxglove's published class")
     args = ap.parse_args()
     try:
         f = open(args.file, "rb")
@@ -48,7 +104,28 @@ def main() -> int:
         counts = {}
         bad = 0
         foxglove_checked = 0
+        proto = None
+        proto_bad_schema = set()
         for schema, channel, message in reader.iter_messages():
+            if schema is not None and schema.encoding == "protobuf" and channel.message_encoding == "protobuf":
+                if proto is None:
+                    proto = Protobuf()
+                if schema.id not in proto.classes and schema.id not in proto_bad_schema:
+                    why = proto.check_schema(schema)
+                    if why:
+                        print(f"{channel.topic}: {why}", file=sys.stderr)
+                        proto_bad_schema.add(schema.id)
+                if schema.id in proto_bad_schema:
+                    bad += 1
+                else:
+                    why = proto.check(schema, message.data)
+                    if why:
+                        bad += 1
+                        if bad <= 5:
+                            print(f"{channel.topic} #{message.sequence}: {why}", file=sys.stderr)
+                counts.setdefault((channel.topic, schema.name), 0)
+                counts[(channel.topic, schema.name)] += 1
+                continue
             if schema is None or schema.encoding != "jsonschema":
                 print(f"{channel.topic}: no JSON Schema", file=sys.stderr)
                 bad += 1
@@ -91,6 +168,16 @@ def main() -> int:
     total = sum(counts.values())
     stats = summary.statistics if summary else None
     print(f"messages {total}, channels with data {len(counts)}, invalid {bad}")
+    if proto is not None:
+        how = (f"{proto.foxglove_checked} also by foxglove-schemas-protobuf's classes" if proto.foxglove
+               else "foxglove-schemas-protobuf not installed: not compared with Foxglove's definitions")
+        print(f"protobuf messages decoded with the schemas the file carries; {how}")
+        if args.foxglove_protobuf and proto.foxglove_checked == 0:
+            print("error: no protobuf message checked by foxglove-schemas-protobuf", file=sys.stderr)
+            return 1
+    elif args.foxglove_protobuf:
+        print("error: no protobuf channel to check", file=sys.stderr)
+        return 1
     if args.foxglove_schemas:
         print(f"{foxglove_checked} messages checked against Foxglove's published schemas")
         if foxglove_checked == 0:

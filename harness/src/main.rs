@@ -337,10 +337,10 @@ async fn cmd_coordinate(args: CoordinateCli) -> anyhow::Result<()> {
     let recording = match &args.record {
         Some(path) => {
             let run = RunId::new(&args.inner.run_id).map_err(|e| BadInput(e.to_string()))?;
-            let opts = record::RecordOptions {
-                path: path.clone(),
-                robots: 0,
-                provenance: std::collections::BTreeMap::from([
+            let opts = record::RecordOptions::new(
+                path.clone(),
+                0,
+                std::collections::BTreeMap::from([
                     ("planner".to_string(), args.inner.planner.to_string()),
                     ("clock".to_string(), args.inner.clock.to_string()),
                     (
@@ -352,8 +352,7 @@ async fn cmd_coordinate(args: CoordinateCli) -> anyhow::Result<()> {
                         coordinator::provenance::prompts_hash(),
                     ),
                 ]),
-                writer_paused: None,
-            };
+            );
             let wait = Duration::from_secs(args.inner.brief_timeout_s);
             Some(tokio::task::spawn_blocking(move || {
                 record::Recording::start_on_brief::<iceoryx2::prelude::ipc::Service>(

@@ -28,12 +28,7 @@ where
     {
         return Some(Err(format!("{}: {e}", dir.display())));
     }
-    let opts = RecordOptions {
-        path: path.clone(),
-        robots: usize::from(spec.robots),
-        provenance: provenance(spec),
-        writer_paused: None,
-    };
+    let opts = RecordOptions::new(path.clone(), usize::from(spec.robots), provenance(spec));
     Some(Recording::start::<S>(run, &opts).map_err(|e| e.to_string()))
 }
 

@@ -132,6 +132,8 @@ pub struct Inspection {
 #[derive(Default)]
 struct Chan {
     topic: String,
+    /// Protobuf-encoded (the scene's poses), else JSON.
+    protobuf: bool,
     schema: Option<Value>,
     schema_name: String,
     times: Vec<u64>,
@@ -262,6 +264,7 @@ impl Reading {
                 }
                 // the summary section repeats every channel: keep the first
                 self.chans.entry(c.id).or_insert(Chan {
+                    protobuf: c.message_encoding == crate::proto::ENCODING,
                     topic: c.topic,
                     schema,
                     schema_name,
@@ -295,6 +298,14 @@ impl Reading {
         chan.sizes.push(data.len());
         if let Some(raw) = self.raw.as_mut() {
             raw.push((chan.topic.clone(), data.to_vec()));
+        }
+        if chan.protobuf {
+            if crate::proto::decode(data).is_none() {
+                chan.invalid += 1;
+                chan.first_invalid
+                    .get_or_insert_with(|| "not Protobuf's wire format".into());
+            }
+            return;
         }
         let value: Value = match serde_json::from_slice(data) {
             Ok(v) => v,

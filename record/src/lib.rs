@@ -11,6 +11,7 @@
 pub mod channels;
 pub mod inspect;
 pub mod playback;
+pub mod proto;
 pub mod recorder;
 pub mod scene;
 pub mod schema;

@@ -85,7 +85,28 @@ pub struct RecordOptions {
     /// While set, the writer writes nothing (a stalled disk, for fault
     /// drills and tests): the tap keeps reading and drops what does not fit.
     pub writer_paused: Option<Arc<AtomicBool>>,
+    /// Chunks compressed with zstd (the default; off for a reader that
+    /// cannot decompress).
+    pub compression: bool,
 }
+
+impl RecordOptions {
+    /// A recording of `robots` robots to `path`, compressed, never paused.
+    pub fn new(path: PathBuf, robots: usize, provenance: BTreeMap<String, String>) -> Self {
+        RecordOptions {
+            path,
+            robots,
+            provenance,
+            writer_paused: None,
+            compression: true,
+        }
+    }
+}
+
+/// zstd's fastest level: a 4-robot realtime recording shrinks about 5x at a
+/// few per cent of a core (bench/RESULTS.md, round 14); higher levels buy
+/// little on these small JSON messages.
+const ZSTD_LEVEL: u32 = 1;
 
 /// Per-channel counts of a recording.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -222,7 +243,11 @@ impl Recording {
         let file = shared_types::outfile::create_private(&opts.path, false)
             .map_err(|e| file_err(e.to_string()))?;
         let mut w = mcap::WriteOptions::new()
-            .compression(None)
+            .compression(opts.compression.then_some(mcap::Compression::Zstd))
+            .compression_level(ZSTD_LEVEL)
+            // on the writer thread itself: no pool of compressor threads
+            // beside the robots' control loops
+            .compression_threads(0)
             .profile("elhplan")
             .library(concat!("elhplan-record ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))

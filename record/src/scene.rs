@@ -1,15 +1,15 @@
 //! A scene, not only data: the house, the robots and their actions on
-//! Foxglove's well-known schemas (JSON encoding), so Foxglove shows the
-//! robots moving through the house: `/scene/house` (rooms, doors,
-//! furniture as `foxglove.SceneUpdate`), `/tf` (`map` → `robotN`,
-//! `foxglove.FrameTransforms`, every frame), `/elhplan/robotN/pose`
-//! (`foxglove.PoseInFrame`), `/scene/robots` (each robot, what it holds and
+//! Foxglove's well-known schemas, so Foxglove shows the robots moving
+//! through the house: `/scene/house` (rooms, doors, furniture as
+//! `foxglove.SceneUpdate`), `/scene/robots` (each robot, what it holds and
 //! its current action as text) and `/log` (`foxglove.Log`: failed actions,
-//! operator stops). Frames follow REP 105: `map` is the house's fixed
+//! operator stops), in JSON; `/tf` (`map` → `robotN`, every frame) and
+//! `/elhplan/robotN/pose` in Protobuf ([`crate::proto`]), which the Rerun
+//! viewer reads too. Frames follow REP 105: `map` is the house's fixed
 //! frame, x east, y north, z up, metres and radians (REP 103).
 //!
-//! The schemas carried in the file are our own short descriptions under
-//! Foxglove's names; CI checks the messages against the published
+//! The JSON schemas carried in the file are our own short descriptions
+//! under Foxglove's names; CI checks the messages against the published
 //! definitions (`@foxglove/schemas` from npm).
 
 use serde_json::{Value, json};
@@ -38,8 +38,6 @@ pub fn pose_topic(r: usize) -> String {
 pub fn schema_of(name: &str) -> Value {
     let required: &[&str] = match name {
         "foxglove.SceneUpdate" => &["deletions", "entities"],
-        "foxglove.FrameTransforms" => &["transforms"],
-        "foxglove.PoseInFrame" => &["timestamp", "frame_id", "pose"],
         "foxglove.Log" => &["timestamp", "level", "message", "name", "file", "line"],
         _ => &[],
     };
@@ -145,24 +143,6 @@ pub fn house(brief: &TaskBrief, ns: u64) -> Value {
         ));
     }
     json!({"deletions": [], "entities": entities})
-}
-
-/// `map` → `robotN` at the frame's pose.
-pub fn transforms(frame: &SensorFrame, ns: u64) -> Value {
-    let p = pose(frame.pose.x, frame.pose.y, frame.pose.z, frame.pose.yaw);
-    json!({"transforms": [{
-        "timestamp": time(ns), "parent_frame_id": MAP_FRAME,
-        "child_frame_id": format!("robot{}", frame.robot),
-        "translation": p["position"], "rotation": p["orientation"],
-    }]})
-}
-
-/// The robot's pose in `map`.
-pub fn pose_in_frame(frame: &SensorFrame, ns: u64) -> Value {
-    json!({
-        "timestamp": time(ns), "frame_id": MAP_FRAME,
-        "pose": pose(frame.pose.x, frame.pose.y, frame.pose.z, frame.pose.yaw),
-    })
 }
 
 /// The current action of a robot, as text (`[gograb] <apple> (12)`).

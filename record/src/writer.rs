@@ -6,7 +6,7 @@
 
 use crate::channels::{ENCODING, SCHEMA_ENCODING, Sample};
 use crate::recorder::{ChannelCounts, FLUSH_EVERY, Item, RecordStats, STATS_METADATA};
-use crate::scene;
+use crate::{proto, scene};
 use shared_types::{command_flags, report_flags};
 use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
@@ -45,22 +45,34 @@ impl SceneChannels {
             w.add_schema(name, SCHEMA_ENCODING, text.as_bytes())
         };
         let update = schema(w, "foxglove.SceneUpdate")?;
-        let tf = schema(w, "foxglove.FrameTransforms")?;
-        let pose = schema(w, "foxglove.PoseInFrame")?;
         let log = schema(w, "foxglove.Log")?;
+        let tf = w.add_schema(
+            "foxglove.FrameTransforms",
+            proto::ENCODING,
+            proto::FRAME_TRANSFORMS_FDS,
+        )?;
+        let pose = w.add_schema(
+            "foxglove.PoseInFrame",
+            proto::ENCODING,
+            proto::POSE_IN_FRAME_FDS,
+        )?;
         let none = BTreeMap::new();
-        let mut chan = |w: &mut McapWriter, sid: u16, topic: String| -> mcap::McapResult<u16> {
-            let id = w.add_channel(sid, &topic, ENCODING, &none)?;
+        let mut chan = |w: &mut McapWriter,
+                        sid: u16,
+                        topic: String,
+                        encoding: &str|
+         -> mcap::McapResult<u16> {
+            let id = w.add_channel(sid, &topic, encoding, &none)?;
             names.push((id, topic));
             Ok(id)
         };
         Ok(SceneChannels {
-            house: chan(w, update, scene::HOUSE_TOPIC.into())?,
-            tf: chan(w, tf, scene::TF_TOPIC.into())?,
-            robots: chan(w, update, scene::ROBOTS_TOPIC.into())?,
-            log: chan(w, log, scene::LOG_TOPIC.into())?,
+            house: chan(w, update, scene::HOUSE_TOPIC.into(), ENCODING)?,
+            tf: chan(w, tf, scene::TF_TOPIC.into(), proto::ENCODING)?,
+            robots: chan(w, update, scene::ROBOTS_TOPIC.into(), ENCODING)?,
+            log: chan(w, log, scene::LOG_TOPIC.into(), ENCODING)?,
             poses: (0..robots)
-                .map(|r| chan(w, pose, scene::pose_topic(r)))
+                .map(|r| chan(w, pose, scene::pose_topic(r), proto::ENCODING))
                 .collect::<Result<_, _>>()?,
         })
     }
@@ -139,11 +151,11 @@ impl Scene {
                 let Some(&pose_chan) = self.chans.poses.get(r) else {
                     return;
                 };
-                sink.put_json(self.chans.tf, t, &scene::transforms(f, t));
+                sink.put(self.chans.tf, t, t, &proto::frame_transforms(f, t));
                 let n = self.frames[r];
                 self.frames[r] += 1;
                 if n.is_multiple_of(ROBOT_ENTITY_EVERY) {
-                    sink.put_json(pose_chan, t, &scene::pose_in_frame(f, t));
+                    sink.put(pose_chan, t, t, &proto::pose_in_frame(f, t));
                     sink.put_json(self.chans.robots, t, &scene::robot(f, &self.doing[r], t));
                 }
             }

@@ -25,12 +25,13 @@ fn temp_file(tag: &str) -> PathBuf {
 }
 
 fn options(path: &Path, paused: Option<Arc<AtomicBool>>) -> RecordOptions {
-    RecordOptions {
-        path: path.to_path_buf(),
-        robots: 2,
-        provenance: BTreeMap::from([("task".to_string(), "household-00".to_string())]),
-        writer_paused: paused,
-    }
+    let mut o = RecordOptions::new(
+        path.to_path_buf(),
+        2,
+        BTreeMap::from([("task".to_string(), "household-00".to_string())]),
+    );
+    o.writer_paused = paused;
+    o
 }
 
 /// Publishes `n` rounds of every sample service of a 2-robot run.

@@ -140,10 +140,10 @@ fn main() -> Result<()> {
     );
     tracing::info!(run = %run, task = %spec.name, robots = spec.robots, "serving the HAL");
     let recording = args.record.as_ref().and_then(|path| {
-        let opts = record::RecordOptions {
-            path: path.clone(),
-            robots: usize::from(spec.robots),
-            provenance: std::collections::BTreeMap::from([
+        let opts = record::RecordOptions::new(
+            path.clone(),
+            usize::from(spec.robots),
+            std::collections::BTreeMap::from([
                 ("task".to_string(), spec.name.clone()),
                 ("seed".to_string(), spec.house.seed.to_string()),
                 (
@@ -152,8 +152,7 @@ fn main() -> Result<()> {
                 ),
                 ("provider".to_string(), "elhplan-sim".to_string()),
             ]),
-            writer_paused: None,
-        };
+        );
         record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;

@@ -46,23 +46,33 @@ async fn episode(runner: &Runner, dir: &Path, record: Option<PathBuf>) -> Episod
 fn foreign_reader(file: &Path) {
     let Some(python) = std::env::var_os("ELHPLAN_PYTHON_MCAP") else {
         eprintln!(
-            "ELHPLAN_PYTHON_MCAP is not set (a python with mcap and jsonschema): foreign reader check not run"
+            "ELHPLAN_PYTHON_MCAP is not set (a python with mcap, jsonschema and \
+             foxglove-schemas-protobuf): foreign reader check not run"
         );
         return;
     };
     let script =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../clients/python/check_recording.py");
-    let out = Command::new(python)
-        .arg(script)
-        .arg(file)
-        .args([
-            "--min-channels",
-            "11",
-            "--require",
-            "/elhplan/reasoner/exchanges",
-        ])
-        .output()
-        .unwrap();
+    let mut cmd = Command::new(python);
+    cmd.arg(script).arg(file).args([
+        "--min-channels",
+        "11",
+        "--require",
+        "/elhplan/reasoner/exchanges",
+        "--require",
+        "/tf",
+        "--foxglove-protobuf",
+    ]);
+    // the JSON scene channels against @foxglove/schemas (npm), when fetched
+    match std::env::var_os("ELHPLAN_FOXGLOVE_SCHEMAS") {
+        Some(dir) => {
+            cmd.arg("--foxglove-schemas").arg(dir);
+        }
+        None => eprintln!(
+            "ELHPLAN_FOXGLOVE_SCHEMAS is not set: JSON scene not checked against Foxglove's schemas"
+        ),
+    }
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "the PyPI mcap reader refused {}:\n{}{}",
