@@ -60,9 +60,12 @@ impl std::fmt::Debug for ReplayWorld {
     }
 }
 
+/// What the robot is told: the command without its header, and without
+/// the keepalive mark (in realtime a keepalive of a stop is that stop).
 fn without_header(c: &MotorCommand) -> MotorCommand {
     MotorCommand {
         header: Header::default(),
+        flags: c.flags & !shared_types::motor_flags::KEEPALIVE,
         ..*c
     }
 }
@@ -167,14 +170,19 @@ impl sim::Stepper for ReplayWorld {
                                 t,
                                 r as u8,
                                 format!(
-                                    "recorded mode {} v ({:.3}, {:.3}) skill {:?}, replayed mode {} v ({:.3}, {:.3}) skill {:?}",
+                                    "recorded mode {} flags {:#x} v ({:.3}, {:.3}, {:.3}) skill {:?}, \
+                                     replayed mode {} flags {:#x} v ({:.3}, {:.3}, {:.3}) skill {:?}",
                                     want.mode,
+                                    want.flags,
                                     want.vx,
                                     want.vy,
+                                    want.wz,
                                     want.skill,
                                     cmd.mode,
+                                    cmd.flags,
                                     cmd.vx,
                                     cmd.vy,
+                                    cmd.wz,
                                     cmd.skill
                                 ),
                             ));

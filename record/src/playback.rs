@@ -49,6 +49,35 @@ pub enum PlaybackError {
     },
 }
 
+impl Recorded {
+    /// How fast the recorded run went against simulated time: one frame
+    /// period ([`shared_types::physical::FRAME_DT_S`]) over the median
+    /// time between the stamps of consecutive frames of a robot. A realtime
+    /// recording is replayed at this speed-up (its recorded timing);
+    /// `None` with fewer than two consecutive frames.
+    pub fn recorded_speedup(&self) -> Option<f64> {
+        let mut gaps: Vec<u64> = Vec::new();
+        for frames in &self.frames {
+            let mut prev: Option<&SensorFrame> = None;
+            for f in frames.values() {
+                if let Some(p) = prev
+                    && f.header.tick == p.header.tick + 1
+                    && f.header.stamp_ns > p.header.stamp_ns
+                {
+                    gaps.push(f.header.stamp_ns - p.header.stamp_ns);
+                }
+                prev = Some(f);
+            }
+        }
+        if gaps.is_empty() {
+            return None;
+        }
+        let mid = gaps.len() / 2;
+        let (_, median, _) = gaps.select_nth_unstable(mid);
+        Some(f64::from(shared_types::physical::FRAME_DT_S) * 1e9 / *median as f64)
+    }
+}
+
 fn decode<T: DeserializeOwned + Validate>(data: &[u8], limits: &shared_types::Limits) -> Option<T> {
     let m: T = serde_json::from_slice(data).ok()?;
     m.validate(limits).ok()?;

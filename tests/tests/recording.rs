@@ -3,8 +3,9 @@
 //! message fits its schema (our reader, and the `mcap` + `jsonschema`
 //! packages from PyPI when `.ci/run` provides them; the scene also against
 //! Foxglove's published schemas from npm); a run killed with SIGKILL
-//! leaves a file that reads to within a second of the kill; and a lockstep
-//! recording replays to the same commands, tick for tick.
+//! leaves a file that reads to within a second of the kill; a lockstep
+//! recording replays to the same commands, tick for tick, and a realtime
+//! one at its recorded timing.
 #![allow(clippy::unwrap_used)]
 
 use coordinator::heuristic::HeuristicReasoner;
@@ -203,6 +204,55 @@ async fn a_replayed_lockstep_recording_gives_the_same_commands_tick_for_tick() {
     let cmp = read_comparison(&other.out_dir);
     assert!(cmp.compared > 0 && !cmp.identical(), "{cmp:?}");
     assert!(cmp.first_difference.is_some());
+}
+
+#[test]
+fn a_realtime_recording_replays_at_its_recorded_timing() {
+    const SPEEDUP: f64 = 5.0;
+    let dir = scratch("rec-rt-replay");
+    let file = dir.join("orig").join("run.mcap");
+    let status = elhplan_command()
+        .args(["run", "--quiet", "--clock", "realtime", "--speedup", "5"])
+        .arg("--out")
+        .arg(dir.join("orig"))
+        .arg("--record")
+        .arg(&file)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "elhplan run: {status}");
+    let rec = record::read_recorded(&file).unwrap();
+    let speedup = rec.recorded_speedup().expect("consecutive frames");
+    assert!(
+        (speedup / SPEEDUP - 1.0).abs() < 0.25,
+        "recorded at x{SPEEDUP}, the frames say x{speedup:.2}"
+    );
+    let ticks = rec.frames[0].len() as f64;
+    let start = Instant::now();
+    let out = elhplan_command()
+        .arg("replay")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("replay"))
+        .output()
+        .unwrap();
+    let took = start.elapsed().as_secs_f64();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("realtime recording, played at x"), "{text}");
+    let cmp = read_comparison(&dir.join("replay"));
+    assert!(cmp.ticks as f64 >= ticks * 0.9, "{cmp:?} of {ticks} ticks");
+    assert!(cmp.compared > 0, "{cmp:?}");
+    // paced as recorded, not as fast as the machine goes
+    let paced = ticks * f64::from(shared_types::physical::FRAME_DT_S) / speedup;
+    assert!(
+        took >= paced * 0.8,
+        "replayed {ticks} ticks in {took:.1} s; the recording took {paced:.1} s"
+    );
 }
 
 fn read_comparison(dir: &Path) -> harness::bagplay::Comparison {

@@ -1,5 +1,6 @@
-//! `elhplan replay FILE.mcap`: bag play of a lockstep recording (see
-//! `harness::bagplay`), in-process, on a fresh run id.
+//! `elhplan replay FILE.mcap`: bag play of a recording (see
+//! `harness::bagplay`), in-process, on a fresh run id: a lockstep recording
+//! tick by tick, a realtime one at its recorded timing.
 
 use crate::parse_mode;
 use crate::report;
@@ -31,6 +32,10 @@ pub struct ReplayArgs {
     /// Record the replay too.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// A realtime recording's playback speed against simulated time
+    /// (default: the recorded timing, from the frames' stamps).
+    #[arg(long, value_parser = sim::parse_speedup)]
+    speedup: Option<f32>,
     /// Wall-clock limit, seconds.
     #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u64).range(1..))]
     timeout_s: u64,
@@ -59,17 +64,34 @@ pub async fn cmd_replay(args: ReplayArgs) -> anyhow::Result<()> {
             args.file.display()
         );
     }
-    match rec.brief.clock() {
-        Ok(shared_types::ClockMode::Lockstep) => {}
-        _ => {
-            return Err(BadInput(format!(
-                "{} is a realtime recording: replaying at recorded timing is not built yet; \
-                 lockstep recordings replay tick by tick",
-                args.file.display()
-            ))
-            .into());
+    let clock = match rec.brief.clock() {
+        Ok(shared_types::ClockMode::Lockstep) => ClockMode::Lockstep,
+        Ok(shared_types::ClockMode::Realtime) => ClockMode::Realtime,
+        Err(e) => {
+            return Err(
+                BadInput(format!("{}: the brief's clock: {e}", args.file.display())).into(),
+            );
         }
-    }
+    };
+    let speedup = match clock {
+        ClockMode::Lockstep => 1.0,
+        ClockMode::Realtime => {
+            let s = args
+                .speedup
+                .map(f64::from)
+                .or_else(|| rec.recorded_speedup());
+            match s {
+                Some(s) if s.is_finite() && s > 0.0 => s as f32,
+                _ => {
+                    return Err(BadInput(format!(
+                        "{}: too few consecutive frames to tell the recorded timing; give --speedup",
+                        args.file.display()
+                    ))
+                    .into());
+                }
+            }
+        }
+    };
     let task = recorded_task(&rec.provenance).ok_or_else(|| {
         BadInput(format!(
             "{} does not name its task (elhplan.run metadata `task`)",
@@ -97,10 +119,10 @@ pub async fn cmd_replay(args: ReplayArgs) -> anyhow::Result<()> {
         horizon: Some(rec.brief.horizon),
         trial,
         planner: PlannerConfig::for_mode(mode),
-        clock: ClockMode::Lockstep,
+        clock,
         out_dir: args.out.clone(),
         timeout: Duration::from_secs(args.timeout_s),
-        speedup: 1.0,
+        speedup,
         extra_sim_args: Vec::new(),
         supervision: Default::default(),
         faults: Vec::new(),
@@ -118,6 +140,12 @@ pub async fn cmd_replay(args: ReplayArgs) -> anyhow::Result<()> {
         args.file.display(),
         args.out.display()
     );
+    if clock == ClockMode::Realtime {
+        println!(
+            "  realtime recording, played at x{speedup:.2}: a realtime planner's commands depend \
+             on timing, so they are compared tick by tick but need not all match"
+        );
+    }
     if recorded_mode.is_some_and(|m| m != mode) {
         println!(
             "  another planner than recorded: the recorded world does not react to its commands"
