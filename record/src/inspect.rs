@@ -329,6 +329,9 @@ impl Reading {
         if topic == PLANNER_TOPIC {
             let kind = match (value["event"].as_str(), value["stage"].as_str()) {
                 (Some("ask"), Some(stage)) => format!("ask {stage}"),
+                (Some("verdict"), _) => {
+                    format!("verdict {}", value["verdict"].as_str().unwrap_or("?"))
+                }
                 (Some(e), _) => e.to_string(),
                 (None, _) => "?".to_string(),
             };

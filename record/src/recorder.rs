@@ -51,7 +51,8 @@ pub const RUN_METADATA: &str = "elhplan.run";
 pub const EXCHANGES_TOPIC: &str = "/elhplan/reasoner/exchanges";
 
 /// Channel of the planner's events (dispatches with the robot's chain and
-/// intention, reasoner calls asked and why, cancels).
+/// intention, reasoner calls asked and why, cancels, and the verdicts
+/// validation reached without a call).
 pub const PLANNER_TOPIC: &str = "/elhplan/planner/events";
 
 /// Why a recording could not start or was cut short.
@@ -311,7 +312,7 @@ impl Recording {
                 "type": "object",
                 "required": ["event", "tick"],
                 "properties": {
-                    "event": {"enum": ["dispatch", "ask", "cancel"]},
+                    "event": {"enum": ["dispatch", "ask", "cancel", "verdict"]},
                     "tick": {"type": "integer", "minimum": 0},
                 },
             }),

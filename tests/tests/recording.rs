@@ -122,6 +122,12 @@ async fn recorded_equals_unrecorded(runner: Runner, tag: &str) {
         .map(|(_, v)| v)
         .sum();
     assert_eq!(asks, rec.calls, "{:?}", i.planner);
+    // and what validation decided without a call
+    assert!(
+        i.planner.keys().any(|k| k.starts_with("verdict ")),
+        "{:?}",
+        i.planner
+    );
     assert_eq!(i.latency.len(), 2);
     foreign_reader(&file);
 }

@@ -73,6 +73,7 @@ impl Planner {
                 continue;
             }
             if let Some(a) = self.default_for(r) {
+                self.verdict(r, super::Verdict::Default(a), out);
                 self.dispatch(r, a, out);
                 self.slots[i].on_default = Some(self.tick);
                 self.metrics.default_dispatches += 1;

@@ -77,6 +77,66 @@ pub enum PlannerOutput {
     Ask(ReasonerRequest),
     /// The call with this id is no longer needed; its answer will be ignored.
     Cancel(u64),
+    /// What validation decided without a call (only with
+    /// [`Planner::verdicts`] on: a recording's planner events).
+    Verdict {
+        /// Robot decided for.
+        robot: RobotId,
+        /// What was decided.
+        verdict: Verdict,
+    },
+}
+
+/// A validation verdict that needed no reasoner call: the decisions a
+/// recording shows beside the calls, so "why did it not ask?" has an answer.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Verdict {
+    /// A search step passed over: a teammate served or holds its target.
+    Served(Action),
+    /// A `replan` passed over: nothing new since the chain was planned.
+    NothingNew,
+    /// A wait-only chain stands: no work was freed since it was planned.
+    WaitStands,
+    /// The built-in rules decided after this many asks without a dispatch.
+    FellBack(u32),
+    /// The next action conflicts with this teammate, whose plan is in
+    /// flight: wait for it rather than ask.
+    AwaitsTeammate(RobotId),
+    /// A safe default while the robot's own call is in flight (realtime).
+    Default(Action),
+}
+
+impl Verdict {
+    /// Short name, as a recording's event counts show it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Verdict::Served(_) => "served",
+            Verdict::NothingNew => "nothing-new",
+            Verdict::WaitStands => "wait-stands",
+            Verdict::FellBack(_) => "fell-back",
+            Verdict::AwaitsTeammate(_) => "awaits-teammate",
+            Verdict::Default(_) => "default",
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Verdict::Served(a) => write!(f, "{a} passed over: a teammate served or holds it"),
+            Verdict::NothingNew => f.write_str("`replan` passed over: nothing new to plan for"),
+            Verdict::WaitStands => f.write_str("the wait stands: no work was freed"),
+            Verdict::FellBack(n) => write!(f, "the built-in rules decide after {n} asks"),
+            Verdict::AwaitsTeammate(o) => {
+                write!(
+                    f,
+                    "conflicts with robot {}, whose plan is in flight: waits for it",
+                    o.0
+                )
+            }
+            Verdict::Default(a) => write!(f, "{a} as a default while its call is in flight"),
+        }
+    }
 }
 
 /// Where a robot is in the cycle.
@@ -162,6 +222,8 @@ pub struct Planner {
     fallback: Arc<dyn Fallback>,
     /// The clock is realtime: robots waiting on a call may take defaults.
     realtime: bool,
+    /// Emit [`PlannerOutput::Verdict`]s.
+    verdicts: bool,
 }
 
 impl Planner {
@@ -203,7 +265,21 @@ impl Planner {
             search_round_at: 0,
             stall: None,
             realtime: false,
+            verdicts: false,
         })
+    }
+
+    /// The same planner, also saying what it decided without a call
+    /// ([`PlannerOutput::Verdict`]); decisions are the same either way.
+    pub fn verdicts(mut self, on: bool) -> Planner {
+        self.verdicts = on;
+        self
+    }
+
+    fn verdict(&self, robot: RobotId, verdict: Verdict, out: &mut Vec<PlannerOutput>) {
+        if self.verdicts {
+            out.push(PlannerOutput::Verdict { robot, verdict });
+        }
     }
 
     /// The same planner for a realtime clock, where a robot waiting on a

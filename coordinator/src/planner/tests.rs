@@ -650,6 +650,61 @@ fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
     assert!(matches!(a[0].kind, RequestKind::Construct { .. }));
 }
 
+/// The scenario above with verdicts on: the same dispatches, and the two
+/// decisions that needed no call said as verdicts; off, none are said.
+#[test]
+fn verdicts_say_why_no_call_was_made_and_change_nothing() {
+    let run = |on: bool| {
+        let mut p = planner(PlannerMode::Elhplan).verdicts(on);
+        start(&mut p);
+        let outs = p.poll(0);
+        let first = answer_one(
+            &mut p,
+            &outs,
+            answer(&[
+                (0, &["[goexplore] <kitchen> (1)", "replan", "[wait]"]),
+                (1, &["[wait]"]),
+            ]),
+        );
+        let sent_first = dispatches(&p, &first);
+        p.on_report(
+            &Rep::new(0, 50, 1, 7.5, 2.5)
+                .status(1, ActionStatus::Succeeded, FailReason::None)
+                .explored(1)
+                .0,
+        );
+        p.on_report(
+            &Rep::new(1, 50, 0, 4.0, 2.0)
+                .status(1, ActionStatus::Succeeded, FailReason::None)
+                .0,
+        );
+        let outs = p.poll(50);
+        let verdicts: Vec<(RobotId, Verdict)> = first
+            .iter()
+            .chain(&outs)
+            .filter_map(|o| match o {
+                PlannerOutput::Verdict { robot, verdict } => Some((*robot, verdict.clone())),
+                _ => None,
+            })
+            .collect();
+        let sent = [sent_first, dispatches(&p, &outs)];
+        (sent, verdicts)
+    };
+    let (off, none) = run(false);
+    let (on, said) = run(true);
+    assert_eq!(off, on, "verdicts change no decision");
+    assert!(none.is_empty(), "{none:?}");
+    assert!(
+        said.contains(&(RobotId(0), Verdict::NothingNew)),
+        "{said:?}"
+    );
+    assert!(
+        said.contains(&(RobotId(1), Verdict::WaitStands)),
+        "{said:?}"
+    );
+    assert!(said.iter().all(|(_, v)| !v.to_string().is_empty()));
+}
+
 /// The planner's cycle needs ŝ_t, the action space and the fallback rules,
 /// never prompt rendering or token counting (docs/architecture.md); ŝ_t itself
 /// knows nothing of reasoners.

@@ -7,7 +7,7 @@
 //! next action instead of each of these.
 
 use super::free_work::{FreeWork, claimed_by_others, target};
-use super::{Phase, Planner, PlannerOutput};
+use super::{Phase, Planner, PlannerOutput, Verdict};
 use crate::reasoner::{RequestKind, rules};
 use crate::space::{Infeasible, feasible};
 use shared_types::{Action, RobotId, SubGoal};
@@ -87,6 +87,7 @@ impl Planner {
         let stepwise = self.config.mode.stepwise();
         if self.slots[r.index()].attempts >= self.config.max_attempts {
             self.metrics.fallbacks += 1;
+            self.verdict(r, Verdict::FellBack(self.slots[r.index()].attempts), out);
             self.slots[r.index()].phase = Phase::Ready;
             self.fall_back(r);
             let next = self.chains[r.index()]
@@ -167,7 +168,9 @@ impl Planner {
                 return;
             }
             if self.slots[o.index()].in_flight.is_some() {
-                return; // wait for the other robot's plan to land
+                // wait for the other robot's plan to land
+                self.verdict(r, Verdict::AwaitsTeammate(o), out);
+                return;
             }
             let oc = self.chains[o.index()].clone().unwrap_or_default();
             let kind = RequestKind::Resolve {
@@ -223,6 +226,7 @@ impl Planner {
         let Some(c) = self.chains[r.index()].as_mut() else {
             return false;
         };
+        let mut passed: Vec<Verdict> = Vec::new();
         loop {
             let rest = c.remaining();
             match rest.first() {
@@ -234,9 +238,15 @@ impl Planner {
                         && !a.object().is_some_and(|o| self.state.is_goal_location(o))))
                         && rest.len() > 1 =>
                 {
+                    if self.verdicts {
+                        passed.push(Verdict::Served(*a));
+                    }
                     c.advance();
                 }
                 Some(Action::Replan) if rest.len() > 1 && !now.new_targets(&before) => {
+                    if self.verdicts {
+                        passed.push(Verdict::NothingNew);
+                    }
                     c.advance();
                 }
                 _ => break,
@@ -245,7 +255,11 @@ impl Planner {
         let wait_only = c.is_exhausted()
             && !c.actions.is_empty()
             && c.actions.iter().all(|a| *a == Action::Wait);
+        for v in passed {
+            self.verdict(r, v, out);
+        }
         if wait_only && !now.gained(&before) {
+            self.verdict(r, Verdict::WaitStands, out);
             self.dispatch(r, Action::Wait, out);
             return true;
         }

@@ -328,7 +328,7 @@ pub(super) fn run_with(
                         world.command(robot.index(), action, command_seq, tick);
                     }
                     PlannerOutput::Ask(req) => answers.push((req.id, answer(&req))),
-                    PlannerOutput::Cancel(_) => {}
+                    PlannerOutput::Cancel(_) | PlannerOutput::Verdict { .. } => {}
                 }
             }
             for (id, a) in answers {

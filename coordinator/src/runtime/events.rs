@@ -1,8 +1,9 @@
 //! The planner's events as a recording keeps them (see
 //! [`super::PlannerTap`]): what was asked of a reasoner, and why.
 
+use crate::planner::Verdict;
 use crate::reasoner::{ReasonerRequest, RequestKind};
-use shared_types::{Action, ActionChain, ActionCommand};
+use shared_types::{Action, ActionChain, ActionCommand, RobotId};
 
 /// A dispatch with the robot's chain (intention, actions, cursor) as it
 /// stands once the action left.
@@ -19,6 +20,15 @@ pub(super) fn dispatch_event(
         "intention": chain.map(|c| c.intention.clone()),
         "chain": chain.map(|c| c.actions.iter().map(ToString::to_string).collect::<Vec<_>>()),
         "cursor": chain.map(|c| c.cursor),
+    })
+    .to_string()
+}
+
+/// A decision validation made without a call (see [`crate::planner::Verdict`]).
+pub(super) fn verdict_event(tick: u64, robot: RobotId, v: &Verdict) -> String {
+    serde_json::json!({
+        "event": "verdict", "tick": tick, "robot": robot.0,
+        "verdict": v.kind(), "why": v.to_string(),
     })
     .to_string()
 }

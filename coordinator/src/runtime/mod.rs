@@ -311,7 +311,8 @@ pub async fn run_coordinator_on<S: Service>(
     };
     let planner = Planner::new(&brief, config.planner.clone())
         .map_err(|e| RuntimeError::Planner(e.to_string()))?
-        .realtime(config.clock == ClockMode::Realtime);
+        .realtime(config.clock == ClockMode::Realtime)
+        .verdicts(config.events.is_some());
     let robots = brief.robots as usize;
     let (answers_tx, mut answers_rx) = mpsc::channel(256);
     let mut shell = Shell {

@@ -1,7 +1,7 @@
 //! The planner's outputs turned into effects: a dispatch into an
 //! `ActionCommand` for the outbound thread (and a planner event for a
 //! recording), an ask into a reasoner call on its own task, a cancel into
-//! an aborted call.
+//! an aborted call, a verdict into a planner event.
 
 use super::ports::BusOut;
 use super::shell::Shell;
@@ -73,6 +73,11 @@ impl Shell {
                         self.inflight_since = Some(Instant::now());
                     }
                     self.in_flight.insert(id, (abort, Instant::now()));
+                }
+                PlannerOutput::Verdict { robot, verdict } => {
+                    if let Some(tap) = &self.events {
+                        (tap.0)(super::events::verdict_event(self.tick, robot, &verdict));
+                    }
                 }
                 PlannerOutput::Cancel(id) => {
                     if let Some(tap) = &self.events {
