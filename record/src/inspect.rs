@@ -112,6 +112,11 @@ pub struct Inspection {
     pub channels: Vec<ChannelReport>,
     /// Per robot.
     pub latency: Vec<RobotLatency>,
+    /// Decided (an answer or a report in the coordinator's loop) → command
+    /// on the bus, robot woken: the coordinator's own samples from its
+    /// `published` events, so the same figure as the run's `dispatch` in
+    /// `metrics.json` and the bench's latency table.
+    pub dispatch: Percentiles,
     /// Goal progress: (tick, satisfied, total) each time it changed.
     pub progress: Vec<(u64, u64, u64)>,
     /// The last status: done, finished tick (u32::MAX: not finished), horizon.
@@ -158,6 +163,8 @@ struct Reading {
     satisfied: Option<u64>,
     /// Every message as (topic, bytes), when a caller asked for them.
     raw: Option<Vec<(String, Vec<u8>)>>,
+    /// The coordinator's dispatch samples, ns.
+    dispatch_ns: Vec<u64>,
 }
 
 /// Reads `path`; a file cut off mid-write comes back with `cut` set.
@@ -335,6 +342,9 @@ impl Reading {
                 (Some(e), _) => e.to_string(),
                 (None, _) => "?".to_string(),
             };
+            if kind == "published" {
+                self.dispatch_ns.push(num("dispatch_ns"));
+            }
             *self.insp.planner.entry(kind).or_default() += 1;
         } else if topic == EXCHANGES_TOPIC {
             let stage = value["stage"].as_str().unwrap_or("?").to_string();
@@ -460,6 +470,7 @@ impl Reading {
                 waited_ticks,
             });
         }
+        self.insp.dispatch = Percentiles::of(&mut self.dispatch_ns);
         self.insp.events.sort_by_key(|e| e.tick);
         self.insp.complete = self.complete;
         self.insp
@@ -533,6 +544,15 @@ impl Inspection {
                     l.robot, l.samples, l.p50_us, l.p99_us, l.max_us, l.waited_ticks
                 );
             }
+        }
+        if self.dispatch.samples > 0 {
+            let d = &self.dispatch;
+            let _ = writeln!(
+                s,
+                "\ndispatch (decided -> command on the bus, robot woken; metrics.json `dispatch`): \
+                 {} commands, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+                d.samples, d.p50_us, d.p99_us, d.max_us
+            );
         }
         if !self.progress.is_empty() {
             let steps: Vec<String> = self

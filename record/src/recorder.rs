@@ -91,15 +91,21 @@ pub struct RecordOptions {
     pub compression: bool,
 }
 
+/// Set to `none` for uncompressed chunks in every recorder of a process
+/// (a reader without zstd; the cost comparison of bench/RESULTS.md).
+pub const COMPRESSION_ENV: &str = "ELHPLAN_RECORD_COMPRESSION";
+
 impl RecordOptions {
-    /// A recording of `robots` robots to `path`, compressed, never paused.
+    /// A recording of `robots` robots to `path`, never paused, compressed
+    /// unless [`COMPRESSION_ENV`] says `none`.
     pub fn new(path: PathBuf, robots: usize, provenance: BTreeMap<String, String>) -> Self {
+        let compression = std::env::var(COMPRESSION_ENV).map_or(true, |v| v != "none");
         RecordOptions {
             path,
             robots,
             provenance,
             writer_paused: None,
-            compression: true,
+            compression,
         }
     }
 }
@@ -312,7 +318,7 @@ impl Recording {
                 "type": "object",
                 "required": ["event", "tick"],
                 "properties": {
-                    "event": {"enum": ["dispatch", "ask", "cancel", "verdict"]},
+                    "event": {"enum": ["dispatch", "published", "ask", "cancel", "verdict"]},
                     "tick": {"type": "integer", "minimum": 0},
                 },
             }),

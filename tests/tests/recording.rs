@@ -122,6 +122,8 @@ async fn recorded_equals_unrecorded(runner: Runner, tag: &str) {
         .map(|(_, v)| v)
         .sum();
     assert_eq!(asks, rec.calls, "{:?}", i.planner);
+    // the coordinator's dispatch latency, read back: the same samples
+    assert_eq!(i.dispatch, rec.dispatch, "inspect's dispatch figure");
     // and what validation decided without a call
     assert!(
         i.planner.keys().any(|k| k.starts_with("verdict ")),

@@ -33,6 +33,17 @@ pub(super) fn verdict_event(tick: u64, robot: RobotId, v: &Verdict) -> String {
     .to_string()
 }
 
+/// A command on the bus and its robot woken, `ns` after the event that
+/// decided it: the sample the run's dispatch latency is made of, so a
+/// recording's reader computes the same figure (`elhplan inspect`).
+pub(super) fn published_event(tick: u64, robot: u8, seq: u32, ns: u64) -> String {
+    serde_json::json!({
+        "event": "published", "tick": tick, "robot": robot,
+        "command_seq": seq, "dispatch_ns": ns,
+    })
+    .to_string()
+}
+
 /// A reasoner call no longer needed.
 pub(super) fn cancel_event(tick: u64, id: u64) -> String {
     serde_json::json!({"event": "cancel", "tick": tick, "id": id}).to_string()

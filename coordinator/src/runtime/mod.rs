@@ -400,7 +400,12 @@ pub async fn run_coordinator_on<S: Service>(
                     }
                 }
                 Some(BusIn::Estop(engaged, reason)) => shell.on_estop(engaged, &reason),
-                Some(BusIn::Published(ns)) => shell.dispatch_ns.push(ns),
+                Some(BusIn::Published { robot, seq, ns }) => {
+                    shell.dispatch_ns.push(ns);
+                    if let Some(tap) = &shell.events {
+                        (tap.0)(events::published_event(shell.tick, robot, seq, ns));
+                    }
+                }
                 Some(BusIn::Rejected(reason)) => {
                     let n = shell.rejected.entry(reason.to_string()).or_default();
                     if *n == 0 {

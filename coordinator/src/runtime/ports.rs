@@ -16,8 +16,13 @@ pub(super) enum BusIn {
     Estop(bool, String),
     Rejected(&'static str),
     Failed(String),
-    /// A command is on the bus: nanoseconds since its deciding event.
-    Published(u64),
+    /// A command is on the bus: its robot, its number, and nanoseconds
+    /// since its deciding event.
+    Published {
+        robot: u8,
+        seq: u32,
+        ns: u64,
+    },
 }
 
 pub(super) enum BusOut {
@@ -335,6 +340,10 @@ fn command_thread<S: Service>(
         }
         let ns = decided_at.elapsed().as_nanos() as u64;
         // off the critical path: the robot is already woken
-        let _ = to_loop.try_send(BusIn::Published(ns));
+        let _ = to_loop.try_send(BusIn::Published {
+            robot: cmd.robot,
+            seq: cmd.command_seq,
+            ns,
+        });
     }
 }
