@@ -345,6 +345,20 @@ impl Reading {
             if kind == "published" {
                 self.dispatch_ns.push(num("dispatch_ns"));
             }
+            if kind == "lost" || kind == "rejoined" {
+                let held: Vec<&str> = value["held"]
+                    .as_array()
+                    .map(|h| h.iter().filter_map(Value::as_str).collect())
+                    .unwrap_or_default();
+                let what = match held.is_empty() {
+                    true => format!("robot {robot} {kind}"),
+                    false => format!("robot {robot} {kind} holding {}", held.join(", ")),
+                };
+                self.insp.events.push(Event {
+                    tick: num("tick"),
+                    what,
+                });
+            }
             *self.insp.planner.entry(kind).or_default() += 1;
         } else if topic == EXCHANGES_TOPIC {
             let stage = value["stage"].as_str().unwrap_or("?").to_string();

@@ -51,8 +51,9 @@ pub const RUN_METADATA: &str = "elhplan.run";
 pub const EXCHANGES_TOPIC: &str = "/elhplan/reasoner/exchanges";
 
 /// Channel of the planner's events (dispatches with the robot's chain and
-/// intention, reasoner calls asked and why, cancels, and the verdicts
-/// validation reached without a call).
+/// intention and when it was on the bus, reasoner calls asked and why,
+/// cancels, the verdicts validation reached without a call, robots lost and
+/// rejoined).
 pub const PLANNER_TOPIC: &str = "/elhplan/planner/events";
 
 /// Why a recording could not start or was cut short.
@@ -318,7 +319,7 @@ impl Recording {
                 "type": "object",
                 "required": ["event", "tick"],
                 "properties": {
-                    "event": {"enum": ["dispatch", "published", "ask", "cancel", "verdict"]},
+                    "event": {"enum": ["dispatch", "published", "ask", "cancel", "verdict", "lost", "rejoined"]},
                     "tick": {"type": "integer", "minimum": 0},
                 },
             }),

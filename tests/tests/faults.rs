@@ -308,6 +308,8 @@ fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
         .args(["--fault", "kill-agent:0@200", "--restart", "never"])
         .arg("--out")
         .arg(&out)
+        .arg("--record")
+        .arg(out.join("run.mcap"))
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .status()
@@ -331,6 +333,14 @@ fn elhplan_run_with_a_fault_exits_0_and_says_what_it_cost() {
         lost.held
     );
     assert!(r.tr >= 0.5, "TR {}", r.tr);
+    // the recording shows the loss in its timeline, with what was held
+    let i = record::inspect(&out.join("run.mcap")).expect("the recording");
+    let held = i
+        .events
+        .iter()
+        .find(|e| e.what.starts_with("robot 0 lost holding"))
+        .unwrap_or_else(|| panic!("no loss in the timeline: {:?}", i.events));
+    assert_eq!(held.tick, lost.tick);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -44,6 +44,15 @@ pub(super) fn published_event(tick: u64, robot: u8, seq: u32, ns: u64) -> String
     .to_string()
 }
 
+/// A robot declared lost (with what it held) or rejoined.
+pub(super) fn robot_event(what: &str, e: &super::RobotEvent) -> String {
+    serde_json::json!({
+        "event": what, "tick": e.tick, "robot": e.robot,
+        "unix_ms": e.unix_ms, "held": e.held,
+    })
+    .to_string()
+}
+
 /// A reasoner call no longer needed.
 pub(super) fn cancel_event(tick: u64, id: u64) -> String {
     serde_json::json!({"event": "cancel", "tick": tick, "id": id}).to_string()

@@ -174,7 +174,11 @@ impl Shell {
             );
             self.lost[r] = false;
             self.last_command[r] = None;
-            self.rejoined.push(RobotEvent::now(r, self.tick));
+            let event = RobotEvent::now(r, self.tick);
+            if let Some(tap) = &self.events {
+                (tap.0)(super::events::robot_event("rejoined", &event));
+            }
+            self.rejoined.push(event);
             self.planner
                 .robot_rejoined(RobotId(r as u8), report.command_seq);
         }
@@ -208,6 +212,9 @@ impl Shell {
                     held = ?event.held,
                     "the lost robot holds these: the goal units they serve cannot be met unless it rejoins"
                 );
+            }
+            if let Some(tap) = &self.events {
+                (tap.0)(super::events::robot_event("lost", &event));
             }
             self.lost_events.push(event);
             self.planner.robot_lost(RobotId(r as u8));
