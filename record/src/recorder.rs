@@ -96,6 +96,15 @@ pub struct RecordOptions {
 /// (a reader without zstd; the cost comparison of bench/RESULTS.md).
 pub const COMPRESSION_ENV: &str = "ELHPLAN_RECORD_COMPRESSION";
 
+/// The recorder's threads yield to everything else on the host
+/// ([`shared_types::rt::enter_background`]): a robot's loop or the planner
+/// never waits for a core the recorder holds.
+fn background(which: &str) {
+    if let Err(e) = shared_types::rt::enter_background() {
+        tracing::debug!("recorder {which} thread keeps its priority: {e}");
+    }
+}
+
 impl RecordOptions {
     /// A recording of `robots` robots to `path`, never paused, compressed
     /// unless [`COMPRESSION_ENV`] says `none`.
@@ -359,6 +368,7 @@ impl Recording {
             std::thread::Builder::new()
                 .name("record-tap".into())
                 .spawn(move || {
+                    background("tap");
                     let opened = Bus::<S>::join(&run, "recorder").and_then(|bus| {
                         let ports = plan
                             .iter()
@@ -391,7 +401,10 @@ impl Recording {
         let paused = opts.writer_paused.clone();
         let writer = std::thread::Builder::new()
             .name("record-write".into())
-            .spawn(move || crate::writer::run_writer(w, rx, names, scene, &path, paused))
+            .spawn(move || {
+                background("writer");
+                crate::writer::run_writer(w, rx, names, scene, &path, paused)
+            })
             .map_err(|e| file_err(e.to_string()))?;
         let tx = Arc::new(Mutex::new(Some(tx)));
         Ok(Recording {

@@ -42,6 +42,21 @@ pub fn leave_realtime() -> io::Result<()> {
     Ok(())
 }
 
+/// Lowers the calling thread to the weakest time-sharing share (nice 19;
+/// on Linux the nice value is per thread), for work that must never hold a
+/// robot's loop or the planner off a core: a recorder's threads. It still
+/// runs whenever a core is free; under contention it yields at once, and
+/// what it then cannot keep up with it drops and counts.
+#[allow(unsafe_code)]
+pub fn enter_background() -> io::Result<()> {
+    // SAFETY: setpriority takes plain integers; PRIO_PROCESS with id 0 is
+    // the calling thread on Linux.
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, 19) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
 /// CPU time (user + system) a process used, seconds, from
 /// `/proc/<pid>/stat` (`None`: this process), in clock ticks of 1/100 s
 /// (the Linux default `CLK_TCK`). For loop-timing logs and benches.

@@ -6,9 +6,15 @@
 use super::ports::BusOut;
 use super::shell::Shell;
 use super::*;
+use shared_types::Action;
 
 impl Shell {
     pub(super) fn handle_outputs(&mut self, outputs: Vec<PlannerOutput>) {
+        // A recording's dispatch events are written once every command of
+        // this batch has left: building one must not delay the next robot's
+        // command (the chains they show are the same either way: the
+        // planner made the whole batch before it is handled).
+        let mut sent: Vec<(ActionCommand, Action)> = Vec::new();
         for out in outputs {
             match out {
                 PlannerOutput::Dispatch {
@@ -38,12 +44,8 @@ impl Shell {
                     if let Some(last) = self.last_command.get_mut(r) {
                         *last = Some((cmd, Instant::now()));
                     }
-                    if let Some(tap) = &self.events {
-                        // after the command left: the record costs it nothing
-                        let chain = self.planner.chains().get(r).and_then(Option::as_ref);
-                        (tap.0)(super::events::dispatch_event(
-                            self.tick, &cmd, &action, chain,
-                        ));
+                    if self.events.is_some() {
+                        sent.push((cmd, action));
                     }
                 }
                 PlannerOutput::Ask(req) => {
@@ -88,6 +90,17 @@ impl Shell {
                         self.close_inflight_window();
                     }
                 }
+            }
+        }
+        if let Some(tap) = &self.events {
+            for (cmd, action) in &sent {
+                let chain = self.planner.chains().get(usize::from(cmd.robot));
+                (tap.0)(super::events::dispatch_event(
+                    self.tick,
+                    cmd,
+                    action,
+                    chain.and_then(Option::as_ref),
+                ));
             }
         }
     }
