@@ -9,6 +9,8 @@ binding, using only the generated mirrors (`elhplan_wire.py`, from
 """
 
 import ctypes
+import os
+import stat
 
 import iceoryx2 as iox2
 
@@ -26,11 +28,52 @@ def _service_def(name):
     raise ClientError(f"no service {name!r} in wire.json (known: {[s['name'] for s in wire.SERVICES]})")
 
 
+def private_umask():
+    """Owner-only modes for the files this process creates from here on
+    (a umask of 077, for this whole process); returns the umask replaced."""
+    old = os.umask(0o077)
+    os.umask(old | 0o077)
+    return old
+
+
+def restrict_run_files(prefix):
+    """Tightens this user's files of the run with config prefix `prefix` to
+    owner-only; returns how many modes changed.
+
+    The iceoryx2 0.10 wheel sets some of a run's shared files to 0666
+    itself, whatever the umask: the run's node counter `*.global_mgmt`
+    among them, and a stranger who overwrites it breaks every later node of
+    the run (an operator stop included). The Rust side creates its files
+    0600/0400; a process on this client does the same by tightening them
+    right after its node is made (WIRE.md, "Files and permissions")."""
+    changed = 0
+    me = os.getuid()
+    for root in ("/dev/shm", "/tmp/iceoryx2"):
+        for folder, _dirs, names in os.walk(root):
+            for name in names:
+                if not name.startswith(prefix):
+                    continue
+                path = os.path.join(folder, name)
+                try:
+                    st = os.lstat(path)
+                except OSError:
+                    continue
+                mode = st.st_mode & 0o777
+                if st.st_uid == me and stat.S_ISREG(st.st_mode) and mode & 0o077:
+                    try:
+                        os.chmod(path, mode & 0o700)
+                        changed += 1
+                    except OSError:
+                        pass
+    return changed
+
+
 class Run:
     """One run's bus, joined as an observer (a read-only role of the table)."""
 
     def __init__(self, run_id, node_name="python-observer"):
         self.run_id = run_id
+        private_umask()
         config = iox2.config.default()
         prefix = wire.CONFIG_PREFIX.replace("{run_underscored}", run_id.replace("-", "_"))
         config.global_cfg.prefix = iox2.FileName.new(prefix)
@@ -44,6 +87,7 @@ class Run:
             )
         except Exception as e:  # the binding raises its own error types
             raise ClientError(f"cannot join run {run_id!r}: {e!r}") from e
+        restrict_run_files(prefix)
         self._subscribers = {}
 
     def service_name(self, name, robot=None):

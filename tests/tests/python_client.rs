@@ -84,3 +84,48 @@ fn watch_py_follows_a_live_episode() {
     assert!(stdout.contains("robot0 ("), "no pose printed:\n{stdout}");
     assert!(stdout.contains("episode over:"), "{stdout}");
 }
+
+/// A Python process that is the first node of a run leaves the run's
+/// shared files (the node counter among them) owner-only, whatever the
+/// umask it was started with: the wheel sets the node counter to 0666
+/// itself, and the client tightens what it owns right after its node is
+/// made (WIRE.md, "Files and permissions"). Started here with umask 000.
+/// Without the client's `restrict_run_files` this fails naming
+/// `*.global_mgmt 666`.
+#[test]
+fn a_python_node_leaves_no_file_other_users_can_read() {
+    use std::os::unix::fs::PermissionsExt;
+    let Some(python) = std::env::var_os("ELHPLAN_PYTHON") else {
+        eprintln!(
+            "ELHPLAN_PYTHON is not set (a python with iceoryx2==0.10.0): permission test not run"
+        );
+        return;
+    };
+    let run = TestRun::new("pyperm");
+    let script = format!(
+        "import sys, time\nsys.path.insert(0, {dir:?})\nimport elhplan_client\n\
+         r = elhplan_client.Run({id:?}, node_name='python-first')\nprint('up', flush=True)\ntime.sleep(3)\n",
+        dir = client_dir().display().to_string(),
+        id = run.id.as_str(),
+    );
+    let mut cmd = Command::new("sh");
+    cmd.arg("-c")
+        .arg("umask 000; exec \"$0\" -c \"$1\"")
+        .arg(&python)
+        .arg(&script);
+    let mut p = Proc::spawn("python node", cmd).unwrap();
+    elhplan_tests::wait_for_line(&mut p.child, "up", Duration::from_secs(30)).unwrap();
+    let files = shared_types::bus::run_files(&run.id);
+    assert!(
+        !files.is_empty(),
+        "the Python node created no file of the run"
+    );
+    let open: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let mode = std::fs::symlink_metadata(f).ok()?.permissions().mode() & 0o777;
+            (mode & 0o077 != 0).then(|| format!("{} {mode:o}", f.display()))
+        })
+        .collect();
+    assert!(open.is_empty(), "files other users can reach: {open:#?}");
+}
