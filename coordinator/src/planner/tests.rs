@@ -604,20 +604,26 @@ fn idle_team_with_open_goals_searches_again() {
     assert!(p.state().rooms.iter().all(|r| r.explored));
 }
 
-#[test]
-fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
-    let mut p = planner(PlannerMode::Elhplan);
-    start(&mut p);
+type Batch = Vec<PlannerOutput>;
+
+/// Robot 0 explores the kitchen and meets a `replan` there with nothing
+/// new seen; robot 1's wait ends with no work freed. Returns the first
+/// answer's dispatches (checked while they are feasible), its outputs and
+/// the outputs of the poll after both reports.
+fn nothing_new_after_the_kitchen(
+    p: &mut Planner,
+) -> (Vec<(RobotId, Action, u16, u32)>, Batch, Batch) {
+    start(p);
     let outs = p.poll(0);
-    let outs = answer_one(
-        &mut p,
+    let first = answer_one(
+        p,
         &outs,
         answer(&[
             (0, &["[goexplore] <kitchen> (1)", "replan", "[wait]"]),
             (1, &["[wait]"]),
         ]),
     );
-    assert_eq!(dispatches(&p, &outs).len(), 2);
+    let sent = dispatches(p, &first);
     // The kitchen held nothing new: the placeholder is passed over.
     p.on_report(
         &Rep::new(0, 50, 1, 7.5, 2.5)
@@ -632,6 +638,14 @@ fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
             .0,
     );
     let outs = p.poll(50);
+    (sent, first, outs)
+}
+
+#[test]
+fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
+    let mut p = planner(PlannerMode::Elhplan);
+    let (sent, _, outs) = nothing_new_after_the_kitchen(&mut p);
+    assert_eq!(sent.len(), 2);
     assert!(asks(&outs).is_empty(), "{outs:?}");
     let d = dispatches(&p, &outs);
     assert_eq!(d.len(), 2);
@@ -656,29 +670,7 @@ fn replan_with_nothing_new_is_passed_over_and_waits_repeat_without_a_call() {
 fn verdicts_say_why_no_call_was_made_and_change_nothing() {
     let run = |on: bool| {
         let mut p = planner(PlannerMode::Elhplan).verdicts(on);
-        start(&mut p);
-        let outs = p.poll(0);
-        let first = answer_one(
-            &mut p,
-            &outs,
-            answer(&[
-                (0, &["[goexplore] <kitchen> (1)", "replan", "[wait]"]),
-                (1, &["[wait]"]),
-            ]),
-        );
-        let sent_first = dispatches(&p, &first);
-        p.on_report(
-            &Rep::new(0, 50, 1, 7.5, 2.5)
-                .status(1, ActionStatus::Succeeded, FailReason::None)
-                .explored(1)
-                .0,
-        );
-        p.on_report(
-            &Rep::new(1, 50, 0, 4.0, 2.0)
-                .status(1, ActionStatus::Succeeded, FailReason::None)
-                .0,
-        );
-        let outs = p.poll(50);
+        let (sent_first, first, outs) = nothing_new_after_the_kitchen(&mut p);
         let verdicts: Vec<(RobotId, Verdict)> = first
             .iter()
             .chain(&outs)
