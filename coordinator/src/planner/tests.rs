@@ -605,14 +605,13 @@ fn idle_team_with_open_goals_searches_again() {
 }
 
 type Batch = Vec<PlannerOutput>;
+type Sent = Vec<(RobotId, Action, u16, u32)>;
 
 /// Robot 0 explores the kitchen and meets a `replan` there with nothing
 /// new seen; robot 1's wait ends with no work freed. Returns the first
 /// answer's dispatches (checked while they are feasible), its outputs and
 /// the outputs of the poll after both reports.
-fn nothing_new_after_the_kitchen(
-    p: &mut Planner,
-) -> (Vec<(RobotId, Action, u16, u32)>, Batch, Batch) {
+fn nothing_new_after_the_kitchen(p: &mut Planner) -> (Sent, Batch, Batch) {
     start(p);
     let outs = p.poll(0);
     let first = answer_one(
