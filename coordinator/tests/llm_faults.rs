@@ -77,6 +77,39 @@ async fn a_hung_server_costs_at_most_the_request_deadline() {
     assert!(ans.reason.contains("deadline"), "{}", ans.reason);
 }
 
+/// A server that accepts connections and never answers anything (a
+/// stopped process, a wedged proxy): with the default settings the request
+/// falls back after the liveness probe, about 5 s, not the 90 s deadline,
+/// and the third such request opens the circuit.
+#[tokio::test]
+async fn a_server_that_never_answers_falls_back_within_five_seconds() {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    tokio::spawn(async move {
+        let mut held = Vec::new();
+        while let Ok((stream, _)) = listener.accept().await {
+            held.push(stream); // read nothing, answer nothing
+        }
+    });
+    let cfg = LlmConfig {
+        timeout_ms: LlmConfig::default().timeout_ms,
+        ..config(&format!("http://{addr}/v1"))
+    };
+    assert_eq!(cfg.deadline_ms, 90_000);
+    let r = reasoner(cfg);
+    let t0 = Instant::now();
+    let ans = r.call(construct(1)).await.expect("fallback");
+    let took = t0.elapsed();
+    assert!(ans.notes.fell_back, "{:?}", ans.notes);
+    assert!(
+        took >= Duration::from_secs(4) && took < Duration::from_millis(5_500),
+        "{took:?}"
+    );
+    assert!(ans.reason.contains("hung"), "{}", ans.reason);
+}
+
 #[tokio::test]
 async fn consecutive_failures_open_the_circuit() {
     let m = MockLlmServer::with_responder(|_| Reply::Status(503, None))

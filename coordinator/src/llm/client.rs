@@ -123,6 +123,15 @@ pub enum ChatError {
     /// The response body is larger than `max_response_bytes`.
     #[error("response larger than {0} bytes; not read")]
     TooLarge(usize),
+    /// No answer after `after`, and the server did not answer a liveness
+    /// probe either ([`super::liveness`]).
+    #[error("no answer after {after:?} and the server does not answer at all ({why}): hung")]
+    Hung {
+        /// When the probe was sent.
+        after: Duration,
+        /// What the probe got.
+        why: String,
+    },
 }
 
 impl ChatError {
@@ -284,12 +293,15 @@ impl ChatClient {
             return Err(ChatError::CircuitOpen(n));
         }
         let deadline = Duration::from_millis(self.cfg.deadline_ms.max(1));
-        let result = tokio::time::timeout(
-            deadline,
+        let probe_after = (self.cfg.liveness_probe_ms > 0)
+            .then(|| Duration::from_millis(self.cfg.liveness_probe_ms));
+        let result = super::liveness::within(
             self.complete_with_retries(messages, schema, request_id, stats),
+            deadline,
+            probe_after,
+            || super::liveness::probe(&self.http, &self.cfg.base_url),
         )
-        .await
-        .unwrap_or(Err(ChatError::Deadline(deadline)));
+        .await;
         self.record(&result);
         result
     }

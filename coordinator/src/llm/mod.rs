@@ -7,6 +7,7 @@
 //! * [`client`]: the HTTP client (timeouts, retries, backoff, concurrency).
 //! * [`completion`]: a completion's body parsed (content, usage, served model).
 //! * [`extract`]: the first JSON object in what a model wrote.
+//! * [`liveness`]: a hung server told from a slow one (a probe after a few seconds).
 //! * [`core`]: the codec over the planning core's prompts and action space.
 //! * [`mock`]: a scripted OpenAI server on a local port, for tests.
 //! * [`served`]: the model the server serves, and per-request transcripts.
@@ -20,6 +21,7 @@ pub mod completion;
 pub mod config;
 pub mod core;
 pub mod extract;
+pub mod liveness;
 #[cfg(any(test, feature = "testing"))]
 pub mod mock;
 pub mod served;
