@@ -174,6 +174,7 @@ impl ReasonerArgs {
         check_base_url(&cfg.base_url)?;
         if let Some(model) = &self.llm_model {
             cfg.model = model.clone();
+            cfg.model_asked = true;
         }
         if let Some(t) = self.llm_timeout_s {
             if !t.is_finite() || t <= 0.0 {

@@ -514,3 +514,37 @@ async fn max_completion_tokens_can_be_chosen_up_front() {
     assert_eq!(b["max_completion_tokens"], 1024);
     assert!(b.get("max_tokens").is_none());
 }
+
+/// With no model asked for (no flag, file key or env), requests name the
+/// one model the server serves, and so do the results; an asked model is
+/// sent as asked.
+#[tokio::test]
+async fn with_no_model_asked_requests_name_the_one_the_server_serves() {
+    let m = mock().await;
+    m.push_all([
+        Reply::Json(valid_construction(), usage(1, 1, 0)),
+        Reply::Json(valid_construction(), usage(1, 1, 0)),
+    ]);
+    let posts = |m: &MockLlmServer| -> Vec<String> {
+        m.requests()
+            .into_iter()
+            .filter(|q| q.method == "POST")
+            .map(|q| q.json()["model"].as_str().unwrap_or_default().to_string())
+            .collect()
+    };
+    let cfg = LlmConfig {
+        model: coordinator::llm::config::DEFAULT_MODEL.into(),
+        model_asked: false,
+        ..config(&m.base_url())
+    };
+    let r = reasoner(cfg);
+    r.prepare().await;
+    assert_eq!(r.name(), "llm:mock");
+    r.call(construct(1)).await.expect("answer");
+    assert_eq!(posts(&m), ["mock"]);
+    let asked = reasoner(config(&m.base_url()));
+    asked.prepare().await;
+    assert_eq!(asked.name(), "llm:mock-model");
+    asked.call(construct(2)).await.expect("answer");
+    assert_eq!(posts(&m), ["mock", "mock-model"]);
+}

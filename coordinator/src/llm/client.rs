@@ -11,10 +11,10 @@ use crate::reasoner::Usage;
 use serde::{Deserialize, Serialize};
 
 pub use super::completion::{ChatResponse, parse_completion};
+pub use super::error::ChatError;
 use serde_json::{Value, json};
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::Duration;
-use thiserror::Error;
 use tokio::sync::Semaphore;
 
 /// Header that carries the reasoner request id, so a test server can tie a
@@ -81,67 +81,6 @@ pub struct CallStats {
     pub token_field_switches: u32,
 }
 
-/// Why a chat call failed for good.
-#[derive(Debug, Error)]
-pub enum ChatError {
-    /// Timed out on every attempt.
-    #[error("timed out after {attempts} attempts")]
-    Timeout {
-        /// Attempts made.
-        attempts: u32,
-    },
-    /// Could not connect, or the connection dropped, on every attempt.
-    #[error("connection failed after {attempts} attempts: {message}")]
-    Connection {
-        /// Attempts made.
-        attempts: u32,
-        /// Last error.
-        message: String,
-    },
-    /// The server answered with an error status (after retries for 429/5xx).
-    #[error("HTTP {status}: {body}")]
-    Status {
-        /// Status code.
-        status: u16,
-        /// Start of the body.
-        body: String,
-    },
-    /// 200, but the body is not a chat completion.
-    #[error("bad response body: {0}")]
-    BadBody(String),
-    /// The request could not be built (bad URL...).
-    #[error("request: {0}")]
-    Request(String),
-    /// The request's total deadline (retries included) passed.
-    #[error("no answer within the request deadline of {0:?} (retries included)")]
-    Deadline(Duration),
-    /// The circuit is open after consecutive failures: the server was not called.
-    #[error(
-        "circuit open after {0} consecutive failed requests; the server is not called until it cools down"
-    )]
-    CircuitOpen(u32),
-    /// The response body is larger than `max_response_bytes`.
-    #[error("response larger than {0} bytes; not read")]
-    TooLarge(usize),
-    /// No answer after `after`, and the server did not answer a liveness
-    /// probe either ([`super::liveness`]).
-    #[error("no answer after {after:?} and the server does not answer at all ({why}): hung")]
-    Hung {
-        /// When the probe was sent.
-        after: Duration,
-        /// What the probe got.
-        why: String,
-    },
-}
-
-impl ChatError {
-    /// Errors that mean "this configuration cannot work" (bad key, wrong URL or model).
-    pub fn is_config(&self) -> bool {
-        matches!(self, ChatError::Status { status, .. } if matches!(status, 401 | 403 | 404))
-            || matches!(self, ChatError::Request(_))
-    }
-}
-
 /// The async client. Cheap to share behind an `Arc`; all state is internal.
 pub struct ChatClient {
     cfg: LlmConfig,
@@ -153,6 +92,9 @@ pub struct ChatClient {
     /// The token cap goes in `max_completion_tokens` (else `max_tokens`).
     completion_field: std::sync::atomic::AtomicBool,
     breaker: std::sync::Mutex<Breaker>,
+    /// The model sent instead of the configured default: the one the
+    /// server serves, when none was asked for ([`ChatClient::use_model`]).
+    served: std::sync::OnceLock<String>,
 }
 
 /// Consecutive failed requests, and until when the circuit stays open.
@@ -196,6 +138,7 @@ impl ChatClient {
             constrain,
             completion_field,
             breaker: std::sync::Mutex::new(Breaker::default()),
+            served: std::sync::OnceLock::new(),
         })
     }
 
@@ -224,6 +167,18 @@ impl ChatClient {
         self.constrain.load(Ordering::Relaxed)
     }
 
+    /// The model requests name: the served one once [`ChatClient::use_model`]
+    /// set it, else the configured one.
+    pub fn model(&self) -> &str {
+        self.served.get().map_or(&self.cfg.model, String::as_str)
+    }
+
+    /// Names `model` in every request from now on (once; later calls are
+    /// ignored): the model the server serves when none was asked for.
+    pub fn use_model(&self, model: String) {
+        let _ = self.served.set(model);
+    }
+
     /// The schema sent: the constrained one while the client constrains.
     fn schema_sent<'a>(&self, s: &'a ResponseSchema) -> (&'a Value, bool) {
         match &s.constrained {
@@ -235,7 +190,7 @@ impl ChatClient {
     /// The request body for `messages` under the current mode.
     pub fn body(&self, messages: &[ChatMessage], schema: Option<&ResponseSchema>) -> Value {
         let mut body = json!({
-            "model": self.cfg.model,
+            "model": self.model(),
             "messages": messages,
             "temperature": self.cfg.temperature,
         });

@@ -68,6 +68,11 @@ pub struct LlmConfig {
     pub api_key: Option<String>,
     /// Model name sent to the server (env `ELHPLAN_LLM_MODEL`).
     pub model: String,
+    /// Whether `model` was asked for (flag, file, env or [`Self::for_server`])
+    /// rather than the built-in default: when it was not and the server
+    /// serves exactly one model, requests name that one.
+    #[serde(skip)]
+    pub model_asked: bool,
     /// Sampling temperature; 0 for reproducible plans.
     pub temperature: f32,
     /// Sampling seed, for servers that honour it.
@@ -138,6 +143,7 @@ impl Default for LlmConfig {
             base_url: env_nonempty("OPENAI_BASE_URL").unwrap_or_else(|| DEFAULT_BASE_URL.into()),
             api_key: env_nonempty("OPENAI_API_KEY"),
             model: env_nonempty("ELHPLAN_LLM_MODEL").unwrap_or_else(|| DEFAULT_MODEL.into()),
+            model_asked: env_nonempty("ELHPLAN_LLM_MODEL").is_some(),
             temperature: 0.0,
             seed: Some(1),
             max_tokens: Some(1024),
@@ -202,10 +208,14 @@ impl LlmConfig {
             path: path.to_path_buf(),
             source,
         })?;
-        let config: LlmConfig = serde_json::from_str(&text).map_err(|e| LlmConfigError::Parse {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })?;
+        let mut config: LlmConfig =
+            serde_json::from_str(&text).map_err(|e| LlmConfigError::Parse {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?;
+        // a file that names the model asks for it
+        config.model_asked |= serde_json::from_str::<serde_json::Value>(&text)
+            .is_ok_and(|v| v.get("model").is_some());
         let bad = |field, reason| LlmConfigError::Value {
             path: path.to_path_buf(),
             field,
@@ -231,6 +241,7 @@ impl LlmConfig {
         LlmConfig {
             base_url: base_url.into(),
             model: model.into(),
+            model_asked: true,
             ..LlmConfig::default()
         }
     }

@@ -5,6 +5,7 @@
 //!
 //! * [`config`]: [`LlmConfig`] (env defaults, API key never serialized/printed).
 //! * [`client`]: the HTTP client (timeouts, retries, backoff, concurrency).
+//! * [`error`]: why a chat call failed ([`ChatError`]).
 //! * [`completion`]: a completion's body parsed (content, usage, served model).
 //! * [`extract`]: the first JSON object in what a model wrote.
 //! * [`liveness`]: a hung server told from a slow one (a probe after a few seconds).
@@ -20,6 +21,7 @@ pub mod client;
 pub mod completion;
 pub mod config;
 pub mod core;
+pub mod error;
 pub mod extract;
 pub mod liveness;
 #[cfg(any(test, feature = "testing"))]
@@ -220,7 +222,7 @@ impl LlmReasoner {
                     let msg = format!(
                         "the LLM server refused the configuration: {e} (POST {}, model `{}`; check --llm-base-url (with /v1), --llm-model and OPENAI_API_KEY, or pass --llm-fallback heuristic)",
                         cfg.chat_url(),
-                        cfg.model
+                        self.client.model()
                     );
                     if !cfg.fallback_on_config_error {
                         return Err(ReasonerError::Config(msg));
@@ -350,7 +352,7 @@ pub fn repair_message(err: &DecodeError) -> String {
 
 impl Reasoner for LlmReasoner {
     fn name(&self) -> String {
-        format!("llm:{}", self.client.config().model)
+        format!("llm:{}", self.client.model())
     }
 
     fn call(&self, req: ReasonerRequest) -> BoxFuture<Result<ReasonerAnswer, ReasonerError>> {
@@ -373,7 +375,22 @@ impl Reasoner for LlmReasoner {
 
     fn prepare(&self) -> BoxFuture<()> {
         let me = self.clone();
-        Box::pin(async move { me.served.probe(me.client.config()).await })
+        Box::pin(async move {
+            let cfg = me.client.config();
+            me.served.probe(cfg).await;
+            // no model asked for, and the server serves one: name that one
+            if let [only] = me.served.listed().as_slice()
+                && !cfg.model_asked
+                && *only != cfg.model
+            {
+                tracing::info!(
+                    default = %cfg.model,
+                    served = %only,
+                    "no LLM model asked for: requests name the one the server serves"
+                );
+                me.client.use_model(only.clone());
+            }
+        })
     }
 
     fn keep_transcripts(&self) {

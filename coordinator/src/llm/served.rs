@@ -71,7 +71,9 @@ impl Served {
     pub async fn probe(&self, cfg: &LlmConfig) {
         match list_models(cfg).await {
             Ok(ids) => {
-                if !ids.is_empty() && !ids.contains(&cfg.model) {
+                // not asked for, one served: the client names that one
+                let adopted = !cfg.model_asked && ids.len() == 1;
+                if !ids.is_empty() && !ids.contains(&cfg.model) && !adopted {
                     tracing::warn!(
                         configured = %cfg.model,
                         served = ?ids,
