@@ -103,6 +103,8 @@ pub struct Agent {
     have_frame: bool,
     /// A full state was asked for and its first report is not out yet.
     full_pending: bool,
+    /// Rooms this robot explored (bit per room), for a full state.
+    explored: u16,
     /// Lockstep: the coordinator's newest tick mark (every tick below it
     /// handled, `command_flags::TICK_DONE`), once it sent one.
     done_below: Option<u64>,
@@ -128,6 +130,7 @@ impl Agent {
             last_frame: SensorFrame::default(),
             have_frame: false,
             full_pending: false,
+            explored: 0,
             done_below: None,
             coordinator_new: false,
         })
@@ -328,7 +331,10 @@ impl Agent {
         out.room = if self.have_frame { f.room } else { u8::MAX };
         out.command_seq = self.exec.command_seq();
         out.explored_room = self.exec.explored_room();
-        out._pad = 0;
+        if let Some(bit) = 1u16.checked_shl(u32::from(out.explored_room)) {
+            self.explored |= bit;
+        }
+        out.explored = 0;
         out._pad2 = 0;
         out.pose = f.pose;
         out.held = if self.have_frame {
@@ -348,6 +354,7 @@ impl Agent {
             self.full_pending = false;
             self.counters.full_states += 1;
             flags |= report_flags::FULL;
+            out.explored = self.explored;
         }
         if !out.sightings.is_empty() {
             flags |= report_flags::SIGHTINGS;

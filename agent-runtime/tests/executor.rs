@@ -89,6 +89,28 @@ fn explore_other_room_succeeds_with_explored_room() {
     );
 }
 
+/// A full state (a coordinator's resync) names every room the robot
+/// explored, so one that lost the report of the exploration does not send
+/// it there again; other reports carry none.
+#[test]
+fn a_full_state_names_the_rooms_explored() {
+    let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);
+    let explore = Action::Explore {
+        room: RoomId(1),
+        kind: RoomKind::Livingroom,
+    };
+    let (s, _) = rig.run(cmd(1, explore), 600);
+    assert_eq!(s, ActionStatus::Succeeded);
+    assert!(rig.reports.iter().all(|r| r.explored == 0));
+    rig.agent.request_full_state();
+    rig.tick(None);
+    let full = rig.reports.last().unwrap();
+    assert!(full.flags & report_flags::FULL != 0, "{:#x}", full.flags);
+    assert_eq!(full.explored, 1 << 1);
+    rig.tick(None);
+    assert_eq!(rig.reports.last().unwrap().explored, 0);
+}
+
 #[test]
 fn grab_seen_object_then_put_on_table() {
     let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);

@@ -390,7 +390,7 @@ class AgentReport(ctypes.Structure):
         ('command_seq', ctypes.c_uint32),  # Command the status is about (0 = none yet).
         ('explored_room', ctypes.c_uint8),  # Room fully explored by the action that just succeeded, or `u8::MAX`.
         ('flags', ctypes.c_uint8),  # `report_flags` bits.
-        ('_pad', ctypes.c_uint16),  # Padding, zero.
+        ('explored', ctypes.c_uint16),  # In the first report of a full state (`report_flags::FULL`): every room
         ('pose', Pose),  # Base pose.
         ('held', (ctypes.c_uint16 * 2)),  # Objects in the hands (`u16::MAX` = empty).
         ('carried', (ctypes.c_uint16 * 3)),  # Contents of a held carry-container.
@@ -399,13 +399,13 @@ class AgentReport(ctypes.Structure):
         ("_padding_76", (ctypes.c_uint8 * 4)),
         ('sightings', StaticVec_SeenObject_48),  # Objects seen anew or changed since the previous report.
     ]
-    OFFSETS = {'header': 0, 'robot': 32, 'status': 33, 'reason': 34, 'room': 35, 'command_seq': 36, 'explored_room': 40, 'flags': 41, '_pad': 42, 'pose': 44, 'held': 60, 'carried': 64, '_pad2': 70, 'distance_m': 72, 'sightings': 80}
+    OFFSETS = {'header': 0, 'robot': 32, 'status': 33, 'reason': 34, 'room': 35, 'command_seq': 36, 'explored_room': 40, 'flags': 41, 'explored': 42, 'pose': 44, 'held': 60, 'carried': 64, '_pad2': 70, 'distance_m': 72, 'sightings': 80}
     SIZE = 1240
 
     @staticmethod
     def type_name():
         """The iceoryx2 type name both ends must agree on."""
-        return 'elhplan::AgentReport/v1'
+        return 'elhplan::AgentReport/v2'
 
 class ActionCommand(ctypes.Structure):
     """56 bytes, alignment 8."""

@@ -90,7 +90,7 @@ fn layouts() -> Vec<Layout> {
     vec![
         layout!(SensorFrame wire; header, robot, room, skill_result, safety, skill_seq, pose, held, carried, _pad2, distance_m, deadman_stops, _pad3, visible),
         layout!(MotorCommand wire; header, robot, mode, flags, _pad, vx, vy, wz, skill),
-        layout!(AgentReport wire; header, robot, status, reason, room, command_seq, explored_room, flags, _pad, pose, held, carried, _pad2, distance_m, sightings),
+        layout!(AgentReport wire; header, robot, status, reason, room, command_seq, explored_room, flags, explored, pose, held, carried, _pad2, distance_m, sightings),
         layout!(ActionCommand wire; header, robot, kind, target, class, chain_iteration, command_seq, hint_room, flags, _pad, hint_x, hint_y),
         layout!(EpisodeStatus wire; header, horizon, satisfied, total, done, robots, _pad, finished_tick, distance_m),
         layout!(TaskBrief wire; header, suite, robots, clock, _pad, objects, _pad2, horizon, _pad3, seed, rooms, doors, furniture, goals),

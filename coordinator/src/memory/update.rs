@@ -247,6 +247,15 @@ impl StateEstimate {
             }
             self.rooms[e.index()].explored = true;
         }
+        // a full state names every room the robot explored: reports lost
+        // before it (a resync) cannot send it there again
+        if report.flags & report_flags::FULL != 0 {
+            for (i, room) in self.rooms.iter_mut().enumerate().take(16) {
+                if report.explored & (1 << i) != 0 {
+                    room.explored = true;
+                }
+            }
+        }
         self.update_goals();
         let status_changed = report.flags & report_flags::STATUS != 0;
         let status_text = match status {
@@ -435,6 +444,24 @@ mod tests {
     use super::*;
     use crate::planner::testkit::{self, Rep, seen};
     use shared_types::{FailReason, SuiteKind};
+
+    #[test]
+    fn a_full_state_marks_the_rooms_it_names_explored() {
+        let mut s =
+            StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 2, 2, 1)).unwrap();
+        let mut r = Rep::new(0, 5, 0, 1.0, 1.0).0;
+        r.explored = 0b110;
+        s.apply_report(&r).unwrap();
+        assert!(
+            s.rooms.iter().all(|x| !x.explored),
+            "only a full state's rooms count"
+        );
+        r.flags |= report_flags::FULL;
+        r.header.tick = 6;
+        s.apply_report(&r).unwrap();
+        let explored: Vec<bool> = s.rooms.iter().map(|x| x.explored).collect();
+        assert_eq!(explored, [false, true, true]);
+    }
 
     #[test]
     fn brief_and_reports_build_the_estimate() {

@@ -237,6 +237,17 @@ impl<S: Service> Bus<S> {
                     E::PublishSubscribeOpenError(Open::HangsInCreation)
                         | E::PublishSubscribeCreateError(Create::HangsInCreation)
                 );
+                if matches!(e, E::PublishSubscribeOpenError(Open::IncompatibleTypes)) {
+                    return err(format!(
+                        "{e:?}: the service carries another version of `{}` than this build's: \
+                         a process of another ELHPlan build made it; run every process of a run \
+                         from one build (WIRE.md gives each message's type name and version)",
+                        core::any::type_name::<T>()
+                            .rsplit("::")
+                            .next()
+                            .unwrap_or("?")
+                    ));
+                }
                 err(open_failure(&e, half_made))
             })?;
         let sc = factory.static_config();
@@ -625,6 +636,38 @@ mod tests {
         }
         remove_run_files(&run);
         assert_eq!(count_run_files(&run), 0);
+    }
+
+    /// A message of another version (another type name) on a service: the
+    /// refusal says it is another build's, not only iceoryx2's variant.
+    #[test]
+    fn a_service_of_another_message_version_is_refused_by_name() {
+        let run = RunId::fresh("oldver");
+        let bus = Bus::<local::Service>::join(&run, "old-build").unwrap();
+        let name = Topic::Status.service_name(&run);
+        let def = Topic::Status.def();
+        let qos = def.qos();
+        // another build's status: same limits, another payload type
+        let _old = bus
+            .node()
+            .service_builder(&ServiceName::new(&name).unwrap())
+            .publish_subscribe::<u64>()
+            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
+            .history_size(qos.history)
+            .enable_safe_overflow(qos.safe_overflow)
+            .max_publishers(def.max_writers())
+            .max_subscribers(def.max_readers())
+            .max_nodes(def.max_nodes())
+            .create()
+            .unwrap();
+        let Err(err) = bus.subscriber::<crate::EpisodeStatus>(Topic::Status) else {
+            panic!("another message type was accepted");
+        };
+        let text = err.to_string();
+        assert!(
+            text.contains("another version of `EpisodeStatus`") && text.contains("one build"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -76,7 +76,7 @@ pub mod report_flags {
 /// A robot's status, pose, holdings and new sightings.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "std", derive(ZeroCopySend))]
-#[cfg_attr(feature = "std", type_name("elhplan::AgentReport/v1"))]
+#[cfg_attr(feature = "std", type_name("elhplan::AgentReport/v2"))]
 #[repr(C)]
 pub struct AgentReport {
     /// Common header; `tick` is the sim tick the report describes.
@@ -95,8 +95,11 @@ pub struct AgentReport {
     pub explored_room: u8,
     /// [`report_flags`] bits.
     pub flags: u8,
-    /// Padding, zero.
-    pub _pad: u16,
+    /// In the first report of a full state (`report_flags::FULL`): every
+    /// room this robot has explored, bit `r` for room `r`, so a coordinator
+    /// that lost reports does not send it to explore them again; 0 in
+    /// every other report. (v2: was padding in v1.)
+    pub explored: u16,
     /// Base pose.
     pub pose: Pose,
     /// Objects in the hands (`u16::MAX` = empty).
@@ -137,6 +140,12 @@ impl Validate for AgentReport {
         self.reason()?;
         validate::room("room", self.room, limits, true)?;
         validate::room("explored_room", self.explored_room, limits, true)?;
+        if u32::from(self.explored) >> limits.rooms.min(16) != 0 {
+            return Err(WireError::UnknownId {
+                field: "explored",
+                id: u32::from(self.explored),
+            });
+        }
         self.pose.check("pose")?;
         validate::finite("distance_m", &[self.distance_m])?;
         for h in self.held {

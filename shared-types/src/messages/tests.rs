@@ -112,16 +112,28 @@ fn valid_messages_pass() {
         ActionCommand::new(hdr(), 0, 1, 1, &grab).action().unwrap(),
         grab
     );
-    AgentReport {
+    let report = AgentReport {
         header: hdr(),
         room: u8::MAX,
         explored_room: u8::MAX,
         held: [u16::MAX; 2],
         carried: [u16::MAX; MAX_CARRIED],
+        explored: 0b11_1111,
         ..AgentReport::default()
-    }
-    .validate(&l)
-    .unwrap();
+    };
+    report.validate(&l).unwrap();
+    // a room past the brief's six
+    let past = AgentReport {
+        explored: 1 << 6,
+        ..report
+    };
+    assert_eq!(
+        past.validate(&l),
+        Err(crate::WireError::UnknownId {
+            field: "explored",
+            id: 1 << 6
+        })
+    );
     EpisodeStatus {
         header: hdr(),
         total: 3,
