@@ -80,12 +80,6 @@ fn command(tick: u64) -> MotorCommand {
 /// The relay's longest idle wait (as `elhplan-bridge`'s).
 const IDLE_WAIT: Duration = Duration::from_millis(1);
 
-fn quantiles(mut v: Vec<f64>) -> (f64, f64) {
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    (at(0.5), at(0.99))
-}
-
 fn main() -> Result<()> {
     let n: usize = std::env::args()
         .nth(1)
@@ -110,7 +104,7 @@ fn main() -> Result<()> {
             tx.send(&f)?;
             while rx.take_one(|g| g.header.tick)?.is_none() {}
             if i > 100 {
-                lat.push(t0.elapsed().as_secs_f64() * 1e6);
+                lat.push(t0.elapsed().as_nanos() as u64);
             }
         }
         lat
@@ -125,7 +119,7 @@ fn main() -> Result<()> {
         let wake = a.waker(Topic::WakeSim)?;
         let stop = Arc::new(AtomicBool::new(false));
         let (seen_tx, seen) = mpsc::channel::<(u64, Instant)>();
-        std::thread::scope(|sc| -> Result<Vec<f64>> {
+        std::thread::scope(|sc| -> Result<Vec<u64>> {
             let (stop2, run2) = (stop.clone(), &run);
             let reader = sc.spawn(move || -> Result<()> {
                 // iceoryx2's ipc ports stay on the thread that opened them
@@ -155,7 +149,7 @@ fn main() -> Result<()> {
                     }
                 };
                 if i > 100 {
-                    lat.push(at.duration_since(t0).as_secs_f64() * 1e6);
+                    lat.push(at.duration_since(t0).as_nanos() as u64);
                 }
             }
             stop.store(true, Ordering::Relaxed);
@@ -258,8 +252,8 @@ fn main() -> Result<()> {
             }
         };
         if i > 100 {
-            up.push(frame_at.duration_since(t0).as_secs_f64() * 1e6);
-            down.push(back_at.duration_since(cmd_at).as_secs_f64() * 1e6);
+            up.push(frame_at.duration_since(t0).as_nanos() as u64);
+            down.push(back_at.duration_since(cmd_at).as_nanos() as u64);
         }
     }
     stop.store(true, Ordering::Relaxed);
@@ -286,8 +280,10 @@ fn main() -> Result<()> {
         ("udp->iceoryx2", up),
         ("iceoryx2->udp", down),
     ] {
-        let (m, p) = quantiles(v);
-        println!("{name:<16} {m:>10.1} {p:>10.1}");
+        // the one definition of p50/p99 every figure of the project uses
+        let mut v = v;
+        let p = shared_types::percentiles::Percentiles::of(&mut v);
+        println!("{name:<16} {:>10.1} {:>10.1}", p.p50_us, p.p99_us);
     }
     Ok(())
 }
