@@ -65,21 +65,23 @@ def tf_rows(rrd: pathlib.Path) -> int:
     rows = 0
     for line in out.stdout.splitlines():
         if " - /tf - " in line and "Transform3D:translation" in line:
-            rows += int(line.split(" with ", 1)[1].split(" rows", 1)[0])
+            try:
+                rows += int(line.split(" with ", 1)[1].split(" rows", 1)[0])
+            except (IndexError, ValueError):
+                raise SystemExit(f"unexpected `rerun rrd print` line: {line!r}")
     return rows
 
 
 def log_scene(house, paths, out: pathlib.Path, recording_id: str) -> None:
     rec = rr.RecordingStream(APP, recording_id=recording_id)
     rec.save(str(out))
-    centers, sizes, colors, labels = [], [], [], []
+    centers, sizes, colors = [], [], []
     for e in house:
         for c in e.get("cubes", []):
             p, s, col = c["pose"]["position"], c["size"], c["color"]
             centers.append((p["x"], p["y"], p["z"]))
             sizes.append((s["x"] / 2, s["y"] / 2, max(s["z"], 0.02) / 2))
             colors.append(tuple(int(255 * col[k]) for k in ("r", "g", "b")))
-            labels.append(e["id"] if e["id"].startswith("room") else None)
     rec.log("house", rr.Boxes3D(centers=centers, half_sizes=sizes, colors=colors), rr.CoordinateFrame("map"),
             static=True)
     for robot, pts in sorted(paths.items()):

@@ -37,6 +37,12 @@ class Protobuf:
 
     def check_schema(self, schema) -> str:
         """'' or what is wrong with the schema's FileDescriptorSet."""
+        try:
+            return self._check_schema(schema)
+        except Exception as e:  # a damaged or foreign schema: say so, do not crash
+            return f"{schema.name}: not a usable FileDescriptorSet ({type(e).__name__}: {e})"
+
+    def _check_schema(self, schema) -> str:
         fds = self.pb2.FileDescriptorSet.FromString(schema.data)
         pool = self.pool_mod.DescriptorPool()
         for f in fds.file:

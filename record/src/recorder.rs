@@ -97,8 +97,9 @@ pub struct RecordOptions {
 pub const COMPRESSION_ENV: &str = "ELHPLAN_RECORD_COMPRESSION";
 
 /// The recorder's threads yield to everything else on the host
-/// ([`shared_types::rt::enter_background`]): a robot's loop or the planner
-/// never waits for a core the recorder holds.
+/// ([`shared_types::rt::enter_background`]): under contention the robots'
+/// loops and the planner get a core first (what the recorder's work still
+/// costs them is measured in bench/RESULTS.md, round 14).
 fn background(which: &str) {
     if let Err(e) = shared_types::rt::enter_background() {
         tracing::debug!("recorder {which} thread keeps its priority: {e}");

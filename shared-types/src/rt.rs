@@ -49,6 +49,10 @@ pub fn leave_realtime() -> io::Result<()> {
 /// what it then cannot keep up with it drops and counts.
 #[allow(unsafe_code)]
 pub fn enter_background() -> io::Result<()> {
+    // A thread started by a SCHED_FIFO one (the bridge's) inherits that
+    // policy, under which nice means nothing: back to time-sharing first.
+    // Failure leaves the policy as it was (already SCHED_OTHER, typically).
+    let _ = leave_realtime();
     // SAFETY: setpriority takes plain integers; PRIO_PROCESS with id 0 is
     // the calling thread on Linux.
     if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, 19) } != 0 {

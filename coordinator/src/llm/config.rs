@@ -118,7 +118,7 @@ pub struct LlmConfig {
     /// milliseconds (a hung server costs at most this per request).
     pub deadline_ms: u64,
     /// A request without an answer after this long probes the server
-    /// (`GET {base}/models`, 1 s); no answer to that either ends the request
+    /// (`GET {base}/models`, 2 s); no answer to that either ends the request
     /// as hung, so a hung server costs about 5 s, not `deadline-ms`
     /// ([`super::liveness`]); 0: never probe.
     pub liveness_probe_ms: u64,
@@ -161,7 +161,7 @@ impl Default for LlmConfig {
             fallback: true,
             fallback_on_config_error: false,
             deadline_ms: 90_000,
-            liveness_probe_ms: 4_000,
+            liveness_probe_ms: 3_000,
             breaker_failures: 3,
             breaker_cooldown_ms: 30_000,
             max_response_bytes: 1 << 20,

@@ -6,14 +6,18 @@
 //! it), so a hung server costs about 5 s per request, not the whole
 //! deadline. An answer of any status (a 401 too): the server lives, and the
 //! request goes on to its deadline. The request itself keeps running while
-//! the probe is out, and its answer wins if it comes first.
+//! the probe is out, and its answer wins if it comes first. A server that
+//! cannot answer `/models` while it generates (a single-threaded one) would
+//! be taken for hung: set `liveness-probe-ms` to 0 for it.
 
 use super::client::{ChatError, ChatResponse};
 use std::future::Future;
 use std::time::{Duration, Instant};
 
-/// How long the probe waits for any answer.
-pub const PROBE_TIMEOUT: Duration = Duration::from_secs(1);
+/// How long the probe waits for any answer: long enough for a new TLS
+/// connection to a remote API, short enough that probe and wait together
+/// stay within 5 s of a hung server.
+pub const PROBE_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// One `GET {base_url}/models`: `Ok` on any HTTP answer.
 pub(super) async fn probe(http: &reqwest::Client, base_url: &str) -> Result<(), String> {
@@ -85,12 +89,12 @@ mod tests {
         let r = within(
             work,
             Duration::from_secs(90),
-            Some(Duration::from_secs(4)),
+            Some(Duration::from_secs(3)),
             probe,
         )
         .await;
         assert!(matches!(r, Err(ChatError::Hung { .. })), "{r:?}");
-        assert_eq!(t0.elapsed(), Duration::from_secs(5));
+        assert_eq!(t0.elapsed(), Duration::from_secs(3) + PROBE_TIMEOUT);
     }
 
     #[tokio::test(start_paused = true)]

@@ -54,6 +54,18 @@ fn dist_to_rect(x: f32, y: f32, b: [f32; 4]) -> f32 {
 }
 
 impl StateEstimate {
+    /// Marks explored the rooms of a full state's `explored` mask (bit per
+    /// room) that this coordinator asked for: reports lost before it cannot
+    /// send the robot there again. Not for a periodic full state: it would
+    /// undo a room the planner marked for searching again.
+    pub fn apply_explored(&mut self, mask: u16) {
+        for (i, room) in self.rooms.iter_mut().enumerate().take(16) {
+            if mask & (1 << i) != 0 {
+                room.explored = true;
+            }
+        }
+    }
+
     /// ŝ_0: the floor plan, furniture and goal from the brief; nothing seen yet.
     pub fn from_brief(brief: &TaskBrief) -> Result<StateEstimate, StateError> {
         let mut s = StateEstimate {
@@ -247,15 +259,6 @@ impl StateEstimate {
             }
             self.rooms[e.index()].explored = true;
         }
-        // a full state names every room the robot explored: reports lost
-        // before it (a resync) cannot send it there again
-        if report.flags & report_flags::FULL != 0 {
-            for (i, room) in self.rooms.iter_mut().enumerate().take(16) {
-                if report.explored & (1 << i) != 0 {
-                    room.explored = true;
-                }
-            }
-        }
         self.update_goals();
         let status_changed = report.flags & report_flags::STATUS != 0;
         let status_text = match status {
@@ -446,21 +449,22 @@ mod tests {
     use shared_types::{FailReason, SuiteKind};
 
     #[test]
-    fn a_full_state_marks_the_rooms_it_names_explored() {
+    fn an_explored_mask_marks_the_rooms_it_names() {
         let mut s =
             StateEstimate::from_brief(&testkit::brief(SuiteKind::Household, 2, 2, 1)).unwrap();
         let mut r = Rep::new(0, 5, 0, 1.0, 1.0).0;
+        r.flags |= report_flags::FULL;
         r.explored = 0b110;
         s.apply_report(&r).unwrap();
         assert!(
             s.rooms.iter().all(|x| !x.explored),
-            "only a full state's rooms count"
+            "a report alone marks nothing: the shell decides (an asked full state)"
         );
-        r.flags |= report_flags::FULL;
-        r.header.tick = 6;
-        s.apply_report(&r).unwrap();
+        s.apply_explored(r.explored);
         let explored: Vec<bool> = s.rooms.iter().map(|x| x.explored).collect();
         assert_eq!(explored, [false, true, true]);
+        s.apply_explored(1 << 15);
+        assert_eq!(s.rooms.len(), 3, "a bit past the rooms names nothing");
     }
 
     #[test]

@@ -85,7 +85,12 @@ impl Planner {
     /// started late or restarted): what it holds and has seen is only now
     /// known, so a plan made before (a wait-only chain, typically: it held
     /// an object of a class not known yet) no longer stands.
-    pub fn full_state_received(&mut self, robot: RobotId) {
+    /// `explored`: the rooms it names as explored, when this coordinator
+    /// asked for the full state (a resync or a late start).
+    pub fn full_state_received(&mut self, robot: RobotId, explored: Option<u16>) {
+        if let Some(mask) = explored {
+            self.state.apply_explored(mask);
+        }
         if let Some(slot) = self.slots.get_mut(robot.index()) {
             slot.known = None;
             self.dirty = true;

@@ -181,6 +181,9 @@ struct Slot {
     /// Per [`validate::Advice`], the chain version under which that
     /// refinement was asked, so it is asked once per version.
     advised: [Option<u64>; validate::Advice::ALL.len()],
+    /// The teammate whose plan this robot waits for, once said (a
+    /// [`Verdict::AwaitsTeammate`] is said once per wait, not every poll).
+    awaits: Option<RobotId>,
 }
 
 /// A request in flight and what its answer must still match.
@@ -250,6 +253,7 @@ impl Planner {
                     known: None,
                     on_default: None,
                     advised: [None; validate::Advice::ALL.len()],
+                    awaits: None,
                 };
                 n
             ],
@@ -413,6 +417,7 @@ impl Planner {
     /// Sends a validated action: advances the chain past it, numbers the
     /// command and marks the robot busy.
     fn dispatch(&mut self, r: RobotId, action: Action, out: &mut Vec<PlannerOutput>) {
+        self.slots[r.index()].awaits = None;
         if feasible(&self.state, r, &action).is_err() {
             debug_assert!(false, "dispatching infeasible {action}");
             self.metrics.dispatched_infeasible += 1;

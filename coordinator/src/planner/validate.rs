@@ -169,7 +169,10 @@ impl Planner {
             }
             if self.slots[o.index()].in_flight.is_some() {
                 // wait for the other robot's plan to land
-                self.verdict(r, Verdict::AwaitsTeammate(o), out);
+                if self.slots[r.index()].awaits != Some(o) {
+                    self.slots[r.index()].awaits = Some(o);
+                    self.verdict(r, Verdict::AwaitsTeammate(o), out);
+                }
                 return;
             }
             let oc = self.chains[o.index()].clone().unwrap_or_default();

@@ -162,7 +162,12 @@ impl Shell {
         if report.flags & report_flags::FULL != 0 {
             tracing::info!(robot = r, seq, "full state received");
             self.full_states += 1;
-            self.planner.full_state_received(RobotId(r as u8));
+            // the rooms it explored count from a full state this coordinator
+            // asked for; a periodic one would undo a room set to be searched
+            // again (an object not found where it was seen)
+            let asked = self.beat.resync.load(Ordering::Relaxed) & (1 << r) != 0;
+            self.planner
+                .full_state_received(RobotId(r as u8), asked.then_some(report.explored));
             self.beat.resync.fetch_and(!(1 << r), Ordering::Relaxed);
         }
         if self.lost[r] || restarted {

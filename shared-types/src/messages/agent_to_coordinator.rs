@@ -73,6 +73,9 @@ pub mod report_flags {
     pub const FULL: u8 = 1 << 5;
 }
 
+// `AgentReport::explored` has a bit per room.
+const _: () = assert!(crate::MAX_ROOMS <= 16);
+
 /// A robot's status, pose, holdings and new sightings.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "std", derive(ZeroCopySend))]
