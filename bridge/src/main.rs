@@ -107,7 +107,8 @@ fn main() -> Result<()> {
                 ("seed".to_string(), kit.brief().seed.to_string()),
                 ("clock".to_string(), "realtime".to_string()),
             ]),
-        );
+        )
+        .in_background(true);
         record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     tracing::info!(run = %run, robots = kit.brief().robots, "bridge up: waiting for the far side");

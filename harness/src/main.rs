@@ -352,7 +352,8 @@ async fn cmd_coordinate(args: CoordinateCli) -> anyhow::Result<()> {
                         coordinator::provenance::prompts_hash(),
                     ),
                 ]),
-            );
+            )
+            .in_background(args.inner.clock == coordinator::runtime::ClockMode::Realtime);
             let wait = Duration::from_secs(args.inner.brief_timeout_s);
             Some(tokio::task::spawn_blocking(move || {
                 record::Recording::start_on_brief::<iceoryx2::prelude::ipc::Service>(

@@ -28,7 +28,8 @@ where
     {
         return Some(Err(format!("{}: {e}", dir.display())));
     }
-    let opts = RecordOptions::new(path.clone(), usize::from(spec.robots), provenance(spec));
+    let opts = RecordOptions::new(path.clone(), usize::from(spec.robots), provenance(spec))
+        .in_background(spec.clock == coordinator::runtime::ClockMode::Realtime);
     Some(Recording::start::<S>(run, &opts).map_err(|e| e.to_string()))
 }
 

@@ -90,6 +90,12 @@ pub struct RecordOptions {
     /// Chunks compressed with zstd (the default; off for a reader that
     /// cannot decompress).
     pub compression: bool,
+    /// The recorder's threads yield to everything else (nice 19,
+    /// [`shared_types::rt::enter_background`]): for realtime runs, where a
+    /// recorder's CPU could cost the robots time. Off in lockstep, where
+    /// the robots wait on the tick barrier whatever the recorder does, and
+    /// a starved recorder would only drop samples a replay needs.
+    pub background: bool,
 }
 
 /// Set to `none` for uncompressed chunks in every recorder of a process
@@ -97,10 +103,13 @@ pub struct RecordOptions {
 pub const COMPRESSION_ENV: &str = "ELHPLAN_RECORD_COMPRESSION";
 
 /// The recorder's threads yield to everything else on the host
-/// ([`shared_types::rt::enter_background`]): under contention the robots'
-/// loops and the planner get a core first (what the recorder's work still
-/// costs them is measured in bench/RESULTS.md, round 14).
-fn background(which: &str) {
+/// ([`shared_types::rt::enter_background`]) when `on`: under contention the
+/// robots' loops and the planner get a core first (what the recorder's work
+/// still costs them is measured in bench/RESULTS.md, round 14).
+fn background(which: &str, on: bool) {
+    if !on {
+        return;
+    }
     if let Err(e) = shared_types::rt::enter_background() {
         tracing::debug!("recorder {which} thread keeps its priority: {e}");
     }
@@ -117,7 +126,15 @@ impl RecordOptions {
             provenance,
             writer_paused: None,
             compression,
+            background: false,
         }
+    }
+
+    /// The same, its threads yielding to the host's other work when
+    /// `realtime` (see [`RecordOptions::background`]).
+    pub fn in_background(mut self, realtime: bool) -> Self {
+        self.background = realtime;
+        self
     }
 }
 
@@ -357,6 +374,7 @@ impl Recording {
         let (tx, rx) = sync_channel(QUEUE_SLOTS);
         let stop = Arc::new(AtomicBool::new(false));
         let (opened_tx, opened_rx) = sync_channel::<Result<(), BusError>>(1);
+        let in_background = opts.background;
         let tap = {
             let stop = Arc::clone(&stop);
             let tx = tx.clone();
@@ -369,7 +387,7 @@ impl Recording {
             std::thread::Builder::new()
                 .name("record-tap".into())
                 .spawn(move || {
-                    background("tap");
+                    background("tap", in_background);
                     let opened = Bus::<S>::join(&run, "recorder").and_then(|bus| {
                         let ports = plan
                             .iter()
@@ -403,7 +421,7 @@ impl Recording {
         let writer = std::thread::Builder::new()
             .name("record-write".into())
             .spawn(move || {
-                background("writer");
+                background("writer", in_background);
                 crate::writer::run_writer(w, rx, names, scene, &path, paused)
             })
             .map_err(|e| file_err(e.to_string()))?;

@@ -152,7 +152,8 @@ fn main() -> Result<()> {
                 ),
                 ("provider".to_string(), "elhplan-sim".to_string()),
             ]),
-        );
+        )
+        .in_background(args.clock == ClockMode::Realtime);
         record::Recording::start_or_log::<ipc::Service>(&run, &opts)
     });
     let mut server = SimServer::<ipc::Service>::new(&run, world, cfg)?;
