@@ -228,6 +228,7 @@ async fn run_episode_with(
             let label = crate::result::reasoner_label(labeller.as_ref());
             let mut r = EpisodeResult::from_outcome(spec, &label, &outcome);
             r.check_against_hal(&spec.out_dir, spec.robots);
+            r.note_sustained(spec);
             r
         }
         Err(e) => {

@@ -25,7 +25,16 @@ struct SimMetricsFile {
     total_distance_m: f32,
     #[serde(default)]
     seed: u64,
+    #[serde(default)]
+    deadman_stops: u64,
+    #[serde(default)]
+    estop_ticks: u64,
 }
+
+/// Share of robot-ticks whose motor command expired above which a realtime
+/// run is said not to have kept up. A healthy run has a few at start-up,
+/// before the agents' first commands (0.1-0.3 %).
+const NOT_SUSTAINED_SHARE: f64 = 0.02;
 
 /// The counters an agent writes with `--metrics`.
 #[derive(Clone, Debug, Default, Deserialize)]
@@ -105,6 +114,33 @@ impl EpisodeResult {
                 self.finished = false;
                 self.ss = self.horizon as u64;
             }
+        }
+    }
+
+    /// Says whether a realtime run kept up with its speed-up, from the
+    /// sim's deadman count (operator stops and injected faults aside, which
+    /// stop robots on purpose).
+    pub(crate) fn note_sustained(&mut self, spec: &EpisodeSpec) {
+        if spec.clock != coordinator::runtime::ClockMode::Realtime || !spec.faults.is_empty() {
+            return;
+        }
+        let Some(sim) = std::fs::read_to_string(spec.out_dir.join("sim-metrics.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<SimMetricsFile>(&t).ok())
+        else {
+            return;
+        };
+        let robot_ticks = (self.ss.max(1) * u64::from(spec.robots)) as f64;
+        let share = sim.deadman_stops as f64 / robot_ticks;
+        if sim.estop_ticks == 0 && share > NOT_SUSTAINED_SHARE {
+            self.speed_not_sustained = Some(format!(
+                "this machine did not keep up with x{}: {} motor commands ({:.0} % of robot-ticks) \
+                 expired before the next and stopped their robot; run at a lower --speedup \
+                 (results at this one measure the machine, not the planner)",
+                spec.speedup,
+                sim.deadman_stops,
+                share * 100.0
+            ));
         }
     }
 
@@ -287,6 +323,61 @@ mod tests {
         r.check_against_hal(&d, 2);
         assert_eq!(r.inconsistent, None);
         assert_eq!((r.tr, r.finished, r.ss), (1.0, true, 6));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_realtime_run_whose_commands_kept_expiring_is_said_not_to_have_kept_up() {
+        let d = dir("sustain");
+        let spec = |clock| EpisodeSpec {
+            task: crate::spec::TaskRef::Suite {
+                suite: shared_types::task::Suite::Household,
+                index: 0,
+            },
+            robots: 2,
+            seed: None,
+            horizon: None,
+            trial: 0,
+            planner: coordinator::planner::PlannerConfig::default(),
+            clock,
+            out_dir: d.clone(),
+            timeout: std::time::Duration::from_secs(1),
+            speedup: 100.0,
+            extra_sim_args: Vec::new(),
+            supervision: Default::default(),
+            faults: Vec::new(),
+            record: None,
+            replay: None,
+        };
+        let realtime = spec(coordinator::runtime::ClockMode::Realtime);
+        let metrics = |stops: u64| {
+            let text = format!(
+                r#"{{"satisfied": 3, "total": 4, "finished_frame": null, "deadman_stops": {stops}}}"#
+            );
+            std::fs::write(d.join("sim-metrics.json"), text).unwrap();
+        };
+        let mut r = EpisodeResult {
+            ss: 1000,
+            ..EpisodeResult::default()
+        };
+        // start-up expiries of a healthy run: 4 of 2 000 robot-ticks
+        metrics(4);
+        r.note_sustained(&realtime);
+        assert_eq!(r.speed_not_sustained, None);
+        metrics(400);
+        r.note_sustained(&realtime);
+        let why = r.speed_not_sustained.clone().expect("said");
+        assert!(
+            why.contains("x100") && why.contains("400 motor commands"),
+            "{why}"
+        );
+        // lockstep never waits on the wall clock
+        let mut l = EpisodeResult {
+            ss: 1000,
+            ..EpisodeResult::default()
+        };
+        l.note_sustained(&spec(coordinator::runtime::ClockMode::Lockstep));
+        assert_eq!(l.speed_not_sustained, None);
         let _ = std::fs::remove_dir_all(&d);
     }
 }

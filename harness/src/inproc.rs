@@ -61,6 +61,7 @@ pub async fn run_episode_inproc(
             let mut r = EpisodeResult::from_outcome(spec, &label, &outcome);
             // the sim thread wrote `sim-metrics.json` as the sim process does
             r.check_against_hal(&spec.out_dir, spec.robots);
+            r.note_sustained(spec);
             r
         }
         Err(e) => EpisodeResult::failed_with_partial(spec, &name, format!("{e:#}")),

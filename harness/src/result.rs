@@ -145,6 +145,12 @@ pub struct EpisodeResult {
     /// fell back to the heuristic or failed (a wrong key, model or URL under
     /// `--llm-fallback heuristic`, or a dead server).
     pub llm_never_answered: bool,
+    /// A realtime run the machine did not keep up with: why (motor commands
+    /// that expired and stopped their robot, in a share of robot-ticks no
+    /// healthy run comes near). Its numbers measure the machine, not the
+    /// planner.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_not_sustained: Option<String>,
     /// Horizon in frames.
     pub horizon: u32,
     /// Goal units satisfied at the end (the numerator of TR).
@@ -285,6 +291,7 @@ impl EpisodeResult {
                 });
                 asked > 0 && own == 0
             },
+            speed_not_sustained: None,
             horizon: o.brief.horizon,
             wall_s: o.wall.as_secs_f64(),
             version: version(),

@@ -101,6 +101,9 @@ pub fn print_episode(r: &EpisodeResult) {
         "  answers: JSON valid {:.0} %, {repaired} repaired, {fell_back} fell back to the heuristic, {errors} errors, {retries} retries",
         r.json_validity * 100.0
     );
+    if let Some(why) = &r.speed_not_sustained {
+        eprintln!("warning: {why}");
+    }
     if r.llm_never_answered {
         eprintln!(
             "warning: the LLM never answered in this episode; every decision came from the heuristic"
