@@ -71,28 +71,29 @@ where
 mod tests {
     use super::*;
 
-    fn answer() -> Result<ChatResponse, ChatError> {
+    const DEADLINE: Duration = Duration::from_secs(90);
+
+    /// A request whose answer (an error standing for one) comes after `d`.
+    async fn answer_after(d: Duration) -> Result<ChatResponse, ChatError> {
+        tokio::time::sleep(d).await;
         Err(ChatError::BadBody("stands for an answer".into()))
+    }
+
+    /// A probe the server never answers.
+    async fn unanswered() -> Result<(), String> {
+        tokio::time::sleep(PROBE_TIMEOUT).await;
+        Err("no answer".to_string())
+    }
+
+    async fn answered() -> Result<(), String> {
+        Ok(())
     }
 
     #[tokio::test(start_paused = true)]
     async fn a_hung_server_ends_the_request_after_the_probe() {
         let t0 = tokio::time::Instant::now();
-        let work = async {
-            tokio::time::sleep(Duration::from_secs(600)).await;
-            answer()
-        };
-        let probe = || async {
-            tokio::time::sleep(PROBE_TIMEOUT).await;
-            Err("no answer".to_string())
-        };
-        let r = within(
-            work,
-            Duration::from_secs(90),
-            Some(Duration::from_secs(3)),
-            probe,
-        )
-        .await;
+        let work = answer_after(Duration::from_secs(600));
+        let r = within(work, DEADLINE, Some(Duration::from_secs(3)), unanswered).await;
         assert!(matches!(r, Err(ChatError::Hung { .. })), "{r:?}");
         assert_eq!(t0.elapsed(), Duration::from_secs(3) + PROBE_TIMEOUT);
     }
@@ -100,50 +101,19 @@ mod tests {
     #[tokio::test(start_paused = true)]
     async fn a_slow_live_server_is_waited_for_until_the_deadline() {
         let t0 = tokio::time::Instant::now();
-        let work = async {
-            tokio::time::sleep(Duration::from_secs(20)).await;
-            answer()
-        };
-        let r = within(
-            work,
-            Duration::from_secs(90),
-            Some(Duration::from_secs(4)),
-            || async { Ok(()) },
-        )
-        .await;
+        let work = answer_after(Duration::from_secs(20));
+        let r = within(work, DEADLINE, Some(Duration::from_secs(4)), answered).await;
         assert!(matches!(r, Err(ChatError::BadBody(_))), "the answer: {r:?}");
         assert_eq!(t0.elapsed(), Duration::from_secs(20));
-        let work = async {
-            tokio::time::sleep(Duration::from_secs(600)).await;
-            answer()
-        };
-        let r = within(
-            work,
-            Duration::from_secs(90),
-            Some(Duration::from_secs(4)),
-            || async { Ok(()) },
-        )
-        .await;
+        let work = answer_after(Duration::from_secs(600));
+        let r = within(work, DEADLINE, Some(Duration::from_secs(4)), answered).await;
         assert!(matches!(r, Err(ChatError::Deadline(_))), "{r:?}");
     }
 
     #[tokio::test(start_paused = true)]
     async fn an_answer_during_the_probe_wins() {
-        let work = async {
-            tokio::time::sleep(Duration::from_millis(4500)).await;
-            answer()
-        };
-        let probe = || async {
-            tokio::time::sleep(PROBE_TIMEOUT).await;
-            Err("no answer".to_string())
-        };
-        let r = within(
-            work,
-            Duration::from_secs(90),
-            Some(Duration::from_secs(4)),
-            probe,
-        )
-        .await;
+        let work = answer_after(Duration::from_millis(4500));
+        let r = within(work, DEADLINE, Some(Duration::from_secs(4)), unanswered).await;
         assert!(matches!(r, Err(ChatError::BadBody(_))), "{r:?}");
     }
 }

@@ -638,28 +638,39 @@ mod tests {
         assert_eq!(count_run_files(&run), 0);
     }
 
+    /// Makes the status service by hand, as a process outside the table
+    /// would: with payload `T` and room for `max_publishers` writers, every
+    /// other setting the table's.
+    fn status_made_by_hand<T: iceoryx2::prelude::ZeroCopySend + Debug + 'static>(
+        bus: &Bus<local::Service>,
+        run: &RunId,
+        max_publishers: usize,
+    ) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<local::Service, T, ()>
+    {
+        let name = Topic::Status.service_name(run);
+        let def = Topic::Status.def();
+        let qos = def.qos();
+        bus.node()
+            .service_builder(&ServiceName::new(&name).unwrap())
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
+            .history_size(qos.history)
+            .enable_safe_overflow(qos.safe_overflow)
+            .max_publishers(max_publishers)
+            .max_subscribers(def.max_readers())
+            .max_nodes(def.max_nodes())
+            .create()
+            .unwrap()
+    }
+
     /// A message of another version (another type name) on a service: the
     /// refusal says it is another build's, not only iceoryx2's variant.
     #[test]
     fn a_service_of_another_message_version_is_refused_by_name() {
         let run = RunId::fresh("oldver");
         let bus = Bus::<local::Service>::join(&run, "old-build").unwrap();
-        let name = Topic::Status.service_name(&run);
-        let def = Topic::Status.def();
-        let qos = def.qos();
         // another build's status: same limits, another payload type
-        let _old = bus
-            .node()
-            .service_builder(&ServiceName::new(&name).unwrap())
-            .publish_subscribe::<u64>()
-            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
-            .history_size(qos.history)
-            .enable_safe_overflow(qos.safe_overflow)
-            .max_publishers(def.max_writers())
-            .max_subscribers(def.max_readers())
-            .max_nodes(def.max_nodes())
-            .create()
-            .unwrap();
+        let _old = status_made_by_hand::<u64>(&bus, &run, Topic::Status.def().max_writers());
         let Err(err) = bus.subscriber::<crate::EpisodeStatus>(Topic::Status) else {
             panic!("another message type was accepted");
         };
@@ -675,21 +686,8 @@ mod tests {
         let run = RunId::fresh("squat");
         let bus = Bus::<local::Service>::join(&run, "squatter").unwrap();
         let name = Topic::Status.service_name(&run);
-        let def = Topic::Status.def();
-        let qos = def.qos();
         // The squatter creates the status service with room for 8 writers.
-        let _squat = bus
-            .node()
-            .service_builder(&ServiceName::new(&name).unwrap())
-            .publish_subscribe::<crate::EpisodeStatus>()
-            .subscriber_max_buffer_size(def.reader_max_buffer(qos))
-            .history_size(qos.history)
-            .enable_safe_overflow(qos.safe_overflow)
-            .max_publishers(8)
-            .max_subscribers(def.max_readers())
-            .max_nodes(def.max_nodes())
-            .create()
-            .unwrap();
+        let _squat = status_made_by_hand::<crate::EpisodeStatus>(&bus, &run, 8);
         let Err(err) = bus.subscriber::<crate::EpisodeStatus>(Topic::Status) else {
             panic!("a squatted service was accepted");
         };
