@@ -36,6 +36,14 @@ struct SimMetricsFile {
 /// before the agents' first commands (0.1-0.3 %).
 const NOT_SUSTAINED_SHARE: f64 = 0.02;
 
+impl SimMetricsFile {
+    /// `out_dir/sim-metrics.json`, if the sim wrote one that parses.
+    fn read(out_dir: &Path) -> Option<SimMetricsFile> {
+        let text = std::fs::read_to_string(out_dir.join("sim-metrics.json")).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+}
+
 /// The counters an agent writes with `--metrics`.
 #[derive(Clone, Debug, Default, Deserialize)]
 struct AgentMetricsFile {
@@ -58,9 +66,7 @@ impl EpisodeResult {
             total: self.total_units,
             finished_frame: self.finished.then_some(self.ss as u32),
         };
-        let sim: Option<SimMetricsFile> = std::fs::read_to_string(out_dir.join("sim-metrics.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
+        let sim = SimMetricsFile::read(out_dir);
         let sim_seen = sim.as_ref().map(|m| SeenOutcome {
             satisfied: m.satisfied,
             total: m.total,
@@ -124,10 +130,7 @@ impl EpisodeResult {
         if spec.clock != coordinator::runtime::ClockMode::Realtime || !spec.faults.is_empty() {
             return;
         }
-        let Some(sim) = std::fs::read_to_string(spec.out_dir.join("sim-metrics.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<SimMetricsFile>(&t).ok())
-        else {
+        let Some(sim) = SimMetricsFile::read(&spec.out_dir) else {
             return;
         };
         let robot_ticks = (self.ss.max(1) * u64::from(spec.robots)) as f64;
@@ -156,11 +159,7 @@ impl EpisodeResult {
     /// it got that far; a sim stopped by the launcher still writes it).
     pub fn failed_with_partial(spec: &EpisodeSpec, reasoner: &str, error: String) -> EpisodeResult {
         let mut r = EpisodeResult::failed(spec, reasoner, error);
-        let sim: Option<SimMetricsFile> =
-            std::fs::read_to_string(spec.out_dir.join("sim-metrics.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str(&t).ok());
-        if let Some(m) = sim {
+        if let Some(m) = SimMetricsFile::read(&spec.out_dir) {
             r.satisfied_units = m.satisfied;
             r.total_units = m.total;
             r.tr = if m.total == 0 {
