@@ -5,12 +5,12 @@
 //! the agent, `agent-runtime/tests/plausibility.rs`.)
 #![allow(clippy::unwrap_used)]
 
-use elhplan_tests::{bin_path, scratch};
+use elhplan_tests::{bin_path, elhplan_command, scratch};
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{self, Bus, RunId, Topic};
 use shared_types::{RobotId, SensorFrame};
 use std::os::unix::fs::PermissionsExt;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 /// `(pid, program, run id)` of every process whose command line has a
@@ -32,7 +32,7 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
     let out = scratch("orphans");
     let elhplan = bin_path("elhplan");
     let dir = elhplan.parent().unwrap().to_path_buf();
-    let mut launcher = Command::new(&elhplan)
+    let mut launcher = elhplan_command()
         .args([
             "run",
             "--suite",
@@ -50,7 +50,6 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
             "--out",
         ])
         .arg(&out)
-        .env("ELHPLAN_NO_BUILD", "1")
         .env("ELHPLAN_BIN_DIR", &dir)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -124,7 +123,7 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
     // Children stopped by their death signal may still be removing their
     // node files; clean is for dead runs, so give them a moment.
     std::thread::sleep(Duration::from_millis(200));
-    let clean = Command::new(&elhplan).arg("clean").output().unwrap();
+    let clean = elhplan_command().arg("clean").output().unwrap();
     assert!(clean.status.success(), "{clean:?}");
     let said = String::from_utf8_lossy(&clean.stdout).trim().to_string();
     eprintln!("clean: {said}");
