@@ -102,8 +102,10 @@ pub struct CoordinatorConfig {
     /// hold (the in-process runner). `None` everywhere else.
     pub handled_tick: Option<Arc<std::sync::atomic::AtomicU64>>,
     /// Where the planner's events go as they happen (a run's recording):
-    /// each dispatch with the robot's chain and intention, each reasoner
-    /// call asked and why, each cancelled call, as one JSON object.
+    /// each dispatch with the robot's chain and intention and when it was
+    /// on the bus, each reasoner call asked and why, each cancelled call,
+    /// each verdict reached without a call, robots lost and rejoined; one
+    /// JSON object each (`runtime/events.rs`).
     pub events: Option<PlannerTap>,
 }
 
