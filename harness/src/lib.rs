@@ -22,7 +22,5 @@ pub mod prepare;
 pub mod recording;
 pub mod result;
 pub mod robustness;
-pub mod site;
-pub mod site_map;
 pub mod spec;
 pub mod supervise;

@@ -55,7 +55,7 @@ pub fn cmd_inspect(a: &InspectArgs) -> i32 {
 /// `elhplan site check`: 0 for a sound site, 2 with every problem listed.
 pub fn cmd_site(c: &SiteCommand) -> i32 {
     let SiteCommand::Check { file } = c;
-    match harness::site::check(file) {
+    match elhplan_site::check(file) {
         Ok(site) => {
             println!("{}", site.describe());
             0

@@ -3,7 +3,7 @@
 //! (and, for the map, the cell).
 #![allow(clippy::unwrap_used)]
 
-use harness::site::check;
+use elhplan_site::check;
 use std::path::{Path, PathBuf};
 
 /// An edit of the semantic file.

@@ -1,14 +1,14 @@
 //! A site instead of a generated house (issue 29 item 2): a ROS
-//! `map_server` map (YAML + PGM, [`crate::site_map`]) and a small semantic
+//! `map_server` map (YAML + PGM, [`crate::map`]) and a small semantic
 //! file (JSON) naming rooms with kinds, doors, furniture and closed
 //! containers with classes and footprints, movable objects, and robot
 //! starts, all in the map frame (REP 105 `map`, metres, REP 103).
 //! `elhplan site check FILE` reads both and checks them against each other
 //! and against what today's `TaskBrief` carries: one axis-aligned
 //! rectangle per room, at most 12 rooms, 24 doors and 96 pieces of
-//! furniture. No DDS here: the harness links none.
+//! furniture. No DDS here: the harness links this crate, and no DDS.
 
-use crate::site_map::OccupancyMap;
+use crate::map::OccupancyMap;
 use serde::Deserialize;
 use shared_types::catalog::{RoomKind, class, class_id, role};
 use std::collections::{BTreeMap, BTreeSet};
@@ -108,6 +108,29 @@ pub struct SiteFile {
     pub objects: Vec<SiteObject>,
     /// Robot starts.
     pub robots: Vec<SiteRobot>,
+    /// The task: what must end where (none: a site to drive around in).
+    #[serde(default)]
+    pub goals: Vec<SiteGoal>,
+}
+
+/// One goal: `count` objects of `class` on or inside the furniture named
+/// `location` (a name, not a class: a site knows which table it means).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteGoal {
+    /// `on` or `inside`.
+    pub relation: String,
+    /// The class of the objects to place.
+    pub class: String,
+    /// How many.
+    #[serde(default = "one")]
+    pub count: u16,
+    /// The furniture's name.
+    pub location: String,
+}
+
+fn one() -> u16 {
+    1
 }
 
 /// A checked site.
@@ -151,7 +174,7 @@ pub fn check(path: &Path) -> Result<Site, SiteError> {
     let file: SiteFile = serde_path_to_error::deserialize(de)
         .map_err(|e| fail(vec![format!("`{}`: {}", e.path(), e.inner())]))?;
     let map_path = path.parent().unwrap_or(Path::new(".")).join(&file.map);
-    let map = crate::site_map::load(&map_path)
+    let map = crate::map::load(&map_path)
         .map_err(|e| fail(vec![format!("`map` ({}): {e}", map_path.display())]))?;
     let errors = check_against(&file, &map);
     if errors.is_empty() {
@@ -329,6 +352,42 @@ fn check_against(f: &SiteFile, map: &OccupancyMap) -> Vec<String> {
             }
         }
     }
+    for (i, g) in f.goals.iter().enumerate() {
+        let at = format!("goals[{i}]");
+        let Some(fu) = f.furniture.iter().find(|fu| fu.name == g.location) else {
+            e.push(format!("`{at}.location`: no furniture `{}`", g.location));
+            continue;
+        };
+        let container = class_id(&fu.class)
+            .and_then(class)
+            .is_some_and(|c| c.has(role::CLOSED));
+        match g.relation.as_str() {
+            "on" if container => e.push(format!(
+                "`{at}.relation`: `{}` is a closed container: use `inside`",
+                g.location
+            )),
+            "inside" if !container => e.push(format!(
+                "`{at}.relation`: `{}` is not a container: use `on`",
+                g.location
+            )),
+            "on" | "inside" => {}
+            other => e.push(format!("`{at}.relation`: `{other}`, want `on` or `inside`")),
+        }
+        let have = f
+            .objects
+            .iter()
+            .filter(|o| class_id(&o.class) == class_id(&g.class))
+            .count();
+        if class_id(&g.class).is_none() {
+            e.push(format!("`{at}.class`: unknown class `{}`", g.class));
+        } else if g.count == 0 || usize::from(g.count) > have {
+            e.push(format!(
+                "`{at}.count`: {}, the site has {have} `{}`",
+                g.count, g.class
+            ));
+        }
+    }
+    limit(&mut e, "goals", f.goals.len(), shared_types::MAX_GOALS);
     let mut spaces = BTreeSet::new();
     for (i, r) in f.robots.iter().enumerate() {
         let at = format!("robots[{i}]");

@@ -1,0 +1,360 @@
+//! `elhplan-ros2`: serves a run's HAL to robots on a ROS 2 graph. The
+//! provider owns the frame clock (10 Hz times `--speedup`): each frame it
+//! publishes every robot's `SensorFrame` from the newest odometry and
+//! detections and puts the robot's twist on `cmd_vel` (zero while the
+//! deadman, the operator stop or a bad pose holds it); an agent's new
+//! command goes out at once, a skill as an action goal.
+
+use anyhow::{Context as _, Result, bail};
+use clap::Parser;
+use elhplan_ros2::fleet::{Fleet, Hold, body_velocity, frame_period};
+use elhplan_ros2::node::RosNode;
+use elhplan_ros2::skill::{self, Finished, Pending};
+use elhplan_site::SiteIds;
+use iceoryx2::prelude::ipc;
+use shared_types::bus::{RunId, shutdown_flag};
+use shared_types::hal::relay::HalProvider;
+use shared_types::{
+    ClockMode, EpisodeStatus, MAX_ROBOTS, MotionMode, MotorCommand, SkillKind, motor_flags,
+};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// Serve a run's HAL to ROS 2 robots.
+#[derive(Parser, Debug)]
+#[command(name = "elhplan-ros2")]
+struct Args {
+    /// Run id to serve (as the simulator would).
+    #[arg(long)]
+    run_id: String,
+    /// The site (semantic file with its map): the brief, the robots'
+    /// namespaces, the objects detections are associated with.
+    #[arg(long)]
+    site: PathBuf,
+    /// The run's clock; only realtime is served.
+    #[arg(long, default_value = "realtime")]
+    clock: ClockMode,
+    /// Episode horizon, frames.
+    #[arg(long, default_value_t = 3000)]
+    horizon: u32,
+    /// Frames per simulated second over real ones (1 for real robots; a
+    /// fake fleet run faster must be given the same).
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+    /// ROS 2 domain (default: `ROS_DOMAIN_ID`, else 0).
+    #[arg(long)]
+    domain_id: Option<u16>,
+    /// Seconds a skill may take before it counts as failed.
+    #[arg(long, default_value_t = 30.0)]
+    skill_timeout_s: f64,
+    /// Stay up this long after the final status so subscribers read it.
+    #[arg(long, default_value_t = 1200)]
+    grace_ms: u64,
+}
+
+/// Warns once per robot and kind, then every 100th time.
+#[derive(Default)]
+struct Warned {
+    counts: std::collections::BTreeMap<(usize, &'static str), u64>,
+}
+
+impl Warned {
+    fn warn(&mut self, r: usize, ns: &str, topic: &'static str, what: &str) {
+        let n = self.counts.entry((r, topic)).or_default();
+        *n += 1;
+        if *n == 1 || *n % 100 == 0 {
+            tracing::warn!(robot = r, topic = %format!("{ns}/{topic}"), count = *n, "{what}");
+        }
+    }
+}
+
+fn main() -> Result<()> {
+    shared_types::logging::init_logging("info");
+    let args = Args::parse();
+    if args.clock != ClockMode::Realtime {
+        bail!(
+            "elhplan-ros2 serves realtime only: real robots do not wait for a planner (run lockstep in the simulator with `elhplan run`)"
+        );
+    }
+    if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 20.0) {
+        bail!(
+            "--speedup {}: want a number above 0, at most 20",
+            args.speedup
+        );
+    }
+    let site = elhplan_site::check(&args.site).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let brief = site.brief(ClockMode::Realtime, args.horizon);
+    let ids = SiteIds::of(&site);
+    let namespaces: Vec<String> = site
+        .file
+        .robots
+        .iter()
+        .map(|r| r.namespace.clone())
+        .collect();
+    let start: Vec<[f32; 3]> = site
+        .file
+        .objects
+        .iter()
+        .map(|o| {
+            let z =
+                o.on.as_ref()
+                    .and_then(|n| site.file.furniture.iter().find(|f| &f.name == n))
+                    .map_or(0.0, |f| f.top_z);
+            [o.x as f32, o.y as f32, z as f32]
+        })
+        .collect();
+    let mut fleet = Fleet::new(&brief, ids.clone(), &namespaces, &start, args.speedup);
+    let run = RunId::new(&args.run_id)?;
+    let domain = match args.domain_id {
+        Some(d) => d,
+        None => match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) => v
+                .parse()
+                .with_context(|| format!("ROS_DOMAIN_ID `{v}` is not a domain id"))?,
+            Err(_) => 0,
+        },
+    };
+    let mut kit = HalProvider::<ipc::Service>::open(&run, brief.clone())?;
+    let node_name = format!(
+        "hal_{}",
+        run.as_str()
+            .replace(|c: char| !c.is_ascii_alphanumeric(), "_")
+    );
+    let mut ros = RosNode::open(domain, &node_name, &namespaces)?;
+    tracing::info!(run = %run, robots = namespaces.len(), domain, site = %site.file.name, "elhplan-ros2 up");
+    println!("READY {}", namespaces.join(" "));
+
+    let n = namespaces.len();
+    let period = frame_period(args.speedup);
+    let timeout = Duration::from_secs_f64(args.skill_timeout_s);
+    let shutdown = shutdown_flag();
+    let mut warned = Warned::default();
+    let mut latest: [Option<MotorCommand>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    let mut sent_seq = [0u32; MAX_ROBOTS];
+    let mut pending: Vec<Option<Pending>> = (0..n).map(|_| None).collect();
+    let mut held_since: [Option<Hold>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    let mut truth = None;
+    let mut finished_tick = None::<u64>;
+    let (mut tick, mut next) = (0u64, Instant::now());
+    let mut done_at = None::<Instant>;
+    while !shutdown.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        // ROS 2 -> fleet state
+        for sub in [&ros.tf_static, &ros.tf] {
+            while let Ok(Some((tf, _))) = sub.take() {
+                fleet.on_tf(&tf);
+            }
+        }
+        while let Ok(Some((t, _))) = ros.truth.take() {
+            truth = Some(t);
+        }
+        for r in 0..n {
+            while let Ok(Some((odom, _))) = ros.robots[r].odom.take() {
+                if let Err(e) = fleet.on_odom(r, &odom, now) {
+                    warned.warn(
+                        r,
+                        &namespaces[r],
+                        "odom",
+                        &format!("{e}: refused (frame `{}`)", odom.header.frame_id),
+                    );
+                }
+            }
+            while let Ok(Some((det, _))) = ros.robots[r].detections.take() {
+                if let Err(e) = fleet.on_detections(r, &det) {
+                    warned.warn(
+                        r,
+                        &namespaces[r],
+                        "detections",
+                        &format!("{e}: detection ignored"),
+                    );
+                }
+            }
+            if let Some(p) = pending[r].as_mut()
+                && let Some(f) = p.poll(&ros.robots[r].skill, now, timeout)
+            {
+                pending[r] = None;
+                finish(&mut fleet, r, &namespaces[r], &f, &mut warned);
+            }
+        }
+        // agents -> ROS 2: new commands go out at once
+        let mut fresh = [false; MAX_ROBOTS];
+        kit.poll_commands(|r, c| {
+            latest[r] = Some(*c);
+            fresh[r] = true;
+        })?;
+        for r in 0..n {
+            let Some(c) = latest[r] else { continue };
+            if !fresh[r] {
+                continue;
+            }
+            if c.skill.kind != SkillKind::None.tag() && c.skill.seq > sent_seq[r] {
+                sent_seq[r] = c.skill.seq;
+                let names = |id: u16| ids.name(id).map(str::to_string);
+                match skill::send(&ros.robots[r].skill, &c.skill, names, now) {
+                    Ok(p) => pending[r] = Some(p),
+                    Err(f) => finish(&mut fleet, r, &namespaces[r], &f, &mut warned),
+                }
+            }
+            if held_since[r].is_none() {
+                drive(&mut ros, &fleet, r, &c);
+            }
+        }
+        // the frame clock
+        if now >= next {
+            next += period;
+            if next < now {
+                next = now + period; // fell behind (paused): do not burst
+            }
+            tick += 1;
+            if let Some(on) = kit.maintain()? {
+                tracing::warn!(
+                    engaged = on,
+                    "operator stop {}",
+                    if on { "engaged" } else { "released" }
+                );
+            }
+            for r in 0..n {
+                let hold = fleet.hold(r, now);
+                if hold != held_since[r] {
+                    match hold {
+                        Some(h) => warned.warn(
+                            r,
+                            &namespaces[r],
+                            "odom",
+                            &format!("{h}: robot held still"),
+                        ),
+                        None => tracing::info!(
+                            robot = r,
+                            "{}: pose good again, robot released",
+                            namespaces[r]
+                        ),
+                    }
+                    held_since[r] = hold;
+                }
+                let Some(frame) = fleet.frame(r, tick) else {
+                    ros.drive(r, 0.0, 0.0, 0.0);
+                    continue;
+                };
+                let stop = match kit.publish_frame(&frame) {
+                    Ok(over) => over.is_some(),
+                    Err(e) => {
+                        tracing::debug!(robot = r, "frame refused: {e}");
+                        true
+                    }
+                };
+                match latest[r] {
+                    Some(c) if !stop && hold.is_none() => drive(&mut ros, &fleet, r, &c),
+                    _ => ros.drive(r, 0.0, 0.0, 0.0),
+                }
+            }
+            let mut s: EpisodeStatus = kit.status_without_ground_truth(tick);
+            if let Some(t) = &truth {
+                s.satisfied = t.satisfied;
+                s.total = t.total;
+                if t.done && finished_tick.is_none() {
+                    finished_tick = Some(tick);
+                }
+            }
+            if let Some(t) = finished_tick {
+                s.done = 1;
+                s.finished_tick = t as u32;
+            }
+            for r in 0..n {
+                s.distance_m[r] = fleet.distance_m(r);
+            }
+            if let Err(e) = kit.publish_status(&s) {
+                tracing::debug!("status: {e}");
+            }
+            if s.done == 1 && done_at.is_none() {
+                tracing::info!(
+                    tick,
+                    satisfied = s.satisfied,
+                    total = s.total,
+                    "episode over"
+                );
+                done_at = Some(now);
+            }
+        }
+        if done_at.is_some_and(|t| {
+            now.saturating_duration_since(t) > Duration::from_millis(args.grace_ms)
+        }) {
+            break;
+        }
+        let wait = next
+            .saturating_duration_since(Instant::now())
+            .min(Duration::from_millis(1));
+        if let Err(e) = kit.kit().wait_commands(wait) {
+            tracing::debug!("wait: {e}");
+            std::thread::sleep(wait);
+        }
+    }
+    for r in 0..n {
+        ros.drive(r, 0.0, 0.0, 0.0);
+    }
+    let c = fleet.counters;
+    let st = kit.stats();
+    println!(
+        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} unknown_class={} extra={} cmd_vel_write_failures={}",
+        st.frames,
+        st.commands,
+        st.rejected_commands,
+        c.non_finite,
+        c.unknown_frame,
+        c.jumps,
+        c.unknown_class,
+        c.extra,
+        ros.write_failures
+    );
+    Ok(())
+}
+
+/// A skill came back: the fleet learns the hands, the log why it failed.
+fn finish(fleet: &mut Fleet, r: usize, ns: &str, f: &Finished, warned: &mut Warned) {
+    if let Some(why) = &f.why {
+        warned.warn(r, ns, "skill", &format!("skill {} failed: {why}", f.seq));
+    }
+    let held: Vec<String>;
+    let hands: &[String] = match &f.held {
+        Some(h) => h,
+        None => {
+            held = fleet.held_names(r);
+            &held
+        }
+    };
+    fleet.skill_done(r, f.seq, f.kind, f.target, f.code, hands);
+}
+
+/// Robot `r`'s twist for command `c` at its current heading.
+fn drive(ros: &mut RosNode, fleet: &Fleet, r: usize, c: &MotorCommand) {
+    let Some(pose) = fleet.pose(r) else {
+        ros.drive(r, 0.0, 0.0, 0.0);
+        return;
+    };
+    if c.flags & motor_flags::KEEPALIVE != 0 {
+        // realtime: a keepalive holds the robot where it is
+        ros.drive(r, 0.0, 0.0, 0.0);
+        return;
+    }
+    let (vx, vy) = match MotionMode::from_tag(c.mode) {
+        Some(MotionMode::Velocity) => (c.vx, c.vy),
+        Some(MotionMode::Waypoint) => {
+            let (dx, dy) = (c.vx - pose.x, c.vy - pose.y);
+            let d = dx.hypot(dy);
+            let v = (d / shared_types::physical::FRAME_DT_S).min(shared_types::MAX_SPEED);
+            if d > 1e-3 {
+                (dx / d * v, dy / d * v)
+            } else {
+                (0.0, 0.0)
+            }
+        }
+        _ => (0.0, 0.0),
+    };
+    let (fwd, left) = body_velocity(vx, vy, pose.yaw);
+    let turn = if MotionMode::from_tag(c.mode) == Some(MotionMode::Stop) {
+        0.0
+    } else {
+        c.wz
+    };
+    ros.drive(r, fwd, left, turn);
+}

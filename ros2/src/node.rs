@@ -1,0 +1,207 @@
+//! The provider's ROS 2 node: per robot, under its namespace, the topics
+//! and the skill action a ROS 2 driver offers, with the QoS such drivers
+//! use (sensor data best effort, commands and actions reliable). Nothing
+//! here blocks: every read is a `take` of what has arrived, every reliable
+//! write fails at once (counted) instead of waiting for a full window.
+
+use crate::msgs::{
+    Detection3DArray, EpisodeTruth, Odometry, SkillFeedback, SkillGoal, SkillOutcome, TfMessage,
+    Twist, Vector3,
+};
+use ros2_client::action::{ActionClient, ActionClientQosPolicies};
+use ros2_client::qos::{Durability, History, QosProfile, WhenFull};
+use ros2_client::{
+    ActionTypeName, Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions,
+    Publisher, ServiceMapping, Subscription,
+};
+
+/// Why the node could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A name ROS 2 refuses (a namespace with odd characters).
+    #[error("ROS 2 name `{0}`: {1}")]
+    Name(String, String),
+    /// DDS refused an entity.
+    #[error("DDS: {0}")]
+    Dds(String),
+}
+
+fn dds<E: std::fmt::Debug>(e: E) -> NodeError {
+    NodeError::Dds(format!("{e:?}"))
+}
+
+fn name(ns: &str, base: &str) -> Result<Name, NodeError> {
+    Name::new(ns, base).map_err(|e| NodeError::Name(format!("{ns}/{base}"), format!("{e:?}")))
+}
+
+/// Sensor data: best effort, newest few (REP 2003 / `rclcpp::SensorDataQoS`).
+pub fn sensor_qos() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_best_effort()
+        .history(History::KeepLast { depth: 5 })
+}
+
+/// Commands: reliable, volatile, a short queue; a full window fails the
+/// write instead of blocking the provider's loop.
+pub fn command_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Fail)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// `/tf_static`: reliable and latched (transient local), as tf2 publishes it.
+fn tf_static_qos() -> QosProfile {
+    command_qos()
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 100 })
+}
+
+/// The skill action's client.
+pub type SkillClient = ActionClient<SkillGoal, SkillOutcome, SkillFeedback>;
+
+/// One robot's ROS 2 endpoints.
+pub struct RobotPorts {
+    /// `<ns>/odom`, in.
+    pub odom: Subscription<Odometry>,
+    /// `<ns>/detections`, in.
+    pub detections: Subscription<Detection3DArray>,
+    /// `<ns>/cmd_vel`, out.
+    pub cmd_vel: Publisher<Twist>,
+    /// `<ns>/skill`, an action this provider is a client of.
+    pub skill: SkillClient,
+}
+
+/// The node and every endpoint.
+pub struct RosNode {
+    _context: Context,
+    _node: Node,
+    /// Per robot.
+    pub robots: Vec<RobotPorts>,
+    /// `/tf`.
+    pub tf: Subscription<TfMessage>,
+    /// `/tf_static`.
+    pub tf_static: Subscription<TfMessage>,
+    /// `/elhplan/truth`: a fleet's own ground truth, if it has one.
+    pub truth: Subscription<EpisodeTruth>,
+    /// cmd_vel writes refused (full window, no reader matched yet).
+    pub write_failures: u64,
+}
+
+impl std::fmt::Debug for RosNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RosNode")
+            .field("robots", &self.robots.len())
+            .finish()
+    }
+}
+
+impl RosNode {
+    /// Joins ROS 2 domain `domain` as node `/elhplan/<node_name>` with the
+    /// endpoints of every robot namespace (`/robot0`, ...).
+    pub fn open(domain: u16, node_name: &str, namespaces: &[String]) -> Result<RosNode, NodeError> {
+        let context =
+            Context::with_options(ContextOptions::new().domain_id(domain)).map_err(dds)?;
+        let node_name = NodeName::new("/elhplan", node_name)
+            .map_err(|e| NodeError::Name(node_name.to_string(), format!("{e:?}")))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(dds)?;
+        let mut robots = Vec::with_capacity(namespaces.len());
+        for ns in namespaces {
+            let odom_t = node
+                .create_topic(
+                    &name(ns, "odom")?,
+                    MessageTypeName::new("nav_msgs", "Odometry"),
+                    &sensor_qos(),
+                )
+                .map_err(dds)?;
+            let det_t = node
+                .create_topic(
+                    &name(ns, "detections")?,
+                    MessageTypeName::new("vision_msgs", "Detection3DArray"),
+                    &sensor_qos(),
+                )
+                .map_err(dds)?;
+            let cmd_t = node
+                .create_topic(
+                    &name(ns, "cmd_vel")?,
+                    MessageTypeName::new("geometry_msgs", "Twist"),
+                    &command_qos(),
+                )
+                .map_err(dds)?;
+            let service = command_qos();
+            let qos = ActionClientQosPolicies {
+                goal_service: service.clone(),
+                result_service: service.clone(),
+                cancel_service: service.clone(),
+                feedback_subscription: sensor_qos(),
+                status_subscription: service,
+            };
+            // Cyclone's request/reply mapping: what rmw_cyclonedds (and a
+            // plain Cyclone DDS peer) speaks for ROS 2 services
+            let skill = node
+                .create_action_client::<SkillGoal, SkillOutcome, SkillFeedback>(
+                    ServiceMapping::Cyclone,
+                    &name(ns, "skill")?,
+                    &ActionTypeName::new("elhplan_msgs", "Skill"),
+                    qos,
+                )
+                .map_err(dds)?;
+            robots.push(RobotPorts {
+                odom: node.create_subscription(&odom_t, None).map_err(dds)?,
+                detections: node.create_subscription(&det_t, None).map_err(dds)?,
+                cmd_vel: node.create_publisher(&cmd_t, None).map_err(dds)?,
+                skill,
+            });
+        }
+        let tf_t = node
+            .create_topic(
+                &name("/", "tf")?,
+                MessageTypeName::new("tf2_msgs", "TFMessage"),
+                &command_qos().history(History::KeepLast { depth: 100 }),
+            )
+            .map_err(dds)?;
+        let tf_static_t = node
+            .create_topic(
+                &name("/", "tf_static")?,
+                MessageTypeName::new("tf2_msgs", "TFMessage"),
+                &tf_static_qos(),
+            )
+            .map_err(dds)?;
+        let truth_t = node
+            .create_topic(
+                &name("/elhplan", "truth")?,
+                MessageTypeName::new("elhplan_msgs", "EpisodeTruth"),
+                &command_qos(),
+            )
+            .map_err(dds)?;
+        Ok(RosNode {
+            tf: node.create_subscription(&tf_t, None).map_err(dds)?,
+            tf_static: node.create_subscription(&tf_static_t, None).map_err(dds)?,
+            truth: node.create_subscription(&truth_t, None).map_err(dds)?,
+            robots,
+            _context: context,
+            _node: node,
+            write_failures: 0,
+        })
+    }
+
+    /// Puts a body-frame twist on robot `r`'s `cmd_vel` (never waits).
+    pub fn drive(&mut self, r: usize, forward: f32, left: f32, turn: f32) {
+        let t = Twist {
+            linear: Vector3 {
+                x: f64::from(forward),
+                y: f64::from(left),
+                z: 0.0,
+            },
+            angular: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: f64::from(turn),
+            },
+        };
+        if self.robots[r].cmd_vel.publish(t).is_err() {
+            self.write_failures += 1;
+        }
+    }
+}
