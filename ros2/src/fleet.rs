@@ -29,9 +29,9 @@ pub const STALE_FRAMES: u32 = 3;
 /// A pose farther than this from where the robot could have driven since
 /// the last one is a jump: the robot is held until poses agree again.
 pub const JUMP_SLACK_M: f32 = 0.5;
-/// Consecutive agreeing poses after a jump that make it the new position
+/// Consecutive agreeing poses after a jump (2 s at 10 Hz) that make it the new position
 /// (a re-localisation, not a glitch).
-pub const JUMP_SETTLE: u32 = 10;
+pub const JUMP_SETTLE: u32 = 20;
 
 /// A planar pose in `map`: what the HAL needs of a robot's 6-DoF one.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

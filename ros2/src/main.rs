@@ -53,24 +53,25 @@ struct Args {
     grace_ms: u64,
 }
 
-/// Warns once per robot and kind, then every 100th time.
+/// Warns once per robot, topic and message, then every 100th time (only
+/// bad input gets here, so the key's allocation is off the good path).
 #[derive(Default)]
 struct Warned {
-    counts: std::collections::BTreeMap<(usize, &'static str), u64>,
+    counts: std::collections::BTreeMap<(usize, &'static str, String), u64>,
 }
 
 impl Warned {
     fn warn(&mut self, r: usize, ns: &str, topic: &'static str, what: &str) {
-        let n = self.counts.entry((r, topic)).or_default();
+        let n = self.counts.entry((r, topic, what.to_string())).or_default();
         *n += 1;
-        if *n == 1 || *n % 100 == 0 {
+        if *n == 1 || (*n).is_multiple_of(100) {
             tracing::warn!(robot = r, topic = %format!("{ns}/{topic}"), count = *n, "{what}");
         }
     }
 }
 
 fn main() -> Result<()> {
-    shared_types::logging::init_logging("info");
+    shared_types::logging::init_logging("info,rustdds=error,ros2_client=error");
     let args = Args::parse();
     if args.clock != ClockMode::Realtime {
         bail!(

@@ -180,6 +180,6 @@ mod tests {
         assert!(ids.is_furniture(2) && !ids.is_furniture(3));
         assert_eq!(b.goals.len(), 1);
         assert_eq!(b.goals[0].location, 2);
-        assert_eq!(b.goals[0].class, class_id("apple").unwrap().0);
+        assert_eq!(b.goals[0].class, class_id("bread").unwrap().0);
     }
 }

@@ -99,6 +99,8 @@ const WORKSPACE: &[&str] = &[
     "elhplan-bridge",
     "elhplan-fake-firmware",
     "elhplan-zenoh",
+    "elhplan-site",
+    "elhplan-ros2",
 ];
 
 #[test]
@@ -141,6 +143,38 @@ fn the_dependency_rule_holds() {
             d.iter().all(|x| x == "shared-types"),
             "{name} builds only on shared-types: {d:?}"
         );
+    }
+    // A site is read without DDS or a simulator; the ROS 2 provider is a
+    // HAL provider like the bridge, plus the site it serves.
+    let d = local("elhplan-site");
+    assert!(d.iter().all(|x| x == "shared-types"), "elhplan-site: {d:?}");
+    let d = local("elhplan-ros2");
+    assert!(
+        d.iter().all(|x| x == "shared-types" || x == "elhplan-site"),
+        "elhplan-ros2 builds only on shared-types and elhplan-site: {d:?}"
+    );
+}
+
+/// `elhplan site check` and every other harness command run with no DDS
+/// linked: ROS 2 lives in elhplan-ros2 alone.
+#[test]
+fn the_harness_links_no_dds() {
+    let deps = dependencies();
+    let mut todo = vec!["harness".to_string()];
+    let mut seen = BTreeSet::new();
+    while let Some(name) = todo.pop() {
+        if !seen.insert(name.clone()) {
+            continue;
+        }
+        for d in deps.get(&name).into_iter().flatten() {
+            assert!(
+                !["ros2-client", "rustdds", "elhplan-ros2"].contains(&d.as_str()),
+                "{name} (under the harness) links {d}"
+            );
+            if WORKSPACE.contains(&d.as_str()) || d.starts_with("elhplan") {
+                todo.push(d.clone());
+            }
+        }
     }
 }
 

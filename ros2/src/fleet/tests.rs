@@ -119,7 +119,7 @@ fn nan_jumps_and_silence_hold_the_robot() {
         Err(Bad::NonFinite)
     );
     assert_eq!(f.pose(0).unwrap().x, 1.0);
-    // a 10 m jump holds; ten agreeing poses there make it the position
+    // a 10 m jump holds; JUMP_SETTLE agreeing poses there make it the position
     let t1 = t0 + Duration::from_millis(50);
     assert_eq!(
         f.on_odom(0, &odom("map", 7.0, 4.0, 0.0), t1),
@@ -177,10 +177,10 @@ fn detections_get_the_site_ids_by_class_and_nearest_known_position() {
         "{s:?}"
     );
     assert_eq!(s.on, table);
-    assert_ne!(
+    assert_eq!(
         s.flags & seen_flags::AT_GOAL,
         0,
-        "the goal is apple on table-1"
+        "the goal is bread on table-1, not apples"
     );
     assert_eq!(fr.validate(&brief.limits()), Ok(()));
 }
@@ -225,4 +225,20 @@ fn a_map_velocity_becomes_a_body_twist() {
     assert!((fwd - 0.5).abs() < 1e-6 && left.abs() < 1e-6);
     let (fwd, left) = body_velocity(0.5, 0.0, std::f32::consts::FRAC_PI_2);
     assert!(fwd.abs() < 1e-6 && (left + 0.5).abs() < 1e-6);
+}
+
+#[test]
+fn bread_seen_on_the_goal_table_is_at_goal() {
+    let (mut f, _) = example();
+    f.on_odom(0, &odom("map", 5.0, 2.0, 0.0), Instant::now())
+        .unwrap();
+    let det = Detection3DArray {
+        header: RosHeader::default(),
+        detections: vec![detection("map", "bread", 5.5, 1.4)],
+    };
+    f.on_detections(0, &det).unwrap();
+    let s = f.frame(0, 1).unwrap().visible[0];
+    assert_eq!(s.id, f.ids().id("bread-1").unwrap());
+    assert_eq!(s.on, f.ids().id("table-1").unwrap());
+    assert_ne!(s.flags & seen_flags::AT_GOAL, 0);
 }

@@ -181,7 +181,15 @@ impl<S: Service> WaitPoint<S> {
     /// pending wake-ups so one wait consumes a burst.
     /// A signal arriving during the wait (EINTR) is a spurious wake-up, not
     /// an error: the caller checks its shutdown flag and waits again.
+    ///
+    /// A zero `timeout` only consumes what is pending: iceoryx2's
+    /// socket-based `timed_wait` takes zero as "no timeout" and would block
+    /// until the next wake-up (a provider whose frame was due would hang
+    /// until an agent spoke).
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+        if timeout.is_zero() {
+            return self.try_consume();
+        }
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(n) => Ok(n > 0),
             Err(ListenerWaitError::InterruptSignal) => Ok(false),

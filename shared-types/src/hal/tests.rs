@@ -72,6 +72,37 @@ fn opening_publishes_the_brief_and_a_late_joiner_gets_it_on_the_resend() {
 }
 
 #[test]
+fn a_zero_wait_for_commands_returns_at_once_instead_of_blocking() {
+    // iceoryx2's socket-based listener takes a zero timeout as none at all:
+    // a provider whose frame was due waited for the next agent command.
+    let run = RunId::fresh("halzero");
+    let kit = HalKit::<iceoryx2::prelude::ipc::Service>::open(&run, brief(1, ClockMode::Realtime))
+        .unwrap();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (flag, far) = (done.clone(), run.clone());
+    // a watchdog wakes the waiter after 5 s, so a regression fails instead
+    // of hanging the suite
+    let watchdog = std::thread::spawn(move || {
+        for _ in 0..500 {
+            if flag.load(std::sync::atomic::Ordering::SeqCst) {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let agent = Bus::<iceoryx2::prelude::ipc::Service>::join(&far, "unblock").unwrap();
+        agent.waker(Topic::WakeSim).unwrap().wake().unwrap();
+        true
+    });
+    let woken = kit.wait_commands(Duration::ZERO).unwrap();
+    done.store(true, std::sync::atomic::Ordering::SeqCst);
+    assert!(
+        !watchdog.join().unwrap(),
+        "wait_commands(0) blocked until woken"
+    );
+    assert!(!woken);
+}
+
+#[test]
 fn an_invalid_brief_is_refused_before_the_bus_is_touched() {
     let run = RunId::fresh("halbad");
     let mut b = brief(1, ClockMode::Realtime);

@@ -1,0 +1,336 @@
+#!/usr/bin/env python3
+"""A fake ROS 2 robot fleet that is neither Rust nor ours: Eclipse Cyclone
+DDS from PyPI (`cyclonedds`), speaking ROS 2's topic names, type names and
+service mapping with no ROS installation. A kinematic model of the robots
+a site file names (holonomic bases, two hands each), which:
+
+* publishes per robot `<ns>/odom` (nav_msgs/Odometry in `<ns>/odom`, the
+  REP 105 frame whose origin is the robot's start), `/tf` (`map ->
+  <ns>/odom`), `<ns>/detections` (vision_msgs/Detection3DArray in
+  `<ns>/base_link`: every movable object in range in the robot's room);
+* obeys `<ns>/cmd_vel` (geometry_msgs/Twist in the body frame; a driver
+  stops by itself when cmd_vel goes quiet for 0.5 s);
+* serves `<ns>/skill` (elhplan_msgs/action/Skill: grasp, put on, put in,
+  open) over rmw_cyclonedds' request/reply mapping;
+* publishes its own ground truth on `/elhplan/truth` (it knows where its
+  objects are; a real fleet would not).
+
+    fake_fleet.py SITE.json [--domain N] [--speedup F] [--fault KIND:ROBOT@SECONDS ...]
+
+Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
+jump (the pose reported 10 m off for 1 s), slow (odometry at 1 Hz for 3 s),
+pause (nothing published for 5 s), die (the process exits). SECONDS are
+simulated seconds from the start.
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+import ros2_types as m
+
+FRAME_DT = 0.1  # simulated seconds per frame (the HAL's)
+SPEED = 0.5  # m/s, as shared_types::physical::ROBOT_SPEED_MPS
+REACH = 1.2  # m, as REACH_M
+SENSOR_RANGE = 8.0  # m, as SENSOR_RANGE_M
+SKILL_S = 0.5  # simulated seconds a skill takes
+CMD_TIMEOUT_S = 0.5  # the driver's own cmd_vel watchdog, wall seconds
+CONTAINERS = {"fridge", "kitchencabinet", "bathroomcabinet", "cabinet", "stove", "dishwasher", "microwave"}
+# SkillKind / SkillResult tags (WIRE.md)
+GRASP, PUT_ON, PUT_IN, PUT_INTO_HELD, OPEN = 1, 2, 3, 4, 5
+OK, OUT_OF_REACH, HANDS_FULL, NOT_HELD, CLOSED, FULL, HELD_BY_OTHER, UNKNOWN, WRONG, INVALID = range(1, 11)
+
+# ROS 2's QoS as drivers use it; XCDR1 (what rmw_cyclonedds writes).
+XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)
+SENSOR = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), XCDR1)
+RELIABLE = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10), XCDR1)
+
+
+def stamp(now):
+    return m.Time(sec=int(now), nanosec=int((now % 1.0) * 1e9))
+
+
+def quat(yaw):
+    return m.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+
+def inside(rect, x, y, margin=0.0):
+    return rect[0] - margin <= x <= rect[2] + margin and rect[1] - margin <= y <= rect[3] + margin
+
+
+class Fleet:
+    def __init__(self, site, dp, speedup, faults):
+        self.site = site
+        self.speedup = speedup
+        self.faults = faults
+        self.sim_t = 0.0
+        self.rooms = [r["rects"][0] for r in site["rooms"]]
+        self.furniture = {f["name"]: f for f in site["furniture"]}
+        self.open = set()
+        self.objects = {}
+        for o in site["objects"]:
+            z = self.furniture[o["on"]]["top_z"] if o.get("on") else 0.04
+            self.objects[o["name"]] = {"cls": o["class"], "pos": [o["x"], o["y"], z], "held_by": None,
+                                       "on": o.get("on"), "inside": None}
+        self.robots = []
+        for i, r in enumerate(site["robots"]):
+            ns = r["namespace"].strip("/")
+            rb = {"ns": ns, "start": (r["x"], r["y"], r.get("yaw", 0.0)), "x": r["x"], "y": r["y"],
+                  "yaw": r.get("yaw", 0.0), "cmd": (0.0, 0.0, 0.0), "cmd_at": 0.0, "hands": [None, None],
+                  "goals": {}, "waiting": [], "last_odom": -1e9, "distance": 0.0}
+
+            def topic(name, typ):
+                return Topic(dp, name, typ)
+
+            rb["odom"] = DataWriter(dp, topic(f"rt/{ns}/odom", m.Odometry), qos=SENSOR)
+            rb["det"] = DataWriter(dp, topic(f"rt/{ns}/detections", m.Detection3DArray), qos=SENSOR)
+            rb["cmd_vel"] = DataReader(dp, topic(f"rt/{ns}/cmd_vel", m.Twist), qos=RELIABLE)
+            base = f"{ns}/skill/_action"
+            rb["goal_rq"] = DataReader(dp, topic(f"rq/{base}/send_goalRequest", m.SendGoalRequest), qos=RELIABLE)
+            rb["goal_rr"] = DataWriter(dp, topic(f"rr/{base}/send_goalReply", m.SendGoalResponse), qos=RELIABLE)
+            rb["res_rq"] = DataReader(dp, topic(f"rq/{base}/get_resultRequest", m.GetResultRequest), qos=RELIABLE)
+            rb["res_rr"] = DataWriter(dp, topic(f"rr/{base}/get_resultReply", m.GetResultResponse), qos=RELIABLE)
+            self.robots.append(rb)
+        self.tf = DataWriter(dp, Topic(dp, "rt/tf", m.TFMessage), qos=RELIABLE)
+        self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)
+        self.counts = {"cmd_vel": 0, "goals": 0, "results": 0}
+
+    def fault(self, kind, r):
+        for (k, robot, at) in self.faults:
+            dur = {"nan": 1.0, "jump": 1.0, "slow": 3.0, "pause": 5.0, "die": 1e9}[k]
+            if k == kind and robot == r and at <= self.sim_t < at + dur * self.speedup:
+                return True
+        return False
+
+    def room_of(self, x, y):
+        for i, rc in enumerate(self.rooms):
+            if inside(rc, x, y):
+                return i
+        return None
+
+    def reach_furniture(self, rb, f):
+        fp = f["footprint"]
+        dx = max(fp[0] - rb["x"], rb["x"] - fp[2], 0.0)
+        dy = max(fp[1] - rb["y"], rb["y"] - fp[3], 0.0)
+        return math.hypot(dx, dy)
+
+    def skill(self, i, goal):
+        rb = self.robots[i]
+        hands = rb["hands"]
+        target = goal.target
+        if goal.kind == GRASP:
+            o = self.objects.get(target)
+            if o is None:
+                return WRONG if target in self.furniture else UNKNOWN
+            if o["held_by"] == i:
+                return OK
+            if o["held_by"] is not None:
+                return HELD_BY_OTHER
+            if o["inside"] and o["inside"] not in self.open:
+                return CLOSED
+            if math.hypot(o["pos"][0] - rb["x"], o["pos"][1] - rb["y"]) > REACH:
+                return OUT_OF_REACH
+            if None not in hands:
+                return HANDS_FULL
+            hands[hands.index(None)] = target
+            o.update(held_by=i, on=None, inside=None)
+            return OK
+        if goal.kind in (PUT_ON, PUT_IN):
+            f = self.furniture.get(target)
+            if f is None:
+                return WRONG if target in self.objects else UNKNOWN
+            container = f["class"] in CONTAINERS
+            if (goal.kind == PUT_ON) == container:
+                return WRONG
+            names = [h for h in hands if h is not None and (goal.object in ("", h))]
+            if not names:
+                return NOT_HELD
+            if container and target not in self.open:
+                return CLOSED
+            if self.reach_furniture(rb, f) > REACH:
+                return OUT_OF_REACH
+            name = names[0]
+            fp = f["footprint"]
+            o = self.objects[name]
+            o["pos"] = [min(max(rb["x"], fp[0] + 0.1), fp[2] - 0.1), min(max(rb["y"], fp[1] + 0.1), fp[3] - 0.1),
+                        f["top_z"] + 0.04 if not container else f["top_z"] / 2]
+            o.update(held_by=None, on=None if container else target, inside=target if container else None)
+            hands[hands.index(name)] = None
+            return OK
+        if goal.kind == OPEN:
+            f = self.furniture.get(target)
+            if f is None or f["class"] not in CONTAINERS:
+                return WRONG if (f is not None or target in self.objects) else UNKNOWN
+            if self.reach_furniture(rb, f) > REACH:
+                return OUT_OF_REACH
+            self.open.add(target)
+            return OK
+        return INVALID
+
+    def satisfied(self):
+        done, total = 0, 0
+        for g in self.site.get("goals", []):
+            total += g["count"]
+            placed = sum(1 for o in self.objects.values()
+                         if o["cls"] == g["class"] and o["held_by"] is None
+                         and (o["on"] if g["relation"] == "on" else o["inside"]) == g["location"])
+            done += min(placed, g["count"])
+        return done, total
+
+    def serve(self, i, wall):
+        rb = self.robots[i]
+        for rq in rb["goal_rq"].take(N=10):
+            if not isinstance(rq, m.SendGoalRequest):
+                continue
+            self.counts["goals"] += 1
+            gid = bytes(rq.goal_id.uuid)
+            rb["goals"][gid] = {"goal": rq.goal, "done_at": self.sim_t + SKILL_S, "result": None}
+            rb["goal_rr"].write(m.SendGoalResponse(header=rq.header, accepted=True, stamp=stamp(wall)))
+        for rq in rb["res_rq"].take(N=10):
+            if isinstance(rq, m.GetResultRequest):
+                rb["waiting"].append((rq.header, bytes(rq.goal_id.uuid)))
+        for gid, g in rb["goals"].items():
+            if g["result"] is None and self.sim_t >= g["done_at"]:
+                g["result"] = self.skill(i, g["goal"])
+        still = []
+        for header, gid in rb["waiting"]:
+            g = rb["goals"].get(gid)
+            if g is None or g["result"] is None:
+                still.append((header, gid))
+                continue
+            held = [h or "" for h in rb["hands"]]
+            rb["res_rr"].write(m.GetResultResponse(header=header, status=4,  # SUCCEEDED
+                                                   result=m.SkillResult(code=g["result"], held=held)))
+            self.counts["results"] += 1
+            del rb["goals"][gid]
+        rb["waiting"] = still
+
+    def step(self, wall):
+        """One frame: commands in, motion, sensors and truth out."""
+        for i, rb in enumerate(self.robots):
+            for tw in rb["cmd_vel"].take(N=50):
+                if isinstance(tw, m.Twist):
+                    rb["cmd"] = (tw.linear.x, tw.linear.y, tw.angular.z)
+                    rb["cmd_at"] = wall
+                    self.counts["cmd_vel"] += 1
+            self.serve(i, wall)
+            fwd, left, turn = rb["cmd"] if wall - rb["cmd_at"] < CMD_TIMEOUT_S else (0.0, 0.0, 0.0)
+            c, s = math.cos(rb["yaw"]), math.sin(rb["yaw"])
+            vx, vy = c * fwd - s * left, s * fwd + c * left
+            v = math.hypot(vx, vy)
+            if v > SPEED:
+                vx, vy = vx * SPEED / v, vy * SPEED / v
+            nx, ny = rb["x"] + vx * FRAME_DT, rb["y"] + vy * FRAME_DT
+            if self.room_of(nx, ny) is not None or self.in_door(nx, ny):
+                rb["distance"] += math.hypot(nx - rb["x"], ny - rb["y"])
+                rb["x"], rb["y"] = nx, ny
+            rb["yaw"] += turn * FRAME_DT
+            for name in rb["hands"]:
+                if name:
+                    self.objects[name]["pos"] = [rb["x"], rb["y"], 0.8]
+        for i, rb in enumerate(self.robots):
+            self.publish(i, rb, wall)
+        done, total = self.satisfied()
+        self.truth.write(m.EpisodeTruth(stamp=stamp(wall), satisfied=done, total=total, done=total > 0 and done == total))
+        return total > 0 and done == total
+
+    def in_door(self, x, y):
+        return any(math.hypot(x - d["x"], y - d["y"]) <= d["width"] / 2 + 0.3 for d in self.site["doors"])
+
+    def publish(self, i, rb, wall):
+        if self.fault("pause", i):
+            return
+        if self.fault("slow", i) and wall - rb["last_odom"] < 1.0:
+            return
+        rb["last_odom"] = wall
+        sx, sy, syaw = rb["start"]
+        # odom frame: origin at the start pose
+        dx, dy = rb["x"] - sx, rb["y"] - sy
+        c, s = math.cos(-syaw), math.sin(-syaw)
+        ox, oy, oyaw = c * dx - s * dy, s * dx + c * dy, rb["yaw"] - syaw
+        if self.fault("nan", i):
+            ox = float("nan")
+        if self.fault("jump", i):
+            ox += 10.0
+        od = m.Odometry(header=m.Header(stamp=stamp(wall), frame_id=f"{rb['ns']}/odom"),
+                        child_frame_id=f"{rb['ns']}/base_link")
+        od.pose.pose.position = m.Point(x=ox, y=oy, z=0.0)
+        od.pose.pose.orientation = quat(oyaw)
+        rb["odom"].write(od)
+        self.tf.write(m.TFMessage(transforms=[m.TransformStamped(
+            header=m.Header(stamp=stamp(wall), frame_id="map"), child_frame_id=f"{rb['ns']}/odom",
+            transform=m.Transform(translation=m.Vector3(x=sx, y=sy, z=0.0), rotation=quat(syaw)))]))
+        room = self.room_of(rb["x"], rb["y"])
+        dets = []
+        c, s = math.cos(-rb["yaw"]), math.sin(-rb["yaw"])
+        for name, o in self.objects.items():
+            if o["held_by"] == i or (o["inside"] and o["inside"] not in self.open):
+                continue
+            px, py, pz = o["pos"]
+            if math.hypot(px - rb["x"], py - rb["y"]) > SENSOR_RANGE or self.room_of(px, py) != room:
+                continue
+            lx, ly = c * (px - rb["x"]) - s * (py - rb["y"]), s * (px - rb["x"]) + c * (py - rb["y"])
+            h = m.ObjectHypothesisWithPose(hypothesis=m.ObjectHypothesis(class_id=o["cls"], score=0.9))
+            h.pose.pose.position = m.Point(x=lx, y=ly, z=pz)
+            dets.append(m.Detection3D(header=m.Header(stamp=stamp(wall), frame_id=f"{rb['ns']}/base_link"),
+                                      results=[h], id=name))
+        rb["det"].write(m.Detection3DArray(header=m.Header(stamp=stamp(wall), frame_id=f"{rb['ns']}/base_link"),
+                                           detections=dets))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("site")
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--fault", action="append", default=[], help="KIND:ROBOT@SECONDS")
+    ap.add_argument("--max-s", type=float, default=300.0, help="give up after this many wall seconds")
+    a = ap.parse_args()
+    faults = []
+    for f in a.fault:
+        kind, rest = f.split(":", 1)
+        robot, at = rest.split("@", 1)
+        faults.append((kind, int(robot), float(at)))
+    with open(a.site) as fh:
+        site = json.load(fh)
+    dp = DomainParticipant(a.domain)
+    fleet = Fleet(site, dp, a.speedup, faults)
+    print(f"FLEET up: {len(fleet.robots)} robots, domain {a.domain}, speedup {a.speedup}", flush=True)
+    period = FRAME_DT / a.speedup
+    start = time.monotonic()
+    nxt = start
+    done_at = None
+    while time.monotonic() - start < a.max_s:
+        wall = time.time()
+        if any(k == "die" and fleet.sim_t >= at for (k, _, at) in faults):
+            print("FLEET dying (fault)", flush=True)
+            os._exit(3)
+        done = fleet.step(wall)
+        fleet.sim_t += FRAME_DT
+        if done and done_at is None:
+            done_at = time.monotonic()
+            sat, total = fleet.satisfied()
+            print(f"FLEET goal met: {sat}/{total} at {fleet.sim_t:.1f} s simulated", flush=True)
+        if done_at is not None and time.monotonic() - done_at > 3.0:
+            break
+        nxt += period
+        time.sleep(max(0.0, nxt - time.monotonic()))
+    dist = " ".join(f"{rb['ns']}={rb['distance']:.2f}" for rb in fleet.robots)
+    sat, total = fleet.satisfied()
+    print(f"FLEET done: satisfied {sat}/{total} cmd_vel={fleet.counts['cmd_vel']} goals={fleet.counts['goals']} "
+          f"results={fleet.counts['results']} distance {dist}", flush=True)
+    return 0 if total > 0 and sat == total else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

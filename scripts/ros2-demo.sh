@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# Robots on ROS 2, with no ROS installation and no simulator: a fake fleet
+# written on Eclipse Cyclone DDS from PyPI (clients/ros2-fleet, not Rust and
+# not ours) drives the robots of a site file; elhplan-ros2 serves them to the
+# unchanged agents and coordinator over the run's bus. Exits 0 when the
+# fleet's own ground truth says the site's goal is met.
+#
+#   scripts/ros2-demo.sh [--release] [--site FILE] [--speedup F] [--fault KIND:ROBOT@S ...]
+#
+# Network: everything runs in a network namespace of its own (`unshare -rn`)
+# whose only interface is loopback, so no DDS discovery or data can leave
+# the machine; ROS_DOMAIN_ID is picked per run. Needs a python with
+# `cyclonedds` (ELHPLAN_PYTHON_DDS, else python3).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [[ "${ELHPLAN_IN_NETNS:-}" != 1 ]]; then
+  command -v unshare >/dev/null || { echo "ros2-demo: needs unshare (util-linux) for a loopback-only network namespace" >&2; exit 2; }
+  ELHPLAN_IN_NETNS=1 exec unshare --net --map-root-user "$0" "$@"
+fi
+PATH="$PATH:/usr/sbin:/sbin"
+ip link set lo up
+ip link set lo multicast on
+if [[ $(ip -o link show | grep -vc ': lo:') -ne 0 ]]; then
+  echo "ros2-demo: the namespace has an interface besides lo; refusing to start DDS" >&2
+  exit 2
+fi
+
+PROFILE=debug
+SITE=sites/example/site.json
+SPEEDUP=4
+FAULTS=()
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --release) PROFILE=release; shift ;;
+    --site) SITE="$2"; shift 2 ;;
+    --speedup) SPEEDUP="$2"; shift 2 ;;
+    --fault) FAULTS+=(--fault "$2"); shift 2 ;;
+    *) echo "unknown argument: $1" >&2; exit 2 ;;
+  esac
+done
+BIN="${ELHPLAN_BIN_DIR:-target/$PROFILE}"
+if [[ -z "${ELHPLAN_NO_BUILD:-}" ]]; then
+  FLAG=()
+  [[ $PROFILE == release ]] && FLAG=(--release)
+  cargo build -q "${FLAG[@]}" -p elhplan-ros2 -p agent-runtime -p harness
+fi
+PY="${ELHPLAN_PYTHON_DDS:-python3}"
+export ROS_DISTRO=jazzy  # what ros2-client was built for; silences its warning
+export ROS_DOMAIN_ID=$(( ($$ % 200) + 10 ))
+export CYCLONEDDS_URI='<CycloneDDS><Domain><General><Interfaces><NetworkInterface name="lo" multicast="true"/></Interfaces></General></Domain></CycloneDDS>'
+RUN="ros2-demo-$$"
+DIR=$(mktemp -d)
+PIDS=()
+cleanup() {
+  for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  [[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && { echo "logs in $DIR"; return; }
+  rm -rf "$DIR"
+}
+trap cleanup EXIT
+ROBOTS=$("$PY" -c 'import json,sys; print(len(json.load(open(sys.argv[1]))["robots"]))' "$SITE")
+
+PYTHONPATH=clients/ros2-fleet "$PY" clients/ros2-fleet/fake_fleet.py "$SITE" --speedup "$SPEEDUP" "${FAULTS[@]}" > "$DIR/fleet.out" 2>&1 &
+FLEET=$!
+PIDS+=($FLEET)
+"$BIN/elhplan-ros2" --run-id "$RUN" --site "$SITE" --speedup "$SPEEDUP" > "$DIR/ros2.out" 2> "$DIR/ros2.log" &
+ROS2=$!
+PIDS+=($ROS2)
+"$BIN/elhplan" coordinate --run-id "$RUN" --clock realtime > "$DIR/coord.out" 2> "$DIR/coord.log" &
+PIDS+=($!)
+sleep 1
+for r in $(seq 0 $((ROBOTS - 1))); do
+  "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
+  PIDS+=($!)
+done
+set +e
+wait "$FLEET"
+FLEET_RC=$?
+# the provider ends by itself once the fleet's truth says done; a fleet that
+# died leaves it holding the robots still until stopped
+for _ in $(seq 50); do kill -0 "$ROS2" 2>/dev/null || break; sleep 0.1; done
+kill -TERM "$ROS2" 2>/dev/null
+wait "$ROS2"
+ROS2_RC=$?
+set -e
+echo "== fleet (Cyclone DDS, its own ground truth)"
+grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
+echo "== elhplan-ros2"
+grep '^ROS2' "$DIR/ros2.out" || true
+echo "ROS2_EXIT $ROS2_RC"
+grep -E 'WARN|ERROR' "$DIR/ros2.log" | sed 's/\x1b\[[0-9;]*m//g' | head -40 || true
+[[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
+exit $FLEET_RC

@@ -1,0 +1,154 @@
+//! Robots on ROS 2 (issue 29): a fake fleet that is neither Rust nor ours,
+//! Eclipse Cyclone DDS from PyPI (`clients/ros2-fleet/fake_fleet.py`), is
+//! served by `elhplan-ros2` to the unchanged agents and coordinator through
+//! `scripts/ros2-demo.sh`. Topics, ROS 2 type names and the skill action
+//! over rmw_cyclonedds' request/reply mapping are all checked against that
+//! foreign implementation, and the fleet's bad input (NaN, a 10 m jump, 1 Hz
+//! odometry, a 5 s pause, a death) must warn naming robot and topic, hold
+//! the robot, and exit nothing.
+//!
+//! Network: the script runs everything in a network namespace of its own
+//! (`unshare -rn`) whose only interface is loopback, so no discovery or data
+//! packet can leave the machine. Needs a python with `cyclonedds`
+//! (`ELHPLAN_PYTHON_DDS`, set by `.ci/run`); without it the tests say so and
+//! return.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use elhplan_tests::bin_path;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+struct Demo {
+    out: String,
+    ok: bool,
+    took: Duration,
+}
+
+fn demo(faults: &[&str]) -> Option<Demo> {
+    let Some(python) = std::env::var_os("ELHPLAN_PYTHON_DDS") else {
+        eprintln!(
+            "ELHPLAN_PYTHON_DDS is not set (a python with cyclonedds): ROS 2 fleet test not run"
+        );
+        return None;
+    };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let bins = bin_path("elhplan-ros2").parent().unwrap().to_path_buf();
+    bin_path("elhplan-agent");
+    bin_path("elhplan");
+    let mut cmd = Command::new("timeout");
+    cmd.args(["-s", "KILL", "120"])
+        .arg(root.join("scripts/ros2-demo.sh"));
+    for f in faults {
+        cmd.args(["--fault", f]);
+    }
+    cmd.current_dir(&root)
+        .env("ELHPLAN_NO_BUILD", "1")
+        .env("ELHPLAN_BIN_DIR", &bins)
+        .env("ELHPLAN_PYTHON_DDS", python);
+    let t0 = Instant::now();
+    let out = cmd.output().expect("running scripts/ros2-demo.sh");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(Demo {
+        out: text,
+        ok: out.status.success(),
+        took: t0.elapsed(),
+    })
+}
+
+fn count(line: &str, key: &str) -> u64 {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_cyclone_dds_fleet_meets_the_site_goal_through_elhplan_ros2() {
+    let Some(d) = demo(&[]) else { return };
+    assert!(d.ok, "the demo failed:\n{}", d.out);
+    assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
+    assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
+    let fleet = d.out.lines().find(|l| l.starts_with("FLEET done")).unwrap();
+    // the skill action crossed both ways: grasp and put, each answered
+    assert!(
+        count(fleet, "goals=") >= 2 && count(fleet, "results=") >= 2,
+        "{fleet}"
+    );
+    assert!(count(fleet, "cmd_vel=") > 50, "{fleet}");
+    let ros2 = d.out.lines().find(|l| l.starts_with("ROS2 ")).unwrap();
+    for k in [
+        "non_finite=",
+        "unknown_frame=",
+        "jumps=",
+        "unknown_class=",
+        "rejected_commands=",
+    ] {
+        assert_eq!(count(ros2, k), 0, "{k} in {ros2}");
+    }
+    assert!(d.took < Duration::from_secs(60), "took {:?}", d.took);
+}
+
+#[test]
+fn bad_fleet_input_warns_naming_robot_and_topic_and_nothing_exits() {
+    // simulated seconds at the demo's speed-up of 4
+    let Some(d) = demo(&["nan:0@4", "jump:1@4", "slow:0@10", "pause:1@10"]) else {
+        return;
+    };
+    assert!(d.ok, "the demo failed:\n{}", d.out);
+    assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
+    assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
+    let warned = |what: &str, topic: &str| {
+        d.out
+            .lines()
+            .any(|l| l.contains("WARN") && l.contains(what) && l.contains(topic))
+    };
+    assert!(warned("non-finite pose", "/robot0/odom"), "{}", d.out);
+    assert!(warned("pose jump", "/robot1/odom"), "{}", d.out);
+    assert!(
+        warned("pose jumped: robot held still", "/robot1/odom"),
+        "{}",
+        d.out
+    );
+    assert!(
+        warned("odometry stale: robot held still", "/robot0/odom"),
+        "{}",
+        d.out
+    );
+    assert!(
+        warned("odometry stale: robot held still", "/robot1/odom"),
+        "{}",
+        d.out
+    );
+    let ros2 = d.out.lines().find(|l| l.starts_with("ROS2 ")).unwrap();
+    assert!(
+        count(ros2, "non_finite=") > 0 && count(ros2, "jumps=") >= 1,
+        "{ros2}"
+    );
+}
+
+#[test]
+fn a_dead_fleet_leaves_the_provider_up_holding_every_robot() {
+    let Some(d) = demo(&["die:0@3"]) else { return };
+    assert!(
+        !d.ok,
+        "a fleet that died cannot have met the goal:\n{}",
+        d.out
+    );
+    assert!(d.out.contains("FLEET dying"), "{}", d.out);
+    // still up when the fleet died (stopped by the script afterwards, cleanly)
+    assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
+    for ns in ["/robot0/odom", "/robot1/odom"] {
+        assert!(
+            d.out
+                .lines()
+                .any(|l| l.contains("odometry stale: robot held still") && l.contains(ns)),
+            "{ns}: {}",
+            d.out
+        );
+    }
+}
