@@ -87,25 +87,14 @@ fn main() -> Result<()> {
     let site = elhplan_site::check(&args.site).map_err(|e| anyhow::anyhow!("{e}"))?;
     let brief = site.brief(ClockMode::Realtime, args.horizon);
     let ids = SiteIds::of(&site);
-    let namespaces: Vec<String> = site
-        .file
-        .robots
-        .iter()
-        .map(|r| r.namespace.clone())
-        .collect();
-    let start: Vec<[f32; 3]> = site
-        .file
-        .objects
-        .iter()
-        .map(|o| {
-            let z =
-                o.on.as_ref()
-                    .and_then(|n| site.file.furniture.iter().find(|f| &f.name == n))
-                    .map_or(0.0, |f| f.top_z);
-            [o.x as f32, o.y as f32, z as f32]
-        })
-        .collect();
-    let mut fleet = Fleet::new(&brief, ids.clone(), &namespaces, &start, args.speedup);
+    let namespaces = site.namespaces();
+    let mut fleet = Fleet::new(
+        &brief,
+        ids.clone(),
+        &namespaces,
+        &site.object_starts(),
+        args.speedup,
+    );
     let run = RunId::new(&args.run_id)?;
     let domain = match args.domain_id {
         Some(d) => d,

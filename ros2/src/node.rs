@@ -30,6 +30,17 @@ fn dds<E: std::fmt::Debug>(e: E) -> NodeError {
     NodeError::Dds(format!("{e:?}"))
 }
 
+fn topic(
+    node: &Node,
+    ns: &str,
+    base: &str,
+    (package, ty): (&str, &str),
+    qos: &QosProfile,
+) -> Result<ros2_client::dds::rustdds::Topic, NodeError> {
+    node.create_topic(&name(ns, base)?, MessageTypeName::new(package, ty), qos)
+        .map_err(dds)
+}
+
 fn name(ns: &str, base: &str) -> Result<Name, NodeError> {
     Name::new(ns, base).map_err(|e| NodeError::Name(format!("{ns}/{base}"), format!("{e:?}")))
 }
@@ -108,27 +119,21 @@ impl RosNode {
             .map_err(dds)?;
         let mut robots = Vec::with_capacity(namespaces.len());
         for ns in namespaces {
-            let odom_t = node
-                .create_topic(
-                    &name(ns, "odom")?,
-                    MessageTypeName::new("nav_msgs", "Odometry"),
-                    &sensor_qos(),
-                )
-                .map_err(dds)?;
-            let det_t = node
-                .create_topic(
-                    &name(ns, "detections")?,
-                    MessageTypeName::new("vision_msgs", "Detection3DArray"),
-                    &sensor_qos(),
-                )
-                .map_err(dds)?;
-            let cmd_t = node
-                .create_topic(
-                    &name(ns, "cmd_vel")?,
-                    MessageTypeName::new("geometry_msgs", "Twist"),
-                    &command_qos(),
-                )
-                .map_err(dds)?;
+            let odom_t = topic(&node, ns, "odom", ("nav_msgs", "Odometry"), &sensor_qos())?;
+            let det_t = topic(
+                &node,
+                ns,
+                "detections",
+                ("vision_msgs", "Detection3DArray"),
+                &sensor_qos(),
+            )?;
+            let cmd_t = topic(
+                &node,
+                ns,
+                "cmd_vel",
+                ("geometry_msgs", "Twist"),
+                &command_qos(),
+            )?;
             let service = command_qos();
             let qos = ActionClientQosPolicies {
                 goal_service: service.clone(),
@@ -154,27 +159,27 @@ impl RosNode {
                 skill,
             });
         }
-        let tf_t = node
-            .create_topic(
-                &name("/", "tf")?,
-                MessageTypeName::new("tf2_msgs", "TFMessage"),
-                &command_qos().history(History::KeepLast { depth: 100 }),
-            )
-            .map_err(dds)?;
-        let tf_static_t = node
-            .create_topic(
-                &name("/", "tf_static")?,
-                MessageTypeName::new("tf2_msgs", "TFMessage"),
-                &tf_static_qos(),
-            )
-            .map_err(dds)?;
-        let truth_t = node
-            .create_topic(
-                &name("/elhplan", "truth")?,
-                MessageTypeName::new("elhplan_msgs", "EpisodeTruth"),
-                &command_qos(),
-            )
-            .map_err(dds)?;
+        let tf_t = topic(
+            &node,
+            "/",
+            "tf",
+            ("tf2_msgs", "TFMessage"),
+            &command_qos().history(History::KeepLast { depth: 100 }),
+        )?;
+        let tf_static_t = topic(
+            &node,
+            "/",
+            "tf_static",
+            ("tf2_msgs", "TFMessage"),
+            &tf_static_qos(),
+        )?;
+        let truth_t = topic(
+            &node,
+            "/elhplan",
+            "truth",
+            ("elhplan_msgs", "EpisodeTruth"),
+            &command_qos(),
+        )?;
         Ok(RosNode {
             tf: node.create_subscription(&tf_t, None).map_err(dds)?,
             tf_static: node.create_subscription(&tf_static_t, None).map_err(dds)?,

@@ -76,6 +76,31 @@ impl SiteIds {
 }
 
 impl Site {
+    /// The robots' ROS namespaces (`/robot0`), in robot order.
+    pub fn namespaces(&self) -> Vec<String> {
+        self.file
+            .robots
+            .iter()
+            .map(|r| r.namespace.clone())
+            .collect()
+    }
+
+    /// Where each movable object is expected at the start, in the site's
+    /// order: `[x, y, z]`, z the top of what it stands on (0: the floor).
+    pub fn object_starts(&self) -> Vec<[f32; 3]> {
+        self.file
+            .objects
+            .iter()
+            .map(|o| {
+                let z =
+                    o.on.as_ref()
+                        .and_then(|n| self.file.furniture.iter().find(|f| &f.name == n))
+                        .map_or(0.0, |f| f.top_z);
+                [o.x as f32, o.y as f32, z as f32]
+            })
+            .collect()
+    }
+
     /// The run's brief on this site: realtime or lockstep `clock`, the
     /// episode `horizon` in frames. Only a checked site gets here, so every
     /// count fits the brief's capacities.

@@ -12,20 +12,14 @@ fn example() -> (Fleet, TaskBrief) {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../sites/example/site.json");
     let site = elhplan_site::check(&p).unwrap();
     let brief = site.brief(ClockMode::Realtime, 3000);
-    let start: Vec<[f32; 3]> = site
-        .file
-        .objects
-        .iter()
-        .map(|o| [o.x as f32, o.y as f32, 0.0])
-        .collect();
-    let ns: Vec<String> = site
-        .file
-        .robots
-        .iter()
-        .map(|r| r.namespace.clone())
-        .collect();
     (
-        Fleet::new(&brief, SiteIds::of(&site), &ns, &start, 1.0),
+        Fleet::new(
+            &brief,
+            SiteIds::of(&site),
+            &site.namespaces(),
+            &site.object_starts(),
+            1.0,
+        ),
         brief,
     )
 }
