@@ -6,31 +6,34 @@
 # fleet's own ground truth says the site's goal is met.
 #
 #   scripts/ros2-demo.sh [--release] [--site FILE] [--speedup F] [--fault KIND:ROBOT@S ...]
+#                        [--stall-agent-at S] [--estop-at S]
+#
+# --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
+# after robot 0 first moves; --estop-at S engages the operator stop for 1.5 s,
+# S seconds after that first move.
+# Both print the moment (STALL_AT / ESTOP_AT, epoch seconds) and make the
+# fleet print each cmd_vel change between moving and zero, so the time from
+# a stale command or a stop to a zero twist on the wire can be read off.
 #
 # Network: everything runs in a network namespace of its own (`unshare -rn`)
 # whose only interface is loopback, so no DDS discovery or data can leave
 # the machine; ROS_DOMAIN_ID is picked per run. Needs a python with
 # `cyclonedds` (ELHPLAN_PYTHON_DDS, else python3).
 set -euo pipefail
+SELF=$(realpath "$0")
 cd "$(dirname "$0")/.."
-if [[ "${ELHPLAN_IN_NETNS:-}" != 1 ]]; then
-  command -v unshare >/dev/null || { echo "ros2-demo: needs unshare (util-linux) for a loopback-only network namespace" >&2; exit 2; }
-  ELHPLAN_IN_NETNS=1 exec unshare --net --map-root-user "$0" "$@"
-fi
-PATH="$PATH:/usr/sbin:/sbin"
-ip link set lo up
-ip link set lo multicast on
-if [[ $(ip -o link show | grep -vc ': lo:') -ne 0 ]]; then
-  echo "ros2-demo: the namespace has an interface besides lo; refusing to start DDS" >&2
-  exit 2
-fi
+[[ "${ELHPLAN_IN_NETNS:-}" == 1 ]] || exec scripts/loopback-netns.sh "$SELF" "$@"
 
 PROFILE=debug
 SITE=sites/example/site.json
 SPEEDUP=4
 FAULTS=()
+STALL_AT=""
+ESTOP_AT=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --stall-agent-at) STALL_AT="$2"; shift 2 ;;
+    --estop-at) ESTOP_AT="$2"; shift 2 ;;
     --release) PROFILE=release; shift ;;
     --site) SITE="$2"; shift 2 ;;
     --speedup) SPEEDUP="$2"; shift 2 ;;
@@ -60,7 +63,9 @@ cleanup() {
 trap cleanup EXIT
 ROBOTS=$("$PY" -c 'import json,sys; print(len(json.load(open(sys.argv[1]))["robots"]))' "$SITE")
 
-PYTHONPATH=clients/ros2-fleet "$PY" clients/ros2-fleet/fake_fleet.py "$SITE" --speedup "$SPEEDUP" "${FAULTS[@]}" > "$DIR/fleet.out" 2>&1 &
+LOGCMD=()
+[[ -n "$STALL_AT$ESTOP_AT" ]] && LOGCMD=(--log-cmd)
+PYTHONPATH=clients/ros2-fleet "$PY" clients/ros2-fleet/fake_fleet.py "$SITE" --speedup "$SPEEDUP" "${FAULTS[@]}" "${LOGCMD[@]}" > "$DIR/fleet.out" 2>&1 &
 FLEET=$!
 PIDS+=($FLEET)
 "$BIN/elhplan-ros2" --run-id "$RUN" --site "$SITE" --speedup "$SPEEDUP" > "$DIR/ros2.out" 2> "$DIR/ros2.log" &
@@ -69,10 +74,27 @@ PIDS+=($ROS2)
 "$BIN/elhplan" coordinate --run-id "$RUN" --clock realtime > "$DIR/coord.out" 2> "$DIR/coord.log" &
 PIDS+=($!)
 sleep 1
+AGENTS=()
 for r in $(seq 0 $((ROBOTS - 1))); do
   "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
   PIDS+=($!)
+  AGENTS+=($!)
 done
+now() { date +%s.%N; }
+first_move() {
+  for _ in $(seq 600); do grep -q '^FLEET cmd robot0 move' "$DIR/fleet.out" 2>/dev/null && return; sleep 0.05; done
+}
+if [[ -n "$STALL_AT" ]]; then
+  ( first_move; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
+  PIDS+=($!)
+fi
+if [[ -n "$ESTOP_AT" ]]; then
+  # ESTOP_SENT: when `elhplan estop` says it sent the stop (its first line)
+  ( first_move; sleep "$ESTOP_AT"; echo "ESTOP_AT $(now)"
+    "$BIN/elhplan" estop --run-id "$RUN" --reason test | { read -r _; echo "ESTOP_SENT $(now)"; cat > /dev/null; }
+    sleep 1.5; "$BIN/elhplan" estop --run-id "$RUN" --resume > /dev/null ) &
+  PIDS+=($!)
+fi
 set +e
 wait "$FLEET"
 FLEET_RC=$?

@@ -15,7 +15,7 @@ a site file names (holonomic bases, two hands each), which:
 * publishes its own ground truth on `/elhplan/truth` (it knows where its
   objects are; a real fleet would not).
 
-    fake_fleet.py SITE.json [--domain N] [--speedup F] [--fault KIND:ROBOT@SECONDS ...]
+    fake_fleet.py SITE.json [--domain N] [--speedup F] [--fault KIND:ROBOT@SECONDS ...] [--log-cmd]
 
 Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
 jump (the pose reported 10 m off for 1 s), slow (odometry at 1 Hz for 3 s),
@@ -104,6 +104,7 @@ class Fleet:
         self.tf = DataWriter(dp, Topic(dp, "rt/tf", m.TFMessage), qos=RELIABLE)
         self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)
         self.counts = {"cmd_vel": 0, "goals": 0, "results": 0}
+        self.log_cmd = False
 
     def fault(self, kind, r):
         for (k, robot, at) in self.faults:
@@ -215,14 +216,26 @@ class Fleet:
             del rb["goals"][gid]
         rb["waiting"] = still
 
-    def step(self, wall):
-        """One frame: commands in, motion, sensors and truth out."""
-        for i, rb in enumerate(self.robots):
+    def read_commands(self, wall):
+        """Takes every robot's new cmd_vel; with --log-cmd, prints each
+        change between moving and zero with its arrival time (read every
+        millisecond, so the time is the sample's to within one)."""
+        for rb in self.robots:
             for tw in rb["cmd_vel"].take(N=50):
-                if isinstance(tw, m.Twist):
-                    rb["cmd"] = (tw.linear.x, tw.linear.y, tw.angular.z)
-                    rb["cmd_at"] = wall
-                    self.counts["cmd_vel"] += 1
+                if not isinstance(tw, m.Twist):
+                    continue
+                cmd = (tw.linear.x, tw.linear.y, tw.angular.z)
+                moving = any(abs(v) > 1e-6 for v in cmd)
+                if self.log_cmd and moving != rb.get("moving", False):
+                    print(f"FLEET cmd {rb['ns']} {'move' if moving else 'zero'} {wall:.4f}", flush=True)
+                rb["moving"] = moving
+                rb["cmd"] = cmd
+                rb["cmd_at"] = wall
+                self.counts["cmd_vel"] += 1
+
+    def step(self, wall):
+        """One frame: skills, motion, sensors and truth out."""
+        for i, rb in enumerate(self.robots):
             self.serve(i, wall)
             fwd, left, turn = rb["cmd"] if wall - rb["cmd_at"] < CMD_TIMEOUT_S else (0.0, 0.0, 0.0)
             c, s = math.cos(rb["yaw"]), math.sin(rb["yaw"])
@@ -295,6 +308,7 @@ def main():
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--fault", action="append", default=[], help="KIND:ROBOT@SECONDS")
     ap.add_argument("--max-s", type=float, default=300.0, help="give up after this many wall seconds")
+    ap.add_argument("--log-cmd", action="store_true", help="print each cmd_vel change between moving and zero")
     a = ap.parse_args()
     faults = []
     for f in a.fault:
@@ -305,6 +319,7 @@ def main():
         site = json.load(fh)
     dp = DomainParticipant(a.domain)
     fleet = Fleet(site, dp, a.speedup, faults)
+    fleet.log_cmd = a.log_cmd
     print(f"FLEET up: {len(fleet.robots)} robots, domain {a.domain}, speedup {a.speedup}", flush=True)
     period = FRAME_DT / a.speedup
     start = time.monotonic()
@@ -315,6 +330,11 @@ def main():
         if any(k == "die" and fleet.sim_t >= at for (k, _, at) in faults):
             print("FLEET dying (fault)", flush=True)
             os._exit(3)
+        fleet.read_commands(wall)
+        if time.monotonic() < nxt:
+            time.sleep(min(0.001, max(0.0, nxt - time.monotonic())))
+            continue
+        nxt += period
         done = fleet.step(wall)
         fleet.sim_t += FRAME_DT
         if done and done_at is None:
@@ -323,8 +343,6 @@ def main():
             print(f"FLEET goal met: {sat}/{total} at {fleet.sim_t:.1f} s simulated", flush=True)
         if done_at is not None and time.monotonic() - done_at > 3.0:
             break
-        nxt += period
-        time.sleep(max(0.0, nxt - time.monotonic()))
     dist = " ".join(f"{rb['ns']}={rb['distance']:.2f}" for rb in fleet.robots)
     sat, total = fleet.satisfied()
     print(f"FLEET done: satisfied {sat}/{total} cmd_vel={fleet.counts['cmd_vel']} goals={fleet.counts['goals']} "

@@ -14,6 +14,7 @@ use elhplan_site::SiteIds;
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{RunId, shutdown_flag};
 use shared_types::hal::relay::HalProvider;
+use shared_types::physical::MOTOR_COMMAND_TTL_FRAMES;
 use shared_types::{
     ClockMode, EpisodeStatus, MAX_ROBOTS, MotionMode, MotorCommand, SkillKind, motor_flags,
 };
@@ -121,6 +122,12 @@ fn main() -> Result<()> {
     let shutdown = shutdown_flag();
     let mut warned = Warned::default();
     let mut latest: [Option<MotorCommand>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    // The kit's deadman runs on frames; between frames a command older than
+    // its TTL in wall time is stopped at once, so a stalled agent's robot
+    // gets its zero twist 3 frames after the last command, not up to 4.
+    let ttl = period * MOTOR_COMMAND_TTL_FRAMES as u32;
+    let mut heard_at: [Option<Instant>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    let mut driving = [false; MAX_ROBOTS];
     let mut sent_seq = [0u32; MAX_ROBOTS];
     let mut pending: Vec<Option<Pending>> = (0..n).map(|_| None).collect();
     let mut held_since: [Option<Hold>; MAX_ROBOTS] = [None; MAX_ROBOTS];
@@ -172,7 +179,14 @@ fn main() -> Result<()> {
         kit.poll_commands(|r, c| {
             latest[r] = Some(*c);
             fresh[r] = true;
+            heard_at[r] = Some(now);
         })?;
+        for r in 0..n {
+            if driving[r] && heard_at[r].is_none_or(|t| now.saturating_duration_since(t) > ttl) {
+                ros.drive(r, 0.0, 0.0, 0.0);
+                driving[r] = false;
+            }
+        }
         for r in 0..n {
             let Some(c) = latest[r] else { continue };
             if !fresh[r] {
@@ -187,7 +201,7 @@ fn main() -> Result<()> {
                 }
             }
             if held_since[r].is_none() {
-                drive(&mut ros, &fleet, r, &c);
+                driving[r] = drive(&mut ros, &fleet, r, &c);
             }
         }
         // the frame clock
@@ -233,10 +247,14 @@ fn main() -> Result<()> {
                         true
                     }
                 };
-                match latest[r] {
-                    Some(c) if !stop && hold.is_none() => drive(&mut ros, &fleet, r, &c),
-                    _ => ros.drive(r, 0.0, 0.0, 0.0),
-                }
+                let stale = heard_at[r].is_none_or(|t| now.saturating_duration_since(t) > ttl);
+                driving[r] = match latest[r] {
+                    Some(c) if !stop && !stale && hold.is_none() => drive(&mut ros, &fleet, r, &c),
+                    _ => {
+                        ros.drive(r, 0.0, 0.0, 0.0);
+                        false
+                    }
+                };
             }
             let mut s: EpisodeStatus = kit.status_without_ground_truth(tick);
             if let Some(t) = &truth {
@@ -315,16 +333,17 @@ fn finish(fleet: &mut Fleet, r: usize, ns: &str, f: &Finished, warned: &mut Warn
     fleet.skill_done(r, f.seq, f.kind, f.target, f.code, hands);
 }
 
-/// Robot `r`'s twist for command `c` at its current heading.
-fn drive(ros: &mut RosNode, fleet: &Fleet, r: usize, c: &MotorCommand) {
+/// Robot `r`'s twist for command `c` at its current heading; whether it
+/// moves the robot.
+fn drive(ros: &mut RosNode, fleet: &Fleet, r: usize, c: &MotorCommand) -> bool {
     let Some(pose) = fleet.pose(r) else {
         ros.drive(r, 0.0, 0.0, 0.0);
-        return;
+        return false;
     };
     if c.flags & motor_flags::KEEPALIVE != 0 {
         // realtime: a keepalive holds the robot where it is
         ros.drive(r, 0.0, 0.0, 0.0);
-        return;
+        return false;
     }
     let (vx, vy) = match MotionMode::from_tag(c.mode) {
         Some(MotionMode::Velocity) => (c.vx, c.vy),
@@ -347,4 +366,5 @@ fn drive(ros: &mut RosNode, fleet: &Fleet, r: usize, c: &MotorCommand) {
         c.wz
     };
     ros.drive(r, fwd, left, turn);
+    fwd != 0.0 || left != 0.0 || turn != 0.0
 }

@@ -19,6 +19,10 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+/// The demos run one at a time: the deadman test reads wall-clock gaps, and
+/// three fleets at once on a 2-core machine would be the noise it measures.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Demo {
     out: String,
     ok: bool,
@@ -26,6 +30,11 @@ struct Demo {
 }
 
 fn demo(faults: &[&str]) -> Option<Demo> {
+    demo_with(faults, &[])
+}
+
+fn demo_with(faults: &[&str], extra: &[&str]) -> Option<Demo> {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let Some(python) = std::env::var_os("ELHPLAN_PYTHON_DDS") else {
         eprintln!(
             "ELHPLAN_PYTHON_DDS is not set (a python with cyclonedds): ROS 2 fleet test not run"
@@ -42,6 +51,7 @@ fn demo(faults: &[&str]) -> Option<Demo> {
     for f in faults {
         cmd.args(["--fault", f]);
     }
+    cmd.args(extra);
     cmd.current_dir(&root)
         .env("ELHPLAN_NO_BUILD", "1")
         .env("ELHPLAN_BIN_DIR", &bins)
@@ -151,4 +161,103 @@ fn a_dead_fleet_leaves_the_provider_up_holding_every_robot() {
             d.out
         );
     }
+}
+
+/// The fleet's log of cmd_vel changes for `ns`: (epoch seconds, moving).
+fn cmd_changes(out: &str, ns: &str) -> Vec<(f64, bool)> {
+    out.lines()
+        .filter_map(|l| {
+            let mut w = l.strip_prefix("FLEET cmd ")?.split_whitespace();
+            (w.next()? == ns).then_some(())?;
+            let moving = w.next()? == "move";
+            Some((w.next()?.parse().ok()?, moving))
+        })
+        .collect()
+}
+
+/// Whether `ns` was being driven at `t`, and the seconds from `t` until its
+/// cmd_vel was zero (0 if it already was).
+fn zero_after(out: &str, ns: &str, t: f64) -> (bool, Option<f64>) {
+    let changes = cmd_changes(out, ns);
+    let moving_at_t = changes.iter().rev().find(|c| c.0 <= t).is_some_and(|c| c.1);
+    if !moving_at_t {
+        return (false, Some(0.0));
+    }
+    (
+        true,
+        changes.iter().find(|c| c.0 > t && !c.1).map(|c| c.0 - t),
+    )
+}
+
+fn stamp(out: &str, key: &str) -> f64 {
+    out.lines()
+        .find_map(|l| l.strip_prefix(key)?.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no {key} in:\n{out}"))
+}
+
+#[test]
+fn a_stalled_agent_and_the_operator_stop_put_a_zero_twist_on_the_wire() {
+    // speed-up 2: a frame is 50 ms of wall time
+    let frame = 0.05;
+    let Some(d) = demo_with(
+        &[],
+        &[
+            "--speedup",
+            "2",
+            "--stall-agent-at",
+            "0.1",
+            "--estop-at",
+            "2.0",
+        ],
+    ) else {
+        return;
+    };
+    assert!(d.ok, "the demo failed:\n{}", d.out);
+    let stall = stamp(&d.out, "STALL_AT ");
+    let (moving, stale) = zero_after(&d.out, "robot0", stall);
+    assert!(
+        moving,
+        "robot 0 was not driven when its agent stalled:\n{}",
+        d.out
+    );
+    let stale = stale.expect("robot0 never got a zero twist");
+    // the provider stops a command 3 frames of wall time after it came
+    // (before the stall); the target is 10 ms on top, plus 20 ms of slack
+    // for a shared machine (the stamp is taken a fork before the SIGSTOP)
+    eprintln!("stalled agent -> zero twist: {:.0} ms", stale * 1e3);
+    assert!(
+        stale <= 3.0 * frame + 0.030,
+        "{:.0} ms:\n{}",
+        stale * 1e3,
+        d.out
+    );
+    // the stop is engaged somewhere between `elhplan estop` starting and
+    // returning (its start-up is not the provider's); the provider latches
+    // it at its next frame
+    let (estop, sent) = (stamp(&d.out, "ESTOP_AT "), stamp(&d.out, "ESTOP_SENT "));
+    let mut driven = 0;
+    for ns in ["robot0", "robot1"] {
+        let (moving, z) = zero_after(&d.out, ns, estop);
+        driven += usize::from(moving);
+        let z = z.expect("no zero twist after the stop");
+        let after_sent = estop + z - sent;
+        eprintln!(
+            "operator stop -> zero twist, {ns}: {:.0} ms from the command's start, {:.0} ms from its return",
+            z * 1e3,
+            after_sent * 1e3
+        );
+        // latched at the provider's next frame
+        assert!(
+            after_sent <= frame + 0.020, // latched at the provider's next frame
+            "{ns}: {:.0} ms after the command returned:\n{}",
+            after_sent * 1e3,
+            d.out
+        );
+    }
+    assert!(
+        driven > 0,
+        "no robot was driven when the stop came:\n{}",
+        d.out
+    );
+    assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
 }
