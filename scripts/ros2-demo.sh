@@ -6,7 +6,7 @@
 # fleet's own ground truth says the site's goal is met.
 #
 #   scripts/ros2-demo.sh [--release] [--site FILE] [--speedup F] [--fault KIND:ROBOT@S ...]
-#                        [--stall-agent-at S] [--estop-at S]
+#                        [--stall-agent-at S] [--estop-at S] [--second-provider]
 #
 # --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
 # after robot 0 first moves; --estop-at S engages the operator stop for 1.5 s,
@@ -14,6 +14,8 @@
 # Both print the moment (STALL_AT / ESTOP_AT, epoch seconds) and make the
 # fleet print each cmd_vel change between moving and zero, so the time from
 # a stale command or a stop to a zero twist on the wire can be read off.
+# --second-provider starts a second elhplan-ros2 on the same site once the
+# first is up, which must refuse (SECOND_PROVIDER rc=...).
 #
 # Network: everything runs in a network namespace of its own (`unshare -rn`)
 # whose only interface is loopback, so no DDS discovery or data can leave
@@ -30,10 +32,12 @@ SPEEDUP=4
 FAULTS=()
 STALL_AT=""
 ESTOP_AT=""
+SECOND=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --stall-agent-at) STALL_AT="$2"; shift 2 ;;
     --estop-at) ESTOP_AT="$2"; shift 2 ;;
+    --second-provider) SECOND=1; shift ;;
     --release) PROFILE=release; shift ;;
     --site) SITE="$2"; shift 2 ;;
     --speedup) SPEEDUP="$2"; shift 2 ;;
@@ -71,6 +75,14 @@ PIDS+=($FLEET)
 "$BIN/elhplan-ros2" --run-id "$RUN" --site "$SITE" --speedup "$SPEEDUP" > "$DIR/ros2.out" 2> "$DIR/ros2.log" &
 ROS2=$!
 PIDS+=($ROS2)
+for _ in $(seq 100); do grep -q '^READY' "$DIR/ros2.out" 2>/dev/null && break; sleep 0.1; done
+if [[ -n "$SECOND" ]]; then
+  set +e
+  timeout 20 "$BIN/elhplan-ros2" --run-id "$RUN-second" --site "$SITE" --speedup "$SPEEDUP" > /dev/null 2> "$DIR/second.log"
+  echo "SECOND_PROVIDER rc=$?"
+  set -e
+  grep -o 'Error: .*\|already has.*' "$DIR/second.log" | head -2 || true
+fi
 "$BIN/elhplan" coordinate --run-id "$RUN" --clock realtime > "$DIR/coord.out" 2> "$DIR/coord.log" &
 PIDS+=($!)
 sleep 1

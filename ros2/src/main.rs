@@ -49,6 +49,11 @@ struct Args {
     /// Seconds a skill may take before it counts as failed.
     #[arg(long, default_value_t = 30.0)]
     skill_timeout_s: f64,
+    /// Seconds to listen for another publisher of a robot's cmd_vel before
+    /// driving it (one driver per robot; DDS discovery on loopback takes
+    /// well under a second).
+    #[arg(long, default_value_t = 1.5)]
+    exclusive_wait_s: f64,
     /// Stay up this long after the final status so subscribers read it.
     #[arg(long, default_value_t = 1200)]
     grace_ms: u64,
@@ -106,13 +111,22 @@ fn main() -> Result<()> {
             Err(_) => 0,
         },
     };
-    let mut kit = HalProvider::<ipc::Service>::open(&run, brief.clone())?;
     let node_name = format!(
         "hal_{}",
         run.as_str()
             .replace(|c: char| !c.is_ascii_alphanumeric(), "_")
     );
-    let mut ros = RosNode::open(domain, &node_name, &namespaces)?;
+    if !(args.exclusive_wait_s.is_finite() && (0.0..=60.0).contains(&args.exclusive_wait_s)) {
+        bail!("--exclusive-wait-s {}: want 0-60", args.exclusive_wait_s);
+    }
+    let mut ros = RosNode::open(
+        domain,
+        &node_name,
+        &namespaces,
+        Duration::from_secs_f64(args.exclusive_wait_s),
+    )?;
+    // the run is claimed only once the robots are known to be ours to drive
+    let mut kit = HalProvider::<ipc::Service>::open(&run, brief.clone())?;
     tracing::info!(run = %run, robots = namespaces.len(), domain, site = %site.file.name, "elhplan-ros2 up");
     println!("READY {}", namespaces.join(" "));
 

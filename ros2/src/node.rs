@@ -14,6 +14,7 @@ use ros2_client::{
     ActionTypeName, Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions,
     Publisher, ServiceMapping, Subscription,
 };
+use std::time::{Duration, Instant};
 
 /// Why the node could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +25,16 @@ pub enum NodeError {
     /// DDS refused an entity.
     #[error("DDS: {0}")]
     Dds(String),
+    /// Someone else already publishes this robot's `cmd_vel`.
+    #[error(
+        "{ns}/cmd_vel already has {writers} publisher(s) on this ROS 2 domain (another elhplan-ros2, a teleop or a navigation stack): refusing to drive {ns} too"
+    )]
+    Driven {
+        /// The robot's namespace.
+        ns: String,
+        /// Publishers found.
+        writers: usize,
+    },
 }
 
 fn dds<E: std::fmt::Debug>(e: E) -> NodeError {
@@ -108,8 +119,15 @@ impl std::fmt::Debug for RosNode {
 
 impl RosNode {
     /// Joins ROS 2 domain `domain` as node `/elhplan/<node_name>` with the
-    /// endpoints of every robot namespace (`/robot0`, ...).
-    pub fn open(domain: u16, node_name: &str, namespaces: &[String]) -> Result<RosNode, NodeError> {
+    /// endpoints of every robot namespace (`/robot0`, ...), after listening
+    /// `exclusive` for anyone else publishing one of their `cmd_vel`s: a
+    /// robot has one driver.
+    pub fn open(
+        domain: u16,
+        node_name: &str,
+        namespaces: &[String],
+        exclusive: Duration,
+    ) -> Result<RosNode, NodeError> {
         let context =
             Context::with_options(ContextOptions::new().domain_id(domain)).map_err(dds)?;
         let node_name = NodeName::new("/elhplan", node_name)
@@ -117,6 +135,47 @@ impl RosNode {
         let mut node = context
             .new_node(node_name, NodeOptions::new().enable_rosout(false))
             .map_err(dds)?;
+        // the spinner keeps the node's view of the graph (matched publishers)
+        let spinner = node.spinner().map_err(dds)?;
+        std::thread::Builder::new()
+            .name("ros2-spinner".into())
+            .spawn(move || {
+                if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                    tracing::warn!("ROS 2 spinner stopped: {e:?}");
+                }
+            })
+            .map_err(|e| NodeError::Dds(format!("spinner thread: {e}")))?;
+        // best effort matches every writer, reliable or not
+        let probes = namespaces
+            .iter()
+            .map(|ns| {
+                let t = topic(
+                    &node,
+                    ns,
+                    "cmd_vel",
+                    ("geometry_msgs", "Twist"),
+                    &sensor_qos(),
+                )?;
+                node.create_subscription::<Twist>(&t, None).map_err(dds)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let until = Instant::now() + exclusive;
+        loop {
+            for (ns, p) in namespaces.iter().zip(&probes) {
+                let writers = p.get_publisher_count(&node);
+                if writers > 0 {
+                    return Err(NodeError::Driven {
+                        ns: ns.clone(),
+                        writers,
+                    });
+                }
+            }
+            if Instant::now() >= until {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        drop(probes);
         let mut robots = Vec::with_capacity(namespaces.len());
         for ns in namespaces {
             let odom_t = topic(&node, ns, "odom", ("nav_msgs", "Odometry"), &sensor_qos())?;

@@ -79,8 +79,27 @@ fn count(line: &str, key: &str) -> u64 {
 
 #[test]
 fn a_cyclone_dds_fleet_meets_the_site_goal_through_elhplan_ros2() {
-    let Some(d) = demo(&[]) else { return };
+    let Some(d) = demo_with(&[], &["--second-provider"]) else {
+        return;
+    };
     assert!(d.ok, "the demo failed:\n{}", d.out);
+    // one driver per robot: a second provider on the same robots refuses
+    let second = d
+        .out
+        .lines()
+        .find_map(|l| l.strip_prefix("SECOND_PROVIDER rc="))
+        .expect("the second provider's exit");
+    assert_ne!(
+        second, "0",
+        "a second provider drove the same robots:\n{}",
+        d.out
+    );
+    assert!(
+        d.out.contains("/robot0/cmd_vel already has 1 publisher(s)")
+            || d.out.contains("/robot1/cmd_vel already has 1 publisher(s)"),
+        "{}",
+        d.out
+    );
     assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
     assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
     let fleet = d.out.lines().find(|l| l.starts_with("FLEET done")).unwrap();
