@@ -131,7 +131,7 @@ impl BenchPlan {
 pub fn trial_seed(task: &TaskRef, trial: u32) -> Option<u64> {
     let key = match task {
         TaskRef::Suite { index, .. } => *index as u64,
-        TaskRef::File(_) => {
+        TaskRef::File(_) | TaskRef::Site(_) => {
             task.label()
                 .bytes()
                 .fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {

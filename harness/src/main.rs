@@ -107,6 +107,10 @@ struct RunArgs {
     /// A task file (JSON; schema in the README). Overrides --suite/--index.
     #[arg(long)]
     task: Option<PathBuf>,
+    /// A site (`elhplan site check FILE`): rehearse a real building and its
+    /// goals in the simulator. Overrides --suite/--index.
+    #[arg(long, conflicts_with = "task")]
+    site: Option<PathBuf>,
     /// Built-in suite.
     #[arg(long, value_enum, default_value_t = Suite::Household)]
     suite: Suite,
@@ -230,9 +234,10 @@ fn init_tracing() {
 }
 
 async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
-    let task = match &args.task {
-        Some(p) => TaskRef::File(p.clone()),
-        None => TaskRef::Suite {
+    let task = match (&args.task, &args.site) {
+        (_, Some(p)) => TaskRef::Site(p.clone()),
+        (Some(p), None) => TaskRef::File(p.clone()),
+        (None, None) => TaskRef::Suite {
             suite: args.suite,
             index: args.index,
         },

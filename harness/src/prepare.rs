@@ -19,6 +19,7 @@ impl TaskRef {
     pub fn source(&self) -> sim::TaskSource<'_> {
         match self {
             TaskRef::File(p) => sim::TaskSource::File(p),
+            TaskRef::Site(p) => sim::TaskSource::Site(p),
             TaskRef::Suite { suite, index } => sim::TaskSource::Suite(*suite, *index),
         }
     }

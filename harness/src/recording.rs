@@ -93,8 +93,14 @@ fn provenance(spec: &EpisodeSpec) -> BTreeMap<String, String> {
     if let Some(s) = spec.seed {
         m.insert("seed".into(), s.to_string());
     }
-    if let crate::spec::TaskRef::File(p) = &spec.task {
-        m.insert("task_file".into(), p.display().to_string());
+    match &spec.task {
+        crate::spec::TaskRef::File(p) => {
+            m.insert("task_file".into(), p.display().to_string());
+        }
+        crate::spec::TaskRef::Site(p) => {
+            m.insert("site_file".into(), p.display().to_string());
+        }
+        crate::spec::TaskRef::Suite { .. } => {}
     }
     m
 }

@@ -316,5 +316,6 @@ fn suite_of(task: &TaskRef) -> String {
     match task {
         TaskRef::Suite { suite, .. } => suite.name().to_string(),
         TaskRef::File(_) => String::new(),
+        TaskRef::Site(_) => "site".into(),
     }
 }

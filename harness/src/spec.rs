@@ -23,6 +23,8 @@ pub enum TaskRef {
         /// Index in it.
         index: usize,
     },
+    /// A site (a ROS map plus a semantic file): a real building, rehearsed.
+    Site(PathBuf),
 }
 
 impl TaskRef {
@@ -34,12 +36,19 @@ impl TaskRef {
                 |s| s.to_string_lossy().into_owned(),
             ),
             TaskRef::Suite { suite, index } => format!("{}-{index:02}", suite.name()),
+            TaskRef::Site(p) => format!(
+                "site-{}",
+                p.parent()
+                    .and_then(|d| d.file_name())
+                    .map_or_else(|| "site".into(), |s| s.to_string_lossy().into_owned())
+            ),
         }
     }
 
     pub(crate) fn sim_args(&self) -> Vec<String> {
         match self {
             TaskRef::File(p) => vec!["--task".into(), p.display().to_string()],
+            TaskRef::Site(p) => vec!["--site".into(), p.display().to_string()],
             TaskRef::Suite { suite, index } => {
                 vec![
                     "--suite".into(),

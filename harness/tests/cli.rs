@@ -402,3 +402,47 @@ fn timeouts_urls_and_latencies_are_refused_before_anything_runs() {
         assert!(!out.exists(), "{args:?} wrote {}", out.display());
     }
 }
+
+/// `elhplan run --site`: a real building rehearsed in the simulator before
+/// its robots are switched on, the site's own goal met, by both runners
+/// (the process runner hands the sim `--site`); a team larger than the
+/// site's starts is refused naming the flag.
+#[test]
+fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
+    let site = concat!(env!("CARGO_MANIFEST_DIR"), "/../sites/example/site.json");
+    for runner in ["in-process", "process"] {
+        let out = scratch(&format!("site-{runner}"));
+        let o = out.display().to_string();
+        let (code, text) = elhplan(&[
+            "run", "--site", site, "--out", &o, "--quiet", "--runner", runner,
+        ]);
+        assert_eq!(code, 0, "{runner}: {text}");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap())
+                .unwrap();
+        assert_eq!(m["task"], "site-example", "{m}");
+        assert_eq!(
+            (m["robots"].as_u64(), m["tr"].as_f64()),
+            (Some(2), Some(1.0)),
+            "{runner}: {m}"
+        );
+        assert_eq!(m["failed"], false, "{m}");
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+    let out = scratch("site-too-many");
+    let (code, text) = elhplan(&[
+        "run",
+        "--site",
+        site,
+        "--robots",
+        "3",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert_eq!(code, 2, "{text}");
+    assert!(
+        text.contains("--robots") && text.contains("starts for 1-2"),
+        "{text}"
+    );
+    assert!(!out.join("metrics.json").exists());
+}

@@ -22,6 +22,10 @@ struct Args {
     /// Task file (JSON).
     #[arg(long, conflicts_with = "suite")]
     task: Option<PathBuf>,
+    /// A site (a ROS map plus a semantic file, `elhplan site check`) instead
+    /// of a generated house.
+    #[arg(long, conflicts_with_all = ["suite", "task"])]
+    site: Option<PathBuf>,
     /// Built-in suite to take the task from.
     #[arg(long, value_enum)]
     suite: Option<Suite>,
@@ -96,10 +100,11 @@ fn main() -> Result<()> {
         }
         return Ok(());
     }
-    let source = match (&args.task, args.suite) {
-        (Some(path), _) => suite::TaskSource::File(path),
-        (None, Some(s)) => suite::TaskSource::Suite(s, args.index),
-        (None, None) => bail!("give --task FILE or --suite NAME --index N"),
+    let source = match (&args.task, args.suite, &args.site) {
+        (_, _, Some(path)) => suite::TaskSource::Site(path),
+        (Some(path), _, _) => suite::TaskSource::File(path),
+        (None, Some(s), _) => suite::TaskSource::Suite(s, args.index),
+        (None, None, None) => bail!("give --task FILE, --suite NAME --index N or --site FILE"),
     };
     let overrides = suite::TaskOverrides {
         robots: args.robots,

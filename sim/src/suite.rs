@@ -430,7 +430,12 @@ pub enum TaskSource<'a> {
     File(&'a Path),
     /// Task `index` of a built-in suite.
     Suite(Suite, usize),
+    /// A site (`elhplan-site`): a real building and its goals.
+    Site(&'a Path),
 }
+
+/// A site's horizon when none is given: TDW-MAT's 3 000 frames.
+pub const DEFAULT_SITE_HORIZON: u32 = 3000;
 
 /// Command-line overrides of a task's own values (`None` keeps the task's).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -452,6 +457,14 @@ pub fn prepare_task(
     overrides: TaskOverrides,
 ) -> Result<(TaskSpec, house::House), TaskError> {
     let mut spec = match source {
+        TaskSource::Site(path) => {
+            let site = elhplan_site::check(path).map_err(|e| TaskError::Flag {
+                flag: "--site",
+                reason: e.to_string(),
+            })?;
+            let horizon = overrides.horizon.unwrap_or(DEFAULT_SITE_HORIZON);
+            return house::site::house_of_site(&site, overrides.robots, horizon);
+        }
         TaskSource::File(path) => read_task(path)?,
         TaskSource::Suite(suite, index) => {
             let tasks = suite_tasks(*suite);

@@ -131,8 +131,9 @@ fn the_dependency_rule_holds() {
     for name in ["floorplan", "sim"] {
         let d = local(name);
         assert!(
-            d.iter().all(|x| x == "shared-types" || x == "floorplan"),
-            "{name} builds only on shared-types (and floorplan): {d:?}"
+            d.iter()
+                .all(|x| x == "shared-types" || x == "floorplan" || x == "elhplan-site"),
+            "{name} builds only on shared-types (and floorplan, and elhplan-site for sites): {d:?}"
         );
     }
     // A bridge replaces the simulator, a relay joins two hosts' buses: each

@@ -15,6 +15,7 @@ mod layout;
 mod objects;
 mod resolve;
 mod rooms;
+pub mod site;
 mod starts;
 
 use crate::error::TaskError;
