@@ -274,6 +274,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
     };
     harness::faults::check_faults(&spec.faults, spec.robots)
         .map_err(|e| BadInput(e.to_string()))?;
+    harness::prepare::check_speedup(spec.clock, spec.speedup)?;
     if !spec.faults.is_empty() && args.runner == RunnerArg::InProcess {
         return Err(BadInput(
             "--fault needs --runner process (faults kill, pause and restart processes)".into(),

@@ -25,16 +25,31 @@ impl TaskRef {
     }
 }
 
+/// A speed-up the run can keep: finite, above 0, and in realtime at most
+/// [`shared_types::physical::MAX_REALTIME_SPEEDUP`].
+pub fn check_speedup(clock: coordinator::runtime::ClockMode, speedup: f32) -> Result<(), BadInput> {
+    if !speedup.is_finite() || speedup <= 0.0 {
+        return Err(BadInput(format!(
+            "--speedup {speedup}: must be a finite factor above 0"
+        )));
+    }
+    let max = shared_types::physical::MAX_REALTIME_SPEEDUP;
+    if clock == coordinator::runtime::ClockMode::Realtime && speedup > max {
+        return Err(BadInput(format!(
+            "--speedup {speedup}: at most {max} in realtime (a frame every {:.0} ms); beyond it \
+             commands expire before the next frame and the run measures the machine, not the \
+             planner (lockstep runs as fast as the machine allows)",
+            1e3 * f64::from(shared_types::physical::FRAME_DT_S) / f64::from(max)
+        )));
+    }
+    Ok(())
+}
+
 /// The task exactly as the sim will build it (the spec's team size and seed
 /// applied), and its house; blocking work (a house is generated), so async
 /// callers run it on a blocking thread.
 pub fn check_spec(spec: &EpisodeSpec) -> Result<(TaskSpec, sim::House), BadInput> {
-    if !spec.speedup.is_finite() || spec.speedup <= 0.0 {
-        return Err(BadInput(format!(
-            "--speedup {}: must be a finite factor above 0",
-            spec.speedup
-        )));
-    }
+    check_speedup(spec.clock, spec.speedup)?;
     let overrides = sim::TaskOverrides {
         robots: Some(spec.robots),
         seed: spec.seed,

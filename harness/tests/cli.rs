@@ -57,6 +57,14 @@ fn bad_values_are_refused_at_once_naming_the_flag() {
             "the suite has 48 tasks",
         ),
         (&["run", "--clock", "wallclock"][..], "--clock"),
+        (
+            &["run", "--clock", "realtime", "--speedup", "100"][..],
+            "--speedup 100: at most 20 in realtime",
+        ),
+        (
+            &["run", "--clock", "realtime", "--speedup", "1e6"][..],
+            "at most 20 in realtime",
+        ),
         (&["run", "--suite", "kitchen"][..], "--suite"),
         (
             &["run", "--fault", "explode@10"][..],

@@ -84,9 +84,10 @@ fn main() -> Result<()> {
             "elhplan-ros2 serves realtime only: real robots do not wait for a planner (run lockstep in the simulator with `elhplan run`)"
         );
     }
-    if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 20.0) {
+    let max = f64::from(shared_types::physical::MAX_REALTIME_SPEEDUP);
+    if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= max) {
         bail!(
-            "--speedup {}: want a number above 0, at most 20",
+            "--speedup {}: want a number above 0, at most {max}",
             args.speedup
         );
     }

@@ -43,6 +43,13 @@ pub const MOTOR_COMMAND_TTL_FRAMES: u64 = 3;
 /// (one frame more for the command that was already in flight).
 pub const DEADMAN_DECEL_MPS2: f32 = 2.0;
 
+/// The fastest realtime speed-up a run is started at: frames every 5 ms.
+/// Measured on a 2-core machine (bench/RESULTS.md round 14): x20 left 2 of
+/// its robot-ticks' commands expired, x100 9 % of them (TR 0.75), and x1e6
+/// never moved a robot; past this the numbers measure the machine, not the
+/// planner. Lockstep has no speed-up to bound.
+pub const MAX_REALTIME_SPEEDUP: f32 = 20.0;
+
 /// Longest travel after an agent froze at cruise speed that the deadman
 /// promises, metres (the bound the TTL and the deceleration are chosen for).
 pub const DEADMAN_STOP_BOUND_M: f32 = 0.3;

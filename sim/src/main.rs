@@ -124,6 +124,13 @@ fn main() -> Result<()> {
         Some(id) => RunId::new(id)?,
         None => RunId::fresh("sim"),
     };
+    let max = shared_types::physical::MAX_REALTIME_SPEEDUP;
+    if args.clock == ClockMode::Realtime && args.speedup > max {
+        bail!(
+            "--speedup {}: at most {max} in realtime; beyond it commands expire before the next frame",
+            args.speedup
+        );
+    }
     let cfg = ServerConfig {
         clock: args.clock,
         speedup: args.speedup,
