@@ -122,6 +122,8 @@ grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
 echo "== elhplan-ros2"
 grep '^ROS2' "$DIR/ros2.out" || true
 echo "ROS2_EXIT $ROS2_RC"
-grep -E 'WARN|ERROR' "$DIR/ros2.log" | sed 's/\x1b\[[0-9;]*m//g' | head -40 || true
+# the provider's own warnings (DDS libraries' lines counted, not shown)
+sed 's/\x1b\[[0-9;]*m//g' "$DIR/ros2.log" | grep -E 'WARN|ERROR' | grep -v 'rustdds::\|ros2_client::' | head -60 || true
+echo "DDS_LIBRARY_LOG_LINES $(grep -cE 'rustdds::|ros2_client::' "$DIR/ros2.log" || true)"
 [[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
 exit $FLEET_RC

@@ -19,8 +19,8 @@ a site file names (holonomic bases, two hands each), which:
 
 Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
 jump (the pose reported 10 m off for 1 s), slow (odometry at 1 Hz for 3 s),
-pause (nothing published for 5 s), die (the process exits). SECONDS are
-simulated seconds from the start.
+pause (nothing published for 5 s), die (the process exits); durations in
+wall seconds. SECONDS are simulated seconds from the first moving cmd_vel.
 """
 
 import argparse
@@ -105,11 +105,21 @@ class Fleet:
         self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)
         self.counts = {"cmd_vel": 0, "goals": 0, "results": 0}
         self.log_cmd = False
+        self.first_cmd = None
+
+    def since_driven(self):
+        """Simulated seconds since the first cmd_vel (None before): fault
+        times count from there, so they fall while the robots work however
+        long the planner side took to start."""
+        return None if self.first_cmd is None else self.sim_t - self.first_cmd
 
     def fault(self, kind, r):
+        t = self.since_driven()
+        if t is None:
+            return False
         for (k, robot, at) in self.faults:
             dur = {"nan": 1.0, "jump": 1.0, "slow": 3.0, "pause": 5.0, "die": 1e9}[k]
-            if k == kind and robot == r and at <= self.sim_t < at + dur * self.speedup:
+            if k == kind and robot == r and at <= t < at + dur * self.speedup:
                 return True
         return False
 
@@ -231,6 +241,8 @@ class Fleet:
                 rb["moving"] = moving
                 rb["cmd"] = cmd
                 rb["cmd_at"] = wall
+                if moving and self.first_cmd is None:
+                    self.first_cmd = self.sim_t
                 self.counts["cmd_vel"] += 1
 
     def step(self, wall):
@@ -327,7 +339,8 @@ def main():
     done_at = None
     while time.monotonic() - start < a.max_s:
         wall = time.time()
-        if any(k == "die" and fleet.sim_t >= at for (k, _, at) in faults):
+        t = fleet.since_driven()
+        if t is not None and any(k == "die" and t >= at for (k, _, at) in faults):
             print("FLEET dying (fault)", flush=True)
             os._exit(3)
         fleet.read_commands(wall)

@@ -14,7 +14,7 @@ use ros2_client::{
     ActionTypeName, Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions,
     Publisher, ServiceMapping, Subscription,
 };
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Why the node could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -159,21 +159,17 @@ impl RosNode {
                 node.create_subscription::<Twist>(&t, None).map_err(dds)
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let until = Instant::now() + exclusive;
-        loop {
-            for (ns, p) in namespaces.iter().zip(&probes) {
-                let writers = p.get_publisher_count(&node);
-                if writers > 0 {
-                    return Err(NodeError::Driven {
-                        ns: ns.clone(),
-                        writers,
-                    });
-                }
+        // discovery first, then one look (the node knows a probe only once
+        // the spinner has seen its matches; asking earlier logs an error)
+        std::thread::sleep(exclusive);
+        for (ns, p) in namespaces.iter().zip(&probes) {
+            let writers = p.get_publisher_count(&node);
+            if writers > 0 {
+                return Err(NodeError::Driven {
+                    ns: ns.clone(),
+                    writers,
+                });
             }
-            if Instant::now() >= until {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(50));
         }
         drop(probes);
         let mut robots = Vec::with_capacity(namespaces.len());

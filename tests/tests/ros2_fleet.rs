@@ -124,8 +124,8 @@ fn a_cyclone_dds_fleet_meets_the_site_goal_through_elhplan_ros2() {
 
 #[test]
 fn bad_fleet_input_warns_naming_robot_and_topic_and_nothing_exits() {
-    // simulated seconds at the demo's speed-up of 4
-    let Some(d) = demo(&["nan:0@4", "jump:1@4", "slow:0@10", "pause:1@10"]) else {
+    // simulated seconds after the robots first move (speed-up 4)
+    let Some(d) = demo(&["nan:0@1", "jump:1@1", "slow:0@4", "pause:1@4"]) else {
         return;
     };
     assert!(d.ok, "the demo failed:\n{}", d.out);
