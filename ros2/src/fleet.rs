@@ -150,6 +150,9 @@ pub struct Fleet {
     ids: SiteIds,
     brief: TaskBrief,
     speedup: f32,
+    /// Per object id: given to a detection of the message being read
+    /// (allocated once, cleared per message).
+    taken: Vec<bool>,
     /// What was refused so far.
     pub counters: FleetCounters,
 }
@@ -165,9 +168,8 @@ impl Fleet {
         start: &[[f32; 3]],
         speedup: f64,
     ) -> Fleet {
-        let furniture = (0..ids.len())
-            .filter(|&i| ids.is_furniture(i as u16))
-            .count();
+        let count = ids.len();
+        let furniture = (0..count).filter(|&i| ids.is_furniture(i as u16)).count();
         let mut objects = vec![
             Known {
                 pos: [f32::NAN; 3],
@@ -201,6 +203,7 @@ impl Fleet {
             ids,
             brief: brief.clone(),
             speedup: speedup as f32,
+            taken: vec![false; count],
             counters: FleetCounters::default(),
         }
     }
@@ -344,8 +347,7 @@ impl Fleet {
         let mut seen = std::mem::take(&mut self.robots[r].seen);
         seen.clear();
         let mut bad = None;
-        let mut taken: u128 = 0; // movable ids given in this message (ids < 128 tracked exactly)
-        let mut taken_hi: Vec<u16> = Vec::new();
+        self.taken.fill(false);
         for d in &det.detections {
             let Some(h) = d.results.first() else { continue };
             let frame = if d.header.frame_id.is_empty() {
@@ -377,13 +379,8 @@ impl Fleet {
                 if self.ids.is_furniture(id) || self.ids.class(id) != Some(class.0) {
                     continue;
                 }
-                let used = if id < 128 {
-                    taken & (1 << id) != 0
-                } else {
-                    taken_hi.contains(&id)
-                };
                 let o = &self.objects[usize::from(id)];
-                if used || o.held_by == Some(r as u8) {
+                if self.taken[usize::from(id)] || o.held_by == Some(r as u8) {
                     continue;
                 }
                 let dist = if o.pos[0].is_finite() {
@@ -399,11 +396,7 @@ impl Fleet {
                 self.counters.extra += 1;
                 continue;
             };
-            if id < 128 {
-                taken |= 1 << id;
-            } else {
-                taken_hi.push(id);
-            }
+            self.taken[usize::from(id)] = true;
             self.objects[usize::from(id)].pos = [at.x, at.y, z];
             if seen.len() < MAX_SEEN {
                 seen.push(self.seen_object(id, at.x, at.y, z, r));

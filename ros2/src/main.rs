@@ -93,11 +93,10 @@ fn main() -> Result<()> {
     }
     let site = elhplan_site::check(&args.site).map_err(|e| anyhow::anyhow!("{e}"))?;
     let brief = site.brief(ClockMode::Realtime, args.horizon);
-    let ids = SiteIds::of(&site);
     let namespaces = site.namespaces();
     let mut fleet = Fleet::new(
         &brief,
-        ids.clone(),
+        SiteIds::of(&site),
         &namespaces,
         &site.object_starts(),
         args.speedup,
@@ -142,6 +141,9 @@ fn main() -> Result<()> {
     // gets its zero twist 3 frames after the last command, not up to 4.
     let ttl = period * MOTOR_COMMAND_TTL_FRAMES as u32;
     let mut heard_at: [Option<Instant>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    let stale = |heard: Option<Instant>, now: Instant| {
+        heard.is_none_or(|t| now.saturating_duration_since(t) > ttl)
+    };
     let mut driving = [false; MAX_ROBOTS];
     let mut sent_seq = [0u32; MAX_ROBOTS];
     let mut pending: Vec<Option<Pending>> = (0..n).map(|_| None).collect();
@@ -197,7 +199,7 @@ fn main() -> Result<()> {
             heard_at[r] = Some(now);
         })?;
         for r in 0..n {
-            if driving[r] && heard_at[r].is_none_or(|t| now.saturating_duration_since(t) > ttl) {
+            if driving[r] && stale(heard_at[r], now) {
                 ros.drive(r, 0.0, 0.0, 0.0);
                 driving[r] = false;
             }
@@ -209,6 +211,7 @@ fn main() -> Result<()> {
             }
             if c.skill.kind != SkillKind::None.tag() && c.skill.seq > sent_seq[r] {
                 sent_seq[r] = c.skill.seq;
+                let ids = fleet.ids();
                 let names = |id: u16| ids.name(id).map(str::to_string);
                 match skill::send(&ros.robots[r].skill, &c.skill, names, now) {
                     Ok(p) => pending[r] = Some(p),
@@ -262,9 +265,10 @@ fn main() -> Result<()> {
                         true
                     }
                 };
-                let stale = heard_at[r].is_none_or(|t| now.saturating_duration_since(t) > ttl);
                 driving[r] = match latest[r] {
-                    Some(c) if !stop && !stale && hold.is_none() => drive(&mut ros, &fleet, r, &c),
+                    Some(c) if !stop && !stale(heard_at[r], now) && hold.is_none() => {
+                        drive(&mut ros, &fleet, r, &c)
+                    }
                     _ => {
                         ros.drive(r, 0.0, 0.0, 0.0);
                         false

@@ -41,7 +41,8 @@ fn dds<E: std::fmt::Debug>(e: E) -> NodeError {
     NodeError::Dds(format!("{e:?}"))
 }
 
-fn topic(
+/// The topic `<ns>/<base>` of ROS 2 type `package/msg/ty` with `qos`.
+pub fn topic(
     node: &Node,
     ns: &str,
     base: &str,

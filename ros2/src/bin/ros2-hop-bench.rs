@@ -20,9 +20,9 @@
 
 use anyhow::{Context as _, Result, bail};
 use elhplan_ros2::msgs::{Odometry, Quaternion, Twist};
-use elhplan_ros2::node::{command_qos, sensor_qos};
+use elhplan_ros2::node::{command_qos, sensor_qos, topic};
 use iceoryx2::prelude::ipc;
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions};
+use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
 use shared_types::bus::{Bus, RunId, Topic};
 use shared_types::percentiles::Percentiles;
 use shared_types::{Header, MotionMode, MotorCommand, SensorFrame};
@@ -130,28 +130,21 @@ fn bench(a: &Args, run: &RunId) -> Result<()> {
             NodeOptions::new().enable_rosout(false),
         )
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let name = |ns: &str, b: &str| Name::new(ns, b).map_err(|e| anyhow::anyhow!("{e:?}"));
     let mut odom_tx = Vec::new();
     for ns in ["/robot0", "/robot1"] {
-        let t = node
-            .create_topic(
-                &name(ns, "odom")?,
-                MessageTypeName::new("nav_msgs", "Odometry"),
-                &sensor_qos(),
-            )
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let t = topic(&node, ns, "odom", ("nav_msgs", "Odometry"), &sensor_qos())?;
         odom_tx.push(
             node.create_publisher::<Odometry>(&t, None)
                 .map_err(|e| anyhow::anyhow!("{e:?}"))?,
         );
     }
-    let t = node
-        .create_topic(
-            &name("/robot0", "cmd_vel")?,
-            MessageTypeName::new("geometry_msgs", "Twist"),
-            &command_qos(),
-        )
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let t = topic(
+        &node,
+        "/robot0",
+        "cmd_vel",
+        ("geometry_msgs", "Twist"),
+        &command_qos(),
+    )?;
     let cmd_rx = node
         .create_subscription::<Twist>(&t, None)
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
