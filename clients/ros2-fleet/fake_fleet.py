@@ -18,7 +18,8 @@ a site file names (holonomic bases, two hands each), which:
     fake_fleet.py SITE.json [--domain N] [--speedup F] [--fault KIND:ROBOT@SECONDS ...] [--log-cmd]
 
 Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
-jump (the pose reported 10 m off for 1 s), slow (odometry at 1 Hz for 3 s),
+jump (the pose reported 10 m off for 0.25 s: a glitch, shorter than the
+provider's 20-pose settle, so it is held and never taken as a re-localisation), slow (odometry at 1 Hz for 3 s),
 pause (nothing published for 5 s), die (the process exits); durations in
 wall seconds. SECONDS are simulated seconds from the first moving cmd_vel.
 """
@@ -118,7 +119,7 @@ class Fleet:
         if t is None:
             return False
         for (k, robot, at) in self.faults:
-            dur = {"nan": 1.0, "jump": 1.0, "slow": 3.0, "pause": 5.0, "die": 1e9}[k]
+            dur = {"nan": 1.0, "jump": 0.25, "slow": 3.0, "pause": 5.0, "die": 1e9}[k]
             if k == kind and robot == r and at <= t < at + dur * self.speedup:
                 return True
         return False
