@@ -181,6 +181,9 @@ struct Slot {
     /// Per [`validate::Advice`], the chain version under which that
     /// refinement was asked, so it is asked once per version.
     advised: [Option<u64>; validate::Advice::ALL.len()],
+    /// The step last advised against as [`validate::Advice::Cheaper`]: an
+    /// answer that keeps it after hearing why is not asked again.
+    cost_advised: Option<Action>,
     /// The teammate whose plan this robot waits for, once said (a
     /// [`Verdict::AwaitsTeammate`] is said once per wait, not every poll).
     awaits: Option<RobotId>,
@@ -253,6 +256,7 @@ impl Planner {
                     known: None,
                     on_default: None,
                     advised: [None; validate::Advice::ALL.len()],
+                    cost_advised: None,
                     awaits: None,
                 };
                 n

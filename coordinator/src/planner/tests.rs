@@ -1179,3 +1179,53 @@ fn a_grab_that_would_deliver_past_the_horizon_is_refined() {
     // 40 frames before the 3000-frame horizon: 2 m of walking left.
     assert_eq!(run(2960), (true, false));
 }
+
+/// A chain's pickup is sent back to the reasoner, with why, when a target
+/// of the same purpose is known at least `MIN_GAIN_M` nearer (here apple 10
+/// at 0.7 m against apple 11 at 5.7 m); a smaller gain (2.3 m against
+/// 2.7 m) is not worth a call, and the grab is dispatched.
+#[test]
+fn a_pickup_with_a_clearly_nearer_target_known_is_refined_and_a_small_gain_is_not() {
+    let run = |at: (f32, f32)| {
+        let mut p = planner(PlannerMode::Elhplan);
+        let apples = [
+            seen(10, "apple", 2, 11.0, 1.0),
+            seen(11, "apple", 2, 14.5, 4.5),
+        ];
+        p.on_report(&Rep::new(0, 0, 2, at.0, at.1).sees(&apples).0);
+        p.on_report(&Rep::new(1, 0, 0, 1.0, 2.0).0);
+        let outs = p.poll(0);
+        let outs = answer_one(
+            &mut p,
+            &outs,
+            answer(&[
+                (
+                    0,
+                    &[
+                        "[gograb] <apple> (11)",
+                        "[gograb] <apple> (10)",
+                        "[transport] <bed> (0)",
+                    ],
+                ),
+                (1, &["[wait]"]),
+            ]),
+        );
+        let refine = asks(&outs).iter().any(|r| {
+            matches!(&r.kind, RequestKind::Refine { robot, failed, reason, .. }
+                if *robot == RobotId(0)
+                    && matches!(failed, Action::Grab { object, .. } if *object == ObjectId(11))
+                    && reason.contains("(10)") && reason.contains("nearer now"))
+        });
+        let grab = dispatches(&p, &outs).iter().any(|d| {
+            d.0 == RobotId(0)
+                && matches!(d.1, Action::Grab { object, .. } if object == ObjectId(11))
+        });
+        (
+            refine,
+            grab,
+            p.metrics().rejected_actions.get("refined:cheaper").copied(),
+        )
+    };
+    assert_eq!(run((10.5, 0.5)), (true, false, Some(1)));
+    assert_eq!(run((12.6, 2.6)), (false, true, None));
+}

@@ -187,19 +187,24 @@ impl Planner {
         // Advice on a feasible action, asked once per chain version.
         let version = self.slots[r.index()].version;
         if !stepwise
-            && let Some(adv) = Advice::ALL.into_iter().find(|adv| {
-                self.slots[r.index()].advised[*adv as usize] != Some(version)
-                    && adv.applies(self, r, &a)
+            && let Some((adv, reason)) = Advice::ALL.into_iter().find_map(|adv| {
+                if self.slots[r.index()].advised[adv as usize] == Some(version) {
+                    return None;
+                }
+                adv.applies(self, r, &a).map(|why| (adv, why))
             })
         {
             self.slots[r.index()].advised[adv as usize] = Some(version);
+            if let Advice::Cheaper = adv {
+                self.slots[r.index()].cost_advised = Some(a);
+            }
             self.metrics.reject(adv.metric());
             let fix = Some(c.cursor);
             let kind = RequestKind::Refine {
                 robot: r,
                 chain: c,
                 failed: a,
-                reason: adv.reason().into(),
+                reason,
             };
             out.push(self.ask(kind, vec![r], fix));
             return;
@@ -211,8 +216,10 @@ impl Planner {
     /// chain before its next action is validated:
     /// * a search action whose purpose a teammate already served (room
     ///   explored, container checked) or holds now (its current action or
-    ///   committed chain) is passed over; a check of a goal location stays
-    ///   until it is open (the delivery behind it needs it so);
+    ///   committed chain) is passed over, and so is a step written after a
+    ///   passed `replan` that a teammate's chain reaches sooner; a check of
+    ///   a goal location stays until it is open (the delivery behind it
+    ///   needs it so);
     /// * a `replan` followed by more actions is passed over when no new
     ///   target became known since the chain was planned: nothing the
     ///   placeholder waited for was learned, so the rest of the chain stands;
@@ -226,18 +233,29 @@ impl Planner {
         let Some(before) = self.slots[r.index()].known.clone() else {
             return false;
         };
-        let Some(c) = self.chains[r.index()].as_mut() else {
+        // Taken out while it advances, so the teammates' chains can be read.
+        let Some(mut c) = self.chains[r.index()].take() else {
             return false;
         };
         let mut passed: Vec<Verdict> = Vec::new();
         loop {
             let rest = c.remaining();
+            // Written after a `replan` the robot has passed: a step the
+            // chain only foresaw, held against nobody.
+            let foreseen = c.cursor > 0 && c.actions.get(c.cursor - 1) == Some(&Action::Replan);
             match rest.first() {
                 Some(a @ (Action::Explore { .. } | Action::Check { .. }))
                     if (matches!(
                         feasible(&self.state, r, a),
                         Err(Infeasible::AlreadyExplored(_) | Infeasible::AlreadyChecked(_))
-                    ) || (target(a).is_some_and(|t| held.contains(&t))
+                    ) || ((target(a).is_some_and(|t| held.contains(&t))
+                        || (foreseen
+                            && rules::teammate_gets_there_first(
+                                &self.state,
+                                &self.chains,
+                                r,
+                                a,
+                            )))
                         && !a.object().is_some_and(|o| self.state.is_goal_location(o))))
                         && rest.len() > 1 =>
                 {
@@ -258,6 +276,7 @@ impl Planner {
         let wait_only = c.is_exhausted()
             && !c.actions.is_empty()
             && c.actions.iter().all(|a| *a == Action::Wait);
+        self.chains[r.index()] = Some(c);
         for v in passed {
             self.verdict(r, v, out);
         }
@@ -280,16 +299,44 @@ pub(super) enum Advice {
     /// A target grab, targets in hand, that would reach the goal location
     /// only past the horizon: what is held counts once delivered.
     DeliverFirst,
+    /// A pickup or search step for which what is known now offers one of
+    /// the same purpose at least [`rules::MIN_GAIN_M`] nearer: the
+    /// commitment is revised when the world made it worse, once per step
+    /// (an answer that keeps the step after hearing why is followed).
+    Cheaper,
 }
 
 impl Advice {
     /// In the order they are checked.
-    pub(super) const ALL: [Advice; 2] = [Advice::ContainerPays, Advice::DeliverFirst];
+    pub(super) const ALL: [Advice; 3] =
+        [Advice::ContainerPays, Advice::DeliverFirst, Advice::Cheaper];
 
-    fn applies(self, p: &Planner, r: RobotId, a: &Action) -> bool {
+    /// Why it applies to `a`, as the refinement request says it; `None`
+    /// when it does not.
+    fn applies(self, p: &Planner, r: RobotId, a: &Action) -> Option<String> {
         match self {
-            Advice::ContainerPays => rules::container_missed(&p.state, &p.chains, r, a),
-            Advice::DeliverFirst => rules::deliver_first(&p.state, r, a),
+            Advice::ContainerPays => {
+                rules::container_missed(&p.state, &p.chains, r, a).then(|| {
+                    "a carry-container known now would save trips: fetch it before the targets"
+                        .into()
+                })
+            }
+            Advice::DeliverFirst => rules::deliver_first(&p.state, r, a).then(|| {
+                "fetching it now reaches the goal location only after the episode ends: \
+                 deliver what is held first"
+                    .into()
+            }),
+            Advice::Cheaper => {
+                if p.slots[r.index()].cost_advised == Some(*a) {
+                    return None;
+                }
+                let (b, mine, theirs) =
+                    rules::cheaper_step(&p.state, &p.chains, r, a, p.config.max_chain_len)?;
+                Some(format!(
+                    "{b} serves the same purpose and is nearer now: {theirs:.1} m of walking \
+                     instead of {mine:.1} m"
+                ))
+            }
         }
     }
 
@@ -298,19 +345,7 @@ impl Advice {
         match self {
             Advice::ContainerPays => "refined:container-pays",
             Advice::DeliverFirst => "refined:deliver-first",
-        }
-    }
-
-    /// Why, as the refinement request says it.
-    fn reason(self) -> &'static str {
-        match self {
-            Advice::ContainerPays => {
-                "a carry-container known now would save trips: fetch it before the targets"
-            }
-            Advice::DeliverFirst => {
-                "fetching it now reaches the goal location only after the episode ends: \
-                 deliver what is held first"
-            }
+            Advice::Cheaper => "refined:cheaper",
         }
     }
 }

@@ -591,7 +591,10 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// ticks, 32 -> 18 calls; every other mode's line is unchanged), and
 /// again for the `dispatched-infeasible` counter (all 0, nothing else moved),
 /// and for path costs with the trip model, the `containers-missed` counter
-/// and the longer common prompt (every mode moves: merged fingerprint).
+/// and the longer common prompt (every mode moves: merged fingerprint),
+/// and for the team's routes in the rules (issue 28: a search step or a
+/// pickup a teammate reaches sooner is left to it; every chain mode
+/// 989 -> 710 ticks, 4 -> 3 calls; stepwise unchanged).
 #[test]
 fn every_mode_episode_matches_the_recorded_fingerprint() {
     let mut all = String::new();
@@ -618,7 +621,7 @@ fn every_mode_episode_matches_the_recorded_fingerprint() {
         );
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (1_629_027_674_863_757_140, 3472),
+        (17_272_295_850_823_580_204, 3465),
         "episodes changed:\n{all}"
     );
 }

@@ -26,11 +26,13 @@ use std::collections::{BTreeMap, BTreeSet};
 mod containers;
 mod deadline;
 mod search;
+mod team;
 pub use containers::container_missed;
 use containers::container_worth;
 pub use deadline::deliver_first;
 use deadline::{fetch_too_late, leg_m, look_on_the_way};
 use search::{first_pickup_m, place_of, search_options, walk};
+use team::Team;
 
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
@@ -45,6 +47,9 @@ struct Claims {
     /// Each teammate's current action and committed actions, in order: the
     /// plans a robot with nothing left may take a pickup over from.
     plans: BTreeMap<RobotId, Vec<Action>>,
+    /// Teammates' whole routes (tentative steps included) and who is free:
+    /// what is left to whom ([`team`]).
+    team: Team,
 }
 
 impl Claims {
@@ -89,8 +94,11 @@ impl Claims {
         for (i, ch) in chains.iter().enumerate() {
             let r = RobotId(i as u8);
             if exclude.contains(&r) {
+                // Planned in this request: free until its plan is made.
+                c.team.add_free(state, r);
                 continue;
             }
+            c.team.add_teammate(state, r, ch.as_ref());
             let plan = plan_of(state, r, ch.as_ref().map_or(&[], |ch| ch.committed()));
             c.add_actions(state, plan.iter());
             c.plans.insert(r, plan);
@@ -156,6 +164,9 @@ fn plan_robot(
     let mut intention: Vec<String> = Vec::new();
     let mut explored_here: BTreeSet<RoomId> = BTreeSet::new();
     let mut delivery_barred = false;
+    // Pickups left to free teammates nearer to them (each counted once).
+    let mut team = claims.team.clone();
+    let mut left_to_team: BTreeSet<ObjectId> = BTreeSet::new();
     let max_len = max_len.max(2);
     while actions.len() + 2 <= max_len {
         let Some(rb) = s.robots.get(robot.index()).cloned() else {
@@ -198,11 +209,22 @@ fn plan_robot(
         let can_take = hands.len() < 2;
         // 2. Grab the nearest needed target.
         let n = need(&s, claims);
-        let avail = grabbable_nearest_first(&s, robot, here, |o| {
+        let mut avail = grabbable_nearest_first(&s, robot, here, |o| {
             n.get(&o.class).copied().unwrap_or(0) > 0
                 && !claims.objects.contains(&o.id)
+                && !left_to_team.contains(&o.id)
                 && (dest.is_none() || location_for(&s, o.class) == dest)
         });
+        // A free teammate nearer to a pickup than this plan gets there
+        // takes it in its own plan.
+        while let Some(&(_, id, _)) = avail.first() {
+            let Some((_, x, y)) = s.locate(id) else { break };
+            if !team.leave_pickup(&s, robot, (x, y), spent + leg_m(&s, here, (x, y))) {
+                break;
+            }
+            left_to_team.insert(id);
+            avail.remove(0);
+        }
         // What is held counts only once delivered: no detour for one more
         // target that would leave no time to reach the goal location.
         let late = |id: ObjectId| {
@@ -253,7 +275,7 @@ fn plan_robot(
         let mut options = None;
         let look_first = if let (true, Some(d)) = (room_left, wanted) {
             let o = options.insert(search_options(&s, here, claims, &explored_here));
-            o.first().is_some_and(|(_, a)| match *a {
+            first_not_followed(o, &team, spent, true).is_some_and(|a| match a {
                 Action::Explore { room, .. } => s
                     .room_center(room)
                     .is_some_and(|c| look_on_the_way(&s, here, spent, c, d)),
@@ -319,7 +341,7 @@ fn plan_robot(
             break;
         }
         let options = options.unwrap_or_else(|| search_options(&s, here, claims, &explored_here));
-        if let Some(&(_, a)) = options.first() {
+        if let Some(a) = first_not_followed(&options, &team, spent, true) {
             // An exploration ends the chain: it leaves the robot wherever
             // covering the room took it, and what the room holds decides
             // what comes next.
@@ -338,6 +360,7 @@ fn plan_robot(
                     true
                 }
             };
+            let mut walked = spent + place_of(&s, &a).map_or(0.0, |p| s.travel_m(here, p));
             let mut at = place_of(&s, &a).unwrap_or(here);
             space::predict(&mut s, robot, &a);
             actions.push(a);
@@ -347,13 +370,16 @@ fn plan_robot(
             // `replan` (passed over when nothing new was seen). Only the
             // first step is held against teammates (`ActionChain::committed`):
             // a later one a teammate serves first is passed over.
+            // A step a teammate's route reaches sooner is left to it.
             while search_on && actions.len() + 2 <= max_len {
-                let Some(&(_, c)) = search_options(&s, at, claims, &explored_here).first() else {
+                let next = search_options(&s, at, claims, &explored_here);
+                let Some(c) = first_not_followed(&next, &team, walked, false) else {
                     break;
                 };
                 if let Action::Explore { room, .. } = c {
                     explored_here.insert(room);
                 }
+                walked += place_of(&s, &c).map_or(0.0, |p| s.travel_m(at, p));
                 at = place_of(&s, &c).unwrap_or(at);
                 space::predict(&mut s, robot, &c);
                 actions.push(c);
@@ -371,6 +397,81 @@ fn plan_robot(
         });
     }
     (intention.join(", then "), actions)
+}
+
+/// Whether a teammate's route (its current action, then its whole chain,
+/// tentative steps included) reaches the place of `robot`'s search step `a`
+/// sooner than `robot` walking there from where it stands: the validator
+/// passes over such a step ([`team`]).
+pub fn teammate_gets_there_first(
+    s: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+    a: &Action,
+) -> bool {
+    let (Some(rb), Some(p)) = (s.robots.get(robot.index()), place_of(s, a)) else {
+        return false;
+    };
+    let mine = s.travel_m((rb.pose.x, rb.pose.y), p);
+    Team::of_others(s, chains, robot).reached_sooner(a, mine)
+}
+
+/// Less walking than a refinement call costs is not worth one, metres: a
+/// call to a hosted model (`--reasoner-latency hosted`: 0.5 s, a 1.3 k-token
+/// prompt, ~150 tokens out) takes about 2 s, up to 4 s in its tail, while the
+/// robot could walk 1-2 m at [`shared_types::physical::ROBOT_SPEED_MPS`].
+pub const MIN_GAIN_M: f32 = 2.0;
+
+/// What the rules would do first for `robot` now, when it serves the same
+/// purpose as the chain's next action `a` (a target pickup, or a place to
+/// search) and walks at least [`MIN_GAIN_M`] less: that action, with the
+/// walks to `a` and to it. What a report made the chain's step worse than:
+/// a nearer target seen, a search a teammate now covers, a step a mistaken
+/// answer took from a teammate's plan.
+pub fn cheaper_step(
+    s: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+    a: &Action,
+    max_len: usize,
+) -> Option<(Action, f32, f32)> {
+    let purpose = |x: &Action| match *x {
+        Action::Grab { object, .. } if is_target(s, object) => Some(0),
+        Action::Explore { .. } | Action::Check { .. } => Some(1),
+        _ => None,
+    };
+    let pa = purpose(a)?;
+    let rb = s.robots.get(robot.index())?;
+    let here = (rb.pose.x, rb.pose.y);
+    let mine = s.travel_m(here, place_of(s, a)?);
+    if !mine.is_finite() || mine < MIN_GAIN_M {
+        return None;
+    }
+    let claims = Claims::of_chains(s, chains, &[robot]);
+    let (_, plan) = plan_robot(s, robot, &claims, max_len);
+    let b = *plan.first()?;
+    if b == *a || purpose(&b) != Some(pa) {
+        return None;
+    }
+    let theirs = s.travel_m(here, place_of(s, &b)?);
+    (theirs.is_finite() && mine - theirs >= MIN_GAIN_M).then_some((b, mine, theirs))
+}
+
+/// The best of `options` (walks from where the plan stands, `walked`
+/// metres into it) that no teammate's route reaches sooner; with
+/// `or_first`, the best option when every one is on such a route (the
+/// robot searches on rather than idle).
+fn first_not_followed(
+    options: &[(f32, Action)],
+    team: &Team,
+    walked: f32,
+    or_first: bool,
+) -> Option<Action> {
+    options
+        .iter()
+        .find(|(m, a)| !team.reached_sooner(a, walked + m))
+        .or(options.first().filter(|_| or_first))
+        .map(|(_, a)| *a)
 }
 
 /// A target grab in a teammate's plan (not the one it executes) that
@@ -465,6 +566,7 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
             for &r in robots {
                 let (i, a) = plan_robot(s, r, &claims, max_len);
                 claims.add_actions(s, a.iter());
+                claims.team.add_route(s, r, &a);
                 out.push(proposal(r, i, &a, req.with_intention));
             }
             (
@@ -509,6 +611,7 @@ pub fn plan_request(req: &ReasonerRequest, max_len: usize) -> (Vec<ChainProposal
                 };
                 let r = left.remove(k);
                 claims.add_actions(s, a.iter());
+                claims.team.add_route(s, r, &a);
                 claims.plans.insert(r, plan_of(s, r, until_replan(&a)));
                 planned.push((r, i, a));
             }
@@ -771,6 +874,122 @@ mod tests {
         assert_eq!(of(1)[0], "[gograb] <apple> (10)", "{props:?}");
         assert!(of(0).iter().all(|a| !a.contains("(10)")), "{props:?}");
         assert_eq!(of(0)[0], "[gograb] <apple> (11)", "{props:?}");
+    }
+
+    /// A pickup a free teammate stands nearer to is left to it in a joint
+    /// construction: robot 0, beside apple 11, takes that one and leaves
+    /// apple 10 (beside robot 1) to robot 1, instead of planning both.
+    #[test]
+    fn a_joint_construction_leaves_a_pickup_to_the_free_teammate_nearer_to_it() {
+        let req = ReasonerRequest {
+            id: 1,
+            kind: RequestKind::Construct {
+                robots: vec![RobotId(0), RobotId(1)],
+            },
+            state: std::sync::Arc::new(bedroom_pair((14.5, 4.0))),
+            chains: vec![None, None],
+            with_intention: true,
+        };
+        let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
+        assert_eq!(props[0].actions[0], "[gograb] <apple> (11)", "{props:?}");
+        assert!(
+            props[0].actions.iter().all(|a| !a.contains("(10)")),
+            "{props:?}"
+        );
+        assert_eq!(props[1].actions[0], "[gograb] <apple> (10)", "{props:?}");
+    }
+
+    /// A search step is left to a teammate whose route reaches it at least
+    /// `LEAVE_MARGIN_M` sooner: robot 1's chain explores the livingroom
+    /// (1.5 m away) and then the kitchen (6.5 m along its route). From the
+    /// bedroom robot 0 reaches the livingroom far later, so robot 1 gets
+    /// there first; the kitchen it reaches as soon (6.5 m) or sooner.
+    #[test]
+    fn a_search_step_a_teammate_reaches_sooner_is_left_to_it() {
+        use crate::planner::testkit::Rep;
+        use shared_types::catalog::RoomKind;
+        let explore = |room: u8, kind: RoomKind| Action::Explore {
+            room: RoomId(room),
+            kind,
+        };
+        let (living, kitchen) = (
+            explore(0, RoomKind::Livingroom),
+            explore(1, RoomKind::Kitchen),
+        );
+        let at = |x: f32| {
+            let mut s =
+                StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 1, 0)).unwrap();
+            s.apply_report(&Rep::new(0, 0, 2, x, 2.5).0).unwrap();
+            s.apply_report(&Rep::new(1, 0, 0, 1.0, 2.5).0).unwrap();
+            s
+        };
+        let theirs = ActionChain::new(
+            "search",
+            shared_types::SubGoal::default(),
+            vec![living, Action::Replan, kitchen, Action::Replan],
+            1,
+        );
+        let chains = vec![None, Some(theirs)];
+        assert!(teammate_gets_there_first(
+            &at(14.0),
+            &chains,
+            RobotId(0),
+            &living
+        ));
+        assert!(!teammate_gets_there_first(
+            &at(14.0),
+            &chains,
+            RobotId(0),
+            &kitchen
+        ));
+        assert!(!teammate_gets_there_first(
+            &at(9.0),
+            &chains,
+            RobotId(0),
+            &kitchen
+        ));
+        // Without a chain to follow, robot 1 reaches nothing.
+        assert!(!teammate_gets_there_first(
+            &at(14.0),
+            &[None, None],
+            RobotId(0),
+            &living
+        ));
+    }
+
+    /// What the rules would do first is offered as a cheaper step only for
+    /// the same purpose and a gain of at least `MIN_GAIN_M`.
+    #[test]
+    fn a_cheaper_step_needs_the_same_purpose_and_a_real_gain() {
+        use crate::planner::testkit::{Rep, seen};
+        let at = |p: (f32, f32)| {
+            let mut s =
+                StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 1, 2, 0)).unwrap();
+            let apples = [
+                seen(10, "apple", 2, 11.0, 1.0),
+                seen(11, "apple", 2, 14.5, 4.5),
+            ];
+            s.apply_report(&Rep::new(0, 0, 2, p.0, p.1).sees(&apples).0)
+                .unwrap();
+            s
+        };
+        let far = cheaper_step(&at((10.5, 0.5)), &[None], RobotId(0), &apple(11), 10);
+        let (b, mine, theirs) = far.expect("apple 10 is 4.6 m nearer");
+        assert_eq!(b, apple(10));
+        assert!(mine - theirs >= MIN_GAIN_M, "{mine} {theirs}");
+        assert_eq!(
+            cheaper_step(&at((12.6, 2.6)), &[None], RobotId(0), &apple(11), 10),
+            None
+        );
+        // A search step is not compared with a pickup.
+        let explore = Action::Explore {
+            room: RoomId(0),
+            kind: shared_types::catalog::RoomKind::Livingroom,
+        };
+        assert_eq!(
+            cheaper_step(&at((10.5, 0.5)), &[None], RobotId(0), &explore, 10),
+            None
+        );
     }
 
     /// Holding one apple beside the bed, with the other in the bedroom's far
