@@ -8,6 +8,7 @@
 use crate::prompt::{self, CaseLibrary};
 use crate::reasoner::{
     AnswerNotes, BoxFuture, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest, Usage,
+    repairs,
 };
 use crate::tokens;
 use std::sync::Arc;
@@ -18,9 +19,22 @@ pub use crate::reasoner::rules::{DEFAULT_CHAIN_LEN, plan_request};
 /// The heuristic answer with estimated token usage: the tokens the rendered
 /// prompt and an answer in the template's JSON shape would have cost.
 pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> ReasonerAnswer {
-    let (proposals, reason) = plan_request(req, max_len);
+    let (mut proposals, reason) = plan_request(req, max_len);
+    // A chain that starts with an offered repair is answered by that choice:
+    // what the planner gets is then the chain that number stands for.
+    if let [p] = proposals.as_mut_slice() {
+        let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
+        if let Some(a) = errs
+            .is_empty()
+            .then(|| repairs::as_choice(req, &actions))
+            .flatten()
+            && let Ok(chosen) = repairs::chosen(req, &a.to_string())
+        {
+            p.actions = chosen.iter().map(ToString::to_string).collect();
+        }
+    }
     let p = prompt::render(req, cases);
-    let json = prompt::answer_json(req.kind.stage(), &proposals, &reason);
+    let json = prompt::answer_for(req, &proposals, &reason);
     let usage = Usage {
         prompt_tokens: tokens::count_static(&p.system) + tokens::count(&p.user),
         completion_tokens: tokens::count(&json.to_string()),

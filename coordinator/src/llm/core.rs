@@ -8,7 +8,7 @@ use super::{DecodeError, Decoded, LlmConfig, LlmReasoner, PromptCodec, RenderedP
 use crate::heuristic::HeuristicReasoner;
 use crate::prompt;
 use crate::prompt::CaseLibrary;
-use crate::reasoner::{ReasonerError, ReasonerRequest, RequestKind};
+use crate::reasoner::{ChainProposal, ReasonerError, ReasonerRequest, RequestKind, repairs};
 use crate::space;
 use serde_json::Value;
 use shared_types::RobotId;
@@ -54,6 +54,9 @@ impl PromptCodec for CoreCodec {
 
     fn decode(&self, req: &ReasonerRequest, answer: &Value) -> Result<Decoded, DecodeError> {
         let robots = asked_robots(&req.kind);
+        if let Some(d) = decode_choice(req, answer)? {
+            return Ok(d);
+        }
         let mut proposals = prompt::parse_answer(req.kind.stage(), answer, &robots)
             .map_err(|e| DecodeError::Shape(vec![e.to_string()]))?;
         let mut errs = Vec::new();
@@ -73,6 +76,31 @@ impl PromptCodec for CoreCodec {
             Err(DecodeError::Actions(errs))
         }
     }
+}
+
+/// A refinement answered by the action that takes the refused one's place
+/// (`{"choice": "<action>"}`, no `action_chain`): the chain it stands for.
+/// `None` when the answer is not a choice; an error names the bad choice.
+fn decode_choice(req: &ReasonerRequest, answer: &Value) -> Result<Option<Decoded>, DecodeError> {
+    let (RequestKind::Refine { robot, chain, .. }, Value::Object(o)) = (&req.kind, answer) else {
+        return Ok(None);
+    };
+    let Some(v) = o.get("choice").filter(|_| !o.contains_key("action_chain")) else {
+        return Ok(None);
+    };
+    let text = v
+        .as_str()
+        .ok_or_else(|| DecodeError::Shape(vec![format!("choice {v} is not an action")]))?;
+    let actions =
+        repairs::chosen(req, text.trim()).map_err(|e| DecodeError::Actions(vec![e.to_string()]))?;
+    Ok(Some(Decoded {
+        proposals: vec![ChainProposal {
+            robot: *robot,
+            intention: chain.intention.clone(),
+            actions: actions.iter().map(ToString::to_string).collect(),
+        }],
+        reason: prompt::answer_reason(req.kind.stage(), answer),
+    }))
 }
 
 impl LlmReasoner {

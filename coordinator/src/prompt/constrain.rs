@@ -9,8 +9,10 @@
 //! cannot write an invented or unavailable action. The prompt text is not
 //! touched (its static part stays byte-identical for caching): the enums
 //! live only here. Free-text fields get a `maxLength`, so a small model
-//! cannot spend its token budget on one reason. Answers are still parsed and validated as before, since
-//! a server may ignore the schema.
+//! cannot spend its token budget on one reason. A refinement that offers
+//! repairs ([`crate::reasoner::repairs`]) may also be answered with one
+//! of them (`anyOf`: the choice, an enum of the action space, or the chain). Answers are still
+//! parsed and validated as before, since a server may ignore the schema.
 
 use super::schema::schema;
 use crate::reasoner::{ReasonerRequest, RequestKind, Stage};
@@ -156,6 +158,18 @@ pub fn constrained_schema(req: &ReasonerRequest, robots: &[RobotId]) -> Value {
             }
         }
     }
+    let menu = crate::reasoner::repairs::offered(req);
+    if !menu.is_empty() {
+        // A refinement may also be answered by the number of a repair.
+        let n: Vec<String> = menu.iter().map(ToString::to_string).collect();
+        let choice = json!({
+            "type": "object",
+            "properties": {"choice": {"type": "string", "enum": n}},
+            "required": ["choice"],
+            "additionalProperties": false
+        });
+        s = json!({"anyOf": [choice, s]});
+    }
     bound_text(&mut s);
     if stage != Stage::Stepwise
         && let Some(o) = s.as_object_mut()
@@ -187,7 +201,12 @@ pub fn offered(schema: &Value) -> (Vec<FirstEnum>, Vec<String>) {
             .unwrap_or_default()
     }
     let mut firsts = Vec::new();
-    let props = &schema["properties"];
+    // A refinement that offers repairs: the chain is the last alternative.
+    let chain_side = schema["anyOf"].as_array().and_then(|a| a.last());
+    let props = match chain_side {
+        Some(b) if schema.get("properties").is_none() => &b["properties"],
+        _ => &schema["properties"],
+    };
     if let Some(branches) = props["robot_id_task_pairs"]["items"]["anyOf"].as_array() {
         for b in branches {
             let id = b["properties"]["robot_id"]["enum"][0].as_u64();

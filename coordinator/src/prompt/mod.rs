@@ -25,7 +25,7 @@ pub use answer::{AnswerError, answer_reason, parse_answer, parse_robot_id};
 pub use budget::fit_to_budget;
 pub use cases::{Case, CaseLibrary, MAX_CASES};
 pub use constrain::constrained_schema;
-pub use schema::{answer_json, schema};
+pub use schema::{answer_for, answer_json, schema};
 pub use templates::{PROMPTS_DIR_ENV, system_text};
 
 use crate::reasoner::{ReasonerRequest, RequestKind, Stage};
@@ -95,6 +95,11 @@ pub fn render(req: &ReasonerRequest, cases: &CaseLibrary) -> Prompt {
                 "Robot {robot}: action {failed} cannot be executed: {reason}.\nIts chain: {}\nGive the refined chain from that action on.",
                 chain_line(chain, req.with_intention)
             );
+            if !crate::reasoner::repairs::offered(req).is_empty() {
+                user.push_str(
+                    "Or answer {\"choice\": \"<action>\"}: one action of the action space in its place, the rest kept.\n",
+                );
+            }
         }
         RequestKind::Insert { robot, chain } => {
             let _ = writeln!(

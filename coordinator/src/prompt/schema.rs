@@ -2,7 +2,7 @@
 //! (strict-mode structured output) and the answer a reasoner would write for
 //! given proposals (the heuristic's completion-token estimate, test doubles).
 
-use crate::reasoner::{ChainProposal, Stage};
+use crate::reasoner::{ChainProposal, ReasonerRequest, Stage, repairs};
 use serde_json::{Value, json};
 
 fn strict(props: Value, required: &[&str]) -> Value {
@@ -83,4 +83,21 @@ pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> V
             "action": first.and_then(|p| p.actions.first().cloned()).unwrap_or_default()
         }),
     }
+}
+
+/// The answer a reasoner writes for these proposals to `req`: a refinement
+/// whose chain starts with an offered repair and then commits to what the
+/// chain's rest commits to is written as that choice ([`repairs::as_choice`]),
+/// anything else as [`answer_json`] writes it.
+pub fn answer_for(req: &ReasonerRequest, proposals: &[ChainProposal], reason: &str) -> Value {
+    let stage = req.kind.stage();
+    if let (Stage::Refinement, [p]) = (stage, proposals) {
+        let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
+        if errs.is_empty()
+            && let Some(a) = repairs::as_choice(req, &actions)
+        {
+            return json!({ "choice": a.to_string() });
+        }
+    }
+    answer_json(stage, proposals, reason)
 }

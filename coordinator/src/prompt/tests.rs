@@ -210,8 +210,9 @@ fn golden_requests() -> Vec<ReasonerRequest> {
 /// Every stage's prompt for the golden situations, byte for byte: system,
 /// user and schema. The hash was recorded before `prompt.rs` was split
 /// into `prompt/`; change it only for a prompt change made on purpose
-/// (last: the common prompt states speed, reach and capacity from
-/// `shared_types::physical`).
+/// (the common prompt states speed, reach and capacity from
+/// `shared_types::physical`; last: a refinement of the next action says it
+/// may be answered by choice, issue 28 item 4).
 /// `ELHPLAN_GOLDEN_DUMP=<file>` writes the rendered text for a diff.
 #[test]
 fn rendered_prompts_match_the_recorded_golden_hash() {
@@ -230,7 +231,7 @@ fn rendered_prompts_match_the_recorded_golden_hash() {
     }
     assert_eq!(
         (fnv1a(all.as_bytes()), all.len()),
-        (11_650_222_002_653_411_309, 160_828),
+        (5_871_767_361_155_055_453, 161_392),
         "rendered prompts changed"
     );
 }

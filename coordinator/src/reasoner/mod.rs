@@ -12,6 +12,7 @@
 //! core of the heuristic reasoner.
 
 pub mod latency;
+pub mod repairs;
 pub mod rules;
 pub mod trips;
 

@@ -102,8 +102,7 @@ impl SyntheticReasoner {
         clean: &ReasonerAnswer,
         stale: Option<Arc<StateEstimate>>,
     ) -> (String, String) {
-        let stage = req.kind.stage();
-        let clean_text = prompt::answer_json(stage, &clean.proposals, &clean.reason).to_string();
+        let clean_text = prompt::answer_for(req, &clean.proposals, &clean.reason).to_string();
         if !self.rates.any() {
             return (clean_text.clone(), clean_text);
         }
@@ -130,8 +129,8 @@ impl SyntheticReasoner {
             repaired.remove(i);
             c.applied[MistakeKind::RobotLeftOut.index()] += 1;
         }
-        let repair_text = prompt::answer_json(stage, &repaired, &clean.reason).to_string();
-        let mut text = prompt::answer_json(stage, &proposals, &clean.reason).to_string();
+        let repair_text = prompt::answer_for(req, &repaired, &clean.reason).to_string();
+        let mut text = prompt::answer_for(req, &proposals, &clean.reason).to_string();
         if self.draw(MistakeKind::MalformedJson, &mut rng, &mut c) && text.len() > 2 {
             let cuts: Vec<usize> = text.char_indices().map(|(i, _)| i).skip(1).collect();
             let at = cuts[rng.usize(..cuts.len().saturating_sub(1).max(1))];
