@@ -102,6 +102,10 @@ pub enum Bad {
     /// A jump beyond what the robot can drive.
     #[error("pose jump")]
     Jump,
+    /// A first pose, or a jump that settled, outside every room of the
+    /// site: a re-localisation to a wrong place, not taken.
+    #[error("pose outside every room of the site")]
+    OffMap,
 }
 
 /// Counters of what the fleet sent that was refused or ignored.
@@ -113,6 +117,8 @@ pub struct FleetCounters {
     pub unknown_frame: u64,
     /// Pose jumps.
     pub jumps: u64,
+    /// First poses or settled jumps outside every room, refused.
+    pub off_map: u64,
     /// Detections of a class the catalogue does not know.
     pub unknown_class: u64,
     /// Detections beyond the site's objects of their class.
@@ -275,7 +281,15 @@ impl Fleet {
             return Err(Bad::UnknownFrame);
         };
         let speedup = self.speedup;
+        // A pose the robot did not drive to (its first, or a jump about to
+        // settle) must lie in a room of the site: otherwise the agents
+        // would plan from a place the map does not have.
+        let off_map = self.room_of(pose.x, pose.y, 0.0) == u8::MAX;
         let robot = &mut self.robots[r];
+        if robot.pose.is_none() && off_map {
+            self.counters.off_map += 1;
+            return Err(Bad::OffMap);
+        }
         if let (Some(old), Some(at)) = (robot.pose, robot.pose_at) {
             let dt = now.saturating_duration_since(at).as_secs_f32();
             let reach = ROBOT_SPEED_MPS * 2.0 * dt * speedup + JUMP_SLACK_M;
@@ -296,6 +310,12 @@ impl Fleet {
                 };
                 if !settled {
                     return Err(Bad::Jump);
+                }
+                if off_map {
+                    // held: the jump stays unsettled until a pose in a room
+                    robot.jump = Some((pose, 0));
+                    self.counters.off_map += 1;
+                    return Err(Bad::OffMap);
                 }
             } else {
                 robot.distance += d;

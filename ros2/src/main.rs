@@ -322,13 +322,14 @@ fn main() -> Result<()> {
     let c = fleet.counters;
     let st = kit.stats();
     println!(
-        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} unknown_class={} extra={} cmd_vel_write_failures={}",
+        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} off_map={} unknown_class={} extra={} cmd_vel_write_failures={}",
         st.frames,
         st.commands,
         st.rejected_commands,
         c.non_finite,
         c.unknown_frame,
         c.jumps,
+        c.off_map,
         c.unknown_class,
         c.extra,
         ros.write_failures

@@ -236,3 +236,35 @@ fn bread_seen_on_the_goal_table_is_at_goal() {
     assert_eq!(s.on, f.ids().id("table-1").unwrap());
     assert_ne!(s.flags & seen_flags::AT_GOAL, 0);
 }
+
+/// A pose the robot did not drive to must lie in a room of the site: a
+/// first pose outside every room is refused (the robot stays held for want
+/// of a pose), and so is a jump that settles outside (held as a jump);
+/// one that settles inside is taken.
+#[test]
+fn a_first_pose_or_a_settled_jump_off_the_map_is_refused_and_holds_the_robot() {
+    let (mut f, _) = example();
+    let t0 = Instant::now();
+    assert_eq!(
+        f.on_odom(0, &odom("map", 40.0, 40.0, 0.0), t0),
+        Err(Bad::OffMap)
+    );
+    assert_eq!(f.hold(0, t0), Some(Hold::NoPose));
+    f.on_odom(0, &odom("map", 1.0, 1.0, 0.0), t0).unwrap();
+    let t1 = t0 + Duration::from_millis(50);
+    let mut last = Ok(());
+    for _ in 0..JUMP_SETTLE * 3 {
+        last = f.on_odom(0, &odom("map", 40.0, 40.0, 0.0), t1);
+        assert!(last.is_err());
+        assert_eq!(f.hold(0, t1), Some(Hold::Jump));
+    }
+    assert!(matches!(last, Err(Bad::Jump | Bad::OffMap)));
+    assert!(f.counters.off_map >= 3, "{:?}", f.counters);
+    assert_eq!(f.pose(0).unwrap().x, 1.0, "the off-map pose was not taken");
+    // settling in a room is a re-localisation
+    for _ in 0..JUMP_SETTLE {
+        let _ = f.on_odom(0, &odom("map", 7.0, 4.0, 0.0), t1);
+    }
+    assert_eq!(f.hold(0, t1), None);
+    assert_eq!(f.pose(0).unwrap().x, 7.0);
+}
