@@ -107,9 +107,34 @@ if [[ -n "$ESTOP_AT" ]]; then
     sleep 1.5; "$BIN/elhplan" estop --run-id "$RUN" --resume > /dev/null ) &
   PIDS+=($!)
 fi
+# What the run shows so far: at its end, and when stopped from outside
+# (SIGTERM/SIGINT: a caller's timeout), so a run that never ends still says
+# how far it got.
+report() {
+  echo "== fleet (Cyclone DDS, its own ground truth)"
+  grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
+  echo "== elhplan-ros2"
+  grep '^ROS2' "$DIR/ros2.out" || true
+  echo "ROS2_EXIT ${ROS2_RC:-none}"
+  # the provider's own warnings (DDS libraries' lines counted, not shown)
+  sed 's/\x1b\[[0-9;]*m//g' "$DIR/ros2.log" | grep -E 'WARN|ERROR' | grep -v 'rustdds::\|ros2_client::' | head -60 || true
+  echo "DDS_LIBRARY_LOG_LINES $(grep -cE 'rustdds::|ros2_client::' "$DIR/ros2.log" || true)"
+  [[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
+  return 0
+}
+interrupted() {
+  echo "DEMO_INTERRUPTED before the goal was met"
+  for f in coord agent0 agent1; do
+    [[ -s "$DIR/$f.log" ]] && { echo "== $f.log (last lines)"; tail -5 "$DIR/$f.log"; }
+  done
+  report
+  exit 124
+}
+trap interrupted TERM INT
 set +e
 wait "$FLEET"
 FLEET_RC=$?
+trap - TERM INT
 # the provider ends by itself once the fleet's truth says done; a fleet that
 # died leaves it holding the robots still until stopped
 for _ in $(seq 50); do kill -0 "$ROS2" 2>/dev/null || break; sleep 0.1; done
@@ -117,13 +142,5 @@ kill -TERM "$ROS2" 2>/dev/null
 wait "$ROS2"
 ROS2_RC=$?
 set -e
-echo "== fleet (Cyclone DDS, its own ground truth)"
-grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
-echo "== elhplan-ros2"
-grep '^ROS2' "$DIR/ros2.out" || true
-echo "ROS2_EXIT $ROS2_RC"
-# the provider's own warnings (DDS libraries' lines counted, not shown)
-sed 's/\x1b\[[0-9;]*m//g' "$DIR/ros2.log" | grep -E 'WARN|ERROR' | grep -v 'rustdds::\|ros2_client::' | head -60 || true
-echo "DDS_LIBRARY_LOG_LINES $(grep -cE 'rustdds::|ros2_client::' "$DIR/ros2.log" || true)"
-[[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
+report
 exit $FLEET_RC

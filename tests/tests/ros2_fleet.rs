@@ -46,7 +46,8 @@ fn demo_with(faults: &[&str], extra: &[&str]) -> Option<Demo> {
     bin_path("elhplan-agent");
     bin_path("elhplan");
     let mut cmd = Command::new("timeout");
-    cmd.args(["-s", "KILL", "120"])
+    // TERM first: the demo then prints how far it got (KILL 10 s later)
+    cmd.args(["-s", "TERM", "-k", "10", "120"])
         .arg(root.join("scripts/ros2-demo.sh"));
     for f in faults {
         cmd.args(["--fault", f]);
