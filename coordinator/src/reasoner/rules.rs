@@ -24,15 +24,18 @@ use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
 use std::collections::{BTreeMap, BTreeSet};
 
 mod containers;
+mod cost;
 mod deadline;
 mod search;
 mod team;
 pub use containers::container_missed;
 use containers::container_worth;
+pub use cost::{MIN_GAIN_M, cheaper_step};
 pub use deadline::deliver_first;
 use deadline::{fetch_too_late, leg_m, look_on_the_way};
 use search::{first_pickup_m, place_of, search_options, walk};
-use team::Team;
+pub use team::teammate_gets_there_first;
+use team::{Team, first_not_followed};
 
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
@@ -397,81 +400,6 @@ fn plan_robot(
         });
     }
     (intention.join(", then "), actions)
-}
-
-/// Whether a teammate's route (its current action, then its whole chain,
-/// tentative steps included) reaches the place of `robot`'s search step `a`
-/// sooner than `robot` walking there from where it stands: the validator
-/// passes over such a step ([`team`]).
-pub fn teammate_gets_there_first(
-    s: &StateEstimate,
-    chains: &[Option<ActionChain>],
-    robot: RobotId,
-    a: &Action,
-) -> bool {
-    let (Some(rb), Some(p)) = (s.robots.get(robot.index()), place_of(s, a)) else {
-        return false;
-    };
-    let mine = s.travel_m((rb.pose.x, rb.pose.y), p);
-    Team::of_others(s, chains, robot).reached_sooner(a, mine)
-}
-
-/// Less walking than a refinement call costs is not worth one, metres: a
-/// call to a hosted model (`--reasoner-latency hosted`: 0.5 s, a 1.3 k-token
-/// prompt, ~150 tokens out) takes about 2 s, up to 4 s in its tail, while the
-/// robot could walk 1-2 m at [`shared_types::physical::ROBOT_SPEED_MPS`].
-pub const MIN_GAIN_M: f32 = 2.0;
-
-/// What the rules would do first for `robot` now, when it serves the same
-/// purpose as the chain's next action `a` (a target pickup, or a place to
-/// search) and walks at least [`MIN_GAIN_M`] less: that action, with the
-/// walks to `a` and to it. What a report made the chain's step worse than:
-/// a nearer target seen, a search a teammate now covers, a step a mistaken
-/// answer took from a teammate's plan.
-pub fn cheaper_step(
-    s: &StateEstimate,
-    chains: &[Option<ActionChain>],
-    robot: RobotId,
-    a: &Action,
-    max_len: usize,
-) -> Option<(Action, f32, f32)> {
-    let purpose = |x: &Action| match *x {
-        Action::Grab { object, .. } if is_target(s, object) => Some(0),
-        Action::Explore { .. } | Action::Check { .. } => Some(1),
-        _ => None,
-    };
-    let pa = purpose(a)?;
-    let rb = s.robots.get(robot.index())?;
-    let here = (rb.pose.x, rb.pose.y);
-    let mine = s.travel_m(here, place_of(s, a)?);
-    if !mine.is_finite() || mine < MIN_GAIN_M {
-        return None;
-    }
-    let claims = Claims::of_chains(s, chains, &[robot]);
-    let (_, plan) = plan_robot(s, robot, &claims, max_len);
-    let b = *plan.first()?;
-    if b == *a || purpose(&b) != Some(pa) {
-        return None;
-    }
-    let theirs = s.travel_m(here, place_of(s, &b)?);
-    (theirs.is_finite() && mine - theirs >= MIN_GAIN_M).then_some((b, mine, theirs))
-}
-
-/// The best of `options` (walks from where the plan stands, `walked`
-/// metres into it) that no teammate's route reaches sooner; with
-/// `or_first`, the best option when every one is on such a route (the
-/// robot searches on rather than idle).
-fn first_not_followed(
-    options: &[(f32, Action)],
-    team: &Team,
-    walked: f32,
-    or_first: bool,
-) -> Option<Action> {
-    options
-        .iter()
-        .find(|(m, a)| !team.reached_sooner(a, walked + m))
-        .or(options.first().filter(|_| or_first))
-        .map(|(_, a)| *a)
 }
 
 /// A target grab in a teammate's plan (not the one it executes) that

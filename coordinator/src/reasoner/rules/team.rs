@@ -144,3 +144,37 @@ impl Team {
         }
     }
 }
+
+/// Whether a teammate's route (its current action, then its whole chain,
+/// tentative steps included) reaches the place of `robot`'s search step `a`
+/// sooner than `robot` walking there from where it stands: the validator
+/// passes over such a step ([`team`]).
+pub fn teammate_gets_there_first(
+    s: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+    a: &Action,
+) -> bool {
+    let (Some(rb), Some(p)) = (s.robots.get(robot.index()), place_of(s, a)) else {
+        return false;
+    };
+    let mine = s.travel_m((rb.pose.x, rb.pose.y), p);
+    Team::of_others(s, chains, robot).reached_sooner(a, mine)
+}
+
+/// The best of `options` (walks from where the plan stands, `walked`
+/// metres into it) that no teammate's route reaches sooner; with
+/// `or_first`, the best option when every one is on such a route (the
+/// robot searches on rather than idle).
+pub(super) fn first_not_followed(
+    options: &[(f32, Action)],
+    team: &Team,
+    walked: f32,
+    or_first: bool,
+) -> Option<Action> {
+    options
+        .iter()
+        .find(|(m, a)| !team.reached_sooner(a, walked + m))
+        .or(options.first().filter(|_| or_first))
+        .map(|(_, a)| *a)
+}

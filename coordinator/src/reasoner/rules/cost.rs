@@ -1,0 +1,49 @@
+//! The cost side of re-validation: whether what is known now makes a
+//! chain's next pickup or search step clearly worse than what the rules
+//! would do first (`planner::validate`'s `Advice::Cheaper` asks it).
+
+use super::search::place_of;
+use super::{Claims, is_target, plan_robot};
+use crate::memory::StateEstimate;
+use shared_types::{Action, ActionChain, RobotId};
+
+/// Less walking than a refinement call costs is not worth one, metres: a
+/// call to a hosted model (`--reasoner-latency hosted`: 0.5 s, a 1.3 k-token
+/// prompt, ~150 tokens out) takes about 2 s, up to 4 s in its tail, while the
+/// robot could walk 1-2 m at [`shared_types::physical::ROBOT_SPEED_MPS`].
+pub const MIN_GAIN_M: f32 = 2.0;
+
+/// What the rules would do first for `robot` now, when it serves the same
+/// purpose as the chain's next action `a` (a target pickup, or a place to
+/// search) and walks at least [`MIN_GAIN_M`] less: that action, with the
+/// walks to `a` and to it. What a report made the chain's step worse than:
+/// a nearer target seen, a search a teammate now covers, a step a mistaken
+/// answer took from a teammate's plan.
+pub fn cheaper_step(
+    s: &StateEstimate,
+    chains: &[Option<ActionChain>],
+    robot: RobotId,
+    a: &Action,
+    max_len: usize,
+) -> Option<(Action, f32, f32)> {
+    let purpose = |x: &Action| match *x {
+        Action::Grab { object, .. } if is_target(s, object) => Some(0),
+        Action::Explore { .. } | Action::Check { .. } => Some(1),
+        _ => None,
+    };
+    let pa = purpose(a)?;
+    let rb = s.robots.get(robot.index())?;
+    let here = (rb.pose.x, rb.pose.y);
+    let mine = s.travel_m(here, place_of(s, a)?);
+    if !mine.is_finite() || mine < MIN_GAIN_M {
+        return None;
+    }
+    let claims = Claims::of_chains(s, chains, &[robot]);
+    let (_, plan) = plan_robot(s, robot, &claims, max_len);
+    let b = *plan.first()?;
+    if b == *a || purpose(&b) != Some(pa) {
+        return None;
+    }
+    let theirs = s.travel_m(here, place_of(s, &b)?);
+    (theirs.is_finite() && mine - theirs >= MIN_GAIN_M).then_some((b, mine, theirs))
+}
