@@ -21,14 +21,13 @@ pub use crate::reasoner::rules::{DEFAULT_CHAIN_LEN, plan_request};
 pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> ReasonerAnswer {
     let (mut proposals, reason) = plan_request(req, max_len);
     // A chain that starts with an offered repair is answered by that choice:
-    // what the planner gets is then the chain that number stands for.
+    // what the planner gets is then the chain the choice stands for.
     if let [p] = proposals.as_mut_slice() {
         let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
-        if let Some(a) = errs
+        if let Some((_, chosen)) = errs
             .is_empty()
             .then(|| repairs::as_choice(req, &actions))
             .flatten()
-            && let Ok(chosen) = repairs::chosen(req, &a.to_string())
         {
             p.actions = chosen.iter().map(ToString::to_string).collect();
         }

@@ -69,6 +69,24 @@ fn dispatches(p: &Planner, outs: &[PlannerOutput]) -> Vec<(RobotId, Action, u16,
         .collect()
 }
 
+/// Whether `outs` asks to refine robot `r`'s grab of `object` for a reason
+/// holding every one of `says`.
+fn refines_grab(outs: &[PlannerOutput], r: u8, object: u16, says: &[&str]) -> bool {
+    asks(outs).iter().any(|q| {
+        matches!(&q.kind, RequestKind::Refine { robot, failed, reason, .. }
+            if *robot == RobotId(r)
+                && matches!(failed, Action::Grab { object: o, .. } if *o == ObjectId(object))
+                && says.iter().all(|w| reason.contains(w)))
+    })
+}
+
+/// Whether `outs` dispatches robot `r`'s grab of `object`.
+fn dispatches_grab(p: &Planner, outs: &[PlannerOutput], r: u8, object: u16) -> bool {
+    dispatches(p, outs).iter().any(|d| {
+        d.0 == RobotId(r) && matches!(d.1, Action::Grab { object: o, .. } if o == ObjectId(object))
+    })
+}
+
 /// Asks, answers the single request with `ans`, and polls again.
 fn answer_one(p: &mut Planner, outs: &[PlannerOutput], ans: ReasonerAnswer) -> Vec<PlannerOutput> {
     let a = asks(outs);
@@ -1163,17 +1181,8 @@ fn a_grab_that_would_deliver_past_the_horizon_is_refined() {
                 .0,
         );
         let outs = p.poll(tick);
-        let refine = asks(&outs).iter().any(|r| {
-            matches!(&r.kind, RequestKind::Refine { robot, failed, reason, .. }
-                if *robot == RobotId(0)
-                    && matches!(failed, Action::Grab { object, .. } if *object == ObjectId(11))
-                    && reason.contains("deliver what is held first"))
-        });
-        let grab = dispatches(&p, &outs).iter().any(|d| {
-            d.0 == RobotId(0)
-                && matches!(d.1, Action::Grab { object, .. } if object == ObjectId(11))
-        });
-        (refine, grab)
+        let refine = refines_grab(&outs, 0, 11, &["deliver what is held first"]);
+        (refine, dispatches_grab(&p, &outs, 0, 11))
     };
     assert_eq!(run(30), (false, true));
     // 40 frames before the 3000-frame horizon: 2 m of walking left.
@@ -1210,19 +1219,9 @@ fn a_pickup_with_a_clearly_nearer_target_known_is_refined_and_a_small_gain_is_no
                 (1, &["[wait]"]),
             ]),
         );
-        let refine = asks(&outs).iter().any(|r| {
-            matches!(&r.kind, RequestKind::Refine { robot, failed, reason, .. }
-                if *robot == RobotId(0)
-                    && matches!(failed, Action::Grab { object, .. } if *object == ObjectId(11))
-                    && reason.contains("(10)") && reason.contains("nearer now"))
-        });
-        let grab = dispatches(&p, &outs).iter().any(|d| {
-            d.0 == RobotId(0)
-                && matches!(d.1, Action::Grab { object, .. } if object == ObjectId(11))
-        });
         (
-            refine,
-            grab,
+            refines_grab(&outs, 0, 11, &["(10)", "nearer now"]),
+            dispatches_grab(&p, &outs, 0, 11),
             p.metrics().rejected_actions.get("refined:cheaper").copied(),
         )
     };

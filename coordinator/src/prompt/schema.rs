@@ -94,7 +94,7 @@ pub fn answer_for(req: &ReasonerRequest, proposals: &[ChainProposal], reason: &s
     if let (Stage::Refinement, [p]) = (stage, proposals) {
         let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
         if errs.is_empty()
-            && let Some(a) = repairs::as_choice(req, &actions)
+            && let Some((a, _)) = repairs::as_choice(req, &actions)
         {
             return json!({ "choice": a.to_string() });
         }

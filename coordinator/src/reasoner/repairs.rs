@@ -65,23 +65,28 @@ pub fn chosen(req: &ReasonerRequest, choice: &str) -> Result<Vec<Action>, Choice
         .ok()
         .filter(|a| offered(req).contains(a))
         .ok_or_else(|| ChoiceError::NotOffered(choice.to_string()))?;
+    Ok(kept(a, rest))
+}
+
+/// `a` in place of the refused action (`rest[0]`), then the rest.
+fn kept(a: Action, rest: &[Action]) -> Vec<Action> {
     let mut out = vec![a];
     out.extend_from_slice(&rest[1..]);
-    Ok(out)
+    out
 }
 
 /// The choice a reasoner that means `actions` answers `req` with, if any:
 /// they start with an offered repair and then commit to what the chain's
 /// rest commits to (the same actions up to the next `replan`; what a chain
-/// only foresees after it is the kept rest's). The chain the choice stands
-/// for is then [`chosen`]'s, not `actions`.
-pub fn as_choice(req: &ReasonerRequest, actions: &[Action]) -> Option<Action> {
+/// only foresees after it is the kept rest's). Returns the chosen action
+/// and the chain the choice stands for ([`chosen`]'s, not `actions`).
+pub fn as_choice(req: &ReasonerRequest, actions: &[Action]) -> Option<(Action, Vec<Action>)> {
     let (_, rest, _) = refined(req)?;
     let (first, tail) = actions.split_first()?;
     if until_replan(tail) != until_replan(&rest[1..]) || !offered(req).contains(first) {
         return None;
     }
-    Some(*first)
+    Some((*first, kept(*first, rest)))
 }
 
 #[cfg(test)]
@@ -163,7 +168,10 @@ mod tests {
         ));
         // A chain that keeps the rest is that choice; one that changes what
         // the rest commits to is not.
-        assert_eq!(as_choice(&req, &[grab(10), bed()]), Some(grab(10)));
+        assert_eq!(
+            as_choice(&req, &[grab(10), bed()]),
+            Some((grab(10), vec![grab(10), bed()]))
+        );
         assert_eq!(as_choice(&req, &[grab(10)]), None);
     }
 
