@@ -27,7 +27,7 @@ pub fn cheaper_step(
     max_len: usize,
 ) -> Option<(Action, f32, f32)> {
     let purpose = |x: &Action| match *x {
-        Action::Grab { object, .. } if is_target(s, object) => Some(0),
+        Action::Grab { object, .. } if is_target(s, object) => Some(0u8),
         Action::Explore { .. } | Action::Check { .. } => Some(1),
         _ => None,
     };
@@ -38,6 +38,9 @@ pub fn cheaper_step(
     if !mine.is_finite() || mine < MIN_GAIN_M {
         return None;
     }
+    if !within(s, pa, here, mine - MIN_GAIN_M) {
+        return None;
+    }
     let claims = Claims::of_chains(s, chains, &[robot]);
     let (_, plan) = plan_robot(s, robot, &claims, max_len);
     let b = *plan.first()?;
@@ -46,4 +49,24 @@ pub fn cheaper_step(
     }
     let theirs = s.travel_m(here, place_of(s, &b)?);
     (theirs.is_finite() && mine - theirs >= MIN_GAIN_M).then_some((b, mine, theirs))
+}
+
+/// Whether any place the rules could go to first for purpose `pa` (0: a
+/// target to grab; 1: an unexplored room, a closed container) lies within
+/// `reach` metres of `here` as the crow flies. Walks through doors are never
+/// shorter, so without one no step of that purpose can save `MIN_GAIN_M`,
+/// and the dispatch needs no planning (most end here: it runs before every
+/// pickup and search step is sent).
+fn within(s: &StateEstimate, pa: u8, here: (f32, f32), reach: f32) -> bool {
+    let near = |(x, y): (f32, f32)| (x - here.0).hypot(y - here.1) <= reach;
+    let at = |id| s.locate(id).is_some_and(|(_, x, y)| near((x, y)));
+    if pa == 0 {
+        return s.objects.values().any(|o| is_target(s, o.id) && at(o.id));
+    }
+    s.rooms
+        .iter()
+        .any(|r| !r.explored && s.room_center(r.id).is_some_and(near))
+        || s.fixtures
+            .values()
+            .any(|f| f.is_container && !f.open && at(f.id))
 }
