@@ -36,6 +36,39 @@ def private_umask():
     return old
 
 
+BUS_ROOT_ENV = "ELHPLAN_BUS_ROOT"
+
+
+def bus_root():
+    """This user's iceoryx2 root, the same one the Rust side computes
+    (`shared_types::bus::bus_root`): `ELHPLAN_BUS_ROOT`, else
+    `$XDG_RUNTIME_DIR/elhplan`, else `/tmp/elhplan-<uid>`; every process of a
+    run must see the same one (WIRE.md, "Files and permissions")."""
+    for value, tail in ((os.environ.get(BUS_ROOT_ENV), None), (os.environ.get("XDG_RUNTIME_DIR"), "elhplan")):
+        if value and os.path.isabs(value) and len(value) < 200:
+            return os.path.join(value, tail) if tail else value
+    return f"/tmp/elhplan-{os.getuid()}"
+
+
+def ensure_bus_root(root):
+    """Creates `root` 0700 when missing and refuses one that is a link,
+    another user's, or writable by others (as `ensure_bus_root` in Rust)."""
+    os.makedirs(root, mode=0o700, exist_ok=True)
+    st = os.lstat(root)
+    if not stat.S_ISDIR(st.st_mode):
+        raise ClientError(f"the bus root {root} is not a directory (a link or a file); set {BUS_ROOT_ENV}")
+    if st.st_uid != os.getuid():
+        raise ClientError(
+            f"the bus root {root} belongs to uid {st.st_uid}, not to you (uid {os.getuid()}): "
+            f"another user created it first; remove it, or set {BUS_ROOT_ENV}"
+        )
+    mode = st.st_mode & 0o777
+    if mode & 0o022:
+        raise ClientError(f"the bus root {root} has mode {mode:04o}, which lets other users write in it (needs 0700)")
+    if mode & 0o077:
+        os.chmod(root, 0o700)
+
+
 def restrict_run_files(prefix):
     """Tightens this user's files of the run with config prefix `prefix` to
     owner-only; returns how many modes changed.
@@ -48,7 +81,7 @@ def restrict_run_files(prefix):
     right after its node is made (WIRE.md, "Files and permissions")."""
     changed = 0
     me = os.getuid()
-    for root in ("/dev/shm", "/tmp/iceoryx2"):
+    for root in ("/dev/shm", bus_root()):
         for folder, _dirs, names in os.walk(root):
             for name in names:
                 if not name.startswith(prefix):
@@ -77,6 +110,9 @@ class Run:
         config = iox2.config.default()
         prefix = wire.CONFIG_PREFIX.replace("{run_underscored}", run_id.replace("-", "_"))
         config.global_cfg.prefix = iox2.FileName.new(prefix)
+        root = bus_root()
+        ensure_bus_root(root)
+        config.global_cfg.root_path = iox2.Path.new(root.rstrip("/") + "/")
         try:
             self.node = (
                 iox2.NodeBuilder.new()

@@ -192,6 +192,16 @@ async fn run_episode_with(
         spec.robots,
         reasoner,
     );
+    // The run's first node is the launcher's own, made before any child
+    // shows the run id on its command line (readable by every user in
+    // /proc): the node counter, the one file whose name follows from the id
+    // alone, is then this user's before anyone else can learn the name. A
+    // bus that cannot be made fails here, in its own words, before any
+    // child starts.
+    let holder = match bus::Bus::<ipc::Service>::join(&run, "launcher") {
+        Ok(b) => b,
+        Err(e) => return early(format!("cannot join the run's bus: {e}"), &mut started),
+    };
     let mut children = Children::default();
     let mut restarts = std::collections::BTreeMap::new();
     let events = crate::recording::planner_tap(&started);
@@ -214,6 +224,7 @@ async fn run_episode_with(
     children.stop_all(Duration::from_secs(2)).await;
     // the recorder leaves the run before its files go
     let recording = crate::recording::finish(started.take());
+    drop(holder);
     // An aborted coordinator's bus thread notices within a poll period; let
     // it drop its node before the files go (files of a run with a live node
     // are never removed; the next `run` or `elhplan clean` takes them).

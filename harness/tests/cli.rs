@@ -454,3 +454,125 @@ fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
     );
     assert!(!out.join("metrics.json").exists());
 }
+
+#[test]
+fn a_run_whose_bus_cannot_be_made_fails_at_once_in_its_own_words_and_starts_nothing() {
+    use std::os::unix::fs::PermissionsExt;
+    // A bus root other users may write in: whoever can write there can
+    // break or impersonate the run's nodes, so nothing may start on it.
+    let dir = scratch("openroot");
+    let root = dir.join("root");
+    std::fs::create_dir(&root).unwrap();
+    std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let out_dir = dir.join("out");
+    let t = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_elhplan"))
+        .args(["run", "--out", &out_dir.display().to_string()])
+        .env("ELHPLAN_NO_BUILD", "1")
+        .env("ELHPLAN_BUS_ROOT", &root)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    assert_ne!(out.status.code(), Some(0), "{text}");
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "took {:?}",
+        t.elapsed()
+    );
+    assert!(
+        text.contains(&root.display().to_string()) && text.contains("0777"),
+        "names the root and why: {text}"
+    );
+    assert!(!out_dir.join("sim.log").exists(), "no child was started");
+    assert_eq!(
+        std::fs::read_dir(&root).unwrap().count(),
+        0,
+        "nothing was created in the refused root"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The parent pid and the arguments of process `pid`, from /proc.
+fn proc_args(pid: &str) -> Option<(u32, Vec<String>)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // `pid (comm) state ppid ...`: comm may hold spaces, so split after ')'
+    let ppid = stat
+        .rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    let raw = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    let args = raw
+        .split(|b| *b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    Some((ppid, args))
+}
+
+#[test]
+fn the_run_id_a_child_shows_in_proc_comes_too_late_to_squat_the_run() {
+    use shared_types::bus::{Bus, RunId, remove_run_files, run_files};
+    // The node counter's name after the prefix, learnt from a probe run.
+    let probe = RunId::fresh("probe");
+    let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&probe, "probe").unwrap();
+    let suffix = run_files(&probe)
+        .iter()
+        .filter_map(|p| p.file_name()?.to_str().map(str::to_string))
+        .find(|n| n.ends_with("global_mgmt"))
+        .and_then(|n| n.strip_prefix(&probe.prefix()).map(str::to_string))
+        .unwrap();
+    drop(bus);
+    remove_run_files(&probe);
+    let dir = scratch("squat");
+    let child = Command::new(env!("CARGO_BIN_EXE_elhplan"))
+        .args(["run", "--runner", "process", "--quiet"])
+        .args(["--out", &dir.join("out").display().to_string()])
+        .env("ELHPLAN_NO_BUILD", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // A stranger watches /proc as any user may: the moment a child of the
+    // launcher shows `--run-id X`, it tries to create X's node counter.
+    let launcher = child.id();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut tried = None;
+    while tried.is_none() && Instant::now() < deadline {
+        for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+            let pid = entry.file_name().to_string_lossy().into_owned();
+            let Some((ppid, args)) = proc_args(&pid) else {
+                continue;
+            };
+            let Some(i) = args.iter().position(|a| a == "--run-id") else {
+                continue;
+            };
+            if ppid != launcher {
+                continue;
+            }
+            let run = RunId::new(&args[i + 1]).unwrap();
+            let path = std::path::Path::new("/dev/shm").join(format!("{}{suffix}", run.prefix()));
+            let squat = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path);
+            if squat.is_ok() {
+                let _ = std::fs::remove_file(&path);
+            }
+            tried = Some(squat.map(|_| ()).map_err(|e| e.kind()));
+            break;
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(
+        tried,
+        Some(Err(std::io::ErrorKind::AlreadyExists)),
+        "the counter must exist before any child shows the id"
+    );
+    assert_eq!(out.status.code(), Some(0), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

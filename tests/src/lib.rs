@@ -220,6 +220,19 @@ pub fn process_cmdlines() -> Vec<(u32, Vec<String>)> {
     out
 }
 
+/// The parent of process `pid`, from `/proc/<pid>/stat` (run ids carry no
+/// pid, so a test finds its run's processes by who started them).
+pub fn parent_pid(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // `pid (comm) state ppid ...`: comm may hold spaces, so split after ')'
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
 /// Pids of the processes whose command line has `--run-id <run>` and every
 /// one of `args` (e.g. `["--robot", "0"]` in that order).
 pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {

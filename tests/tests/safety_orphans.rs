@@ -56,9 +56,25 @@ fn a_sigkilled_launcher_leaves_no_process_and_clean_leaves_no_file() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // The launcher's run ids carry its pid in hex.
-    let needle = format!("-{:x}-", launcher.id());
+    // The run id, from a child of the launcher (ids carry no pid).
     let start = Instant::now();
+    let needle = loop {
+        let child = elhplan_tests::process_cmdlines()
+            .into_iter()
+            .filter(|(pid, _)| elhplan_tests::parent_pid(*pid) == Some(launcher.id()))
+            .find_map(|(_, args)| {
+                let i = args.iter().position(|a| a == "--run-id")?;
+                args.get(i + 1).cloned()
+            });
+        if let Some(id) = child {
+            break id;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the launcher started no child"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
     let procs = loop {
         let p = run_processes(&needle);
         let agents = p

@@ -24,21 +24,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The run id of the episode this process started for `tag` (run ids carry
-/// the tag and this process's pid), from `/proc/*/cmdline`.
+/// the tag; the children are this process's), from `/proc/*/cmdline`.
 fn find_run(tag: &str, stop: &AtomicBool) -> Option<RunId> {
-    let needle = format!("{tag}-{:x}-", std::process::id());
+    let needle = format!("{tag}-");
+    let me = std::process::id();
     while !stop.load(Ordering::Relaxed) {
-        for e in std::fs::read_dir("/proc").ok()?.flatten() {
-            let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
-                continue;
-            };
-            let args: Vec<String> = raw
-                .split(|b| *b == 0)
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect();
+        for (pid, args) in elhplan_tests::process_cmdlines() {
             if let Some(i) = args.iter().position(|a| a == "--run-id")
                 && let Some(id) = args.get(i + 1)
-                && id.contains(&needle)
+                && id.starts_with(&needle)
+                && elhplan_tests::parent_pid(pid) == Some(me)
             {
                 return RunId::new(id).ok();
             }

@@ -3,7 +3,7 @@
 //! as a set; a run is *live* while any of its nodes is alive, and nothing
 //! here removes a file of a live run.
 
-use super::{RunId, run_config};
+use super::{RunId, base_config, run_config};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::{Path as StdPath, PathBuf};
@@ -118,7 +118,7 @@ fn for_each_file(prefix: &str, f: &mut dyn FnMut(&StdPath)) {
             }
         }
     }
-    for dir in resource_dirs(&Config::default()) {
+    for dir in resource_dirs(&base_config()) {
         walk(&dir, prefix, f);
     }
 }
@@ -155,7 +155,7 @@ pub fn run_files(run: &RunId) -> Vec<PathBuf> {
     out
 }
 
-/// iceoryx2's root directory (`/tmp/iceoryx2`) under `config`.
+/// iceoryx2's root directory under `config` (this user's [`super::bus_root`]).
 fn iceoryx2_root(config: &Config) -> PathBuf {
     PathBuf::from(config.global.root_path().to_string())
 }
@@ -197,7 +197,7 @@ pub struct CleanReport {
 
 /// The config of a raw prefix (as found on disk), if iceoryx2 accepts it.
 fn prefix_config(prefix: &str) -> Option<Config> {
-    let mut config = Config::default();
+    let mut config = base_config();
     config.global.prefix = FileName::new(prefix.as_bytes()).ok()?;
     Some(config)
 }
@@ -288,7 +288,7 @@ pub fn clean_dead_runs() -> CleanReport {
     }
     // operator-stop sockets of killed providers (a live one refuses nothing)
     report.removed_files +=
-        crate::hal::inbox::remove_dead_stop_dirs(&iceoryx2_root(&Config::default()), RUN_PREFIX);
+        crate::hal::inbox::remove_dead_stop_dirs(&iceoryx2_root(&base_config()), RUN_PREFIX);
     report.removed_runs = removed.into_iter().collect();
     report.live_runs = live
         .into_iter()
@@ -296,6 +296,22 @@ pub fn clean_dead_runs() -> CleanReport {
         .map(|(p, _)| p)
         .collect();
     report
+}
+
+/// The files of `run` that another user owns, with their owner: names a
+/// stranger predicted and created first (shown when a node cannot be made).
+pub(crate) fn foreign_files(run: &RunId) -> Vec<(PathBuf, u32)> {
+    use std::os::unix::fs::MetadataExt;
+    let me = my_uid();
+    let mut out = Vec::new();
+    for_each_file(&run.prefix(), &mut |p| {
+        if let Ok(meta) = std::fs::symlink_metadata(p)
+            && Some(meta.uid()) != me
+        {
+            out.push((p.to_path_buf(), meta.uid()));
+        }
+    });
+    out
 }
 
 /// The uid of this process, without libc: the owner of `/proc/self`.

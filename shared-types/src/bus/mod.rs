@@ -22,7 +22,10 @@ pub use files::{
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,
 };
 pub use ports::{Rx, Tx, WaitPoint, Waker};
-pub use run::{BUS_DOMAIN_ENV, RunId, bus_domain, run_config};
+pub use run::{
+    BUS_DOMAIN_ENV, BUS_ROOT_ENV, RunId, base_config, bus_domain, bus_root, ensure_bus_root,
+    run_config,
+};
 pub use services::{Pattern, Qos, Role, SERVICES, ServiceDef, Span, TOPOLOGY, Topic, Topology};
 pub use signals::{
     PARENT_PID_ENV, exit_with_parent, request_shutdown, shutdown_flag, shutdown_requested,
@@ -47,6 +50,17 @@ pub enum BusError {
     /// The bus domain (`ELHPLAN_BUS_DOMAIN`) is not a short lowercase tag.
     #[error("invalid bus domain `{0}` (ELHPLAN_BUS_DOMAIN): use 1-8 of [a-z0-9]")]
     InvalidDomain(String),
+    /// This user's bus root (see [`bus_root`]) is not a directory only this
+    /// user can write: another user's, a link, or open to others.
+    #[error(
+        "the bus root {path} cannot be used: {reason}; remove it, or set {BUS_ROOT_ENV} to a directory of yours (mode 0700) for every process of the run"
+    )]
+    UnsafeRoot {
+        /// The directory.
+        path: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// Creating the node failed.
     #[error("cannot create node `{name}`: {reason}")]
     Node {
@@ -144,12 +158,21 @@ impl<S: Service> Bus<S> {
     /// Joins a run: cleans up after dead nodes of the same run, then creates
     /// this node with iceoryx2 signal handling disabled.
     pub fn join(run: &RunId, name: &str) -> Result<Bus<S>, BusError> {
+        ensure_bus_root(&bus_root())?;
         let config = run_config(run);
         remove_dead_nodes::<S>(&config);
         let node_err = |reason: String| BusError::Node {
             name: name.to_string(),
             reason,
         };
+        // iceoryx2 waits without end on a node counter another user created
+        // empty where the run's must go: refuse first, naming file and owner.
+        if let Some((path, uid)) = files::foreign_files(run).first() {
+            return Err(node_err(format!(
+                "{} belongs to uid {uid}, not to you: another user created a file of this run first (choose another run id, or let `elhplan run` pick one)",
+                path.display()
+            )));
+        }
         let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
@@ -584,6 +607,46 @@ mod tests {
             let e = RunId::in_domain("r", Some(bad)).unwrap_err().to_string();
             assert!(e.contains("ELHPLAN_BUS_DOMAIN"), "{e}");
         }
+    }
+
+    #[test]
+    fn a_node_file_another_user_created_first_is_named_with_its_owner() {
+        use std::os::unix::fs::MetadataExt;
+        // Only root can make a file owned by another user to test with.
+        if my_uid() != Some(0) {
+            eprintln!("skipped: needs root to chown a file to another user");
+            return;
+        }
+        // The node counter's name after the prefix, from a run that made one.
+        let probe = RunId::fresh("probe");
+        let bus = Bus::<ipc::Service>::join(&probe, "probe").unwrap();
+        let suffix = run_files(&probe)
+            .iter()
+            .filter_map(|p| p.file_name()?.to_str().map(str::to_string))
+            .find(|n| n.ends_with("global_mgmt"))
+            .and_then(|n| n.strip_prefix(&probe.prefix()).map(str::to_string))
+            .expect("a node counter file");
+        drop(bus);
+        remove_run_files(&probe);
+        let run = RunId::fresh("squatted");
+        let path = std::path::Path::new("/dev/shm").join(format!("{}{suffix}", run.prefix()));
+        std::fs::write(&path, b"").unwrap();
+        std::os::unix::fs::chown(&path, Some(65534), Some(65534)).unwrap();
+        assert_eq!(std::fs::metadata(&path).unwrap().uid(), 65534);
+        let t = std::time::Instant::now();
+        let e = Bus::<ipc::Service>::join(&run, "victim")
+            .unwrap_err()
+            .to_string();
+        let _ = std::fs::remove_file(&path);
+        assert!(
+            e.contains("uid 65534") && e.contains(&path.display().to_string()),
+            "{e}"
+        );
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(10),
+            "{:?}",
+            t.elapsed()
+        );
     }
 
     #[test]
