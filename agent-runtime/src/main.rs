@@ -1,11 +1,12 @@
 //! `elhplan-agent`: the runtime of one robot of a run, between the HAL
 //! (simulator or hardware bridge) and the coordinator.
 
+use agent_runtime::runtime::RuntimeError;
 use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
 use anyhow::Context;
 use clap::Parser;
 use shared_types::RobotId;
-use shared_types::bus::{Bus, RunId};
+use shared_types::bus::{Bus, BusError, RunId};
 use std::time::Duration;
 
 /// One robot's control loop: navigation and skill execution on the bus of a run.
@@ -62,7 +63,17 @@ fn main() -> anyhow::Result<()> {
         realtime_priority: (args.rt_priority > 0).then_some(args.rt_priority),
         ..RuntimeConfig::default()
     };
-    let mut rt = AgentRuntime::new(bus, robot, config).context("starting the agent runtime")?;
+    let mut rt = match AgentRuntime::new(bus, robot, config) {
+        Ok(rt) => rt,
+        // Another live process holds this robot's motor slot: say so and
+        // exit with the status the launcher ends the episode on (a restart
+        // would only be refused again while the holder drives the robot).
+        Err(e @ RuntimeError::Bus(BusError::Squatted { .. })) => {
+            tracing::error!("starting the agent runtime: {e}");
+            std::process::exit(shared_types::bus::EXIT_SLOT_HELD);
+        }
+        Err(e) => return Err(e).context("starting the agent runtime"),
+    };
     tracing::info!(run = %run, robot = args.robot, clock = ?args.clock, "agent running");
     rt.run().context("agent loop")?;
     let c = rt.agent().counters();

@@ -376,7 +376,7 @@ async fn run_inner(
     // once its services exist (docs/architecture.md, safety).
     let mut restrict_at = Some(std::time::Instant::now() + Duration::from_millis(500));
     let mut poll = tokio::time::interval(Duration::from_millis(50));
-    let mut supervisor = crate::supervise::Supervisor::new(spec.supervision, spec.robots);
+    let mut supervisor = crate::supervise::Supervisor::new(spec.supervision, spec.robots, run);
     let mut sim_done: Option<std::time::Instant> = None;
     let outcome = loop {
         let ended = tokio::select! {

@@ -77,6 +77,7 @@ pub(crate) fn restartable(e: &coordinator::runtime::RuntimeError) -> bool {
 pub(crate) struct Supervisor {
     policy: Supervision,
     robots: u8,
+    run: shared_types::bus::RunId,
     /// Agents waiting for their restart, and when it is due.
     due: Vec<(std::time::Instant, String)>,
     /// Agents that stay down.
@@ -84,10 +85,15 @@ pub(crate) struct Supervisor {
 }
 
 impl Supervisor {
-    pub(crate) fn new(policy: Supervision, robots: u8) -> Supervisor {
+    pub(crate) fn new(
+        policy: Supervision,
+        robots: u8,
+        run: &shared_types::bus::RunId,
+    ) -> Supervisor {
         Supervisor {
             policy,
             robots,
+            run: run.clone(),
             due: Vec::new(),
             down: Vec::new(),
         }
@@ -103,6 +109,15 @@ impl Supervisor {
         while let Some((name, status)) = children.take_exited("sim") {
             let n = restarts.get(&name).copied().unwrap_or(0);
             let msg = crate::launch::describe_exit(dir, &name, status);
+            if status.code() == Some(shared_types::bus::EXIT_SLOT_HELD) {
+                let (run, agent) = (self.run.clone(), name.clone());
+                // the bus is not Send: its work runs on a blocking thread
+                return Err(
+                    tokio::task::spawn_blocking(move || slot_taken(&run, &agent))
+                        .await
+                        .unwrap_or_else(|e| anyhow::anyhow!("{name}: {e}")),
+                );
+            }
             match self.policy.restart_after(status.success(), n) {
                 Some(delay) => {
                     tracing::warn!("{msg}; restarting it in {delay:?}");
@@ -128,6 +143,75 @@ impl Supervisor {
         }
         Ok(())
     }
+}
+
+/// An agent was refused its robot's motor slot because another live
+/// process holds it (a stranger that took a dead agent's slot, and may
+/// be driving the robot): engage the operator stop for every robot
+/// (the HAL providers' own sockets, which no slot can block, and the
+/// latched service for the coordinator), and end the episode as failed,
+/// naming the holder. Restarting would only be refused again.
+fn slot_taken(run: &shared_types::bus::RunId, agent: &str) -> anyhow::Error {
+    use shared_types::bus::{Bus, Topic};
+    use shared_types::{Header, MotorCommand, OperatorStop, RobotId, StopAction};
+    let robot = agent
+        .strip_prefix("agent")
+        .and_then(|r| r.parse::<u8>().ok())
+        .unwrap_or(0);
+    let reason = format!("robot {robot}'s motor slot is held by another process");
+    let header = Header::new(shared_types::estop::operator_id("elhplan-supervisor"), 0, 0);
+    let stop = OperatorStop::with_action(header, StopAction::Engage, &reason);
+    let providers = shared_types::hal::inbox::send_stop(run, &stop).unwrap_or(0);
+    let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(run, "supervisor");
+    let holder = bus
+        .as_ref()
+        .ok()
+        .and_then(|b| b.writers::<MotorCommand>(Topic::Motor(RobotId(robot))).ok())
+        .unwrap_or_else(|| "a process the bus could not name".to_string());
+    let latched = bus.as_ref().ok().and_then(|b| {
+        let mut tx = b.publisher::<OperatorStop>(Topic::Estop).ok()?;
+        tx.publish(|slot, seq| {
+            *slot = stop;
+            slot.header.seq = seq;
+            slot.header.stamp_ns = shared_types::monotonic_ns();
+        })
+        .ok()
+    });
+    // What the robots' frames show, up to 2 s: the result says it.
+    let start = std::time::Instant::now();
+    let mut watch = bus
+        .as_ref()
+        .ok()
+        .and_then(|b| crate::estop_watch::Watch::open(b).ok());
+    let seen = match &mut watch {
+        Some(w) => loop {
+            let seen = w.look();
+            if seen.settled(true) || start.elapsed() > std::time::Duration::from_secs(2) {
+                break seen.describe(start.elapsed());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        },
+        None => "the robots' frames could not be read".to_string(),
+    };
+    tracing::error!(
+        robot,
+        %holder,
+        providers,
+        latched = latched.is_some(),
+        %seen,
+        "motor slot taken by another process: operator stop engaged, episode ends"
+    );
+    anyhow::anyhow!(
+        "{agent} was refused robot {robot}'s motor slot: it is held by {holder}, not by its \
+             agent. The operator stop was engaged for every robot (on {providers} HAL provider \
+             socket(s){}; {seen}) and the episode ends as failed; stop that process before the \
+             next run",
+        if latched.is_some() {
+            " and the operator-stop service"
+        } else {
+            ""
+        }
+    )
 }
 
 #[cfg(test)]

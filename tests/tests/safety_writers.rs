@@ -2,14 +2,15 @@
 //! writer slot on a live run (no relay slots are declared), an owner that
 //! finds its service's slot held refuses with a message naming the service
 //! (and a restarted owner takes its slot back once the dead node is cleaned),
-//! and an agent started by hand (no launcher) stops its robot and exits when
-//! its sim is gone.
+//! an agent started by hand (no launcher) stops its robot and exits when
+//! its sim is gone, and a stranger that takes a dead agent's slot ends the
+//! episode with every robot stopped and its pid named.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::PlannerMode;
 use elhplan_tests::{Proc, TestRun, bin_path, binaries, scratch, spec};
-use harness::episode::{EpisodeResult, run_episode};
+use harness::episode::{EpisodeResult, run_episode, run_episode_as};
 use iceoryx2::prelude::ipc;
 use shared_types::bus::{Bus, BusError, RunId, Topic};
 use shared_types::catalog::RoomKind;
@@ -336,5 +337,100 @@ fn a_hand_started_agent_stops_its_robot_and_exits_when_its_sim_dies() {
     eprintln!(
         "agent exited {} ms after its sim's SIGKILL",
         took.as_millis()
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stranger_holding_a_dead_agents_slot_stops_the_robots_and_fails_the_episode_by_name() {
+    use coordinator::runtime::ClockMode;
+    use shared_types::safety_flags;
+    let out = scratch("slottheft");
+    let mut s = spec(Suite::Transport, 0, 2, PlannerMode::Elhplan, &out);
+    s.clock = ClockMode::Realtime;
+    s.speedup = 5.0;
+    s.timeout = Duration::from_secs(60);
+    s.extra_sim_args = vec!["--horizon".into(), "3000".into()];
+    let run = TestRun::new("slottheft");
+    let id = run.id.clone();
+    // The stranger (same user: outside the threat model, which is why the
+    // launcher must end it loudly): kills agent 0, takes its motor slot the
+    // moment the dead port is gone, and drives robot 0 until it sees the stop.
+    let stranger = std::thread::spawn(move || -> Result<(f32, bool), String> {
+        if !elhplan_tests::wait_for_tick(&id, 30, Duration::from_secs(30)) {
+            return Err("the episode never reached tick 30".into());
+        }
+        let t = Instant::now();
+        let agent = loop {
+            if let Some(p) = elhplan_tests::pids_of_run(&id, &["--robot", "0"]).first() {
+                break *p;
+            }
+            if t.elapsed() > Duration::from_secs(20) {
+                return Err("agent 0 never started".into());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        elhplan_tests::sigkill(agent);
+        let t = Instant::now();
+        let (bus, mut tx) = loop {
+            let taken = Bus::<ipc::Service>::join(&id, "stranger").and_then(|b| {
+                let tx = b.publisher::<MotorCommand>(Topic::Motor(RobotId(0)))?;
+                Ok((b, tx))
+            });
+            match taken {
+                Ok(t) => break t,
+                Err(e) if t.elapsed() > Duration::from_secs(5) => {
+                    return Err(format!("the slot was never free: {e}"));
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(1)),
+            }
+        };
+        let frames = bus
+            .subscriber::<SensorFrame>(Topic::Sensor(RobotId(0)))
+            .unwrap();
+        let (mut tick, mut odometer) = (0, 0.0);
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(30) {
+            if let Ok(Some(f)) = frames.latest() {
+                tick = f.header.tick;
+                odometer = f.distance_m;
+                if f.safety & safety_flags::ESTOP != 0 {
+                    return Ok((odometer, true));
+                }
+            }
+            let _ = tx.publish(|m, seq| {
+                *m = MotorCommand {
+                    header: Header::new(999, seq, tick),
+                    robot: 0,
+                    mode: MotionMode::Velocity.tag(),
+                    vx: 0.3,
+                    ..MotorCommand::default()
+                };
+            });
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok((odometer, false))
+    });
+    let r = run_episode_as(
+        &s,
+        &binaries(),
+        &run.id,
+        Arc::new(HeuristicReasoner::new()),
+        None,
+    )
+    .await;
+    let (odometer, stopped) = stranger.join().unwrap().unwrap();
+    let e = r.error.clone().expect("the episode must fail");
+    eprintln!("{e} (robot 0 odometer {odometer:.2} m)");
+    assert!(
+        e.contains("motor slot") && e.contains(&format!("pid {}", std::process::id())),
+        "names the holder's pid: {e}"
+    );
+    assert!(e.contains("node `stranger`"), "{e}");
+    assert!(e.contains("operator stop was engaged"), "{e}");
+    assert!(stopped, "robot 0's frames never showed the operator stop");
+    assert!(
+        r.restarts.get("agent0").copied().unwrap_or(0) <= 1,
+        "restarted again and again: {:?}",
+        r.restarts
     );
 }

@@ -142,6 +142,11 @@ pub enum BusError {
     },
 }
 
+/// Exit status of an owner process (an agent) that could not take its
+/// writer slot because another live process holds it (sysexits' NOPERM):
+/// its supervisor ends the episode safely instead of restarting it again.
+pub const EXIT_SLOT_HELD: i32 = 77;
+
 /// One process's (or thread's) membership in a run.
 pub struct Bus<S: Service> {
     node: Node<S>,
@@ -393,6 +398,16 @@ impl<S: Service> Bus<S> {
             service: service.to_string(),
             holder: self.writers_of(factory),
         })
+    }
+
+    /// Who writes on `topic` (`node <name>, pid <pid>` each, `;` between):
+    /// a supervisor names a slot's holder with it when an owner is refused.
+    pub fn writers<T>(&self, topic: Topic) -> Result<String, BusError>
+    where
+        T: Debug + ZeroCopySend + Default + 'static,
+    {
+        let (factory, _) = self.pubsub::<T>(topic, topic.qos())?;
+        Ok(self.writers_of(&factory))
     }
 
     /// `node <name>, pid <pid>` of every publisher of a service, for messages.
