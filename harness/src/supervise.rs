@@ -110,10 +110,10 @@ impl Supervisor {
             let n = restarts.get(&name).copied().unwrap_or(0);
             let msg = crate::launch::describe_exit(dir, &name, status);
             if status.code() == Some(shared_types::bus::EXIT_SLOT_HELD) {
-                let (run, agent) = (self.run.clone(), name.clone());
+                let (run, agent, said) = (self.run.clone(), name.clone(), msg.clone());
                 // the bus is not Send: its work runs on a blocking thread
                 return Err(
-                    tokio::task::spawn_blocking(move || slot_taken(&run, &agent))
+                    tokio::task::spawn_blocking(move || slot_taken(&run, &agent, &said))
                         .await
                         .unwrap_or_else(|e| anyhow::anyhow!("{name}: {e}")),
                 );
@@ -150,8 +150,10 @@ impl Supervisor {
 /// be driving the robot): engage the operator stop for every robot
 /// (the HAL providers' own sockets, which no slot can block, and the
 /// latched service for the coordinator), and end the episode as failed,
-/// naming the holder. Restarting would only be refused again.
-fn slot_taken(run: &shared_types::bus::RunId, agent: &str) -> anyhow::Error {
+/// naming the holder. Restarting would only be refused again. `said`: the
+/// agent's last words, which name the holder as it was when refused (the
+/// holder may have left by the time the bus is asked).
+fn slot_taken(run: &shared_types::bus::RunId, agent: &str, said: &str) -> anyhow::Error {
     use shared_types::bus::{Bus, Topic};
     use shared_types::{Header, MotorCommand, OperatorStop, RobotId, StopAction};
     let robot = agent
@@ -163,10 +165,12 @@ fn slot_taken(run: &shared_types::bus::RunId, agent: &str) -> anyhow::Error {
     let stop = OperatorStop::with_action(header, StopAction::Engage, &reason);
     let providers = shared_types::hal::inbox::send_stop(run, &stop).unwrap_or(0);
     let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(run, "supervisor");
-    let holder = bus
+    let now = bus
         .as_ref()
         .ok()
-        .and_then(|b| b.writers::<MotorCommand>(Topic::Motor(RobotId(robot))).ok())
+        .and_then(|b| b.writers::<MotorCommand>(Topic::Motor(RobotId(robot))).ok());
+    let holder = holder_named_in(said)
+        .or(now)
         .unwrap_or_else(|| "a process the bus could not name".to_string());
     let latched = bus.as_ref().ok().and_then(|b| {
         let mut tx = b.publisher::<OperatorStop>(Topic::Estop).ok()?;
@@ -214,9 +218,31 @@ fn slot_taken(run: &shared_types::bus::RunId, agent: &str) -> anyhow::Error {
     )
 }
 
+/// The holder `BusError::Squatted` names in an owner's message: the text
+/// between "already has a writer (" and ") and admits".
+fn holder_named_in(said: &str) -> Option<String> {
+    let (_, rest) = said.split_once("already has a writer (")?;
+    let (holder, _) = rest.split_once(") and admits")?;
+    Some(holder.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_holder_is_read_from_the_refused_owners_words() {
+        let e = shared_types::bus::BusError::Squatted {
+            service: "elhplan/r/robot0/motor".into(),
+            holder: "node `stranger`, pid 42".into(),
+        };
+        let said = format!("agent0 exited early (exit status: 77): ERROR {e}");
+        assert_eq!(
+            holder_named_in(&said).as_deref(),
+            Some("node `stranger`, pid 42")
+        );
+        assert_eq!(holder_named_in("agent0 exited early: no brief"), None);
+    }
 
     #[test]
     fn policies_and_backoff() {
