@@ -6,12 +6,15 @@
 # fleet's own ground truth says the site's goal is met.
 #
 #   scripts/ros2-demo.sh [--release] [--site FILE] [--speedup F] [--fault KIND:ROBOT@S ...]
-#                        [--stall-agent-at S] [--estop-at S] [--second-provider]
+#                        [--stall-agent-at S] [--estop-at S] [--estop-on-skill] [--second-provider]
 #
 # --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
 # after robot 0 first moves; --estop-at S engages the operator stop for 1.5 s,
 # S seconds after that first move.
-# Both print the moment (STALL_AT / ESTOP_AT, epoch seconds) and make the
+# --estop-on-skill engages it the moment the fleet accepts robot 0's first
+# skill goal, with skills of 6 simulated seconds, so the stop meets a skill
+# under way, which elhplan-ros2 must cancel (FLEET cancel, skills_cancelled).
+# They print the moment (STALL_AT / ESTOP_AT, epoch seconds) and make the
 # fleet print each cmd_vel change between moving and zero, so the time from
 # a stale command or a stop to a zero twist on the wire can be read off.
 # --second-provider starts a second elhplan-ros2 on the same site once the
@@ -32,11 +35,13 @@ SPEEDUP=4
 FAULTS=()
 STALL_AT=""
 ESTOP_AT=""
+ESTOP_ON_SKILL=""
 SECOND=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --stall-agent-at) STALL_AT="$2"; shift 2 ;;
     --estop-at) ESTOP_AT="$2"; shift 2 ;;
+    --estop-on-skill) ESTOP_ON_SKILL=1; shift ;;
     --second-provider) SECOND=1; shift ;;
     --release) PROFILE=release; shift ;;
     --site) SITE="$2"; shift 2 ;;
@@ -68,7 +73,8 @@ trap cleanup EXIT
 ROBOTS=$("$PY" -c 'import json,sys; print(len(json.load(open(sys.argv[1]))["robots"]))' "$SITE")
 
 LOGCMD=()
-[[ -n "$STALL_AT$ESTOP_AT" ]] && LOGCMD=(--log-cmd)
+[[ -n "$STALL_AT$ESTOP_AT$ESTOP_ON_SKILL" ]] && LOGCMD=(--log-cmd)
+[[ -n "$ESTOP_ON_SKILL" ]] && LOGCMD+=(--skill-s 6)
 PYTHONPATH=clients/ros2-fleet "$PY" clients/ros2-fleet/fake_fleet.py "$SITE" --speedup "$SPEEDUP" "${FAULTS[@]}" "${LOGCMD[@]}" > "$DIR/fleet.out" 2>&1 &
 FLEET=$!
 PIDS+=($FLEET)
@@ -98,6 +104,15 @@ first_move() {
 }
 if [[ -n "$STALL_AT" ]]; then
   ( first_move; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
+  PIDS+=($!)
+fi
+first_goal() {
+  for _ in $(seq 1200); do grep -q '^FLEET goal robot0' "$DIR/fleet.out" 2>/dev/null && return; sleep 0.05; done
+}
+if [[ -n "$ESTOP_ON_SKILL" ]]; then
+  ( first_goal; echo "ESTOP_AT $(now)"
+    "$BIN/elhplan" estop --run-id "$RUN" --reason test | { read -r _; echo "ESTOP_SENT $(now)"; cat > /dev/null; }
+    sleep 1.5; "$BIN/elhplan" estop --run-id "$RUN" --resume > /dev/null ) &
   PIDS+=($!)
 fi
 if [[ -n "$ESTOP_AT" ]]; then

@@ -11,11 +11,17 @@ a site file names (holonomic bases, two hands each), which:
 * obeys `<ns>/cmd_vel` (geometry_msgs/Twist in the body frame; a driver
   stops by itself when cmd_vel goes quiet for 0.5 s);
 * serves `<ns>/skill` (elhplan_msgs/action/Skill: grasp, put on, put in,
-  open) over rmw_cyclonedds' request/reply mapping;
+  open) over rmw_cyclonedds' request/reply mapping, and its cancel service
+  (action_msgs/srv/CancelGoal): a cancelled skill is not carried out and its
+  result says CANCELED with the hands as they are;
 * publishes its own ground truth on `/elhplan/truth` (it knows where its
   objects are; a real fleet would not).
 
     fake_fleet.py SITE.json [--domain N] [--speedup F] [--fault KIND:ROBOT@SECONDS ...] [--log-cmd]
+                  [--skill-s S]
+
+--skill-s: simulated seconds a skill takes (default 0.5); with --log-cmd
+each accepted goal and each cancel is printed (FLEET goal / FLEET cancel).
 
 Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
 jump (the pose reported 10 m off for 0.25 s: a glitch, shorter than the
@@ -44,7 +50,7 @@ FRAME_DT = 0.1  # simulated seconds per frame (the HAL's)
 SPEED = 0.5  # m/s, as shared_types::physical::ROBOT_SPEED_MPS
 REACH = 1.2  # m, as REACH_M
 SENSOR_RANGE = 8.0  # m, as SENSOR_RANGE_M
-SKILL_S = 0.5  # simulated seconds a skill takes
+SKILL_S = 0.5  # simulated seconds a skill takes (--skill-s)
 CMD_TIMEOUT_S = 0.5  # the driver's own cmd_vel watchdog, wall seconds
 CONTAINERS = {"fridge", "kitchencabinet", "bathroomcabinet", "cabinet", "stove", "dishwasher", "microwave"}
 # SkillKind / SkillResult tags (WIRE.md)
@@ -101,10 +107,13 @@ class Fleet:
             rb["goal_rr"] = DataWriter(dp, topic(f"rr/{base}/send_goalReply", m.SendGoalResponse), qos=RELIABLE)
             rb["res_rq"] = DataReader(dp, topic(f"rq/{base}/get_resultRequest", m.GetResultRequest), qos=RELIABLE)
             rb["res_rr"] = DataWriter(dp, topic(f"rr/{base}/get_resultReply", m.GetResultResponse), qos=RELIABLE)
+            rb["cancel_rq"] = DataReader(dp, topic(f"rq/{base}/cancel_goalRequest", m.CancelGoalRequest), qos=RELIABLE)
+            rb["cancel_rr"] = DataWriter(dp, topic(f"rr/{base}/cancel_goalReply", m.CancelGoalResponse), qos=RELIABLE)
             self.robots.append(rb)
         self.tf = DataWriter(dp, Topic(dp, "rt/tf", m.TFMessage), qos=RELIABLE)
         self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)
-        self.counts = {"cmd_vel": 0, "goals": 0, "results": 0}
+        self.counts = {"cmd_vel": 0, "goals": 0, "results": 0, "cancelled": 0}
+        self.skill_s = SKILL_S
         self.log_cmd = False
         self.first_cmd = None
 
@@ -206,8 +215,29 @@ class Fleet:
                 continue
             self.counts["goals"] += 1
             gid = bytes(rq.goal_id.uuid)
-            rb["goals"][gid] = {"goal": rq.goal, "done_at": self.sim_t + SKILL_S, "result": None}
+            rb["goals"][gid] = {"goal": rq.goal, "done_at": self.sim_t + self.skill_s, "result": None,
+                                "status": 4}  # SUCCEEDED once done
             rb["goal_rr"].write(m.SendGoalResponse(header=rq.header, accepted=True, stamp=stamp(wall)))
+            if self.log_cmd:
+                print(f"FLEET goal {rb['ns']} {wall:.4f}", flush=True)
+        for rq in rb["cancel_rq"].take(N=10):
+            if not isinstance(rq, m.CancelGoalRequest):
+                continue
+            gid = bytes(rq.goal_info.goal_id.uuid)
+            g = rb["goals"].get(gid)
+            if g is None:
+                code, canceling = 2, []  # ERROR_UNKNOWN_GOAL_ID
+            elif g["result"] is not None:
+                code, canceling = 3, []  # ERROR_GOAL_TERMINATED: it finished first
+            else:
+                # the arm stops where it is: the skill is not carried out
+                g["result"], g["status"] = INVALID, 5  # CANCELED
+                code, canceling = 0, [rq.goal_info]
+                self.counts["cancelled"] += 1
+                if self.log_cmd:
+                    print(f"FLEET cancel {rb['ns']} {wall:.4f}", flush=True)
+            rb["cancel_rr"].write(m.CancelGoalResponse(header=rq.header, return_code=code,
+                                                       goals_canceling=canceling))
         for rq in rb["res_rq"].take(N=10):
             if isinstance(rq, m.GetResultRequest):
                 rb["waiting"].append((rq.header, bytes(rq.goal_id.uuid)))
@@ -221,7 +251,7 @@ class Fleet:
                 still.append((header, gid))
                 continue
             held = [h or "" for h in rb["hands"]]
-            rb["res_rr"].write(m.GetResultResponse(header=header, status=4,  # SUCCEEDED
+            rb["res_rr"].write(m.GetResultResponse(header=header, status=g["status"],
                                                    result=m.SkillResult(code=g["result"], held=held)))
             self.counts["results"] += 1
             del rb["goals"][gid]
@@ -321,7 +351,9 @@ def main():
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--fault", action="append", default=[], help="KIND:ROBOT@SECONDS")
     ap.add_argument("--max-s", type=float, default=300.0, help="give up after this many wall seconds")
-    ap.add_argument("--log-cmd", action="store_true", help="print each cmd_vel change between moving and zero")
+    ap.add_argument("--log-cmd", action="store_true",
+                    help="print each cmd_vel change between moving and zero, each goal and each cancel")
+    ap.add_argument("--skill-s", type=float, default=SKILL_S, help="simulated seconds a skill takes")
     a = ap.parse_args()
     faults = []
     for f in a.fault:
@@ -333,6 +365,7 @@ def main():
     dp = DomainParticipant(a.domain)
     fleet = Fleet(site, dp, a.speedup, faults)
     fleet.log_cmd = a.log_cmd
+    fleet.skill_s = a.skill_s
     print(f"FLEET up: {len(fleet.robots)} robots, domain {a.domain}, speedup {a.speedup}", flush=True)
     period = FRAME_DT / a.speedup
     start = time.monotonic()
@@ -360,7 +393,7 @@ def main():
     dist = " ".join(f"{rb['ns']}={rb['distance']:.2f}" for rb in fleet.robots)
     sat, total = fleet.satisfied()
     print(f"FLEET done: satisfied {sat}/{total} cmd_vel={fleet.counts['cmd_vel']} goals={fleet.counts['goals']} "
-          f"results={fleet.counts['results']} distance {dist}", flush=True)
+          f"results={fleet.counts['results']} cancelled={fleet.counts['cancelled']} distance {dist}", flush=True)
     return 0 if total > 0 and sat == total else 1
 
 

@@ -192,3 +192,25 @@ class GetResultResponse(IdlStruct, typename="elhplan_msgs::action::dds_::Skill_G
     header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
     status: t.int8 = 0
     result: SkillResult = field(default_factory=SkillResult)
+
+
+# --- the action's cancel service (action_msgs/srv/CancelGoal), any action
+
+
+@dataclass
+class GoalInfo(IdlStruct, typename="action_msgs::msg::dds_::GoalInfo_"):
+    goal_id: UUID = field(default_factory=UUID)
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+class CancelGoalRequest(IdlStruct, typename="action_msgs::srv::dds_::CancelGoal_Request_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    goal_info: GoalInfo = field(default_factory=GoalInfo)
+
+
+@dataclass
+class CancelGoalResponse(IdlStruct, typename="action_msgs::srv::dds_::CancelGoal_Response_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    return_code: t.int8 = 0
+    goals_canceling: t.sequence[GoalInfo] = field(default_factory=list)

@@ -152,6 +152,7 @@ fn main() -> Result<()> {
     let mut finished_tick = None::<u64>;
     let (mut tick, mut next) = (0u64, Instant::now());
     let mut done_at = None::<Instant>;
+    let mut skills_cancelled = 0u64;
     while !shutdown.load(Ordering::Relaxed) {
         let now = Instant::now();
         // ROS 2 -> fleet state
@@ -235,6 +236,22 @@ fn main() -> Result<()> {
                     "operator stop {}",
                     if on { "engaged" } else { "released" }
                 );
+                // the stop halts arms as well as bases: a skill under way
+                // is cancelled (its result still says what the hands hold)
+                for (r, p) in pending.iter_mut().enumerate() {
+                    if on
+                        && let Some(p) = p.as_mut()
+                        && p.cancel(&ros.robots[r].skill)
+                    {
+                        skills_cancelled += 1;
+                        tracing::warn!(
+                            robot = r,
+                            skill = p.seq,
+                            "{}: skill cancelled (operator stop)",
+                            namespaces[r]
+                        );
+                    }
+                }
             }
             for r in 0..n {
                 let hold = fleet.hold(r, now);
@@ -322,7 +339,7 @@ fn main() -> Result<()> {
     let c = fleet.counters;
     let st = kit.stats();
     println!(
-        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} off_map={} unknown_class={} extra={} cmd_vel_write_failures={}",
+        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} off_map={} unknown_class={} extra={} cmd_vel_write_failures={} skills_cancelled={skills_cancelled}",
         st.frames,
         st.commands,
         st.rejected_commands,

@@ -26,6 +26,12 @@ pub struct Pending {
     pub target: u16,
     stage: Stage,
     since: Instant,
+    /// The goal, for a cancel in either stage.
+    goal: GoalId,
+    /// The cancel request sent (the operator stop), while unanswered.
+    cancel: Option<RmwRequestId>,
+    /// Cancelled: a result that is not `Ok` says so.
+    cancelled: bool,
 }
 
 /// What came of a request: the code and, when the robot answered, its hands.
@@ -93,6 +99,9 @@ pub fn send(
             target: req.target,
             stage: Stage::Goal(rid, gid),
             since: now,
+            goal: gid,
+            cancel: None,
+            cancelled: false,
         }),
         Err(e) => Err(fail(
             SkillResult::InvalidRequest,
@@ -102,6 +111,27 @@ pub fn send(
 }
 
 impl Pending {
+    /// Asks the robot to cancel the goal (the operator stop: an arm already
+    /// moving must stop too, not only the base). The request stays pending:
+    /// the robot's result (cancelled, or done before the cancel arrived)
+    /// says what its hands hold. `false` when already asked or not sent.
+    pub fn cancel(&mut self, client: &SkillClient) -> bool {
+        if self.cancelled {
+            return false;
+        }
+        match client.cancel_goal(self.goal) {
+            Ok(rid) => {
+                self.cancel = Some(rid);
+                self.cancelled = true;
+                true
+            }
+            Err(e) => {
+                tracing::warn!("cancelling skill {}: {e:?}", self.seq);
+                false
+            }
+        }
+    }
+
     /// Advances the request with what the action server answered; `Some`
     /// once it is over (answered, refused, or older than `timeout`).
     pub fn poll(
@@ -110,6 +140,13 @@ impl Pending {
         now: Instant,
         timeout: Duration,
     ) -> Option<Finished> {
+        if let Some(rid) = self.cancel
+            && let Ok(Some(resp)) = client.receive_cancel_response(rid)
+        {
+            tracing::info!(skill = self.seq, ?resp, "cancel answered");
+            self.cancel = None;
+        }
+        let cancelled = self.cancelled;
         let done = |code: u8, held: Option<Vec<String>>, why: Option<String>| Finished {
             seq: self.seq,
             kind: self.kind,
@@ -147,7 +184,9 @@ impl Pending {
                     } else {
                         SkillResult::InvalidRequest.tag()
                     };
-                    return Some(done(code, Some(held), None));
+                    let why = (cancelled && code != SkillResult::Ok.tag())
+                        .then(|| "cancelled by the operator stop".to_string());
+                    return Some(done(code, Some(held), why));
                 }
                 Ok(None) => {}
                 Err(e) => tracing::debug!("skill result: {e:?}"),

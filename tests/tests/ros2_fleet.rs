@@ -281,3 +281,26 @@ fn a_stalled_agent_and_the_operator_stop_put_a_zero_twist_on_the_wire() {
     );
     assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
 }
+
+#[test]
+fn the_operator_stop_cancels_a_skill_under_way_and_the_goal_is_still_met() {
+    // skills of 6 simulated seconds; the stop comes as robot 0's first
+    // goal is accepted, so it meets an arm at work
+    let Some(d) = demo_with(&[], &["--estop-on-skill"]) else {
+        return;
+    };
+    assert!(d.ok, "the demo failed:\n{}", d.out);
+    let fleet = d.out.lines().find(|l| l.starts_with("FLEET done")).unwrap();
+    let ros2 = d.out.lines().find(|l| l.starts_with("ROS2 ")).unwrap();
+    // the cancel crossed to Cyclone over the action's cancel service
+    assert!(
+        d.out.contains("FLEET cancel robot0") && count(fleet, "cancelled=") >= 1,
+        "no skill was cancelled:\n{}",
+        d.out
+    );
+    assert!(count(ros2, "skills_cancelled=") >= 1, "{ros2}");
+    // the cancelled skill failed, not done: after the resume the planner
+    // asked again and the site's goal was met
+    assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
+    assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
+}
