@@ -9,6 +9,7 @@
 //! it counts what it misses.
 
 pub mod channels;
+mod handoff;
 pub mod inspect;
 pub mod playback;
 pub mod proto;

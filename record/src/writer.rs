@@ -5,7 +5,7 @@
 //! queue moving and writes nothing more (the tap never waits on it).
 
 use crate::channels::{ENCODING, SCHEMA_ENCODING, Sample};
-use crate::recorder::{ChannelCounts, FLUSH_EVERY, Item, RecordStats, STATS_METADATA};
+use crate::handoff::{ChannelCounts, FLUSH_EVERY, Item, RecordStats, STATS_METADATA};
 use crate::{proto, scene};
 use shared_types::{command_flags, report_flags};
 use std::collections::{BTreeMap, HashMap};
@@ -289,6 +289,6 @@ pub(crate) fn run_writer(
     let Sink { w, mut stats, .. } = sink;
     drop(w);
     stats.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    stats.cpu_s += crate::recorder::thread_cpu_s();
+    stats.cpu_s += crate::handoff::thread_cpu_s();
     stats
 }

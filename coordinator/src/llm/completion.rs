@@ -1,7 +1,7 @@
 //! A chat completion as the server sends it: the body parsed into the few
 //! fields the reasoner reads, never panicking on foreign input.
 
-use super::client::ChatError;
+use super::error::ChatError;
 use crate::reasoner::Usage;
 use serde::Deserialize;
 

@@ -10,7 +10,8 @@
 //! cannot answer `/models` while it generates (a single-threaded one) would
 //! be taken for hung: set `liveness-probe-ms` to 0 for it.
 
-use super::client::{ChatError, ChatResponse};
+use super::completion::ChatResponse;
+use super::error::ChatError;
 use std::future::Future;
 use std::time::{Duration, Instant};
 

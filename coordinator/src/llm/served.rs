@@ -5,7 +5,7 @@
 //! recorder takes them.
 
 use super::LlmConfig;
-use super::client::ChatResponse;
+use super::completion::ChatResponse;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::sync::Mutex;

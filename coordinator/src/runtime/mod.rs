@@ -15,7 +15,7 @@ use shared_types::{
     ActionCommand, ActionStatus, AgentReport, EpisodeStatus, Header, Limits, RobotId, TaskBrief,
     Validate,
 };
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -27,6 +27,7 @@ pub use shared_types::ClockMode;
 mod events;
 mod outputs;
 mod ports;
+mod robot;
 mod shell;
 
 use ports::{Beat, BusIn, BusOut, bus_thread};
@@ -81,6 +82,7 @@ impl RobotEvent {
         }
     }
 }
+use robot::RobotRecord;
 use shell::Shell;
 
 /// Settings of one coordinator instance.
@@ -330,14 +332,9 @@ pub async fn run_coordinator_on<S: Service>(
         inflight_since: None,
         it_wall: Duration::ZERO,
         it_sum: Duration::ZERO,
-        pending: vec![VecDeque::new(); robots],
-        last_tick: vec![None; robots],
+        team: vec![RobotRecord::default(); robots],
         tick: 0,
         commands: 0,
-        idle_frames: vec![0; robots],
-        idle_since: vec![None; robots],
-        waiting_since: vec![None; robots],
-        last_command: vec![None; robots],
         resent: 0,
         rejected: BTreeMap::new(),
         status: EpisodeStatus::default(),
@@ -350,9 +347,6 @@ pub async fn run_coordinator_on<S: Service>(
         beat,
         handled_tick: config.handled_tick.clone(),
         events: config.events.clone(),
-        heard_at: vec![None; robots],
-        report_seq: vec![None; robots],
-        lost: vec![false; robots],
         lost_events: Vec::new(),
         rejoined: Vec::new(),
         full_states: 0,
@@ -472,7 +466,7 @@ pub async fn run_coordinator_on<S: Service>(
         it_sum: shell.it_sum,
         it_wall: shell.it_wall,
         wall: started.elapsed(),
-        idle_frames: shell.idle_frames,
+        idle_frames: shell.team.iter().map(|t| t.idle_frames).collect(),
         rejected_messages: shell.rejected,
         commands: shell.commands,
         resent_commands: shell.resent,

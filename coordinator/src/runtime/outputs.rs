@@ -25,8 +25,10 @@ impl Shell {
                     command_seq,
                 } => {
                     let r = robot.index();
-                    if let Some(since) = self.idle_since.get_mut(r).and_then(Option::take) {
-                        self.idle_frames[r] += self.tick.saturating_sub(since);
+                    if let Some(rec) = self.team.get_mut(r)
+                        && let Some(since) = rec.idle_since.take()
+                    {
+                        rec.idle_frames += self.tick.saturating_sub(since);
                     }
                     let mut cmd = ActionCommand::new(
                         Header::new(u32::MAX, 0, self.tick),
@@ -41,8 +43,8 @@ impl Shell {
                     tracing::debug!(robot = r, tick = self.tick, "dispatch {action}");
                     self.commands += 1;
                     let _ = self.out.send(BusOut::Command(cmd, self.event_at));
-                    if let Some(last) = self.last_command.get_mut(r) {
-                        *last = Some((cmd, Instant::now()));
+                    if let Some(rec) = self.team.get_mut(r) {
+                        rec.last_command = Some((cmd, Instant::now()));
                     }
                     if self.events.is_some() {
                         sent.push((cmd, action));

@@ -27,17 +27,10 @@ pub(super) struct Shell {
     pub(super) inflight_since: Option<Instant>,
     pub(super) it_wall: Duration,
     pub(super) it_sum: Duration,
-    /// Lockstep: reports not yet handled, per robot, in arrival (= tick) order.
-    pub(super) pending: Vec<VecDeque<AgentReport>>,
-    pub(super) last_tick: Vec<Option<u64>>,
+    /// One record per robot of the team: what the shell knows of it.
+    pub(super) team: Vec<RobotRecord>,
     pub(super) tick: u64,
     pub(super) commands: u64,
-    pub(super) idle_frames: Vec<u64>,
-    pub(super) idle_since: Vec<Option<u64>>,
-    pub(super) waiting_since: Vec<Option<Instant>>,
-    /// The newest command sent to each robot, and when: re-sent while the
-    /// robot's reports show it never took it up.
-    pub(super) last_command: Vec<Option<(ActionCommand, Instant)>>,
     /// Commands re-sent because a robot kept reporting an older one.
     pub(super) resent: u64,
     pub(super) rejected: BTreeMap<String, u64>,
@@ -58,14 +51,6 @@ pub(super) struct Shell {
     pub(super) fatal: Option<String>,
     /// What the outbound thread's heartbeats carry (the resync requests).
     pub(super) beat: Arc<Beat>,
-    /// When each robot was last heard.
-    pub(super) heard_at: Vec<Option<Instant>>,
-    /// The `header.seq` of each robot's newest report: a first one above 1,
-    /// or a jump, means deltas were missed (resync), a drop means its agent
-    /// restarted.
-    pub(super) report_seq: Vec<Option<u64>>,
-    /// Robots declared lost and not heard since.
-    pub(super) lost: Vec<bool>,
     pub(super) lost_events: Vec<RobotEvent>,
     pub(super) rejoined: Vec<RobotEvent>,
     /// Reports flagged `FULL` received.
@@ -104,7 +89,7 @@ impl Shell {
             return;
         }
         let r = report.robot as usize;
-        let Some(Some((cmd, sent_at))) = self.last_command.get(r).copied() else {
+        let Some(Some((cmd, sent_at))) = self.team.get(r).map(|t| t.last_command) else {
             return;
         };
         let idle = matches!(
@@ -123,7 +108,7 @@ impl Shell {
             );
             self.resent += 1;
             let _ = self.out.send(BusOut::Command(cmd, Instant::now()));
-            self.last_command[r] = Some((cmd, Instant::now()));
+            self.team[r].last_command = Some((cmd, Instant::now()));
         }
     }
 
@@ -134,9 +119,9 @@ impl Shell {
     /// a fresh chain.
     fn note_alive(&mut self, report: &AgentReport) {
         let r = report.robot as usize;
-        self.heard_at[r] = Some(Instant::now());
+        self.team[r].heard_at = Some(Instant::now());
         let seq = report.header.seq;
-        let prev = self.report_seq[r];
+        let prev = self.team[r].report_seq;
         let restarted = prev.is_some_and(|p| seq < p);
         // Numbers this coordinator never got (all before its first report,
         // or lost on the way: a link that dropped, a queue that overflowed)
@@ -158,7 +143,7 @@ impl Shell {
             }
             self.beat.resync.fetch_or(1 << r, Ordering::Relaxed);
         }
-        self.report_seq[r] = Some(seq);
+        self.team[r].report_seq = Some(seq);
         if report.flags & report_flags::FULL != 0 {
             tracing::info!(robot = r, seq, "full state received");
             self.full_states += 1;
@@ -170,15 +155,14 @@ impl Shell {
                 .full_state_received(RobotId(r as u8), asked.then_some(report.explored));
             self.beat.resync.fetch_and(!(1 << r), Ordering::Relaxed);
         }
-        if self.lost[r] || restarted {
+        if self.planner.is_lost(RobotId(r as u8)) || restarted {
             tracing::warn!(
                 robot = r,
                 tick = self.tick,
                 restarted,
                 "robot is back: planning a fresh chain for it"
             );
-            self.lost[r] = false;
-            self.last_command[r] = None;
+            self.team[r].last_command = None;
             let event = RobotEvent::now(r, self.tick);
             if let Some(tap) = &self.events {
                 (tap.0)(super::events::robot_event("rejoined", &event));
@@ -195,20 +179,20 @@ impl Shell {
     pub(super) fn check_lost(&mut self) {
         let mut any = false;
         for r in 0..self.robots {
-            if self.lost[r] || !self.silent_too_long(r) {
+            if self.planner.is_lost(RobotId(r as u8)) || !self.silent_too_long(r) {
                 continue;
             }
-            let silent = self.heard_at[r].unwrap_or(self.started).elapsed();
+            let silent = self.team[r].heard_at.unwrap_or(self.started).elapsed();
             tracing::warn!(
                 robot = r,
                 tick = self.tick,
                 silent_ms = silent.as_millis() as u64,
                 "robot lost: its work goes to its teammates"
             );
-            self.lost[r] = true;
-            self.pending[r].clear();
-            self.idle_since[r] = None;
-            self.waiting_since[r] = None;
+            let rec = &mut self.team[r];
+            rec.pending.clear();
+            rec.idle_since = None;
+            rec.waiting_since = None;
             let mut event = RobotEvent::now(r, self.tick);
             event.held = self.held_by(r);
             if !event.held.is_empty() {
@@ -238,13 +222,13 @@ impl Shell {
         // Ticks the newest live teammate has reported past this robot.
         let lead = || {
             let newest = (0..self.robots)
-                .filter(|o| *o != r && !self.lost[*o])
-                .filter_map(|o| self.last_tick[o])
+                .filter(|o| *o != r && !self.planner.is_lost(RobotId(*o as u8)))
+                .filter_map(|o| self.team[o].last_tick)
                 .max()?;
-            Some(newest.saturating_sub(self.last_tick[r].unwrap_or(0)))
+            Some(newest.saturating_sub(self.team[r].last_tick.unwrap_or(0)))
         };
         let behind = |silent: Duration| lockstep_lost(lead(), silent);
-        match self.heard_at[r] {
+        match self.team[r].heard_at {
             None => {
                 self.started.elapsed() > LOST_IF_NEVER_HEARD
                     && (self.clock == ClockMode::Realtime || behind(Duration::MAX))
@@ -285,8 +269,8 @@ impl Shell {
                 self.tick_ns.push(t0.elapsed().as_nanos() as u64);
             }
             ClockMode::Lockstep => {
-                self.last_tick[r] = Some(report.header.tick);
-                self.pending[r].push_back(report);
+                self.team[r].last_tick = Some(report.header.tick);
+                self.team[r].pending.push_back(report);
                 self.pump_lockstep();
             }
         }
@@ -302,10 +286,9 @@ impl Shell {
         // idleness: that command is on its way (whether it arrived before
         // this report was written is a race between processes).
         let newest = self
-            .last_command
+            .team
             .get(r)
-            .copied()
-            .flatten()
+            .and_then(|t| t.last_command)
             .is_none_or(|(cmd, _)| report.command_seq >= cmd.command_seq);
         if r < self.robots
             && newest
@@ -313,9 +296,9 @@ impl Shell {
                 report.status(),
                 Ok(ActionStatus::Idle | ActionStatus::Succeeded | ActionStatus::Failed)
             )
-            && self.idle_since[r].is_none()
+            && self.team[r].idle_since.is_none()
         {
-            self.idle_since[r] = Some(report.header.tick);
+            self.team[r].idle_since = Some(report.header.tick);
         }
     }
 
@@ -359,19 +342,24 @@ impl Shell {
             }
             // Lost robots are not waited for (and their reports were dropped),
             // nor, by a late coordinator, robots not heard yet.
-            let (lost, late, heard) = (&self.lost, self.late, &self.heard_at);
-            let Some(complete) = (0..self.robots)
-                .filter(|r| !(lost[*r] || (late && heard[*r].is_none())))
-                .map(|r| self.last_tick[r])
+            let (planner, late) = (&self.planner, self.late);
+            let Some(complete) = self
+                .team
+                .iter()
+                .enumerate()
+                .filter(|(r, t)| {
+                    !(planner.is_lost(RobotId(*r as u8)) || (late && t.heard_at.is_none()))
+                })
+                .map(|(_, t)| t.last_tick)
                 .min()
                 .flatten()
             else {
                 return;
             };
             let Some(next) = self
-                .pending
+                .team
                 .iter()
-                .filter_map(|q| q.front().map(|m| m.header.tick))
+                .filter_map(|t| t.pending.front().map(|m| m.header.tick))
                 .min()
             else {
                 return;
@@ -383,11 +371,12 @@ impl Shell {
             self.tick = next;
             self.beat.tick.store(next, Ordering::Relaxed);
             for r in 0..self.robots {
-                while self.pending[r]
+                while self.team[r]
+                    .pending
                     .front()
                     .is_some_and(|m| m.header.tick == next)
                 {
-                    if let Some(m) = self.pending[r].pop_front() {
+                    if let Some(m) = self.team[r].pending.pop_front() {
                         self.mark_idle(&m);
                         self.planner.on_report(&m);
                     }
@@ -429,22 +418,22 @@ impl Shell {
         for r in 0..self.robots {
             // Waiting = the robot says it needs a command, whatever the
             // planner believes; the log line tells which side is stuck.
-            let waiting = self.idle_since[r].is_some();
-            match (waiting, self.waiting_since[r]) {
-                (true, None) => self.waiting_since[r] = Some(now),
+            let waiting = self.team[r].idle_since.is_some();
+            match (waiting, self.team[r].waiting_since) {
+                (true, None) => self.team[r].waiting_since = Some(now),
                 (true, Some(t)) if now.duration_since(t) > Duration::from_secs(10) => {
                     tracing::warn!(
                         robot = r,
                         tick = self.tick,
                         in_flight = self.in_flight.len(),
-                        pending = self.pending.get(r).map_or(0, VecDeque::len),
+                        pending = self.team.get(r).map_or(0, |t| t.pending.len()),
                         planner_needs_action = self.planner.needs_action(RobotId(r as u8)),
-                        last_sent = self.last_command[r].map_or(0, |(c, _)| c.command_seq),
+                        last_sent = self.team[r].last_command.map_or(0, |(c, _)| c.command_seq),
                         "robot has waited 10 s for a command"
                     );
-                    self.waiting_since[r] = Some(now);
+                    self.team[r].waiting_since = Some(now);
                 }
-                (false, _) => self.waiting_since[r] = None,
+                (false, _) => self.team[r].waiting_since = None,
                 _ => {}
             }
         }
@@ -464,24 +453,28 @@ impl Shell {
             return;
         }
         let reporting = self
-            .heard_at
+            .team
             .iter()
-            .flatten()
-            .any(|t| now.duration_since(*t) < Duration::from_secs(1));
+            .filter_map(|t| t.heard_at)
+            .any(|t| now.duration_since(t) < Duration::from_secs(1));
         if warned || !reporting || now.duration_since(since) < Duration::from_secs(10) {
             return;
         }
         self.tick_seen.2 = true;
         let fronts: Vec<Option<u64>> = self
-            .pending
+            .team
             .iter()
-            .map(|q| q.front().map(|m| m.header.tick))
+            .map(|t| t.pending.front().map(|m| m.header.tick))
+            .collect();
+        let last_reported: Vec<Option<u64>> = self.team.iter().map(|t| t.last_tick).collect();
+        let lost: Vec<bool> = (0..self.robots)
+            .map(|r| self.planner.is_lost(RobotId(r as u8)))
             .collect();
         tracing::warn!(
             tick = self.tick,
-            last_reported = ?self.last_tick,
+            ?last_reported,
             queued_front = ?fronts,
-            lost = ?self.lost,
+            ?lost,
             calls_in_flight = self.in_flight.len(),
             planner = %self.planner.describe_slots(),
             "lockstep tick has not moved for 10 s while robots report"

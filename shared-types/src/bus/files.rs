@@ -3,7 +3,7 @@
 //! as a set; a run is *live* while any of its nodes is alive, and nothing
 //! here removes a file of a live run.
 
-use super::{RunId, base_config, run_config};
+use super::run::{RunId, base_config, my_uid, run_config};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::path::{Path as StdPath, PathBuf};
@@ -312,12 +312,6 @@ pub(crate) fn foreign_files(run: &RunId) -> Vec<(PathBuf, u32)> {
         }
     });
     out
-}
-
-/// The uid of this process, without libc: the owner of `/proc/self`.
-pub(crate) fn my_uid() -> Option<u32> {
-    use std::os::unix::fs::MetadataExt;
-    std::fs::metadata("/proc/self").map(|m| m.uid()).ok()
 }
 
 /// Tightens a live run's files to owner-only (0600 files; iceoryx2 creates

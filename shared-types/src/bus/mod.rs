@@ -10,13 +10,12 @@
 mod bundles;
 mod files;
 mod ports;
-mod run;
+pub(crate) mod run;
 mod services;
 mod signals;
 mod watch;
 
 pub use bundles::{AgentPorts, CommandPorts, HalPorts, PlannerPorts};
-pub(crate) use files::my_uid;
 pub use files::{
     CleanReport, LiveNode, RUN_PREFIX, clean_dead_runs, count_run_files, live_nodes, live_runs,
     remove_dead_nodes, remove_run_files, restrict_run_files, run_files, run_is_live,
@@ -628,7 +627,7 @@ mod tests {
     fn a_node_file_another_user_created_first_is_named_with_its_owner() {
         use std::os::unix::fs::MetadataExt;
         // Only root can make a file owned by another user to test with.
-        if my_uid() != Some(0) {
+        if run::my_uid() != Some(0) {
             eprintln!("skipped: needs root to chown a file to another user");
             return;
         }

@@ -119,9 +119,15 @@ impl std::fmt::Display for RunId {
     }
 }
 
+/// The uid of this process, without libc: the owner of `/proc/self`.
+pub(crate) fn my_uid() -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata("/proc/self").map(|m| m.uid()).ok()
+}
+
 /// 64 unpredictable bits: `/dev/urandom`, else std's randomly keyed hasher
 /// (seeded from the OS) over the pid, the clock and a counter.
-fn random_bits() -> u64 {
+pub(crate) fn random_bits() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     use std::io::Read;
     let mut buf = [0u8; 8];
@@ -160,7 +166,7 @@ pub fn bus_root() -> PathBuf {
     if let Some(p) = absolute(std::env::var_os("XDG_RUNTIME_DIR")) {
         return p.join("elhplan");
     }
-    let uid = super::files::my_uid().map_or_else(|| "unknown".to_string(), |u| u.to_string());
+    let uid = my_uid().map_or_else(|| "unknown".to_string(), |u| u.to_string());
     PathBuf::from(format!("/tmp/elhplan-{uid}"))
 }
 
@@ -189,7 +195,7 @@ pub fn ensure_bus_root(root: &StdPath) -> Result<(), BusError> {
             "it is not a directory (a link or a file)".into(),
         ));
     }
-    let me = super::files::my_uid();
+    let me = my_uid();
     if Some(meta.uid()) != me {
         return Err(unsafe_root(format!(
             "it belongs to uid {}, not to you (uid {}): another user created it first",
@@ -304,7 +310,7 @@ mod tests {
         let e = ensure_bus_root(&link).unwrap_err().to_string();
         assert!(e.contains("not a directory"), "{e}");
         // Another user's directory: only root can make one to test with.
-        if super::super::files::my_uid() == Some(0) {
+        if super::my_uid() == Some(0) {
             let theirs = dir.join("theirs");
             std::fs::create_dir(&theirs).unwrap();
             std::fs::set_permissions(&theirs, std::fs::Permissions::from_mode(0o700)).unwrap();

@@ -11,7 +11,7 @@
 //! that does not decode or validate is counted and dropped.
 
 use crate::OperatorStop;
-use crate::bus::{RunId, my_uid, run_config};
+use crate::bus::run::{RunId, my_uid, random_bits, run_config};
 use crate::codec;
 use crate::validate::{Limits, Validate};
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
@@ -25,8 +25,8 @@ const MAX_DATAGRAM: usize = 256;
 /// same user cannot hold a control loop; the rest wait for the next call.
 const MAX_PER_DRAIN: usize = 32;
 
-/// Where a run's control directories live: iceoryx2's root
-/// (`/tmp/iceoryx2`), each named `<run prefix>ctl.<random>`; a provider
+/// Where a run's control directories live: this user's bus root
+/// ([`crate::bus::bus_root`]), each named `<run prefix>ctl.<random>`; a provider
 /// removes its own on the way out, and [`remove_dead_stop_dirs`] (the run's
 /// cleanup, `elhplan clean`) those of providers that were killed.
 fn root(run: &RunId) -> PathBuf {
@@ -35,16 +35,6 @@ fn root(run: &RunId) -> PathBuf {
 
 fn control_prefix(run: &RunId) -> String {
     format!("{}ctl.", run.prefix())
-}
-
-/// A random-enough tag (SipHash under a per-process random key, over the
-/// pid and the clock): unpredictable to another user, no extra crate.
-fn random_tag() -> u64 {
-    use std::hash::{BuildHasher, Hasher};
-    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-    h.write_u32(std::process::id());
-    h.write_u64(crate::monotonic_ns());
-    h.finish()
 }
 
 /// The control directories under `root` whose name starts with `prefix`
@@ -121,7 +111,7 @@ impl StopInbox {
         std::fs::create_dir_all(&root).map_err(io(&root))?;
         let mut tries = 0;
         let dir = loop {
-            let dir = root.join(format!("{}{:016x}", control_prefix(run), random_tag()));
+            let dir = root.join(format!("{}{:016x}", control_prefix(run), random_bits()));
             match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
                 Ok(()) => break dir,
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && tries < 8 => {
