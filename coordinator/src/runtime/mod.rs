@@ -330,6 +330,7 @@ pub async fn run_coordinator_on<S: Service>(
         answered: BTreeMap::new(),
         answer_totals: BTreeMap::new(),
         inflight_since: None,
+        calls_back_at: None,
         it_wall: Duration::ZERO,
         it_sum: Duration::ZERO,
         team: vec![RobotRecord::default(); robots],

@@ -112,6 +112,7 @@ impl Shell {
             && let Some(since) = self.inflight_since.take()
         {
             self.it_wall += since.elapsed();
+            self.calls_back_at = Some(Instant::now());
         }
     }
 }

@@ -25,6 +25,10 @@ pub(super) struct Shell {
     pub(super) answered: BTreeMap<u64, Result<ReasonerAnswer, ReasonerError>>,
     pub(super) answer_totals: BTreeMap<crate::reasoner::Stage, AnswerTotals>,
     pub(super) inflight_since: Option<Instant>,
+    /// When the last reasoner call in flight came back: in lockstep a
+    /// robot's silence counts from here at the earliest, since while calls
+    /// are out the coordinator itself holds the tick and nobody reports.
+    pub(super) calls_back_at: Option<Instant>,
     pub(super) it_wall: Duration,
     pub(super) it_sum: Duration,
     /// One record per robot of the team: what the shell knows of it.
@@ -228,15 +232,26 @@ impl Shell {
             Some(newest.saturating_sub(self.team[r].last_tick.unwrap_or(0)))
         };
         let behind = |silent: Duration| lockstep_lost(lead(), silent);
-        match self.team[r].heard_at {
-            None => {
-                self.started.elapsed() > LOST_IF_NEVER_HEARD
-                    && (self.clock == ClockMode::Realtime || behind(Duration::MAX))
-            }
-            Some(t) => match self.clock {
-                ClockMode::Realtime => t.elapsed() > LOST_AFTER_REALTIME,
-                ClockMode::Lockstep => behind(t.elapsed()),
+        match self.clock {
+            ClockMode::Realtime => match self.team[r].heard_at {
+                None => self.started.elapsed() > LOST_IF_NEVER_HEARD,
+                Some(t) => t.elapsed() > LOST_AFTER_REALTIME,
             },
+            ClockMode::Lockstep => {
+                let quiet = lockstep_silence(
+                    self.team[r].heard_at,
+                    !self.in_flight.is_empty(),
+                    self.calls_back_at,
+                    Instant::now(),
+                );
+                match (self.team[r].heard_at, quiet) {
+                    (_, None) => false,
+                    (None, Some(_)) => {
+                        self.started.elapsed() > LOST_IF_NEVER_HEARD && behind(Duration::MAX)
+                    }
+                    (Some(_), Some(q)) => behind(q),
+                }
+            }
         }
     }
 
@@ -541,6 +556,30 @@ impl Shell {
     }
 }
 
+/// Lockstep: how long a robot last heard at `heard` has been silent through
+/// no fault of this coordinator, or `None` while a reasoner call is out
+/// (`calls_out`): the coordinator then holds the tick itself (agents step
+/// only once it is marked), so nobody reports, and silence counts again
+/// only from `calls_back` (when the last call came back). How long a
+/// reasoner takes must not decide who is lost (issue 27 item 3).
+fn lockstep_silence(
+    heard: Option<Instant>,
+    calls_out: bool,
+    calls_back: Option<Instant>,
+    now: Instant,
+) -> Option<Duration> {
+    if calls_out {
+        return None;
+    }
+    let from = match (heard, calls_back) {
+        (Some(h), Some(b)) => h.max(b),
+        (Some(h), None) => h,
+        // never heard: silent for as long as there is
+        (None, _) => return Some(Duration::MAX),
+    };
+    Some(now.saturating_duration_since(from))
+}
+
 /// Lockstep: whether a robot `lead` ticks behind its newest live teammate
 /// and silent for `silent` is lost. Two ticks behind, the HAL has already
 /// stepped without it; one tick behind, a robot that died before reporting
@@ -557,6 +596,40 @@ fn lockstep_lost(lead: Option<u64>, silent: Duration) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_call_that_holds_the_tick_is_nobodys_silence() {
+        let t0 = Instant::now();
+        let s = Duration::from_millis;
+        let heard = Some(t0);
+        // a 2.5 s call: while it is out nobody is silent
+        assert_eq!(lockstep_silence(heard, true, None, t0 + s(2500)), None);
+        // back at 2.5 s: the robot's silence starts there, not at its report
+        let back = Some(t0 + s(2500));
+        assert_eq!(
+            lockstep_silence(heard, false, back, t0 + s(2600)),
+            Some(s(100))
+        );
+        assert!(
+            !lockstep_lost(Some(1), s(100)),
+            "not lost for the call's time"
+        );
+        // heard after the calls came back: from the report
+        let later = Some(t0 + s(3000));
+        assert_eq!(
+            lockstep_silence(later, false, back, t0 + s(3500)),
+            Some(s(500))
+        );
+        // never heard, no call out: silent without end (lost once the
+        // start-up allowance is over, as before)
+        assert_eq!(lockstep_silence(None, false, back, t0), Some(Duration::MAX));
+        // no call ever: as before, from the report
+        assert_eq!(
+            lockstep_silence(heard, false, None, t0 + s(2100)),
+            Some(s(2100))
+        );
+        assert!(lockstep_lost(Some(1), s(2100)));
+    }
 
     #[test]
     fn a_robot_one_tick_behind_and_silent_is_lost_so_the_tick_cannot_hang() {
