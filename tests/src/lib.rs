@@ -233,6 +233,19 @@ pub fn parent_pid(pid: u32) -> Option<u32> {
         .ok()
 }
 
+/// [`pids_of_run`], waited for up to `timeout` (agents start once the
+/// coordinator is ready); empty if none appeared in time.
+pub fn wait_for_pids(run: &RunId, args: &[&str], timeout: Duration) -> Vec<u32> {
+    let t = std::time::Instant::now();
+    loop {
+        let p = pids_of_run(run, args);
+        if !p.is_empty() || t.elapsed() > timeout {
+            return p;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// Pids of the processes whose command line has `--run-id <run>` and every
 /// one of `args` (e.g. `["--robot", "0"]` in that order).
 pub fn pids_of_run(run: &RunId, args: &[&str]) -> Vec<u32> {

@@ -9,8 +9,8 @@ use coordinator::heuristic::HeuristicReasoner;
 use coordinator::planner::{PlannerConfig, PlannerMode};
 use coordinator::runtime::{ClockMode, CoordinatorConfig, run_coordinator};
 use elhplan_tests::{
-    Proc, TestRun, bin_path, binaries, elhplan_command, pids_of_run, scratch, sigkill, sim_outcome,
-    spec, status_at_tick, unix_ms, wait_for_tick,
+    Proc, TestRun, bin_path, binaries, elhplan_command, scratch, sigkill, sim_outcome, spec,
+    status_at_tick, unix_ms, wait_for_pids, wait_for_tick,
 };
 use harness::episode::{EpisodeResult, run_episode_as};
 use harness::supervise::{RestartPolicy, Supervision};
@@ -47,14 +47,7 @@ async fn episode_with_a_killed_agent(tag: &str, policy: RestartPolicy) -> (Episo
         );
         // Agents start once the coordinator is ready; kill agent 0 once it
         // has been at work a while.
-        let t = Instant::now();
-        let pids = loop {
-            let p = pids_of_run(&id, &["--robot", "0"]);
-            if !p.is_empty() || t.elapsed() > Duration::from_secs(20) {
-                break p;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let pids = wait_for_pids(&id, &["--robot", "0"], Duration::from_secs(20));
         assert_eq!(pids.len(), 1, "agent 0: {pids:?}");
         std::thread::sleep(Duration::from_millis(1500));
         let at = unix_ms();

@@ -359,15 +359,10 @@ async fn a_stranger_holding_a_dead_agents_slot_stops_the_robots_and_fails_the_ep
         if !elhplan_tests::wait_for_tick(&id, 30, Duration::from_secs(30)) {
             return Err("the episode never reached tick 30".into());
         }
-        let t = Instant::now();
-        let agent = loop {
-            if let Some(p) = elhplan_tests::pids_of_run(&id, &["--robot", "0"]).first() {
-                break *p;
-            }
-            if t.elapsed() > Duration::from_secs(20) {
-                return Err("agent 0 never started".into());
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        let Some(&agent) =
+            elhplan_tests::wait_for_pids(&id, &["--robot", "0"], Duration::from_secs(20)).first()
+        else {
+            return Err("agent 0 never started".into());
         };
         elhplan_tests::sigkill(agent);
         let t = Instant::now();
