@@ -4,9 +4,24 @@
 //! the operator learns "2 of 2 robots at rest" and not just "sent".
 
 use iceoryx2::prelude::ipc;
-use shared_types::bus::{Bus, BusError, Rx, Topic};
-use shared_types::{RobotId, SensorFrame, TaskBrief, safety_flags};
+use shared_types::bus::{Bus, BusError, Rx, Topic, Tx};
+use shared_types::{OperatorStop, RobotId, SensorFrame, TaskBrief, safety_flags};
 use std::time::{Duration, Instant};
+
+/// Publishes `stop` on the latched `estop` service, numbered and stamped
+/// now: what `elhplan estop` sends (again while it holds) and what the
+/// supervisor sends when a stranger holds a robot's motor slot.
+pub fn publish_stop(
+    tx: &mut Tx<ipc::Service, OperatorStop>,
+    stop: &OperatorStop,
+) -> Result<(), BusError> {
+    tx.publish(|slot, seq| {
+        *slot = *stop;
+        slot.header.seq = seq;
+        slot.header.stamp_ns = shared_types::monotonic_ns();
+    })
+    .map(|_| ())
+}
 
 /// Odometer change below which a robot counts as at rest between two looks.
 const REST_M: f32 = 0.002;

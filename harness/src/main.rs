@@ -460,21 +460,13 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
     let header = Header::new(operator_id(&operator), 0, 0);
     let stop = OperatorStop::with_action(header, action, &args.reason);
     let start = std::time::Instant::now();
-    let publish =
-        |tx: &mut shared_types::bus::Tx<iceoryx2::prelude::ipc::Service, OperatorStop>| {
-            tx.publish(|slot, seq| {
-                *slot = stop;
-                slot.header.seq = seq;
-                slot.header.stamp_ns = shared_types::monotonic_ns();
-            })
-            .map(|_| ())
-        };
+    let publish = harness::estop_watch::publish_stop;
     // Path 1: the latched service, for the coordinator, relays, late
     // joiners; published at once, before anything that may wait.
     let node = format!("operator{}", std::process::id());
     let opened = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &node).and_then(|bus| {
         let mut tx = bus.publisher::<OperatorStop>(Topic::Estop)?;
-        publish(&mut tx)?;
+        publish(&mut tx, &stop)?;
         Ok((bus, tx))
     });
     // Path 2: each local provider's own socket (this user only; never
@@ -546,7 +538,7 @@ fn cmd_estop(args: EstopArgs) -> anyhow::Result<()> {
         }
         std::thread::sleep(Duration::from_millis(50));
         if let Some((_, tx)) = &mut service {
-            publish(tx).context("publishing the operator stop")?;
+            publish(tx, &stop).context("publishing the operator stop")?;
         }
     }
     if let Some(w) = &mut watch {

@@ -174,12 +174,7 @@ fn slot_taken(run: &shared_types::bus::RunId, agent: &str, said: &str) -> anyhow
         .unwrap_or_else(|| "a process the bus could not name".to_string());
     let latched = bus.as_ref().ok().and_then(|b| {
         let mut tx = b.publisher::<OperatorStop>(Topic::Estop).ok()?;
-        tx.publish(|slot, seq| {
-            *slot = stop;
-            slot.header.seq = seq;
-            slot.header.stamp_ns = shared_types::monotonic_ns();
-        })
-        .ok()
+        crate::estop_watch::publish_stop(&mut tx, &stop).ok()
     });
     // What the robots' frames show, up to 2 s: the result says it.
     let start = std::time::Instant::now();
