@@ -238,19 +238,16 @@ impl Shell {
                 Some(t) => t.elapsed() > LOST_AFTER_REALTIME,
             },
             ClockMode::Lockstep => {
+                let heard = self.team[r].heard_at;
                 let quiet = lockstep_silence(
-                    self.team[r].heard_at,
+                    heard,
                     !self.in_flight.is_empty(),
                     self.calls_back_at,
                     Instant::now(),
                 );
-                match (self.team[r].heard_at, quiet) {
-                    (_, None) => false,
-                    (None, Some(_)) => {
-                        self.started.elapsed() > LOST_IF_NEVER_HEARD && behind(Duration::MAX)
-                    }
-                    (Some(_), Some(q)) => behind(q),
-                }
+                // a robot never heard gets the start-up allowance first
+                let allowed = heard.is_some() || self.started.elapsed() > LOST_IF_NEVER_HEARD;
+                quiet.is_some_and(|q| allowed && behind(q))
             }
         }
     }
