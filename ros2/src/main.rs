@@ -238,18 +238,19 @@ fn main() -> Result<()> {
                 );
                 // the stop halts arms as well as bases: a skill under way
                 // is cancelled (its result still says what the hands hold)
-                for (r, p) in pending.iter_mut().enumerate() {
-                    if on
-                        && let Some(p) = p.as_mut()
-                        && p.cancel(&ros.robots[r].skill)
-                    {
-                        skills_cancelled += 1;
-                        tracing::warn!(
-                            robot = r,
-                            skill = p.seq,
-                            "{}: skill cancelled (operator stop)",
-                            namespaces[r]
-                        );
+                if on {
+                    for (r, p) in pending.iter_mut().enumerate() {
+                        if let Some(p) = p.as_mut()
+                            && p.cancel(&ros.robots[r].skill)
+                        {
+                            skills_cancelled += 1;
+                            tracing::warn!(
+                                robot = r,
+                                skill = p.seq,
+                                "{}: skill cancelled (operator stop)",
+                                namespaces[r]
+                            );
+                        }
                     }
                 }
             }

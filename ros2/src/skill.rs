@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 #[derive(Debug)]
 enum Stage {
-    Goal(RmwRequestId, GoalId),
+    Goal(RmwRequestId),
     Result(RmwRequestId),
 }
 
@@ -26,7 +26,7 @@ pub struct Pending {
     pub target: u16,
     stage: Stage,
     since: Instant,
-    /// The goal, for a cancel in either stage.
+    /// The goal: its result is asked for, and a cancel names it, by this id.
     goal: GoalId,
     /// The cancel request sent (the operator stop), while unanswered.
     cancel: Option<RmwRequestId>,
@@ -97,7 +97,7 @@ pub fn send(
             seq: req.seq,
             kind,
             target: req.target,
-            stage: Stage::Goal(rid, gid),
+            stage: Stage::Goal(rid),
             since: now,
             goal: gid,
             cancel: None,
@@ -156,8 +156,8 @@ impl Pending {
             why,
         };
         match &self.stage {
-            Stage::Goal(rid, gid) => match client.receive_goal_response(*rid) {
-                Ok(Some(resp)) if resp.accepted => match client.request_result(*gid) {
+            Stage::Goal(rid) => match client.receive_goal_response(*rid) {
+                Ok(Some(resp)) if resp.accepted => match client.request_result(self.goal) {
                     Ok(r) => self.stage = Stage::Result(r),
                     Err(e) => {
                         return Some(done(
