@@ -623,6 +623,29 @@ mod tests {
         }
     }
 
+    /// A wait shorter than a microsecond returns at once with nothing
+    /// pending: iceoryx2 would take its whole microseconds (zero) as "no
+    /// timeout" and block until someone wakes the listener.
+    #[test]
+    fn a_sub_microsecond_wait_returns_instead_of_blocking() {
+        let run = RunId::fresh("subus");
+        let (tx, rx) = std::sync::mpsc::channel();
+        let r = run.clone();
+        std::thread::spawn(move || {
+            let bus = Bus::<ipc::Service>::join(&r, "waiter").unwrap();
+            let point = bus.wait_point(Topic::WakeSim).unwrap();
+            for ns in [0, 1, 500, 999] {
+                let woken = point.wait(std::time::Duration::from_nanos(ns)).unwrap();
+                let _ = tx.send((ns, woken));
+            }
+        });
+        for ns in [0, 1, 500, 999] {
+            let got = rx.recv_timeout(std::time::Duration::from_secs(5));
+            assert_eq!(got, Ok((ns, false)), "a {ns} ns wait blocked");
+        }
+        remove_run_files(&run);
+    }
+
     #[test]
     fn a_node_file_another_user_created_first_is_named_with_its_owner() {
         use std::os::unix::fs::MetadataExt;

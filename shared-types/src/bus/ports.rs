@@ -182,12 +182,13 @@ impl<S: Service> WaitPoint<S> {
     /// A signal arriving during the wait (EINTR) is a spurious wake-up, not
     /// an error: the caller checks its shutdown flag and waits again.
     ///
-    /// A zero `timeout` only consumes what is pending: iceoryx2's
-    /// socket-based `timed_wait` takes zero as "no timeout" and would block
-    /// until the next wake-up (a provider whose frame was due would hang
-    /// until an agent spoke).
+    /// A `timeout` under a microsecond only consumes what is pending:
+    /// iceoryx2's socket-based `timed_wait` sets `SO_RCVTIMEO` from the
+    /// whole microseconds, and zero there means "no timeout": it would
+    /// block until the next wake-up (a provider whose frame was due in
+    /// 500 ns hung for good once its agents had gone quiet).
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        if timeout.is_zero() {
+        if timeout < Duration::from_micros(1) {
             return self.try_consume();
         }
         match self.listener.timed_wait(|_| {}, timeout) {
