@@ -7,6 +7,7 @@
 #
 #   scripts/ros2-demo.sh [--release] [--site FILE] [--speedup F] [--fault KIND:ROBOT@S ...]
 #                        [--stall-agent-at S] [--estop-at S] [--estop-on-skill] [--second-provider]
+#                        [--nav2]
 #
 # --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
 # after robot 0 first moves; --estop-at S engages the operator stop for 1.5 s,
@@ -17,6 +18,10 @@
 # They print the moment (STALL_AT / ESTOP_AT, epoch seconds) and make the
 # fleet print each cmd_vel change between moving and zero, so the time from
 # a stale command or a stop to a zero twist on the wire can be read off.
+# --nav2 runs the robots as Nav2 robots: the agents send waypoints
+# (`--motion waypoint`), elhplan-ros2 turns them into navigate_to_pose goals
+# (`--waypoints nav2`), the fleet's own navigation drives; a stall or a stop
+# cancels the goal (FLEET navcancel).
 # --second-provider starts a second elhplan-ros2 on the same site once the
 # first is up, which must refuse (SECOND_PROVIDER rc=...).
 #
@@ -37,12 +42,14 @@ STALL_AT=""
 ESTOP_AT=""
 ESTOP_ON_SKILL=""
 SECOND=""
+NAV2=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --stall-agent-at) STALL_AT="$2"; shift 2 ;;
     --estop-at) ESTOP_AT="$2"; shift 2 ;;
     --estop-on-skill) ESTOP_ON_SKILL=1; shift ;;
     --second-provider) SECOND=1; shift ;;
+    --nav2) NAV2=1; shift ;;
     --release) PROFILE=release; shift ;;
     --site) SITE="$2"; shift 2 ;;
     --speedup) SPEEDUP="$2"; shift 2 ;;
@@ -70,37 +77,72 @@ cleanup() {
   rm -rf "$DIR"
 }
 trap cleanup EXIT
+STAGE=starting
+ROS2=""
+# What the run shows so far: at its end, and when stopped from outside
+# (SIGTERM/SIGINT: a caller's timeout), so a run that never ends still says
+# how far it got.
+report() {
+  echo "== fleet (Cyclone DDS, its own ground truth)"
+  grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
+  echo "== elhplan-ros2"
+  grep '^ROS2' "$DIR/ros2.out" || true
+  echo "ROS2_EXIT ${ROS2_RC:-none}"
+  # the provider's own warnings (DDS libraries' lines counted, not shown)
+  sed 's/\x1b\[[0-9;]*m//g' "$DIR/ros2.log" | grep -E 'WARN|ERROR' | grep -v 'rustdds::\|ros2_client::' | head -60 || true
+  echo "DDS_LIBRARY_LOG_LINES $(grep -cE 'rustdds::|ros2_client::' "$DIR/ros2.log" || true)"
+  [[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
+  return 0
+}
+interrupted() {
+  echo "DEMO_INTERRUPTED before the goal was met (stage: $STAGE)"
+  for f in coord agent0 agent1; do
+    [[ -s "$DIR/$f.log" ]] && { echo "== $f.log (last lines)"; tail -5 "$DIR/$f.log"; }
+  done
+  report
+  exit 124
+}
+# set before anything starts, so a stall anywhere still reports its stage
+trap interrupted TERM INT
 ROBOTS=$("$PY" -c 'import json,sys; print(len(json.load(open(sys.argv[1]))["robots"]))' "$SITE")
 
 LOGCMD=()
 [[ -n "$STALL_AT$ESTOP_AT$ESTOP_ON_SKILL" ]] && LOGCMD=(--log-cmd)
 [[ -n "$ESTOP_ON_SKILL" ]] && LOGCMD+=(--skill-s 6)
+PROVIDER_ARGS=()
+AGENT_ARGS=()
+[[ -n "$NAV2" ]] && { PROVIDER_ARGS=(--waypoints nav2); AGENT_ARGS=(--motion waypoint); }
+STAGE=fleet
 PYTHONPATH=clients/ros2-fleet "$PY" clients/ros2-fleet/fake_fleet.py "$SITE" --speedup "$SPEEDUP" "${FAULTS[@]}" "${LOGCMD[@]}" > "$DIR/fleet.out" 2>&1 &
 FLEET=$!
 PIDS+=($FLEET)
-"$BIN/elhplan-ros2" --run-id "$RUN" --site "$SITE" --speedup "$SPEEDUP" > "$DIR/ros2.out" 2> "$DIR/ros2.log" &
+"$BIN/elhplan-ros2" --run-id "$RUN" --site "$SITE" --speedup "$SPEEDUP" "${PROVIDER_ARGS[@]}" > "$DIR/ros2.out" 2> "$DIR/ros2.log" &
 ROS2=$!
 PIDS+=($ROS2)
+STAGE="provider up"
 for _ in $(seq 100); do grep -q '^READY' "$DIR/ros2.out" 2>/dev/null && break; sleep 0.1; done
 if [[ -n "$SECOND" ]]; then
+  STAGE="second provider"
   set +e
-  timeout 20 "$BIN/elhplan-ros2" --run-id "$RUN-second" --site "$SITE" --speedup "$SPEEDUP" > /dev/null 2> "$DIR/second.log"
+  timeout 20 "$BIN/elhplan-ros2" --run-id "$RUN-second" --site "$SITE" --speedup "$SPEEDUP" "${PROVIDER_ARGS[@]}" > /dev/null 2> "$DIR/second.log"
   echo "SECOND_PROVIDER rc=$?"
   set -e
   grep -o 'Error: .*\|already has.*' "$DIR/second.log" | head -2 || true
 fi
+STAGE=coordinator
 "$BIN/elhplan" coordinate --run-id "$RUN" --clock realtime > "$DIR/coord.out" 2> "$DIR/coord.log" &
 PIDS+=($!)
 sleep 1
+STAGE=agents
 AGENTS=()
 for r in $(seq 0 $((ROBOTS - 1))); do
-  "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
+  "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 "${AGENT_ARGS[@]}" > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
   PIDS+=($!)
   AGENTS+=($!)
 done
 now() { date +%s.%N; }
 first_move() {
-  for _ in $(seq 600); do grep -q '^FLEET cmd robot0 move' "$DIR/fleet.out" 2>/dev/null && return; sleep 0.05; done
+  for _ in $(seq 600); do grep -qE '^FLEET (cmd robot0 move|nav robot0)' "$DIR/fleet.out" 2>/dev/null && return; sleep 0.05; done
 }
 if [[ -n "$STALL_AT" ]]; then
   ( first_move; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
@@ -122,30 +164,7 @@ if [[ -n "$ESTOP_AT" ]]; then
     sleep 1.5; "$BIN/elhplan" estop --run-id "$RUN" --resume > /dev/null ) &
   PIDS+=($!)
 fi
-# What the run shows so far: at its end, and when stopped from outside
-# (SIGTERM/SIGINT: a caller's timeout), so a run that never ends still says
-# how far it got.
-report() {
-  echo "== fleet (Cyclone DDS, its own ground truth)"
-  grep '^FLEET' "$DIR/fleet.out" || cat "$DIR/fleet.out"
-  echo "== elhplan-ros2"
-  grep '^ROS2' "$DIR/ros2.out" || true
-  echo "ROS2_EXIT ${ROS2_RC:-none}"
-  # the provider's own warnings (DDS libraries' lines counted, not shown)
-  sed 's/\x1b\[[0-9;]*m//g' "$DIR/ros2.log" | grep -E 'WARN|ERROR' | grep -v 'rustdds::\|ros2_client::' | head -60 || true
-  echo "DDS_LIBRARY_LOG_LINES $(grep -cE 'rustdds::|ros2_client::' "$DIR/ros2.log" || true)"
-  [[ -n "${ELHPLAN_KEEP_LOGS:-}" ]] && cp -r "$DIR" "${ELHPLAN_KEEP_LOGS}" 2>/dev/null
-  return 0
-}
-interrupted() {
-  echo "DEMO_INTERRUPTED before the goal was met"
-  for f in coord agent0 agent1; do
-    [[ -s "$DIR/$f.log" ]] && { echo "== $f.log (last lines)"; tail -5 "$DIR/$f.log"; }
-  done
-  report
-  exit 124
-}
-trap interrupted TERM INT
+STAGE="episode (waiting for the fleet)"
 set +e
 wait "$FLEET"
 FLEET_RC=$?

@@ -26,7 +26,7 @@ pub mod stats;
 pub mod testkit;
 
 pub use agent::{Agent, AgentConfig, Counters};
-pub use executor::{ExecConfig, Verdict};
+pub use executor::{ExecConfig, Motion, Verdict};
 pub use runtime::{
     AgentRuntime, ClockMode, LockstepHalf, RuntimeConfig, RuntimeError, StepOutcome,
 };

@@ -2,7 +2,7 @@
 //! (simulator or hardware bridge) and the coordinator.
 
 use agent_runtime::runtime::RuntimeError;
-use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
+use agent_runtime::{AgentRuntime, ClockMode, Motion, RuntimeConfig};
 use anyhow::Context;
 use clap::Parser;
 use shared_types::RobotId;
@@ -35,6 +35,11 @@ struct Args {
     /// the launcher can put every dropped message into the episode's results.
     #[arg(long)]
     metrics: Option<std::path::PathBuf>,
+    /// How the base is driven: `velocity` every frame, or `waypoint` (the
+    /// path's next waypoint, for a HAL whose robot navigates itself, such
+    /// as `elhplan-ros2 --waypoints nav2`).
+    #[arg(long, value_enum, default_value_t = Motion::Velocity)]
+    motion: Motion,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -56,13 +61,14 @@ fn main() -> anyhow::Result<()> {
     let robot = RobotId(args.robot);
     let bus = Bus::<iceoryx2::prelude::ipc::Service>::join(&run, &format!("agent{}", args.robot))
         .context("joining the run's bus")?;
-    let config = RuntimeConfig {
+    let mut config = RuntimeConfig {
         clock: args.clock,
         rate_hz: args.rate_hz,
         brief_timeout: Duration::from_secs_f64(args.brief_timeout_s.max(0.0)),
         realtime_priority: (args.rt_priority > 0).then_some(args.rt_priority),
         ..RuntimeConfig::default()
     };
+    config.agent.exec.motion = args.motion;
     let mut rt = match AgentRuntime::new(bus, robot, config) {
         Ok(rt) => rt,
         // Another live process holds this robot's motor slot: say so and

@@ -120,29 +120,37 @@ impl Follower {
         self.next >= self.waypoints.len()
     }
 
-    /// Velocity towards the next waypoint from `pose`; `None` once done.
-    /// Slows down so the final waypoint is not overshot in one frame.
-    pub fn step(&mut self, x: f32, y: f32, yaw: f32) -> Option<Velocity> {
+    /// The waypoint to head for from `(x, y)`, passing those already
+    /// reached; `None` once done. What a waypoint-driven base is sent.
+    pub fn target(&mut self, x: f32, y: f32) -> Option<(f32, f32)> {
         loop {
             let &(tx, ty) = self.waypoints.get(self.next)?;
             let last = self.next + 1 == self.waypoints.len();
-            let d = (tx - x).hypot(ty - y);
             let radius = if last { ARRIVE_RADIUS_M } else { PASS_RADIUS_M };
-            if d <= radius {
+            if (tx - x).hypot(ty - y) <= radius {
                 self.next += 1;
                 continue;
             }
-            let speed = if last {
-                ROBOT_SPEED_MPS.min(d / FRAME_DT_S)
-            } else {
-                ROBOT_SPEED_MPS
-            };
-            let (vx, vy) = ((tx - x) / d * speed, (ty - y) / d * speed);
-            let heading = (ty - y).atan2(tx - x);
-            let err = wrap_angle(heading - yaw);
-            let wz = (err / FRAME_DT_S).clamp(-MAX_YAW_RATE, MAX_YAW_RATE);
-            return Some(Velocity { vx, vy, wz });
+            return Some((tx, ty));
         }
+    }
+
+    /// Velocity towards the next waypoint from `pose`; `None` once done.
+    /// Slows down so the final waypoint is not overshot in one frame.
+    pub fn step(&mut self, x: f32, y: f32, yaw: f32) -> Option<Velocity> {
+        let (tx, ty) = self.target(x, y)?;
+        let last = self.next + 1 == self.waypoints.len();
+        let d = (tx - x).hypot(ty - y);
+        let speed = if last {
+            ROBOT_SPEED_MPS.min(d / FRAME_DT_S)
+        } else {
+            ROBOT_SPEED_MPS
+        };
+        let (vx, vy) = ((tx - x) / d * speed, (ty - y) / d * speed);
+        let heading = (ty - y).atan2(tx - x);
+        let err = wrap_angle(heading - yaw);
+        let wz = (err / FRAME_DT_S).clamp(-MAX_YAW_RATE, MAX_YAW_RATE);
+        Some(Velocity { vx, vy, wz })
     }
 }
 

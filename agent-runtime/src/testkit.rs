@@ -7,7 +7,7 @@ use floorplan::grid::{Grid, HARD};
 use iceoryx2_bb_container::vector::Vector;
 use shared_types::catalog::{self, role};
 use shared_types::messages::{DoorInfo, FurnitureInfo, RoomInfo, SeenObject, seen_flags};
-use shared_types::physical::{FRAME_DT_S, REACH_M, SENSOR_RANGE_M};
+use shared_types::physical::{FRAME_DT_S, REACH_M, ROBOT_SPEED_MPS, SENSOR_RANGE_M};
 use shared_types::{
     ClassId, Header, MAX_CARRIED, MotionMode, MotorCommand, SensorFrame, SkillKind, SkillResult,
     TaskBrief,
@@ -284,9 +284,24 @@ impl FakeHal {
             self.skill_seq = cmd.skill.seq;
             self.skill_result = self.skill(cmd);
         }
-        if cmd.mode == MotionMode::Velocity as u8 && !self.jammed {
-            let nx = self.x + cmd.vx * FRAME_DT_S;
-            let ny = self.y + cmd.vy * FRAME_DT_S;
+        // a waypoint-driven base heads there at full speed, as the sim's
+        let (vx, vy) = if cmd.mode == MotionMode::Waypoint as u8 {
+            let (dx, dy) = (cmd.vx - self.x, cmd.vy - self.y);
+            let d = dx.hypot(dy);
+            let v = ROBOT_SPEED_MPS.min(d / FRAME_DT_S);
+            if d > 1e-6 {
+                (dx / d * v, dy / d * v)
+            } else {
+                (0.0, 0.0)
+            }
+        } else {
+            (cmd.vx, cmd.vy)
+        };
+        let moves =
+            cmd.mode == MotionMode::Velocity as u8 || cmd.mode == MotionMode::Waypoint as u8;
+        if moves && !self.jammed {
+            let nx = self.x + vx * FRAME_DT_S;
+            let ny = self.y + vy * FRAME_DT_S;
             if self.grid.flags_at(nx, ny) & HARD == 0 {
                 self.distance += (nx - self.x).hypot(ny - self.y);
                 self.x = nx;

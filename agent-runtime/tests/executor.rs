@@ -5,7 +5,7 @@
 use agent_runtime::testkit::{
     FRIDGE, FakeHal, FakeObject, TABLE, closed_wall_brief, two_room_brief,
 };
-use agent_runtime::{Agent, AgentConfig, Verdict};
+use agent_runtime::{Agent, AgentConfig, Motion, Verdict};
 use shared_types::catalog::{RoomKind, class_id};
 use shared_types::messages::report_flags;
 use shared_types::physical::WAIT_FRAMES;
@@ -148,6 +148,69 @@ fn grab_seen_object_then_put_on_table() {
     assert_eq!(rig.hal.held, [u16::MAX; 2]);
     let apple = rig.hal.objects.iter().find(|o| o.id == 10).unwrap();
     assert_eq!(apple.on, TABLE);
+}
+
+/// Waypoint mode (a robot whose own navigation drives, Nav2): the base is
+/// sent the path's next waypoint, never a velocity, and the same grab and
+/// put succeed; every waypoint sent lies on free floor.
+#[test]
+fn waypoint_mode_sends_waypoints_and_the_errand_succeeds() {
+    let brief = two_room_brief();
+    let mut config = AgentConfig::default();
+    config.exec.motion = Motion::Waypoint;
+    let mut rig = Rig {
+        agent: Agent::new(RobotId(0), &brief, config).unwrap(),
+        hal: FakeHal::new(&brief, 0, 1.0, 1.0),
+        tick: 0,
+        reports: Vec::new(),
+    };
+    rig.hal.objects.push(FakeObject::new(10, "apple", 7.5, 1.0));
+    let grab = cmd(
+        1,
+        Action::Grab {
+            object: ObjectId(10),
+            class: cls("apple"),
+        },
+    )
+    .with_hint(1, 7.5, 1.0);
+    let mut modes = std::collections::BTreeSet::new();
+    let mut c = Some(grab);
+    for _ in 0..600 {
+        rig.tick += 1;
+        let frame = rig.hal.frame(rig.tick);
+        let (motor, report) = rig.agent.on_frame(&frame, c.take().as_ref());
+        modes.insert(motor.mode);
+        if motor.mode == MotionMode::Waypoint.tag() {
+            let free =
+                rig.agent.map().grid.flags_at(motor.vx, motor.vy) & floorplan::grid::HARD == 0;
+            assert!(
+                free,
+                "waypoint ({}, {}) is not on free floor",
+                motor.vx, motor.vy
+            );
+        }
+        rig.hal.apply(&motor);
+        rig.reports.push(report);
+        if rig.agent.executor().status() != ActionStatus::Running {
+            break;
+        }
+    }
+    assert_eq!(rig.agent.executor().status(), ActionStatus::Succeeded);
+    assert!(rig.hal.held.contains(&10));
+    assert!(modes.contains(&MotionMode::Waypoint.tag()), "{modes:?}");
+    assert!(!modes.contains(&MotionMode::Velocity.tag()), "{modes:?}");
+    assert!(rig.hal.distance > 5.0, "{}", rig.hal.distance);
+    let put = cmd(
+        2,
+        Action::Put {
+            object: ObjectId(TABLE),
+            class: cls("dinnertable"),
+        },
+    );
+    assert_eq!(
+        rig.run(put, 600),
+        (ActionStatus::Succeeded, FailReason::None)
+    );
 }
 
 /// Regression (household-02): a plate is a household target *and* a

@@ -10,6 +10,10 @@ a site file names (holonomic bases, two hands each), which:
   `<ns>/base_link`: every movable object in range in the robot's room);
 * obeys `<ns>/cmd_vel` (geometry_msgs/Twist in the body frame; a driver
   stops by itself when cmd_vel goes quiet for 0.5 s);
+* serves `<ns>/navigate_to_pose` as Nav2 does (nav2_msgs/action/NavigateToPose,
+  a goal pose in `map`; a new goal pre-empts the one under way, a cancel
+  stops the robot where it is; while a goal runs and no moving cmd_vel comes,
+  the base drives there itself);
 * serves `<ns>/skill` (elhplan_msgs/action/Skill: grasp, put on, put in,
   open) over rmw_cyclonedds' request/reply mapping, and its cancel service
   (action_msgs/srv/CancelGoal): a cancelled skill is not carried out and its
@@ -21,7 +25,8 @@ a site file names (holonomic bases, two hands each), which:
                   [--skill-s S]
 
 --skill-s: simulated seconds a skill takes (default 0.5); with --log-cmd
-each accepted goal and each cancel is printed (FLEET goal / FLEET cancel).
+each accepted goal and each cancel is printed (FLEET goal / FLEET cancel; for
+navigation FLEET nav / FLEET navcancel).
 
 Faults (for the provider's bad-input tests): nan (odometry NaN for 1 s),
 jump (the pose reported 10 m off for 0.25 s: a glitch, shorter than the
@@ -94,7 +99,8 @@ class Fleet:
             ns = r["namespace"].strip("/")
             rb = {"ns": ns, "start": (r["x"], r["y"], r.get("yaw", 0.0)), "x": r["x"], "y": r["y"],
                   "yaw": r.get("yaw", 0.0), "cmd": (0.0, 0.0, 0.0), "cmd_at": 0.0, "hands": [None, None],
-                  "goals": {}, "waiting": [], "last_odom": -1e9, "distance": 0.0}
+                  "goals": {}, "waiting": [], "last_odom": -1e9, "distance": 0.0,
+                  "nav": None, "nav_goals": {}, "nav_waiting": []}
 
             def topic(name, typ):
                 return Topic(dp, name, typ)
@@ -109,16 +115,24 @@ class Fleet:
             rb["res_rr"] = DataWriter(dp, topic(f"rr/{base}/get_resultReply", m.GetResultResponse), qos=RELIABLE)
             rb["cancel_rq"] = DataReader(dp, topic(f"rq/{base}/cancel_goalRequest", m.CancelGoalRequest), qos=RELIABLE)
             rb["cancel_rr"] = DataWriter(dp, topic(f"rr/{base}/cancel_goalReply", m.CancelGoalResponse), qos=RELIABLE)
+            nav = f"{ns}/navigate_to_pose/_action"
+            rb["nav_goal_rq"] = DataReader(dp, topic(f"rq/{nav}/send_goalRequest", m.NavSendGoalRequest), qos=RELIABLE)
+            rb["nav_goal_rr"] = DataWriter(dp, topic(f"rr/{nav}/send_goalReply", m.NavSendGoalResponse), qos=RELIABLE)
+            rb["nav_res_rq"] = DataReader(dp, topic(f"rq/{nav}/get_resultRequest", m.NavGetResultRequest), qos=RELIABLE)
+            rb["nav_res_rr"] = DataWriter(dp, topic(f"rr/{nav}/get_resultReply", m.NavGetResultResponse), qos=RELIABLE)
+            rb["nav_cancel_rq"] = DataReader(dp, topic(f"rq/{nav}/cancel_goalRequest", m.CancelGoalRequest), qos=RELIABLE)
+            rb["nav_cancel_rr"] = DataWriter(dp, topic(f"rr/{nav}/cancel_goalReply", m.CancelGoalResponse), qos=RELIABLE)
             self.robots.append(rb)
         self.tf = DataWriter(dp, Topic(dp, "rt/tf", m.TFMessage), qos=RELIABLE)
         self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)
-        self.counts = {"cmd_vel": 0, "goals": 0, "results": 0, "cancelled": 0}
+        self.counts = {"cmd_vel": 0, "cmd_vel_moving": 0, "goals": 0, "results": 0, "cancelled": 0,
+                       "nav_goals": 0, "nav_cancelled": 0, "nav_reached": 0}
         self.skill_s = SKILL_S
         self.log_cmd = False
         self.first_cmd = None
 
     def since_driven(self):
-        """Simulated seconds since the first cmd_vel (None before): fault
+        """Simulated seconds since the first moving cmd_vel or navigation goal (None before): fault
         times count from there, so they fall while the robots work however
         long the planner side took to start."""
         return None if self.first_cmd is None else self.sim_t - self.first_cmd
@@ -257,11 +271,92 @@ class Fleet:
             del rb["goals"][gid]
         rb["waiting"] = still
 
+    def serve_nav(self, i, wall):
+        """Nav2's navigate_to_pose: goals, cancels and results."""
+        rb = self.robots[i]
+        for rq in rb["nav_goal_rq"].take(N=10):
+            if not isinstance(rq, m.NavSendGoalRequest):
+                continue
+            gid = bytes(rq.goal_id.uuid)
+            p = rq.goal.pose
+            ok = p.header.frame_id == "map" and all(math.isfinite(v) for v in (p.pose.position.x, p.pose.position.y))
+            if ok:
+                self.counts["nav_goals"] += 1
+                old = rb["nav"]
+                if old is not None:  # pre-empted by the new goal
+                    rb["nav_goals"][old].update(status=6, error=0, msg="pre-empted by a newer goal")
+                rb["nav_goals"][gid] = {"x": p.pose.position.x, "y": p.pose.position.y, "status": None}
+                rb["nav"] = gid
+                if self.first_cmd is None:
+                    self.first_cmd = self.sim_t
+                if self.log_cmd:
+                    print(f"FLEET nav {rb['ns']} {wall:.4f} {p.pose.position.x:.2f} {p.pose.position.y:.2f}", flush=True)
+            rb["nav_goal_rr"].write(m.NavSendGoalResponse(header=rq.header, accepted=ok, stamp=stamp(wall)))
+        for rq in rb["nav_res_rq"].take(N=10):
+            if isinstance(rq, m.NavGetResultRequest):
+                rb["nav_waiting"].append((rq.header, bytes(rq.goal_id.uuid)))
+        still = []
+        for header, gid in rb["nav_waiting"]:
+            g = rb["nav_goals"].get(gid)
+            if g is None or g["status"] is None:
+                still.append((header, gid))
+                continue
+            rb["nav_res_rr"].write(m.NavGetResultResponse(header=header, status=g["status"],
+                                                          result=m.NavigateResult(error_code=g["error"],
+                                                                                  error_msg=g["msg"])))
+        rb["nav_waiting"] = still
+        # finished goals nobody waits for are forgotten after a while
+        if len(rb["nav_goals"]) > 64:
+            for gid in [k for k, g in rb["nav_goals"].items() if g["status"] is not None][:32]:
+                del rb["nav_goals"][gid]
+
+    def take_nav_cancels(self, i, wall):
+        """Nav2 cancels, read every millisecond with the cmd_vel (so a
+        cancel's arrival time is the sample's to within one)."""
+        rb = self.robots[i]
+        for rq in rb["nav_cancel_rq"].take(N=10):
+            if not isinstance(rq, m.CancelGoalRequest):
+                continue
+            gid = bytes(rq.goal_info.goal_id.uuid)
+            g = rb["nav_goals"].get(gid)
+            if g is None:
+                code, canceling = 2, []  # ERROR_UNKNOWN_GOAL_ID
+            elif g["status"] is not None:
+                code, canceling = 3, []  # ERROR_GOAL_TERMINATED
+            else:
+                g.update(status=5, error=0, msg="")  # CANCELED: the base stops where it is
+                if rb["nav"] == gid:
+                    rb["nav"] = None
+                code, canceling = 0, [rq.goal_info]
+                self.counts["nav_cancelled"] += 1
+                if self.log_cmd:
+                    print(f"FLEET navcancel {rb['ns']} {wall:.4f}", flush=True)
+            rb["nav_cancel_rr"].write(m.CancelGoalResponse(header=rq.header, return_code=code,
+                                                           goals_canceling=canceling))
+
+    def nav_velocity(self, rb):
+        """World velocity towards the navigation goal under way (None: no goal);
+        reaching it ends the goal SUCCEEDED."""
+        gid = rb["nav"]
+        if gid is None:
+            return None
+        g = rb["nav_goals"][gid]
+        dx, dy = g["x"] - rb["x"], g["y"] - rb["y"]
+        d = math.hypot(dx, dy)
+        if d < 0.01:
+            g.update(status=4, error=0, msg="")
+            rb["nav"] = None
+            self.counts["nav_reached"] += 1
+            return (0.0, 0.0)
+        v = min(SPEED, d / FRAME_DT)
+        return (dx / d * v, dy / d * v)
+
     def read_commands(self, wall):
         """Takes every robot's new cmd_vel; with --log-cmd, prints each
         change between moving and zero with its arrival time (read every
         millisecond, so the time is the sample's to within one)."""
-        for rb in self.robots:
+        for i, rb in enumerate(self.robots):
+            self.take_nav_cancels(i, wall)
             for tw in rb["cmd_vel"].take(N=50):
                 if not isinstance(tw, m.Twist):
                     continue
@@ -270,6 +365,7 @@ class Fleet:
                 if self.log_cmd and moving != rb.get("moving", False):
                     print(f"FLEET cmd {rb['ns']} {'move' if moving else 'zero'} {wall:.4f}", flush=True)
                 rb["moving"] = moving
+                self.counts["cmd_vel_moving"] += int(moving)
                 rb["cmd"] = cmd
                 rb["cmd_at"] = wall
                 if moving and self.first_cmd is None:
@@ -280,9 +376,16 @@ class Fleet:
         """One frame: skills, motion, sensors and truth out."""
         for i, rb in enumerate(self.robots):
             self.serve(i, wall)
+            self.serve_nav(i, wall)
             fwd, left, turn = rb["cmd"] if wall - rb["cmd_at"] < CMD_TIMEOUT_S else (0.0, 0.0, 0.0)
             c, s = math.cos(rb["yaw"]), math.sin(rb["yaw"])
             vx, vy = c * fwd - s * left, s * fwd + c * left
+            nav = self.nav_velocity(rb)
+            if nav is not None and not any(abs(v) > 1e-6 for v in (fwd, left, turn)):
+                # Nav2 drives (a moving cmd_vel, e.g. teleop, would win)
+                vx, vy = nav
+                if math.hypot(vx, vy) > 1e-6:
+                    rb["yaw"] = math.atan2(vy, vx)
             v = math.hypot(vx, vy)
             if v > SPEED:
                 vx, vy = vx * SPEED / v, vy * SPEED / v
@@ -392,8 +495,10 @@ def main():
             break
     dist = " ".join(f"{rb['ns']}={rb['distance']:.2f}" for rb in fleet.robots)
     sat, total = fleet.satisfied()
-    print(f"FLEET done: satisfied {sat}/{total} cmd_vel={fleet.counts['cmd_vel']} goals={fleet.counts['goals']} "
-          f"results={fleet.counts['results']} cancelled={fleet.counts['cancelled']} distance {dist}", flush=True)
+    c = fleet.counts
+    print(f"FLEET done: satisfied {sat}/{total} cmd_vel={c['cmd_vel']} cmd_vel_moving={c['cmd_vel_moving']} "
+          f"goals={c['goals']} results={c['results']} cancelled={c['cancelled']} nav_goals={c['nav_goals']} "
+          f"nav_cancelled={c['nav_cancelled']} nav_reached={c['nav_reached']} distance {dist}", flush=True)
     return 0 if total > 0 and sat == total else 1
 
 

@@ -214,3 +214,51 @@ class CancelGoalResponse(IdlStruct, typename="action_msgs::srv::dds_::CancelGoal
     header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
     return_code: t.int8 = 0
     goals_canceling: t.sequence[GoalInfo] = field(default_factory=list)
+
+
+# --- Nav2's navigate_to_pose (nav2_msgs/action/NavigateToPose, Jazzy)
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header = field(default_factory=Header)
+    pose: Pose = field(default_factory=Pose)
+
+
+@dataclass
+class NavigateGoal(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_Goal_"):
+    pose: PoseStamped = field(default_factory=PoseStamped)
+    behavior_tree: str = ""
+
+
+@dataclass
+class NavigateResult(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_Result_"):
+    error_code: t.uint16 = 0
+    error_msg: str = ""
+
+
+@dataclass
+class NavSendGoalRequest(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_SendGoal_Request_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    goal_id: UUID = field(default_factory=UUID)
+    goal: NavigateGoal = field(default_factory=NavigateGoal)
+
+
+@dataclass
+class NavSendGoalResponse(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_SendGoal_Response_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    accepted: bool = False
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+class NavGetResultRequest(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_GetResult_Request_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    goal_id: UUID = field(default_factory=UUID)
+
+
+@dataclass
+class NavGetResultResponse(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPose_GetResult_Response_"):
+    header: t.array[t.uint8, 16] = field(default_factory=_zeros16)
+    status: t.int8 = 0
+    result: NavigateResult = field(default_factory=NavigateResult)

@@ -9,5 +9,6 @@
 
 pub mod fleet;
 pub mod msgs;
+pub mod nav;
 pub mod node;
 pub mod skill;

@@ -8,6 +8,7 @@
 use anyhow::{Context as _, Result, bail};
 use clap::Parser;
 use elhplan_ros2::fleet::{Fleet, Hold, body_velocity, frame_period};
+use elhplan_ros2::nav::{NavEvent, Navigator};
 use elhplan_ros2::node::RosNode;
 use elhplan_ros2::skill::{self, Finished, Pending};
 use elhplan_site::SiteIds;
@@ -57,6 +58,21 @@ struct Args {
     /// Stay up this long after the final status so subscribers read it.
     #[arg(long, default_value_t = 1200)]
     grace_ms: u64,
+    /// What an agent's waypoint command becomes: `direct`, a twist towards
+    /// it on `cmd_vel`; `nav2`, a Nav2 `navigate_to_pose` goal (start the
+    /// agents with `--motion waypoint`), so the robot's own navigation
+    /// drives and avoids what the floor plan does not know.
+    #[arg(long, value_enum, default_value_t = Waypoints::Direct)]
+    waypoints: Waypoints,
+}
+
+/// How waypoint commands reach a robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Waypoints {
+    /// A twist towards the waypoint on `cmd_vel`.
+    Direct,
+    /// A `navigate_to_pose` goal (Nav2).
+    Nav2,
 }
 
 /// Warns once per robot, topic and message, then every 100th time (only
@@ -124,6 +140,7 @@ fn main() -> Result<()> {
         &node_name,
         &namespaces,
         Duration::from_secs_f64(args.exclusive_wait_s),
+        args.waypoints == Waypoints::Nav2,
     )?;
     // the run is claimed only once the robots are known to be ours to drive
     let mut kit = HalProvider::<ipc::Service>::open(&run, brief.clone())?;
@@ -153,6 +170,10 @@ fn main() -> Result<()> {
     let (mut tick, mut next) = (0u64, Instant::now());
     let mut done_at = None::<Instant>;
     let mut skills_cancelled = 0u64;
+    // `Some` per robot in nav2 mode: its navigate_to_pose goal
+    let mut navs: Vec<Option<Navigator>> = (0..n)
+        .map(|_| (args.waypoints == Waypoints::Nav2).then(Navigator::default))
+        .collect();
     while !shutdown.load(Ordering::Relaxed) {
         let now = Instant::now();
         // ROS 2 -> fleet state
@@ -185,6 +206,25 @@ fn main() -> Result<()> {
                     );
                 }
             }
+            if let Some(nav) = navs[r].as_mut()
+                && let Some(e) = nav.poll(&ros.robots[r].navigate)
+            {
+                match e {
+                    NavEvent::Reached => tracing::debug!(robot = r, "waypoint reached"),
+                    NavEvent::Refused => warned.warn(
+                        r,
+                        &namespaces[r],
+                        "navigate_to_pose",
+                        "goal refused: robot held still",
+                    ),
+                    NavEvent::Failed(code, why) => warned.warn(
+                        r,
+                        &namespaces[r],
+                        "navigate_to_pose",
+                        &format!("navigation failed (error {code}: {why})"),
+                    ),
+                }
+            }
             if let Some(p) = pending[r].as_mut()
                 && let Some(f) = p.poll(&ros.robots[r].skill, now, timeout)
             {
@@ -201,7 +241,7 @@ fn main() -> Result<()> {
         })?;
         for r in 0..n {
             if driving[r] && stale(heard_at[r], now) {
-                ros.drive(r, 0.0, 0.0, 0.0);
+                halt(&mut ros, &mut navs, r);
                 driving[r] = false;
             }
         }
@@ -220,7 +260,15 @@ fn main() -> Result<()> {
                 }
             }
             if held_since[r].is_none() {
-                driving[r] = drive(&mut ros, &fleet, r, &c);
+                driving[r] = drive(
+                    &mut ros,
+                    &fleet,
+                    r,
+                    &namespaces[r],
+                    &c,
+                    &mut navs,
+                    &mut warned,
+                );
             }
         }
         // the frame clock
@@ -273,7 +321,7 @@ fn main() -> Result<()> {
                     held_since[r] = hold;
                 }
                 let Some(frame) = fleet.frame(r, tick) else {
-                    ros.drive(r, 0.0, 0.0, 0.0);
+                    halt(&mut ros, &mut navs, r);
                     continue;
                 };
                 let stop = match kit.publish_frame(&frame) {
@@ -284,11 +332,17 @@ fn main() -> Result<()> {
                     }
                 };
                 driving[r] = match latest[r] {
-                    Some(c) if !stop && !stale(heard_at[r], now) && hold.is_none() => {
-                        drive(&mut ros, &fleet, r, &c)
-                    }
+                    Some(c) if !stop && !stale(heard_at[r], now) && hold.is_none() => drive(
+                        &mut ros,
+                        &fleet,
+                        r,
+                        &namespaces[r],
+                        &c,
+                        &mut navs,
+                        &mut warned,
+                    ),
                     _ => {
-                        ros.drive(r, 0.0, 0.0, 0.0);
+                        halt(&mut ros, &mut navs, r);
                         false
                     }
                 };
@@ -335,12 +389,13 @@ fn main() -> Result<()> {
         }
     }
     for r in 0..n {
-        ros.drive(r, 0.0, 0.0, 0.0);
+        halt(&mut ros, &mut navs, r);
     }
     let c = fleet.counters;
+    let nav_count = |f: fn(&Navigator) -> u64| navs.iter().flatten().map(f).sum::<u64>();
     let st = kit.stats();
     println!(
-        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} off_map={} unknown_class={} extra={} cmd_vel_write_failures={} skills_cancelled={skills_cancelled}",
+        "ROS2 ticks={tick} frames={} commands={} rejected_commands={} non_finite={} unknown_frame={} jumps={} off_map={} unknown_class={} extra={} cmd_vel_write_failures={} skills_cancelled={skills_cancelled} nav_goals={} nav_cancelled={} nav_failed={}",
         st.frames,
         st.commands,
         st.rejected_commands,
@@ -350,7 +405,10 @@ fn main() -> Result<()> {
         c.off_map,
         c.unknown_class,
         c.extra,
-        ros.write_failures
+        ros.write_failures,
+        nav_count(|v| v.sent),
+        nav_count(|v| v.cancelled),
+        nav_count(|v| v.failed),
     );
     Ok(())
 }
@@ -371,17 +429,50 @@ fn finish(fleet: &mut Fleet, r: usize, ns: &str, f: &Finished, warned: &mut Warn
     fleet.skill_done(r, f.seq, f.kind, f.target, f.code, hands);
 }
 
+/// Stops robot `r`: a zero twist on `cmd_vel` and, in nav2 mode, its
+/// navigation goal cancelled.
+fn halt(ros: &mut RosNode, navs: &mut [Option<Navigator>], r: usize) {
+    ros.drive(r, 0.0, 0.0, 0.0);
+    if let Some(nav) = navs[r].as_mut() {
+        nav.cancel(&ros.robots[r].navigate);
+    }
+}
+
 /// Robot `r`'s twist for command `c` at its current heading; whether it
 /// moves the robot.
-fn drive(ros: &mut RosNode, fleet: &Fleet, r: usize, c: &MotorCommand) -> bool {
+fn drive(
+    ros: &mut RosNode,
+    fleet: &Fleet,
+    r: usize,
+    ns: &str,
+    c: &MotorCommand,
+    navs: &mut [Option<Navigator>],
+    warned: &mut Warned,
+) -> bool {
     let Some(pose) = fleet.pose(r) else {
-        ros.drive(r, 0.0, 0.0, 0.0);
+        halt(ros, navs, r);
         return false;
     };
     if c.flags & motor_flags::KEEPALIVE != 0 {
         // realtime: a keepalive holds the robot where it is
-        ros.drive(r, 0.0, 0.0, 0.0);
+        halt(ros, navs, r);
         return false;
+    }
+    let mode = MotionMode::from_tag(c.mode);
+    if let Some(nav) = navs[r].as_mut() {
+        if mode == Some(MotionMode::Waypoint) {
+            // the robot's navigation drives; cmd_vel is Nav2's own
+            let yaw = (c.vy - pose.y).atan2(c.vx - pose.x);
+            return match nav.go(&ros.robots[r].navigate, c.vx, c.vy, yaw) {
+                Ok(()) => true,
+                Err(e) => {
+                    warned.warn(r, ns, "navigate_to_pose", &e);
+                    ros.drive(r, 0.0, 0.0, 0.0);
+                    false
+                }
+            };
+        }
+        nav.cancel(&ros.robots[r].navigate);
     }
     let (vx, vy) = match MotionMode::from_tag(c.mode) {
         Some(MotionMode::Velocity) => (c.vx, c.vy),

@@ -317,3 +317,67 @@ pub struct EpisodeTruth {
     pub done: bool,
 }
 impl Message for EpisodeTruth {}
+
+/// `builtin_interfaces/msg/Duration`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RosDuration {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds within the second.
+    pub nanosec: u32,
+}
+
+/// `geometry_msgs/msg/PoseStamped`: a pose in a named frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped {
+    /// Stamp and frame (`map` for a navigation goal).
+    pub header: Header,
+    /// The pose.
+    pub pose: Pose,
+}
+
+/// `nav2_msgs/action/NavigateToPose` goal (Humble to Jazzy): where the
+/// robot's own navigation should take it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NavigateGoal {
+    /// The goal pose, in `map`.
+    pub pose: PoseStamped,
+    /// Behaviour tree to use; empty: the navigator's default.
+    pub behavior_tree: String,
+}
+impl Message for NavigateGoal {}
+
+/// `nav2_msgs/action/NavigateToPose` result (Jazzy: an error code, 0 when
+/// the goal was reached, and its text).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NavigateOutcome {
+    /// 0 none; 9000+ the navigator's codes.
+    pub error_code: u16,
+    /// Why it failed.
+    pub error_msg: String,
+}
+impl Message for NavigateOutcome {}
+
+/// `nav2_msgs/action/NavigateToPose` feedback.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NavigateFeedback {
+    /// Where the robot is.
+    pub current_pose: PoseStamped,
+    /// Time since the goal started.
+    pub navigation_time: RosDuration,
+    /// Estimate of the time left.
+    pub estimated_time_remaining: RosDuration,
+    /// Recovery behaviours run so far.
+    pub number_of_recoveries: i16,
+    /// Metres left along the path.
+    pub distance_remaining: f32,
+}
+impl Message for NavigateFeedback {}
+
+/// `std_msgs/msg/String`: the driver claim a provider latches per robot.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RosString {
+    /// The text.
+    pub data: String,
+}
+impl Message for RosString {}

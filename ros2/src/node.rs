@@ -5,8 +5,8 @@
 //! write fails at once (counted) instead of waiting for a full window.
 
 use crate::msgs::{
-    Detection3DArray, EpisodeTruth, Odometry, SkillFeedback, SkillGoal, SkillOutcome, TfMessage,
-    Twist, Vector3,
+    Detection3DArray, EpisodeTruth, NavigateFeedback, NavigateGoal, NavigateOutcome, Odometry,
+    RosString, SkillFeedback, SkillGoal, SkillOutcome, TfMessage, Twist, Vector3,
 };
 use ros2_client::action::{ActionClient, ActionClientQosPolicies};
 use ros2_client::qos::{Durability, History, QosProfile, WhenFull};
@@ -30,6 +30,17 @@ pub enum NodeError {
         "{ns}/cmd_vel already has {writers} publisher(s) on this ROS 2 domain (another elhplan-ros2, a teleop or a navigation stack): refusing to drive {ns} too"
     )]
     Driven {
+        /// The robot's namespace.
+        ns: String,
+        /// Publishers found.
+        writers: usize,
+    },
+    /// Another `elhplan-ros2` has claimed this robot (its `elhplan_driver`
+    /// topic has a publisher).
+    #[error(
+        "{ns}/elhplan_driver has {writers} publisher(s): another elhplan-ros2 drives {ns} on this ROS 2 domain; refusing to drive it too"
+    )]
+    Claimed {
         /// The robot's namespace.
         ns: String,
         /// Publishers found.
@@ -82,6 +93,28 @@ fn tf_static_qos() -> QosProfile {
 /// The skill action's client.
 pub type SkillClient = ActionClient<SkillGoal, SkillOutcome, SkillFeedback>;
 
+/// Nav2's `navigate_to_pose` action client.
+pub type NavClient = ActionClient<NavigateGoal, NavigateOutcome, NavigateFeedback>;
+
+/// The driver claim: latched, so a provider started later sees it.
+fn claim_qos() -> QosProfile {
+    command_qos()
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// QoS of an action's services and topics as ROS 2 clients use them.
+fn action_qos() -> ActionClientQosPolicies {
+    let service = command_qos();
+    ActionClientQosPolicies {
+        goal_service: service.clone(),
+        result_service: service.clone(),
+        cancel_service: service.clone(),
+        feedback_subscription: sensor_qos(),
+        status_subscription: service,
+    }
+}
+
 /// One robot's ROS 2 endpoints.
 pub struct RobotPorts {
     /// `<ns>/odom`, in.
@@ -92,6 +125,10 @@ pub struct RobotPorts {
     pub cmd_vel: Publisher<Twist>,
     /// `<ns>/skill`, an action this provider is a client of.
     pub skill: SkillClient,
+    /// `<ns>/navigate_to_pose` (Nav2), for waypoint commands.
+    pub navigate: NavClient,
+    /// `<ns>/elhplan_driver`: this provider's latched claim on the robot.
+    pub _claim: Publisher<RosString>,
 }
 
 /// The node and every endpoint.
@@ -121,16 +158,20 @@ impl std::fmt::Debug for RosNode {
 impl RosNode {
     /// Joins ROS 2 domain `domain` as node `/elhplan/<node_name>` with the
     /// endpoints of every robot namespace (`/robot0`, ...), after listening
-    /// `exclusive` for anyone else publishing one of their `cmd_vel`s: a
-    /// robot has one driver.
+    /// `exclusive` for another provider's claim on one of them and, unless
+    /// the robots navigate themselves (`nav2`: Nav2's controller publishes
+    /// their `cmd_vel`), for anyone else publishing a `cmd_vel`: a robot has
+    /// one driver.
     pub fn open(
         domain: u16,
         node_name: &str,
         namespaces: &[String],
         exclusive: Duration,
+        nav2: bool,
     ) -> Result<RosNode, NodeError> {
         let context =
             Context::with_options(ContextOptions::new().domain_id(domain)).map_err(dds)?;
+        let node_name_text = format!("/elhplan/{node_name}");
         let node_name = NodeName::new("/elhplan", node_name)
             .map_err(|e| NodeError::Name(node_name.to_string(), format!("{e:?}")))?;
         let mut node = context
@@ -147,17 +188,34 @@ impl RosNode {
             })
             .map_err(|e| NodeError::Dds(format!("spinner thread: {e}")))?;
         // best effort matches every writer, reliable or not
-        let probes = namespaces
+        let probes = if nav2 {
+            Vec::new()
+        } else {
+            namespaces
+                .iter()
+                .map(|ns| {
+                    let t = topic(
+                        &node,
+                        ns,
+                        "cmd_vel",
+                        ("geometry_msgs", "Twist"),
+                        &sensor_qos(),
+                    )?;
+                    node.create_subscription::<Twist>(&t, None).map_err(dds)
+                })
+                .collect::<Result<Vec<_>, _>>()?
+        };
+        let claims = namespaces
             .iter()
             .map(|ns| {
                 let t = topic(
                     &node,
                     ns,
-                    "cmd_vel",
-                    ("geometry_msgs", "Twist"),
-                    &sensor_qos(),
+                    "elhplan_driver",
+                    ("std_msgs", "String"),
+                    &claim_qos(),
                 )?;
-                node.create_subscription::<Twist>(&t, None).map_err(dds)
+                node.create_subscription::<RosString>(&t, None).map_err(dds)
             })
             .collect::<Result<Vec<_>, _>>()?;
         // discovery first, then one look (the node knows a probe only once
@@ -172,7 +230,17 @@ impl RosNode {
                 });
             }
         }
+        for (ns, p) in namespaces.iter().zip(&claims) {
+            let writers = p.get_publisher_count(&node);
+            if writers > 0 {
+                return Err(NodeError::Claimed {
+                    ns: ns.clone(),
+                    writers,
+                });
+            }
+        }
         drop(probes);
+        drop(claims);
         let mut robots = Vec::with_capacity(namespaces.len());
         for ns in namespaces {
             let odom_t = topic(&node, ns, "odom", ("nav_msgs", "Odometry"), &sensor_qos())?;
@@ -190,14 +258,6 @@ impl RosNode {
                 ("geometry_msgs", "Twist"),
                 &command_qos(),
             )?;
-            let service = command_qos();
-            let qos = ActionClientQosPolicies {
-                goal_service: service.clone(),
-                result_service: service.clone(),
-                cancel_service: service.clone(),
-                feedback_subscription: sensor_qos(),
-                status_subscription: service,
-            };
             // Cyclone's request/reply mapping: what rmw_cyclonedds (and a
             // plain Cyclone DDS peer) speaks for ROS 2 services
             let skill = node
@@ -205,14 +265,37 @@ impl RosNode {
                     ServiceMapping::Cyclone,
                     &name(ns, "skill")?,
                     &ActionTypeName::new("elhplan_msgs", "Skill"),
-                    qos,
+                    action_qos(),
                 )
+                .map_err(dds)?;
+            let navigate = node
+                .create_action_client::<NavigateGoal, NavigateOutcome, NavigateFeedback>(
+                    ServiceMapping::Cyclone,
+                    &name(ns, "navigate_to_pose")?,
+                    &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
+                    action_qos(),
+                )
+                .map_err(dds)?;
+            let claim_t = topic(
+                &node,
+                ns,
+                "elhplan_driver",
+                ("std_msgs", "String"),
+                &claim_qos(),
+            )?;
+            let claim: Publisher<RosString> = node.create_publisher(&claim_t, None).map_err(dds)?;
+            claim
+                .publish(RosString {
+                    data: node_name_text.clone(),
+                })
                 .map_err(dds)?;
             robots.push(RobotPorts {
                 odom: node.create_subscription(&odom_t, None).map_err(dds)?,
                 detections: node.create_subscription(&det_t, None).map_err(dds)?,
                 cmd_vel: node.create_publisher(&cmd_t, None).map_err(dds)?,
                 skill,
+                navigate,
+                _claim: claim,
             });
         }
         let tf_t = topic(

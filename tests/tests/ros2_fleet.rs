@@ -304,3 +304,77 @@ fn the_operator_stop_cancels_a_skill_under_way_and_the_goal_is_still_met() {
     assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
     assert!(d.out.contains("ROS2_EXIT 0"), "{}", d.out);
 }
+
+/// Nav2 robots: the agents send waypoints (`--motion waypoint`),
+/// `elhplan-ros2 --waypoints nav2` turns each into a `navigate_to_pose` goal
+/// the Cyclone fleet's own navigation drives to (no moving `cmd_vel` at all);
+/// an agent that stalls has its robot's goal cancelled within 3 frames; a
+/// second provider is refused by the first one's driver claim, since Nav2's
+/// own controller may publish `cmd_vel`.
+#[test]
+fn nav2_robots_are_driven_by_goals_and_a_stalled_agent_cancels_its_goal() {
+    let frame = 0.05; // speed-up 2
+    let Some(d) = demo_with(
+        &[],
+        &[
+            "--nav2",
+            "--speedup",
+            "2",
+            "--stall-agent-at",
+            "0.1",
+            "--second-provider",
+        ],
+    ) else {
+        return;
+    };
+    assert!(d.ok, "the demo failed:\n{}", d.out);
+    assert!(d.out.contains("FLEET goal met: 1/1"), "{}", d.out);
+    let fleet = d.out.lines().find(|l| l.starts_with("FLEET done")).unwrap();
+    let ros2 = d.out.lines().find(|l| l.starts_with("ROS2 ")).unwrap();
+    assert!(count(fleet, "nav_goals=") >= 2, "{fleet}");
+    assert_eq!(count(fleet, "cmd_vel_moving="), 0, "{fleet}");
+    assert_eq!(count(ros2, "nav_failed="), 0, "{ros2}");
+    assert!(
+        d.out.contains("/robot0/elhplan_driver has 1 publisher(s)")
+            || d.out.contains("/robot1/elhplan_driver has 1 publisher(s)"),
+        "the second provider was not refused by the claim:\n{}",
+        d.out
+    );
+    // robot 0 had a goal under way when its agent stalled; its cancel came
+    // within 3 frames of wall time after the last command, plus slack
+    let stall = stamp(&d.out, "STALL_AT ");
+    let mut under_way = false;
+    let mut cancel = None;
+    for l in d.out.lines() {
+        let mut w = l.split_whitespace();
+        let (Some("FLEET"), Some(what), Some("robot0"), Some(t)) =
+            (w.next(), w.next(), w.next(), w.next())
+        else {
+            continue;
+        };
+        let Ok(t) = t.parse::<f64>() else { continue };
+        match what {
+            "nav" if t <= stall => under_way = true,
+            "navcancel" if t <= stall => under_way = false,
+            "navcancel" if cancel.is_none() => cancel = Some(t - stall),
+            _ => {}
+        }
+    }
+    assert!(
+        under_way,
+        "robot 0 had no goal under way at the stall:\n{}",
+        d.out
+    );
+    let cancel = cancel.expect("robot 0's goal was never cancelled");
+    eprintln!(
+        "stalled agent -> navigate_to_pose cancel: {:.0} ms",
+        cancel * 1e3
+    );
+    assert!(
+        cancel <= 3.0 * frame + 0.030,
+        "{:.0} ms:\n{}",
+        cancel * 1e3,
+        d.out
+    );
+    assert!(d.took < Duration::from_secs(60), "took {:?}", d.took);
+}

@@ -5,9 +5,9 @@
 //! module runs the mechanics the same way for all of them.
 
 use super::common::room_bounds;
-use super::{ExecConfig, ExecOutput};
+use super::{ExecConfig, ExecOutput, Motion};
 use crate::map::Map;
-use crate::nav::{ARRIVE_SLACK_M, Follower, GoalRegion, NavError};
+use crate::nav::{ARRIVE_SLACK_M, Follower, GoalRegion, NavError, Velocity};
 use crate::sightings::Sightings;
 use shared_types::messages::FurnitureInfo;
 use shared_types::physical::REACH_M;
@@ -282,10 +282,24 @@ impl Base {
             }
             self.checkpoint = (tick, x, y);
         }
-        match self.follower.step(x, y, frame.pose.yaw) {
-            Some(v) => Some(ExecOutput {
-                mode: MotionMode::Velocity,
-                vel: v,
+        let step = match self.config.motion {
+            Motion::Velocity => self
+                .follower
+                .step(x, y, frame.pose.yaw)
+                .map(|v| (MotionMode::Velocity, v)),
+            Motion::Waypoint => self.follower.target(x, y).map(|(tx, ty)| {
+                let v = Velocity {
+                    vx: tx,
+                    vy: ty,
+                    wz: 0.0,
+                };
+                (MotionMode::Waypoint, v)
+            }),
+        };
+        match step {
+            Some((mode, vel)) => Some(ExecOutput {
+                mode,
+                vel,
                 skill: SkillRequest::default(),
             }),
             // Path ended outside the region (cut path, drift): plan again.

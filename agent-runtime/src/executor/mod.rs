@@ -58,6 +58,20 @@ pub struct ExecConfig {
     pub explore_coverage: f32,
     /// Most viewpoints visited per room.
     pub max_viewpoints: u32,
+    /// How the base is driven: velocities each frame, or the next waypoint
+    /// of the path (a robot whose own navigation, Nav2, drives there).
+    pub motion: Motion,
+}
+
+/// How the executor drives the base along a planned path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Motion {
+    /// A world-frame velocity every frame (`MotionMode::Velocity`).
+    #[default]
+    Velocity,
+    /// The path's next waypoint every frame (`MotionMode::Waypoint`): the
+    /// HAL (or the robot's navigation stack) drives there itself.
+    Waypoint,
 }
 
 impl Default for ExecConfig {
@@ -72,6 +86,7 @@ impl Default for ExecConfig {
             reach_margin_m: 0.12,
             explore_coverage: 0.9,
             max_viewpoints: 5,
+            motion: Motion::Velocity,
         }
     }
 }
@@ -79,9 +94,10 @@ impl Default for ExecConfig {
 /// What the executor wants this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExecOutput {
-    /// Stop or velocity.
+    /// Stop, velocity or waypoint.
     pub mode: MotionMode,
-    /// World-frame velocity (zero unless `mode` is `Velocity`).
+    /// World-frame velocity (`Velocity`), or the waypoint in `vx, vy`
+    /// (`Waypoint`); zero when stopped.
     pub vel: Velocity,
     /// Skill request (kind `None` when there is none).
     pub skill: SkillRequest,
