@@ -3,6 +3,8 @@
 //!
 //! Walls are centred on room boundaries (`WALL_THICKNESS_M` thick) with door
 //! gaps cut out; furniture and closed-container footprints are obstacles.
+//! A site's occupancy map may add obstacles the brief cannot carry (a wall
+//! off a room edge, a pillar): [`Grid::from_brief_with`] marks them as walls.
 //! Every obstacle is inflated by the robot radius, so a path through free
 //! cells is a path for the robot's centre. Building allocates; queries never do.
 
@@ -68,6 +70,20 @@ impl Grid {
     /// Builds the grid of a brief with `res`-metre cells; obstacles are
     /// inflated by `ROBOT_RADIUS_M + clearance_m`.
     pub fn from_brief(brief: &TaskBrief, res: f32, clearance_m: f32) -> Result<Grid, GridError> {
+        Self::from_brief_with(brief, res, clearance_m, &[])
+    }
+
+    /// Like [`Grid::from_brief`], with `overlay`'s boxes (`[min_x, min_y,
+    /// max_x, max_y]`, metres: a site occupancy map's occupied cells) as
+    /// walls: every cell a box overlaps blocks paths and the sensor's line of
+    /// sight, and is inflated like any wall, door gaps included (the map is
+    /// the building as measured). An empty overlay gives `from_brief`'s grid.
+    pub fn from_brief_with(
+        brief: &TaskBrief,
+        res: f32,
+        clearance_m: f32,
+        overlay: &[[f32; 4]],
+    ) -> Result<Grid, GridError> {
         if !(res.is_finite() && res > 0.01) {
             return Err(GridError::BadResolution(res));
         }
@@ -138,6 +154,9 @@ impl Grid {
             };
             g.mark_rect(f.min_x, f.min_y, f.max_x, f.max_y, res * 0.5, |c| *c |= add);
         }
+        for b in overlay {
+            g.mark_overlap(b, WALL | OCCLUDES);
+        }
         g.inflate(ROBOT_RADIUS_M + clearance_m.max(0.0));
         Ok(g)
     }
@@ -166,6 +185,31 @@ impl Grid {
         for iy in iy0..=iy1 {
             for ix in ix0..=ix1 {
                 f(&mut self.flags[iy * self.w + ix]);
+            }
+        }
+    }
+
+    /// Adds `add` to every cell the box overlaps by more than a sliver (a
+    /// box edge on a cell edge does not spill into the next cell); a box
+    /// off the grid or not finite marks nothing.
+    fn mark_overlap(&mut self, b: &[f32; 4], add: u8) {
+        if !b.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let eps = self.res * 1e-3;
+        let fx0 = (b[0].min(b[2]) - self.origin_x + eps) / self.res;
+        let fy0 = (b[1].min(b[3]) - self.origin_y + eps) / self.res;
+        let fx1 = (b[0].max(b[2]) - self.origin_x - eps) / self.res;
+        let fy1 = (b[1].max(b[3]) - self.origin_y - eps) / self.res;
+        if fx1 < 0.0 || fy1 < 0.0 || fx0 >= self.w as f32 || fy0 >= self.h as f32 || fx1 < fx0 {
+            return;
+        }
+        let (ix0, iy0) = (fx0.max(0.0) as usize, fy0.max(0.0) as usize);
+        let ix1 = (fx1 as usize).min(self.w - 1);
+        let iy1 = (fy1 as usize).min(self.h - 1);
+        for iy in iy0..=iy1 {
+            for ix in ix0..=ix1 {
+                self.flags[iy * self.w + ix] |= add;
             }
         }
     }
@@ -307,6 +351,41 @@ mod tests {
         assert!(!g.is_free(g.cell_of(0.15, 2.0).unwrap()));
         // Outside the house.
         assert_eq!(g.flags_at(-5.0, -5.0), OUTSIDE);
+    }
+
+    #[test]
+    fn an_overlay_box_is_a_wall_inflated_like_one() {
+        let brief = two_rooms(true);
+        // a 0.2 m pillar in the middle of room 0, and a sliver (one 5 cm
+        // map cell) that touches grid cells only at their edges elsewhere
+        let pillar = [2.4, 1.9, 2.6, 2.1];
+        let g = Grid::from_brief_with(&brief, 0.1, 0.02, &[pillar]).unwrap();
+        let plain = Grid::from_brief(&brief, 0.1, 0.02).unwrap();
+        assert_eq!(plain.flags_at(2.5, 2.0) & HARD, 0);
+        assert_eq!(g.flags_at(2.5, 2.0) & (WALL | OCCLUDES), WALL | OCCLUDES);
+        // inflated by the robot radius plus clearance, as walls are
+        // (the pillar's top row of cells is centred at 2.05: 2.25 is 0.2 m
+        // off, inside the robot radius 0.25 + 0.02; 2.45 is 0.4 m off)
+        assert!(!g.is_free(g.cell_of(2.5, 2.25).unwrap()));
+        assert!(g.is_free(g.cell_of(2.5, 2.45).unwrap()));
+        // a box on cell edges marks the cells under it, not their neighbours
+        let edge = Grid::from_brief_with(&brief, 0.1, 0.02, &[[1.9, 0.9, 2.0, 1.0]]).unwrap();
+        let (x0, y0) = edge.centre(edge.cell_of(1.95, 0.95).unwrap());
+        assert!(edge.flags_at(x0, y0) & WALL != 0);
+        assert_eq!(edge.flags_at(x0 + 0.1, y0) & WALL, 0);
+        assert_eq!(edge.flags_at(x0, y0 + 0.1) & WALL, 0);
+        // off the grid or not finite: nothing, no panic
+        let odd = Grid::from_brief_with(
+            &brief,
+            0.1,
+            0.02,
+            &[[-50.0, -50.0, -40.0, -40.0], [f32::NAN, 0.0, 1.0, 1.0]],
+        )
+        .unwrap();
+        assert_eq!(odd.flags, plain.flags);
+        // an empty overlay is the brief's grid, cell for cell
+        let empty = Grid::from_brief_with(&brief, 0.1, 0.02, &[]).unwrap();
+        assert_eq!(empty.flags, plain.flags);
     }
 
     #[test]
