@@ -466,14 +466,14 @@ class TaskBrief(ctypes.Structure):
         ('objects', ctypes.c_uint16),  # Number of object ids in the house (`0..objects`).
         ('_pad2', ctypes.c_uint16),  # Padding, zero.
         ('horizon', ctypes.c_uint32),  # Episode horizon, frames.
-        ('_pad3', ctypes.c_uint32),  # Padding before the 8-byte aligned `seed`, zero.
+        ('map_digest', ctypes.c_uint32),  # 0: the brief's rooms, doors and furniture are the whole map (a generat
         ('seed', ctypes.c_uint64),  # Seed the house was built from (for logs).
         ('rooms', StaticVec_RoomInfo_12),  # Floor plan.
         ('doors', StaticVec_DoorInfo_24),  # Door gaps.
         ('furniture', StaticVec_FurnitureInfo_96),  # Static furniture and closed containers.
         ('goals', StaticVec_GoalInfo_12),  # Goal predicates.
     ]
-    OFFSETS = {'header': 0, 'suite': 32, 'robots': 33, 'clock': 34, '_pad': 35, 'objects': 36, '_pad2': 38, 'horizon': 40, '_pad3': 44, 'seed': 48, 'rooms': 56, 'doors': 304, 'furniture': 696, 'goals': 3392}
+    OFFSETS = {'header': 0, 'suite': 32, 'robots': 33, 'clock': 34, '_pad': 35, 'objects': 36, '_pad2': 38, 'horizon': 40, 'map_digest': 44, 'seed': 48, 'rooms': 56, 'doors': 304, 'furniture': 696, 'goals': 3392}
     SIZE = 3496
 
     @staticmethod

@@ -93,7 +93,7 @@ fn layouts() -> Vec<Layout> {
         layout!(AgentReport wire; header, robot, status, reason, room, command_seq, explored_room, flags, explored, pose, held, carried, _pad2, distance_m, sightings),
         layout!(ActionCommand wire; header, robot, kind, target, class, chain_iteration, command_seq, hint_room, flags, _pad, hint_x, hint_y),
         layout!(EpisodeStatus wire; header, horizon, satisfied, total, done, robots, _pad, finished_tick, distance_m),
-        layout!(TaskBrief wire; header, suite, robots, clock, _pad, objects, _pad2, horizon, _pad3, seed, rooms, doors, furniture, goals),
+        layout!(TaskBrief wire; header, suite, robots, clock, _pad, objects, _pad2, horizon, map_digest, seed, rooms, doors, furniture, goals),
         layout!(OperatorStop wire; header, engaged, reason_len, _pad, reason),
         layout!(Header; schema_version, source, seq, tick, stamp_ns),
         layout!(Pose; x, y, z, yaw),

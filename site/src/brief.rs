@@ -114,6 +114,8 @@ impl Site {
             clock: clock.tag(),
             objects: ids.len() as u16,
             horizon,
+            // every agent must overlay this very map (`elhplan-agent --site`)
+            map_digest: self.map.digest(),
             seed: 0,
             ..TaskBrief::default()
         };
@@ -206,5 +208,8 @@ mod tests {
         assert_eq!(b.goals.len(), 1);
         assert_eq!(b.goals[0].location, 2);
         assert_eq!(b.goals[0].class, class_id("bread").unwrap().0);
+        // the occupancy map's digest, so an agent without it refuses
+        assert_ne!(b.map_digest, 0);
+        assert_eq!(b.map_digest, site.map.digest());
     }
 }

@@ -69,6 +69,75 @@ impl OccupancyMap {
         (self.origin, max)
     }
 
+    /// A stable digest of the map as the agents use it: FNV-1a 32 over the
+    /// resolution, origin, width, height and every cell's class (free,
+    /// occupied, unknown), never 0. The brief carries it (`map_digest`,
+    /// where 0 means "no site map") so an agent given another site's map
+    /// refuses at start-up instead of planning on the wrong walls.
+    pub fn digest(&self) -> u32 {
+        const OFFSET: u32 = 0x811c_9dc5;
+        const PRIME: u32 = 0x0100_0193;
+        let mut h = OFFSET;
+        let mut eat = |bytes: &[u8]| {
+            for &b in bytes {
+                h ^= u32::from(b);
+                h = h.wrapping_mul(PRIME);
+            }
+        };
+        eat(&self.resolution.to_le_bytes());
+        eat(&self.origin[0].to_le_bytes());
+        eat(&self.origin[1].to_le_bytes());
+        eat(&(self.width as u64).to_le_bytes());
+        eat(&(self.height as u64).to_le_bytes());
+        for c in &self.cells {
+            eat(&[match c {
+                Cell::Free => 0,
+                Cell::Occupied => 1,
+                Cell::Unknown => 2,
+            }]);
+        }
+        if h == 0 { 1 } else { h }
+    }
+
+    /// Each row's runs of occupied cells as `[min_x, min_y, max_x, max_y]`
+    /// boxes, metres: the map's obstacles in the form the simulator's walls
+    /// and the agents' grid overlay both take, so they agree on what is solid.
+    pub fn occupied_runs(&self) -> Vec<[f64; 4]> {
+        let res = self.resolution;
+        let [ox, oy] = self.origin;
+        let mut runs = Vec::new();
+        for cy in 0..self.height {
+            let mut cx = 0;
+            while cx < self.width {
+                if self.get(cx, cy) != Cell::Occupied {
+                    cx += 1;
+                    continue;
+                }
+                let start = cx;
+                while cx < self.width && self.get(cx, cy) == Cell::Occupied {
+                    cx += 1;
+                }
+                runs.push([
+                    ox + start as f64 * res,
+                    oy + cy as f64 * res,
+                    ox + cx as f64 * res,
+                    oy + (cy + 1) as f64 * res,
+                ]);
+            }
+        }
+        runs
+    }
+
+    /// Sets one cell (the digest tests edit a loaded map).
+    #[cfg(test)]
+    fn set(&mut self, cx: usize, cy: usize, cell: Cell) {
+        if cx < self.width
+            && let Some(c) = self.cells.get_mut(cy * self.width + cx)
+        {
+            *c = cell;
+        }
+    }
+
     /// (free, occupied, unknown) cells inside the rectangle.
     pub fn count_in(&self, min: [f64; 2], max: [f64; 2]) -> (usize, usize, usize) {
         let (mut f, mut o, mut u) = (0, 0, 0);
@@ -260,4 +329,48 @@ fn read_pgm(path: &Path) -> Result<(usize, usize, u16, Vec<u16>), String> {
         return Err(format!("image {shown}: pixel {i} is above maxval {maxval}"));
     }
     Ok((width, height, maxval, pixels))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn example() -> OccupancyMap {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../sites/example/map.yaml");
+        load(&p).unwrap()
+    }
+
+    #[test]
+    fn the_same_map_has_the_same_digest_and_one_cell_changes_it() {
+        let (a, b) = (example(), example());
+        assert_eq!(a.digest(), b.digest());
+        assert_ne!(a.digest(), 0);
+        let mut c = example();
+        let (cx, cy) = c.cell_at(2.0, 2.0).unwrap();
+        assert_eq!(c.get(cx, cy), Cell::Free);
+        c.set(cx, cy, Cell::Occupied);
+        assert_ne!(c.digest(), a.digest());
+        // unknown is a class of its own, not "free"
+        c.set(cx, cy, Cell::Unknown);
+        assert_ne!(c.digest(), a.digest());
+        c.set(cx, cy, Cell::Free);
+        assert_eq!(c.digest(), a.digest());
+        // where the map lies counts too
+        let mut d = example();
+        d.origin[0] += 0.05;
+        assert_ne!(d.digest(), a.digest());
+    }
+
+    #[test]
+    fn occupied_runs_cover_exactly_the_occupied_cells() {
+        let m = example();
+        let runs = m.occupied_runs();
+        let cells: f64 = runs
+            .iter()
+            .map(|r| (r[2] - r[0]) * (r[3] - r[1]) / (m.resolution * m.resolution))
+            .sum();
+        let (_, occ, _) = m.count_in(m.extent().0, m.extent().1);
+        assert_eq!(cells.round() as usize, occ);
+    }
 }

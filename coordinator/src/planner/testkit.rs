@@ -66,7 +66,7 @@ pub(crate) fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> Tas
         objects: 64,
         _pad2: 0,
         horizon: 3000,
-        _pad3: 0,
+        map_digest: 0,
         seed: 1,
         rooms: rooms.as_slice().try_into().expect("rooms fit"),
         doors: Default::default(),

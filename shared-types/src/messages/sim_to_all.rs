@@ -146,8 +146,12 @@ pub struct TaskBrief {
     pub _pad2: u16,
     /// Episode horizon, frames.
     pub horizon: u32,
-    /// Padding before the 8-byte aligned `seed`, zero.
-    pub _pad3: u32,
+    /// 0: the brief's rooms, doors and furniture are the whole map (a
+    /// generated house). Otherwise the digest of the site's occupancy map
+    /// (FNV-1a 32, never 0), which every agent must read from the same site
+    /// file and overlay on the brief's grid: obstacles the brief cannot
+    /// carry (a wall off a room edge, a pillar) are in that map only.
+    pub map_digest: u32,
     /// Seed the house was built from (for logs).
     pub seed: u64,
     /// Floor plan.

@@ -19,6 +19,7 @@ impl House {
             robots: self.robot_starts.len() as u8,
             objects: self.objects.len() as u16,
             horizon: self.horizon,
+            map_digest: self.map_digest,
             seed: self.seed,
             ..Default::default()
         };

@@ -155,6 +155,10 @@ pub struct House {
     pub bounds: Rect,
     /// Free space for a robot centre (static obstacles only).
     pub grid: OccGrid,
+    /// The brief's `map_digest`: 0 for a generated house (the brief is the
+    /// whole map), the site's occupancy-map digest for a site, whose agents
+    /// must overlay that map.
+    pub map_digest: u32,
 }
 
 impl House {
@@ -231,5 +235,6 @@ pub fn build(spec: &TaskSpec) -> Result<House, TaskError> {
         horizon: spec.horizon,
         bounds: plan.bounds,
         grid: plan.grid,
+        map_digest: 0,
     })
 }

@@ -184,6 +184,7 @@ pub fn house_of_site(
         horizon,
         bounds,
         grid,
+        map_digest: brief.map_digest,
     };
     let spec = TaskSpec {
         name: f.name.clone(),
@@ -232,6 +233,9 @@ mod tests {
         }
         assert_eq!(from_house.goals, from_site.goals);
         assert_eq!(from_house.objects, from_site.objects);
+        // the agents are told to overlay the site's occupancy map
+        assert_eq!(from_house.map_digest, site.map.digest());
+        assert_ne!(from_house.map_digest, 0);
         // the map's occupied cells are the walls, and every start is free
         assert!(!house.walls.is_empty());
         for s in &house.robot_starts {
