@@ -4,7 +4,7 @@
 //! except A* when a new goal is set (see `nav`).
 
 use crate::executor::{ExecConfig, Executor, Verdict};
-use crate::map::{Map, MapError};
+use crate::map::{Map, MapError, SiteMap};
 use crate::sightings::Sightings;
 use iceoryx2_bb_container::vector::Vector;
 use shared_types::messages::report_flags;
@@ -14,8 +14,8 @@ use shared_types::{
     SensorFrame, TaskBrief,
 };
 
-/// Tunables of the agent core.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Tunables of the agent core, and the site map it overlays (if any).
+#[derive(Debug, Clone, PartialEq)]
 pub struct AgentConfig {
     /// Grid cell size, metres.
     pub grid_res_m: f32,
@@ -23,6 +23,10 @@ pub struct AgentConfig {
     pub clearance_m: f32,
     /// Executor tunables.
     pub exec: ExecConfig,
+    /// The site's occupancy map (`elhplan-agent --site FILE`), laid over
+    /// the brief's grid when the map is built; it must match the brief's
+    /// `map_digest` (`None` needs a digest of 0: a generated house).
+    pub site: Option<std::sync::Arc<SiteMap>>,
 }
 
 impl Default for AgentConfig {
@@ -31,7 +35,23 @@ impl Default for AgentConfig {
             grid_res_m: 0.1,
             clearance_m: 0.02,
             exec: ExecConfig::default(),
+            site: None,
         }
+    }
+}
+
+impl AgentConfig {
+    /// The default tunables with the site file at `site` read (`None`: no
+    /// site), for a command line's `--site`; a site that fails its check
+    /// is refused here, before the brief is waited for.
+    pub fn with_site(site: Option<&std::path::Path>) -> Result<AgentConfig, MapError> {
+        Ok(AgentConfig {
+            site: site
+                .map(SiteMap::load)
+                .transpose()?
+                .map(std::sync::Arc::new),
+            ..AgentConfig::default()
+        })
     }
 }
 
@@ -114,9 +134,16 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// Builds the agent for `robot` on the map of `brief` (validated here).
+    /// Builds the agent for `robot` on the map of `brief` (validated here),
+    /// with `config.site` laid over it (checked against the brief's
+    /// `map_digest`).
     pub fn new(robot: RobotId, brief: &TaskBrief, config: AgentConfig) -> Result<Agent, MapError> {
-        let map = Map::from_brief(brief, config.grid_res_m, config.clearance_m)?;
+        let map = Map::from_brief_with(
+            brief,
+            config.grid_res_m,
+            config.clearance_m,
+            config.site.as_deref(),
+        )?;
         Ok(Agent {
             robot,
             map,

@@ -5,8 +5,8 @@ use crate::agent::AgentConfig;
 use shared_types::ClockMode;
 use std::time::Duration;
 
-/// Tunables of the loop.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Tunables of the loop (not `Copy`: the agent's site map rides along).
+#[derive(Debug, Clone, PartialEq)]
 pub struct RuntimeConfig {
     /// Lockstep or realtime.
     pub clock: ClockMode,

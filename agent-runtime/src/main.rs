@@ -31,6 +31,11 @@ struct Args {
     /// Realtime: SCHED_FIFO priority of the loop (0 keeps the default scheduler).
     #[arg(long, default_value_t = 50)]
     rt_priority: i32,
+    /// The site file the HAL provider serves (`site.json`): its occupancy
+    /// map is laid over the brief's grid. Needed when the brief comes from a
+    /// site (its `map_digest` is not 0), refused when it does not.
+    #[arg(long)]
+    site: Option<std::path::PathBuf>,
     /// Write the receive/drop counters (JSON) here when the loop stops, so
     /// the launcher can put every dropped message into the episode's results.
     #[arg(long)]
@@ -61,6 +66,7 @@ fn main() -> anyhow::Result<()> {
         rate_hz: args.rate_hz,
         brief_timeout: Duration::from_secs_f64(args.brief_timeout_s.max(0.0)),
         realtime_priority: (args.rt_priority > 0).then_some(args.rt_priority),
+        agent: agent_runtime::AgentConfig::with_site(args.site.as_deref())?,
         ..RuntimeConfig::default()
     };
     let mut rt = match AgentRuntime::new(bus, robot, config) {

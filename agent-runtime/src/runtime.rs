@@ -226,10 +226,11 @@ impl<S: Service> AgentRuntime<S> {
                 });
             }
         }
-        let agent = Agent::new(robot, &brief, config.agent)?;
+        let agent = Agent::new(robot, &brief, config.agent.clone())?;
         tracing::info!(
             robot = robot.0,
             rooms = agent.map().rooms().len(),
+            map_digest = brief.map_digest,
             "task brief received, map built"
         );
         Ok(AgentRuntime {

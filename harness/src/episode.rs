@@ -352,7 +352,7 @@ async fn run_inner(
         }
     }
     for r in 0..spec.robots {
-        let args = vec![
+        let mut args = vec![
             "--run-id".to_string(),
             run.to_string(),
             "--robot".into(),
@@ -364,6 +364,7 @@ async fn run_inner(
                 .display()
                 .to_string(),
         ];
+        args.extend(spec.task.agent_args());
         let log = spec.out_dir.join(format!("agent{r}.log"));
         children
             .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))

@@ -13,7 +13,7 @@ use crate::coordinator_task::{AbortOnDrop, coordinator_ready};
 use crate::hal_check::agent_metrics_path;
 use crate::result::EpisodeResult;
 use crate::spec::EpisodeSpec;
-use agent_runtime::{AgentRuntime, ClockMode, RuntimeConfig};
+use agent_runtime::{AgentConfig, AgentRuntime, ClockMode, RuntimeConfig};
 use coordinator::reasoner::Reasoner;
 use coordinator::runtime::{CoordinatorConfig, EpisodeOutcome, Progress, run_coordinator_on};
 use iceoryx2::prelude::local;
@@ -130,10 +130,14 @@ async fn run_inner(
 ) -> anyhow::Result<EpisodeOutcome> {
     let t0 = std::time::Instant::now();
     // the sim's validator, on a blocking thread (it generates the house),
-    // before anything is written
+    // before anything is written; on a site, the agents' map overlay too
+    // (as `elhplan-agent --site` reads it)
     let checked = spec.clone();
-    let (_, house) =
-        tokio::task::spawn_blocking(move || crate::prepare::check_spec(&checked)).await??;
+    let (house, agent_config) = tokio::task::spawn_blocking(move || {
+        let (_, house) = crate::prepare::check_spec(&checked)?;
+        anyhow::Ok((house, AgentConfig::with_site(checked.task.site())?))
+    })
+    .await??;
     crate::prepare::check_writable(&spec.out_dir)?;
     // a file left by an earlier episode in this folder must not be checked
     let _ = std::fs::remove_file(spec.out_dir.join("sim-metrics.json"));
@@ -164,6 +168,7 @@ async fn run_inner(
         let out_dir = spec.out_dir.clone();
         let robots = spec.robots;
         let replay = spec.replay.clone();
+        let agent_config = agent_config.clone();
         threads.spawn("sim".into(), move || {
             if let Some(rec) = replay {
                 // bag play: the recorded frames, through the same server
@@ -171,7 +176,8 @@ async fn run_inner(
                 let world = crate::bagplay::ReplayWorld::new((*rec).clone(), Arc::clone(&out));
                 let mut server = open_server(&run, world, server_cfg, &sim_ready_tx)?;
                 if cooperative {
-                    lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
+                    let config = &agent_config;
+                    lockstep_team(&mut server, &run, robots, config, &stop, &go_rx, &handled)?;
                 } else {
                     server.serve(&stop)?;
                 }
@@ -203,7 +209,9 @@ async fn run_inner(
             let world = World::new(house, WorldConfig::default());
             let mut server = open_server(&run, world, server_cfg, &sim_ready_tx)?;
             let metrics = if cooperative {
-                let agents = lockstep_team(&mut server, &run, robots, &stop, &go_rx, &handled)?;
+                let config = &agent_config;
+                let agents =
+                    lockstep_team(&mut server, &run, robots, config, &stop, &go_rx, &handled)?;
                 for (r, a) in (0..).zip(&agents) {
                     std::fs::write(
                         agent_metrics_path(&out_dir, r),
@@ -256,12 +264,14 @@ async fn run_inner(
         let stop = Arc::clone(stop);
         let clock = spec.clock;
         let metrics_path = agent_metrics_path(&spec.out_dir, r);
+        let agent = agent_config.clone();
         threads.spawn(format!("agent{r}"), move || {
             let bus = Bus::<local::Service>::join(&run, &format!("agent{r}"))?;
             let config = RuntimeConfig {
                 clock,
                 // threads of a benchmark process keep the normal scheduler
                 realtime_priority: None,
+                agent,
                 ..RuntimeConfig::default()
             };
             let mut rt = AgentRuntime::with_shutdown(bus, RobotId(r), config, stop)?;
@@ -359,12 +369,14 @@ const MAX_LEAD_TICKS: u64 = 24;
 /// tick publishes the frames, runs every robot's report half, then every
 /// motor half (an idle robot blocks there until the coordinator, which now
 /// holds every report, sends its command), and steps; never more than
-/// [`MAX_LEAD_TICKS`] ahead of the coordinator. Returns the agents so their
-/// counters can be written.
+/// [`MAX_LEAD_TICKS`] ahead of the coordinator. Every agent gets `agent`
+/// (on a site, its map overlay). Returns the agents so their counters can
+/// be written.
 fn lockstep_team<W: sim::Stepper>(
     server: &mut SimServer<local::Service, W>,
     run: &RunId,
     robots: u8,
+    agent: &AgentConfig,
     stop: &Arc<AtomicBool>,
     go: &std::sync::mpsc::Receiver<()>,
     handled: &AtomicU64,
@@ -391,6 +403,7 @@ fn lockstep_team<W: sim::Stepper>(
             realtime_priority: None,
             // the sim's status wakes the coordinator after every step
             wake_on_every_report: false,
+            agent: agent.clone(),
             ..RuntimeConfig::default()
         };
         let mut republish = || {

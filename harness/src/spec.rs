@@ -45,6 +45,24 @@ impl TaskRef {
         }
     }
 
+    /// The site file of a site task: the HAL provider serves it and every
+    /// agent lays its occupancy map over the brief's grid.
+    pub fn site(&self) -> Option<&std::path::Path> {
+        match self {
+            TaskRef::Site(p) => Some(p),
+            TaskRef::File(_) | TaskRef::Suite { .. } => None,
+        }
+    }
+
+    /// What each agent process is told of the task: `--site FILE` on a site
+    /// (the brief carries its map's digest, and the agent refuses without
+    /// the map), nothing for a generated house.
+    pub(crate) fn agent_args(&self) -> Vec<String> {
+        self.site()
+            .map(|p| vec!["--site".into(), p.display().to_string()])
+            .unwrap_or_default()
+    }
+
     pub(crate) fn sim_args(&self) -> Vec<String> {
         match self {
             TaskRef::File(p) => vec!["--task".into(), p.display().to_string()],
@@ -105,4 +123,26 @@ pub fn version() -> String {
         env!("CARGO_PKG_VERSION"),
         shared_types::SCHEMA_VERSION
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_site_task_hands_its_agents_the_site() {
+        let site = TaskRef::Site(PathBuf::from("sites/example/site.json"));
+        assert_eq!(site.agent_args(), ["--site", "sites/example/site.json"]);
+        assert_eq!(site.agent_args()[1], site.sim_args()[1]);
+        let suite = TaskRef::Suite {
+            suite: Suite::Household,
+            index: 0,
+        };
+        assert!(suite.agent_args().is_empty() && suite.site().is_none());
+        assert!(
+            TaskRef::File(PathBuf::from("t.json"))
+                .agent_args()
+                .is_empty()
+        );
+    }
 }
