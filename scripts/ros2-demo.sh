@@ -136,7 +136,7 @@ sleep 1
 STAGE=agents
 AGENTS=()
 for r in $(seq 0 $((ROBOTS - 1))); do
-  "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 "${AGENT_ARGS[@]}" > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
+  "$BIN/elhplan-agent" --run-id "$RUN" --robot "$r" --clock realtime --rt-priority 0 --site "$SITE" "${AGENT_ARGS[@]}" > "$DIR/agent$r.out" 2> "$DIR/agent$r.log" &
   PIDS+=($!)
   AGENTS+=($!)
 done

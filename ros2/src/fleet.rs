@@ -341,6 +341,12 @@ impl Fleet {
         }
     }
 
+    /// When robot `r`'s pose was last taken from its odometry: a frame
+    /// waits for a sample newer than when it fell due.
+    pub fn pose_at(&self, r: usize) -> Option<Instant> {
+        self.robots.get(r).and_then(|x| x.pose_at)
+    }
+
     /// Robot `r`'s pose in `map`, if it has one.
     pub fn pose(&self, r: usize) -> Option<Planar> {
         self.robots[r].pose

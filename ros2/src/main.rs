@@ -1,9 +1,11 @@
 //! `elhplan-ros2`: serves a run's HAL to robots on a ROS 2 graph. The
-//! provider owns the frame clock (10 Hz times `--speedup`): each frame it
-//! publishes every robot's `SensorFrame` from the newest odometry and
-//! detections and puts the robot's twist on `cmd_vel` (zero while the
-//! deadman, the operator stop or a bad pose holds it); an agent's new
-//! command goes out at once, a skill as an action goal.
+//! provider owns the frame clock (10 Hz times `--speedup`): each tick a
+//! robot's `SensorFrame` falls due and leaves with the robot's first
+//! odometry sample after it (or at the next tick with what is known), so
+//! the pose it carries is fresh, and the robot's twist goes on `cmd_vel`
+//! (zero while the deadman, the operator stop or a bad pose holds it); an
+//! agent's new command goes out at once, a skill as an action goal, a
+//! waypoint as a Nav2 goal with `--waypoints nav2`.
 
 use anyhow::{Context as _, Result, bail};
 use clap::Parser;
@@ -170,6 +172,10 @@ fn main() -> Result<()> {
     let (mut tick, mut next) = (0u64, Instant::now());
     let mut done_at = None::<Instant>;
     let mut skills_cancelled = 0u64;
+    // per robot: the tick whose frame is due and when it fell due; the
+    // tick whose frame goes out in this pass
+    let mut due: [Option<(u64, Instant)>; MAX_ROBOTS] = [None; MAX_ROBOTS];
+    let mut ready: [Option<u64>; MAX_ROBOTS] = [None; MAX_ROBOTS];
     // `Some` per robot in nav2 mode: its navigate_to_pose goal
     let mut navs: Vec<Option<Navigator>> = (0..n)
         .map(|_| (args.waypoints == Waypoints::Nav2).then(Navigator::default))
@@ -287,6 +293,11 @@ fn main() -> Result<()> {
                 // the stop halts arms as well as bases: a skill under way
                 // is cancelled (its result still says what the hands hold)
                 if on {
+                    // every base at once, not at each robot's next frame
+                    for (r, d) in driving.iter_mut().enumerate().take(n) {
+                        halt(&mut ros, &mut navs, r);
+                        *d = false;
+                    }
                     for (r, p) in pending.iter_mut().enumerate() {
                         if let Some(p) = p.as_mut()
                             && p.cancel(&ros.robots[r].skill)
@@ -302,50 +313,15 @@ fn main() -> Result<()> {
                     }
                 }
             }
+            // A robot's frame of this tick leaves with its first odometry
+            // sample after the tick (below), so the pose it carries is
+            // fresh; one whose sample has not come by the next tick leaves
+            // then, with what is known (a stale pose holds the robot).
             for r in 0..n {
-                let hold = fleet.hold(r, now);
-                if hold != held_since[r] {
-                    match hold {
-                        Some(h) => warned.warn(
-                            r,
-                            &namespaces[r],
-                            "odom",
-                            &format!("{h}: robot held still"),
-                        ),
-                        None => tracing::info!(
-                            robot = r,
-                            "{}: pose good again, robot released",
-                            namespaces[r]
-                        ),
-                    }
-                    held_since[r] = hold;
+                if let Some((t, _)) = due[r] {
+                    ready[r] = Some(t);
                 }
-                let Some(frame) = fleet.frame(r, tick) else {
-                    halt(&mut ros, &mut navs, r);
-                    continue;
-                };
-                let stop = match kit.publish_frame(&frame) {
-                    Ok(over) => over.is_some(),
-                    Err(e) => {
-                        tracing::debug!(robot = r, "frame refused: {e}");
-                        true
-                    }
-                };
-                driving[r] = match latest[r] {
-                    Some(c) if !stop && !stale(heard_at[r], now) && hold.is_none() => drive(
-                        &mut ros,
-                        &fleet,
-                        r,
-                        &namespaces[r],
-                        &c,
-                        &mut navs,
-                        &mut warned,
-                    ),
-                    _ => {
-                        halt(&mut ros, &mut navs, r);
-                        false
-                    }
-                };
+                due[r] = Some((tick, now));
             }
             let mut s: EpisodeStatus = kit.status_without_ground_truth(tick);
             if let Some(t) = &truth {
@@ -375,17 +351,83 @@ fn main() -> Result<()> {
                 done_at = Some(now);
             }
         }
+        // odometry that came after a robot's frame fell due: out now
+        for r in 0..n {
+            if let Some((t, at)) = due[r]
+                && fleet.pose_at(r).is_some_and(|p| p > at)
+            {
+                due[r] = None;
+                ready[r] = Some(t);
+            }
+        }
+        for r in 0..n {
+            let Some(t) = ready[r].take() else {
+                continue;
+            };
+            let hold = fleet.hold(r, now);
+            if hold != held_since[r] {
+                match hold {
+                    Some(h) => {
+                        warned.warn(r, &namespaces[r], "odom", &format!("{h}: robot held still"))
+                    }
+                    None => tracing::info!(
+                        robot = r,
+                        "{}: pose good again, robot released",
+                        namespaces[r]
+                    ),
+                }
+                held_since[r] = hold;
+            }
+            let Some(frame) = fleet.frame(r, t) else {
+                halt(&mut ros, &mut navs, r);
+                continue;
+            };
+            let stop = match kit.publish_frame(&frame) {
+                Ok(over) => over.is_some(),
+                Err(e) => {
+                    tracing::debug!(robot = r, "frame refused: {e}");
+                    true
+                }
+            };
+            driving[r] = match latest[r] {
+                Some(c) if !stop && !stale(heard_at[r], now) && hold.is_none() => drive(
+                    &mut ros,
+                    &fleet,
+                    r,
+                    &namespaces[r],
+                    &c,
+                    &mut navs,
+                    &mut warned,
+                ),
+                _ => {
+                    halt(&mut ros, &mut navs, r);
+                    false
+                }
+            };
+        }
         if done_at.is_some_and(|t| {
             now.saturating_duration_since(t) > Duration::from_millis(args.grace_ms)
         }) {
             break;
         }
-        let wait = next
-            .saturating_duration_since(Instant::now())
-            .min(Duration::from_millis(1));
-        if let Err(e) = kit.kit().wait_commands(wait) {
-            tracing::debug!("wait: {e}");
-            std::thread::sleep(wait);
+        // DDS samples do not wake the bus listener. While a frame waits
+        // for its odometry, look again every 100 µs with a plain sleep:
+        // the listener's timed wait is a socket timeout, which the kernel
+        // rounds up to its tick (4 ms here: frames left 5-6 ms after their
+        // sample); commands that came meanwhile are taken on the next pass.
+        if due[..n].iter().any(Option::is_some) {
+            if let Err(e) = kit.kit().wait_commands(Duration::ZERO) {
+                tracing::debug!("wait: {e}");
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        } else {
+            let wait = next
+                .saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(1));
+            if let Err(e) = kit.kit().wait_commands(wait) {
+                tracing::debug!("wait: {e}");
+                std::thread::sleep(wait);
+            }
         }
     }
     for r in 0..n {

@@ -6,8 +6,10 @@
 //!   `cmd_vel` (event-driven: the provider forwards a command the moment
 //!   the agent's wake-up reaches it);
 //! * odometry: `Odometry` written on DDS -> the `SensorFrame` carrying that
-//!   pose read off the bus. Frames go out on the provider's frame clock, so
-//!   this is a sample's age when its frame leaves, up to one frame period.
+//!   pose read off the bus. A frame falls due on the provider's clock and
+//!   leaves with the first sample after that, so this is the hop itself for
+//!   the samples frames carry (odometry here comes at twice the frame rate;
+//!   the others are superseded and not counted).
 //!
 //! * beside them, the iceoryx2-only path: a `SensorFrame`'s publish stamp
 //!   to its read, on the same polling loop (200 µs), for the baseline.
@@ -241,7 +243,7 @@ fn bench(a: &Args, run: &RunId) -> Result<()> {
         c.samples, a.samples, c.p50_us, c.p99_us, c.max_us
     );
     println!(
-        "HOP odom->frame (age at the 10 Hz frame): n={} p50={:.0}us p99={:.0}us max={:.0}us",
+        "HOP odom->frame (samples frames carried): n={} p50={:.0}us p99={:.0}us max={:.0}us",
         o.samples, o.p50_us, o.p99_us, o.max_us
     );
     Ok(())
