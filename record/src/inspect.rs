@@ -10,7 +10,6 @@ use serde_json::Value;
 use shared_types::percentiles::Percentiles;
 use shared_types::{command_flags, report_flags, safety_flags};
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// Why a file could not be inspected at all.
@@ -497,121 +496,8 @@ impl Inspection {
         self.channels.iter().map(|c| c.invalid).sum()
     }
 
-    /// The report a person reads.
+    /// The report a person reads ([`crate::report`]).
     pub fn render(&self) -> String {
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            "{}: {:.2} s recorded{}",
-            self.path,
-            self.span_s,
-            if self.complete { "" } else { " (not finished)" }
-        );
-        for k in [
-            "run_id",
-            "task",
-            "planner",
-            "seed",
-            "robots",
-            "commit",
-            "served_model",
-            "prompts_hash",
-        ] {
-            if let Some(v) = self.provenance.get(k) {
-                let _ = writeln!(s, "  {k}: {v}");
-            }
-        }
-        if let (Some(m), Some(d)) = (self.recorder.get("messages"), self.recorder.get("dropped")) {
-            let _ = writeln!(s, "  recorder: {m} messages written, {d} dropped");
-        }
-        let _ = writeln!(
-            s,
-            "\n{:<34} {:>7} {:>9} {:>9} {:>17} {:>7}",
-            "channel", "count", "rate Hz", "max gap s", "bytes min/med/max", "invalid"
-        );
-        for c in &self.channels {
-            let _ = writeln!(
-                s,
-                "{:<34} {:>7} {:>9.1} {:>9.3} {:>17} {:>7}",
-                c.topic,
-                c.count,
-                c.rate_hz,
-                c.max_gap_s,
-                format!("{}/{}/{}", c.bytes[0], c.bytes[1], c.bytes[2]),
-                c.invalid
-            );
-            if let Some(w) = &c.first_invalid {
-                let _ = writeln!(s, "    first misfit: {w}");
-            }
-        }
-        if !self.latency.is_empty() {
-            let _ = writeln!(s, "\nreport -> action, per robot (reasoner calls included)");
-            let _ = writeln!(
-                s,
-                "{:>5} {:>8} {:>11} {:>11} {:>11} {:>13}",
-                "robot", "actions", "p50 µs", "p99 µs", "max µs", "waited ticks"
-            );
-            for l in &self.latency {
-                let _ = writeln!(
-                    s,
-                    "{:>5} {:>8} {:>11.0} {:>11.0} {:>11.0} {:>13}",
-                    l.robot, l.samples, l.p50_us, l.p99_us, l.max_us, l.waited_ticks
-                );
-            }
-        }
-        if self.dispatch.samples > 0 {
-            let d = &self.dispatch;
-            let _ = writeln!(
-                s,
-                "\ndispatch (decided -> command on the bus, robot woken; metrics.json `dispatch`): \
-                 {} commands, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
-                d.samples, d.p50_us, d.p99_us, d.max_us
-            );
-        }
-        if !self.progress.is_empty() {
-            let steps: Vec<String> = self
-                .progress
-                .iter()
-                .map(|(t, a, b)| format!("{a}/{b}@{t}"))
-                .collect();
-            let _ = writeln!(
-                s,
-                "\ngoal progress (satisfied/total@tick): {}",
-                steps.join(" ")
-            );
-        }
-        if let Some((done, fin, horizon)) = self.last_status {
-            let fin = if fin == u64::from(u32::MAX) {
-                "not finished".to_string()
-            } else {
-                format!("finished at tick {fin}")
-            };
-            let _ = writeln!(s, "last status: done {done}, {fin}, horizon {horizon}");
-        }
-        if !self.calls.is_empty() {
-            let calls: Vec<String> = self.calls.iter().map(|(k, v)| format!("{k} {v}")).collect();
-            let _ = writeln!(s, "reasoner calls: {}", calls.join(", "));
-        }
-        if !self.planner.is_empty() {
-            let ev: Vec<String> = self
-                .planner
-                .iter()
-                .map(|(k, v)| format!("{k} {v}"))
-                .collect();
-            let _ = writeln!(s, "planner events: {}", ev.join(", "));
-        }
-        if !self.events.is_empty() {
-            let _ = writeln!(s, "\nfailures and stops ({}):", self.events.len());
-            for e in self.events.iter().take(40) {
-                let _ = writeln!(s, "  tick {:>6}: {}", e.tick, e.what);
-            }
-            if self.events.len() > 40 {
-                let _ = writeln!(s, "  … {} more", self.events.len() - 40);
-            }
-        }
-        if let Some(why) = &self.cut {
-            let _ = writeln!(s, "\nincomplete: {why}");
-        }
-        s
+        crate::report::text(self)
     }
 }

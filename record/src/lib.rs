@@ -14,8 +14,10 @@ pub mod inspect;
 pub mod playback;
 pub mod proto;
 pub mod recorder;
+pub mod report;
 pub mod scene;
 pub mod schema;
+mod tap;
 mod writer;
 
 pub use inspect::{InspectError, Inspection, inspect};

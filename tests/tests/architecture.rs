@@ -207,7 +207,7 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// A source file whose code (its unit tests aside) is over this many lines
 /// mixes jobs, unless its header says why it is one (a line starting
 /// `//! One job:`).
-const MAX_LINES: usize = 650;
+const MAX_LINES: usize = 600;
 
 #[test]
 fn no_source_file_outgrows_one_job() {

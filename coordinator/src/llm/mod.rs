@@ -26,6 +26,7 @@ pub mod extract;
 pub mod liveness;
 #[cfg(any(test, feature = "testing"))]
 pub mod mock;
+mod reply;
 pub mod served;
 
 pub use client::{CallStats, ChatClient, ChatError, ChatMessage, ChatResponse, ResponseSchema};

@@ -20,124 +20,30 @@ use crate::space::{self, feasible};
 use shared_types::catalog::{self, role};
 use shared_types::chain::until_replan;
 use shared_types::physical::CONTAINER_CAPACITY;
-use shared_types::{Action, ActionChain, ClassId, ObjectId, RobotId, RoomId};
-use std::collections::{BTreeMap, BTreeSet};
+use shared_types::{Action, ClassId, ObjectId, RobotId, RoomId};
+use std::collections::BTreeSet;
 
+mod claims;
 mod containers;
 mod cost;
 mod deadline;
 mod search;
 mod team;
+use claims::{Claims, need, plan_of};
 pub use containers::container_missed;
 use containers::container_worth;
 pub use cost::{MIN_GAIN_M, cheaper_step};
 pub use deadline::deliver_first;
 use deadline::{fetch_too_late, leg_m, look_on_the_way};
 use search::{first_pickup_m, place_of, search_options, walk};
+use team::first_not_followed;
 pub use team::teammate_gets_there_first;
-use team::{Team, first_not_followed};
 
 /// Default longest chain the rules write.
 pub const DEFAULT_CHAIN_LEN: usize = 10;
 
-/// What other robots' chains already claim (their committed actions, up to
-/// the next `replan`, and the action they are executing).
-#[derive(Clone, Debug, Default)]
-struct Claims {
-    objects: BTreeSet<ObjectId>,
-    rooms: BTreeSet<RoomId>,
-    units: BTreeMap<ClassId, usize>,
-    /// Each teammate's current action and committed actions, in order: the
-    /// plans a robot with nothing left may take a pickup over from.
-    plans: BTreeMap<RobotId, Vec<Action>>,
-    /// Teammates' whole routes (tentative steps included) and who is free:
-    /// what is left to whom ([`team`]).
-    team: Team,
-}
-
-impl Claims {
-    fn add_actions<'a>(
-        &mut self,
-        state: &StateEstimate,
-        actions: impl Iterator<Item = &'a Action>,
-    ) {
-        for a in actions {
-            match *a {
-                Action::Grab { object, class } => {
-                    self.objects.insert(object);
-                    let held = state
-                        .objects
-                        .get(&object)
-                        .is_some_and(|o| o.held_by.is_some());
-                    if !held {
-                        *self.units.entry(class).or_default() += 1;
-                    }
-                }
-                Action::Check { object, .. } => {
-                    self.objects.insert(object);
-                }
-                Action::Explore { room, .. } => {
-                    self.rooms.insert(room);
-                }
-                _ => {}
-            }
-        }
-    }
-
-    fn of_others(req: &ReasonerRequest, exclude: &[RobotId]) -> Claims {
-        Claims::of_chains(&req.state, &req.chains, exclude)
-    }
-
-    fn of_chains(
-        state: &StateEstimate,
-        chains: &[Option<ActionChain>],
-        exclude: &[RobotId],
-    ) -> Claims {
-        let mut c = Claims::default();
-        for (i, ch) in chains.iter().enumerate() {
-            let r = RobotId(i as u8);
-            if exclude.contains(&r) {
-                // Planned in this request: free until its plan is made.
-                c.team.add_free(state, r);
-                continue;
-            }
-            c.team.add_teammate(state, r, ch.as_ref());
-            let plan = plan_of(state, r, ch.as_ref().map_or(&[], |ch| ch.committed()));
-            c.add_actions(state, plan.iter());
-            c.plans.insert(r, plan);
-        }
-        c
-    }
-}
-
-/// A robot's current action and then `committed`: what a teammate may
-/// take a pickup over from ([`Claims::plans`]).
-fn plan_of(state: &StateEstimate, r: RobotId, committed: &[Action]) -> Vec<Action> {
-    let doing = state.robots.get(r.index()).and_then(|rb| rb.doing);
-    doing.into_iter().chain(committed.iter().copied()).collect()
-}
-
 fn has_role(class: ClassId, r: u8) -> bool {
     catalog::class(class).is_some_and(|c| c.has(r))
-}
-
-/// Objects of each class still needed: open goal units minus what is held or claimed.
-fn need(s: &StateEstimate, claims: &Claims) -> BTreeMap<ClassId, usize> {
-    let mut need: BTreeMap<ClassId, usize> = BTreeMap::new();
-    for g in &s.goals {
-        *need.entry(g.class).or_default() += (g.count as usize).saturating_sub(g.done.len());
-    }
-    for o in s.objects.values().filter(|o| o.held_by.is_some()) {
-        if let Some(n) = need.get_mut(&o.class) {
-            *n = n.saturating_sub(1);
-        }
-    }
-    for (c, u) in &claims.units {
-        if let Some(n) = need.get_mut(c) {
-            *n = n.saturating_sub(*u);
-        }
-    }
-    need
 }
 
 /// Goal location for an object class (first goal of that class with room left).
@@ -639,7 +545,7 @@ fn grabbable_nearest_first(
 mod tests {
     use super::*;
     use crate::planner::testkit;
-    use shared_types::SuiteKind;
+    use shared_types::{ActionChain, SuiteKind};
     #[test]
     fn a_search_chain_after_a_check_searches_on_and_an_exploration_ends_it() {
         let mut s =
