@@ -11,7 +11,7 @@ use shared_types::messages::report_flags;
 use shared_types::physical::WAIT_FRAMES;
 use shared_types::{
     Action, ActionCommand, ActionStatus, AgentReport, ClassId, FailReason, Header, MotionMode,
-    ObjectId, RobotId, RoomId, SkillKind, SkillResult, TaskBrief,
+    MotorCommand, ObjectId, RobotId, RoomId, SkillKind, SkillResult, TaskBrief,
 };
 
 fn cls(name: &str) -> ClassId {
@@ -27,15 +27,22 @@ struct Rig {
     hal: FakeHal,
     tick: u64,
     reports: Vec<AgentReport>,
+    /// Every motor command sent, in order.
+    motors: Vec<MotorCommand>,
 }
 
 impl Rig {
     fn new(brief: &TaskBrief, x: f32, y: f32) -> Rig {
+        Rig::with(brief, x, y, AgentConfig::default())
+    }
+
+    fn with(brief: &TaskBrief, x: f32, y: f32, config: AgentConfig) -> Rig {
         Rig {
-            agent: Agent::new(RobotId(0), brief, AgentConfig::default()).unwrap(),
+            agent: Agent::new(RobotId(0), brief, config).unwrap(),
             hal: FakeHal::new(brief, 0, x, y),
             tick: 0,
             reports: Vec::new(),
+            motors: Vec::new(),
         }
     }
 
@@ -46,6 +53,7 @@ impl Rig {
         assert_eq!(motor.header.tick, self.tick);
         self.hal.apply(&motor);
         self.reports.push(report);
+        self.motors.push(motor);
     }
 
     /// Sends `c`, then ticks until the action is no longer running.
@@ -155,15 +163,9 @@ fn grab_seen_object_then_put_on_table() {
 /// put succeed; every waypoint sent lies on free floor.
 #[test]
 fn waypoint_mode_sends_waypoints_and_the_errand_succeeds() {
-    let brief = two_room_brief();
     let mut config = AgentConfig::default();
     config.exec.motion = Motion::Waypoint;
-    let mut rig = Rig {
-        agent: Agent::new(RobotId(0), &brief, config).unwrap(),
-        hal: FakeHal::new(&brief, 0, 1.0, 1.0),
-        tick: 0,
-        reports: Vec::new(),
-    };
+    let mut rig = Rig::with(&two_room_brief(), 1.0, 1.0, config);
     rig.hal.objects.push(FakeObject::new(10, "apple", 7.5, 1.0));
     let grab = cmd(
         1,
@@ -173,32 +175,23 @@ fn waypoint_mode_sends_waypoints_and_the_errand_succeeds() {
         },
     )
     .with_hint(1, 7.5, 1.0);
-    let mut modes = std::collections::BTreeSet::new();
-    let mut c = Some(grab);
-    for _ in 0..600 {
-        rig.tick += 1;
-        let frame = rig.hal.frame(rig.tick);
-        let (motor, report) = rig.agent.on_frame(&frame, c.take().as_ref());
-        modes.insert(motor.mode);
-        if motor.mode == MotionMode::Waypoint.tag() {
-            let free =
-                rig.agent.map().grid.flags_at(motor.vx, motor.vy) & floorplan::grid::HARD == 0;
-            assert!(
-                free,
-                "waypoint ({}, {}) is not on free floor",
-                motor.vx, motor.vy
-            );
-        }
-        rig.hal.apply(&motor);
-        rig.reports.push(report);
-        if rig.agent.executor().status() != ActionStatus::Running {
-            break;
-        }
-    }
-    assert_eq!(rig.agent.executor().status(), ActionStatus::Succeeded);
+    assert_eq!(
+        rig.run(grab, 600),
+        (ActionStatus::Succeeded, FailReason::None)
+    );
     assert!(rig.hal.held.contains(&10));
+    let modes: std::collections::BTreeSet<u8> = rig.motors.iter().map(|m| m.mode).collect();
     assert!(modes.contains(&MotionMode::Waypoint.tag()), "{modes:?}");
     assert!(!modes.contains(&MotionMode::Velocity.tag()), "{modes:?}");
+    let grid = &rig.agent.map().grid;
+    for m in rig
+        .motors
+        .iter()
+        .filter(|m| m.mode == MotionMode::Waypoint.tag())
+    {
+        let free = grid.flags_at(m.vx, m.vy) & floorplan::grid::HARD == 0;
+        assert!(free, "waypoint ({}, {}) is not on free floor", m.vx, m.vy);
+    }
     assert!(rig.hal.distance > 5.0, "{}", rig.hal.distance);
     let put = cmd(
         2,

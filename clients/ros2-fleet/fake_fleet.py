@@ -222,6 +222,25 @@ class Fleet:
             done += min(placed, g["count"])
         return done, total
 
+    def answer_cancels(self, rb, service, goals, finished, cancel):
+        """An action's cancel service (action_msgs/srv/CancelGoal, `<service>_rq`
+        / `_rr`): ERROR_NONE once `cancel` has stopped the goal,
+        ERROR_UNKNOWN_GOAL_ID, or ERROR_GOAL_TERMINATED when it finished first."""
+        for rq in rb[f"{service}_rq"].take(N=10):
+            if not isinstance(rq, m.CancelGoalRequest):
+                continue
+            gid = bytes(rq.goal_info.goal_id.uuid)
+            g = goals.get(gid)
+            if g is None:
+                code, canceling = 2, []  # ERROR_UNKNOWN_GOAL_ID
+            elif finished(g):
+                code, canceling = 3, []  # ERROR_GOAL_TERMINATED: it finished first
+            else:
+                cancel(gid, g)
+                code, canceling = 0, [rq.goal_info]
+            rb[f"{service}_rr"].write(m.CancelGoalResponse(header=rq.header, return_code=code,
+                                                          goals_canceling=canceling))
+
     def serve(self, i, wall):
         rb = self.robots[i]
         for rq in rb["goal_rq"].take(N=10):
@@ -234,24 +253,15 @@ class Fleet:
             rb["goal_rr"].write(m.SendGoalResponse(header=rq.header, accepted=True, stamp=stamp(wall)))
             if self.log_cmd:
                 print(f"FLEET goal {rb['ns']} {wall:.4f}", flush=True)
-        for rq in rb["cancel_rq"].take(N=10):
-            if not isinstance(rq, m.CancelGoalRequest):
-                continue
-            gid = bytes(rq.goal_info.goal_id.uuid)
-            g = rb["goals"].get(gid)
-            if g is None:
-                code, canceling = 2, []  # ERROR_UNKNOWN_GOAL_ID
-            elif g["result"] is not None:
-                code, canceling = 3, []  # ERROR_GOAL_TERMINATED: it finished first
-            else:
-                # the arm stops where it is: the skill is not carried out
-                g["result"], g["status"] = INVALID, 5  # CANCELED
-                code, canceling = 0, [rq.goal_info]
-                self.counts["cancelled"] += 1
-                if self.log_cmd:
-                    print(f"FLEET cancel {rb['ns']} {wall:.4f}", flush=True)
-            rb["cancel_rr"].write(m.CancelGoalResponse(header=rq.header, return_code=code,
-                                                       goals_canceling=canceling))
+
+        def cancel_skill(gid, g):
+            # the arm stops where it is: the skill is not carried out
+            g["result"], g["status"] = INVALID, 5  # CANCELED
+            self.counts["cancelled"] += 1
+            if self.log_cmd:
+                print(f"FLEET cancel {rb['ns']} {wall:.4f}", flush=True)
+
+        self.answer_cancels(rb, "cancel", rb["goals"], lambda g: g["result"] is not None, cancel_skill)
         for rq in rb["res_rq"].take(N=10):
             if isinstance(rq, m.GetResultRequest):
                 rb["waiting"].append((rq.header, bytes(rq.goal_id.uuid)))
@@ -314,25 +324,16 @@ class Fleet:
         """Nav2 cancels, read every millisecond with the cmd_vel (so a
         cancel's arrival time is the sample's to within one)."""
         rb = self.robots[i]
-        for rq in rb["nav_cancel_rq"].take(N=10):
-            if not isinstance(rq, m.CancelGoalRequest):
-                continue
-            gid = bytes(rq.goal_info.goal_id.uuid)
-            g = rb["nav_goals"].get(gid)
-            if g is None:
-                code, canceling = 2, []  # ERROR_UNKNOWN_GOAL_ID
-            elif g["status"] is not None:
-                code, canceling = 3, []  # ERROR_GOAL_TERMINATED
-            else:
-                g.update(status=5, error=0, msg="")  # CANCELED: the base stops where it is
-                if rb["nav"] == gid:
-                    rb["nav"] = None
-                code, canceling = 0, [rq.goal_info]
-                self.counts["nav_cancelled"] += 1
-                if self.log_cmd:
-                    print(f"FLEET navcancel {rb['ns']} {wall:.4f}", flush=True)
-            rb["nav_cancel_rr"].write(m.CancelGoalResponse(header=rq.header, return_code=code,
-                                                           goals_canceling=canceling))
+
+        def cancel_nav(gid, g):
+            g.update(status=5, error=0, msg="")  # CANCELED: the base stops where it is
+            if rb["nav"] == gid:
+                rb["nav"] = None
+            self.counts["nav_cancelled"] += 1
+            if self.log_cmd:
+                print(f"FLEET navcancel {rb['ns']} {wall:.4f}", flush=True)
+
+        self.answer_cancels(rb, "nav_cancel", rb["nav_goals"], lambda g: g["status"] is not None, cancel_nav)
 
     def nav_velocity(self, rb):
         """World velocity towards the navigation goal under way (None: no goal);

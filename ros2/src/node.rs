@@ -115,6 +115,29 @@ fn action_qos() -> ActionClientQosPolicies {
     }
 }
 
+/// The client of action `<ns>/<base>` of type `package/action/ty`, on
+/// Cyclone's request/reply mapping: what rmw_cyclonedds (and a plain
+/// Cyclone DDS peer) speaks for ROS 2 services.
+fn action_client<G, R, F>(
+    node: &mut Node,
+    ns: &str,
+    base: &str,
+    (package, ty): (&str, &str),
+) -> Result<ActionClient<G, R, F>, NodeError>
+where
+    G: ros2_client::Message + Clone + 'static,
+    R: ros2_client::Message + Clone + 'static,
+    F: ros2_client::Message + 'static,
+{
+    node.create_action_client::<G, R, F>(
+        ServiceMapping::Cyclone,
+        &name(ns, base)?,
+        &ActionTypeName::new(package, ty),
+        action_qos(),
+    )
+    .map_err(dds)
+}
+
 /// One robot's ROS 2 endpoints.
 pub struct RobotPorts {
     /// `<ns>/odom`, in.
@@ -258,24 +281,13 @@ impl RosNode {
                 ("geometry_msgs", "Twist"),
                 &command_qos(),
             )?;
-            // Cyclone's request/reply mapping: what rmw_cyclonedds (and a
-            // plain Cyclone DDS peer) speaks for ROS 2 services
-            let skill = node
-                .create_action_client::<SkillGoal, SkillOutcome, SkillFeedback>(
-                    ServiceMapping::Cyclone,
-                    &name(ns, "skill")?,
-                    &ActionTypeName::new("elhplan_msgs", "Skill"),
-                    action_qos(),
-                )
-                .map_err(dds)?;
-            let navigate = node
-                .create_action_client::<NavigateGoal, NavigateOutcome, NavigateFeedback>(
-                    ServiceMapping::Cyclone,
-                    &name(ns, "navigate_to_pose")?,
-                    &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
-                    action_qos(),
-                )
-                .map_err(dds)?;
+            let skill = action_client(&mut node, ns, "skill", ("elhplan_msgs", "Skill"))?;
+            let navigate = action_client(
+                &mut node,
+                ns,
+                "navigate_to_pose",
+                ("nav2_msgs", "NavigateToPose"),
+            )?;
             let claim_t = topic(
                 &node,
                 ns,
