@@ -19,6 +19,22 @@ pub use crate::reasoner::rules::{DEFAULT_CHAIN_LEN, plan_request};
 /// The heuristic answer with estimated token usage: the tokens the rendered
 /// prompt and an answer in the template's JSON shape would have cost.
 pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> ReasonerAnswer {
+    let mut a = answer_unpriced(req, max_len);
+    let p = prompt::render(req, cases);
+    let json = prompt::answer_for(req, &a.proposals, &a.reason);
+    a.usage = Usage {
+        prompt_tokens: tokens::count_static(&p.system) + tokens::count(&p.user),
+        completion_tokens: tokens::count(&json.to_string()),
+        cached_prompt_tokens: 0,
+        estimated: true,
+    };
+    a
+}
+
+/// The heuristic answer without a token estimate (usage zero): what an LLM
+/// reasoner falls back to, which reports only the tokens it really spent,
+/// so rendering and tokenizing a prompt there would be thrown away.
+pub fn answer_unpriced(req: &ReasonerRequest, max_len: usize) -> ReasonerAnswer {
     let (mut proposals, reason) = plan_request(req, max_len);
     // A chain that starts with an offered repair is answered by that choice:
     // what the planner gets is then the chain the choice stands for.
@@ -32,18 +48,10 @@ pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> Rea
             p.actions = chosen.iter().map(ToString::to_string).collect();
         }
     }
-    let p = prompt::render(req, cases);
-    let json = prompt::answer_for(req, &proposals, &reason);
-    let usage = Usage {
-        prompt_tokens: tokens::count_static(&p.system) + tokens::count(&p.user),
-        completion_tokens: tokens::count(&json.to_string()),
-        cached_prompt_tokens: 0,
-        estimated: true,
-    };
     ReasonerAnswer {
         proposals,
         reason,
-        usage,
+        usage: Usage::default(),
         latency: Duration::ZERO,
         notes: AnswerNotes {
             calls: 0,
@@ -56,7 +64,8 @@ pub fn answer(req: &ReasonerRequest, cases: &CaseLibrary, max_len: usize) -> Rea
 /// The rule-based reasoner.
 #[derive(Clone, Debug)]
 pub struct HeuristicReasoner {
-    cases: Arc<CaseLibrary>,
+    /// The prompts priced; `None`: answers carry no token estimate.
+    cases: Option<Arc<CaseLibrary>>,
     max_chain_len: usize,
 }
 
@@ -70,7 +79,16 @@ impl HeuristicReasoner {
     /// A heuristic reasoner with the embedded case library (for token accounting).
     pub fn new() -> HeuristicReasoner {
         HeuristicReasoner {
-            cases: Arc::new(CaseLibrary::load()),
+            cases: Some(Arc::new(CaseLibrary::load())),
+            max_chain_len: DEFAULT_CHAIN_LEN,
+        }
+    }
+
+    /// The same rules with no token estimate: an LLM reasoner's fallback,
+    /// which discards the estimate (only tokens actually sent count).
+    pub fn unpriced() -> HeuristicReasoner {
+        HeuristicReasoner {
+            cases: None,
             max_chain_len: DEFAULT_CHAIN_LEN,
         }
     }
@@ -83,7 +101,10 @@ impl HeuristicReasoner {
 
     /// Answers synchronously (what `call` does inside its future).
     pub fn answer_now(&self, req: &ReasonerRequest) -> ReasonerAnswer {
-        answer(req, &self.cases, self.max_chain_len)
+        match &self.cases {
+            Some(cases) => answer(req, cases, self.max_chain_len),
+            None => answer_unpriced(req, self.max_chain_len),
+        }
     }
 }
 

@@ -275,7 +275,7 @@ impl ReasonerArgs {
                 let cfg = self.llm_config()?;
                 let cases = Arc::new(CaseLibrary::load());
                 let codec = Arc::new(CoreCodec::new(cases));
-                let fallback: Arc<dyn Reasoner> = Arc::new(HeuristicReasoner::new());
+                let fallback: Arc<dyn Reasoner> = Arc::new(HeuristicReasoner::unpriced());
                 let llm = LlmReasoner::new(cfg, codec, Some(fallback))
                     .map_err(|e| SetupError::Client(e.to_string()))?;
                 return Ok(Arc::new(llm));

@@ -111,7 +111,7 @@ impl LlmReasoner {
         LlmReasoner::new(
             config,
             Arc::new(CoreCodec::new(cases)),
-            Some(Arc::new(HeuristicReasoner::new())),
+            Some(Arc::new(HeuristicReasoner::unpriced())),
         )
     }
 }

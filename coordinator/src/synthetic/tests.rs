@@ -162,3 +162,18 @@ fn invented_ids_and_cut_json_go_through_repair() {
         a.proposals[0]
     );
 }
+
+/// The LLM's fallback (`HeuristicReasoner::unpriced`) answers with the same
+/// chains as the heuristic but renders and tokenizes no prompt: its usage,
+/// which the LLM reasoner would discard, is zero.
+#[test]
+fn the_unpriced_heuristic_plans_the_same_and_counts_no_tokens() {
+    for id in 1..20 {
+        let priced = HeuristicReasoner::new().answer_now(&request(id));
+        let unpriced = HeuristicReasoner::unpriced().answer_now(&request(id));
+        assert_eq!(priced.proposals, unpriced.proposals);
+        assert_eq!(priced.reason, unpriced.reason);
+        assert!(priced.usage.prompt_tokens > 0);
+        assert_eq!(unpriced.usage, crate::reasoner::Usage::default());
+    }
+}
