@@ -86,7 +86,7 @@ fn main() -> anyhow::Result<()> {
         }
         Err(e) => return Err(e).context("starting the agent runtime"),
     };
-    tracing::info!(run = %run, robot = args.robot, clock = ?args.clock, "agent running");
+    tracing::info!(run = %run, robot = args.robot, clock = ?args.clock, motion = ?args.motion, "agent running");
     rt.run().context("agent loop")?;
     let c = rt.agent().counters();
     let period = rt.period_stats();

@@ -113,6 +113,7 @@ impl BenchPlan {
                                         .join(crate::recording::FILE_NAME)
                                 }),
                                 replay: None,
+                                agent_motion: agent_runtime::Motion::Velocity,
                             });
                         }
                     }

@@ -365,6 +365,9 @@ async fn run_inner(
                 .to_string(),
         ];
         args.extend(spec.task.agent_args());
+        if spec.agent_motion != agent_runtime::Motion::Velocity {
+            args.extend(["--motion".into(), "waypoint".into()]);
+        }
         let log = spec.out_dir.join(format!("agent{r}.log"));
         children
             .spawn(&format!("agent{r}"), &bins.agent, &args, Some(&log))

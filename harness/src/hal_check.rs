@@ -347,6 +347,7 @@ mod tests {
             faults: Vec::new(),
             record: None,
             replay: None,
+            agent_motion: agent_runtime::Motion::Velocity,
         };
         let realtime = spec(coordinator::runtime::ClockMode::Realtime);
         let metrics = |stops: u64| {

@@ -135,7 +135,9 @@ async fn run_inner(
     let checked = spec.clone();
     let (house, agent_config) = tokio::task::spawn_blocking(move || {
         let (_, house) = crate::prepare::check_spec(&checked)?;
-        anyhow::Ok((house, AgentConfig::with_site(checked.task.site())?))
+        let mut agent = AgentConfig::with_site(checked.task.site())?;
+        agent.exec.motion = checked.agent_motion;
+        anyhow::Ok((house, agent))
     })
     .await??;
     crate::prepare::check_writable(&spec.out_dir)?;

@@ -128,6 +128,11 @@ struct RunArgs {
     /// lockstep (deterministic, as fast as possible) or realtime (wall clock).
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     clock: ClockMode,
+    /// How the agents drive: `velocity` each frame, or `waypoint` (the
+    /// path's next waypoint, which the simulator drives to: a rehearsal of
+    /// robots that `elhplan-ros2 --waypoints nav2` will send Nav2 goals).
+    #[arg(long, value_enum, default_value_t = agent_runtime::Motion::Velocity)]
+    agent_motion: agent_runtime::Motion,
     /// Realtime speed-up factor (finite, above 0; 0.25 runs at quarter speed).
     #[arg(long, default_value_t = 1.0, value_parser = sim::parse_speedup)]
     speedup: f32,
@@ -271,6 +276,7 @@ async fn cmd_run(args: RunArgs) -> anyhow::Result<()> {
         faults: args.fault.clone(),
         record: args.record.clone(),
         replay: None,
+        agent_motion: args.agent_motion,
     };
     harness::faults::check_faults(&spec.faults, spec.robots)
         .map_err(|e| BadInput(e.to_string()))?;

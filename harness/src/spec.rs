@@ -114,6 +114,10 @@ pub struct EpisodeSpec {
     /// Serve this recording's frames instead of simulating (`elhplan
     /// replay`; in-process runner only).
     pub replay: Option<std::sync::Arc<record::Recorded>>,
+    /// How the agents drive their bases (`--agent-motion`): velocities, or
+    /// waypoints the HAL drives to (rehearsing robots whose own navigation,
+    /// Nav2, will drive them).
+    pub agent_motion: agent_runtime::Motion,
 }
 
 /// Version string written into every result.

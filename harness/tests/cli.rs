@@ -455,6 +455,41 @@ fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
     assert!(!out.join("metrics.json").exists());
 }
 
+/// `elhplan run --agent-motion waypoint`: the agents send their paths'
+/// waypoints and the simulator drives to them (a rehearsal of robots whose
+/// Nav2 `elhplan-ros2 --waypoints nav2` will drive); the site's goal is met
+/// by both runners, and the process runner's agents say how they drive.
+#[test]
+fn a_site_is_rehearsed_with_waypoint_driven_agents() {
+    let site = concat!(env!("CARGO_MANIFEST_DIR"), "/../sites/example/site.json");
+    for runner in ["in-process", "process"] {
+        let out = scratch(&format!("site-waypoint-{runner}"));
+        let o = out.display().to_string();
+        let (code, text) = elhplan(&[
+            "run",
+            "--site",
+            site,
+            "--agent-motion",
+            "waypoint",
+            "--out",
+            &o,
+            "--quiet",
+            "--runner",
+            runner,
+        ]);
+        assert_eq!(code, 0, "{runner}: {text}");
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap())
+                .unwrap();
+        assert_eq!(m["tr"].as_f64(), Some(1.0), "{runner}: {m}");
+        if runner == "process" {
+            let log = std::fs::read_to_string(out.join("agent0.log")).unwrap();
+            assert!(log.contains("motion=Waypoint"), "{log}");
+        }
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
+
 #[test]
 fn a_run_whose_bus_cannot_be_made_fails_at_once_in_its_own_words_and_starts_nothing() {
     use std::os::unix::fs::PermissionsExt;

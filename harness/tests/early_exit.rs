@@ -49,6 +49,7 @@ async fn a_child_that_dies_before_ready_is_reported_at_once_with_its_message() {
         faults: Vec::new(),
         record: None,
         replay: None,
+        agent_motion: Default::default(),
     };
     let t0 = Instant::now();
     let r = run_episode(&spec, &bins, Arc::new(HeuristicReasoner::default()), None).await;

@@ -155,6 +155,7 @@ pub fn spec(
         faults: Vec::new(),
         record: None,
         replay: None,
+        agent_motion: Default::default(),
     }
 }
 

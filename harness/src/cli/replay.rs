@@ -128,6 +128,7 @@ pub async fn cmd_replay(args: ReplayArgs) -> anyhow::Result<()> {
         faults: Vec::new(),
         record: args.record.clone(),
         replay: Some(Arc::new(rec)),
+        agent_motion: agent_runtime::Motion::Velocity,
     };
     let reasoner = args
         .reasoner
