@@ -308,7 +308,10 @@ class Fleet:
         still = []
         for header, gid in rb["nav_waiting"]:
             g = rb["nav_goals"].get(gid)
-            if g is None or g["status"] is None:
+            if g is None:  # never had it, or forgot it: STATUS_UNKNOWN at once
+                rb["nav_res_rr"].write(m.NavGetResultResponse(header=header, status=0))
+                continue
+            if g["status"] is None:
                 still.append((header, gid))
                 continue
             rb["nav_res_rr"].write(m.NavGetResultResponse(header=header, status=g["status"],

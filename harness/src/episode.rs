@@ -365,8 +365,9 @@ async fn run_inner(
                 .to_string(),
         ];
         args.extend(spec.task.agent_args());
-        if spec.agent_motion != agent_runtime::Motion::Velocity {
-            args.extend(["--motion".into(), "waypoint".into()]);
+        match spec.agent_motion {
+            agent_runtime::Motion::Velocity => {}
+            agent_runtime::Motion::Waypoint => args.extend(["--motion".into(), "waypoint".into()]),
         }
         let log = spec.out_dir.join(format!("agent{r}.log"));
         children

@@ -180,6 +180,19 @@ fn main() -> Result<()> {
     let mut navs: Vec<Option<Navigator>> = (0..n)
         .map(|_| (args.waypoints == Waypoints::Nav2).then(Navigator::default))
         .collect();
+    if args.waypoints == Waypoints::Nav2 {
+        // a goal a crashed provider left running must not drive on
+        for (r, p) in ros.robots.iter().enumerate() {
+            if let Err(e) = p.navigate.cancel_all_goals() {
+                tracing::warn!(
+                    robot = r,
+                    "cancelling leftover navigate_to_pose goals: {e:?}"
+                );
+            }
+        }
+    }
+    // an error of the bus ends the loop, never the halt after it
+    let mut failed: Option<anyhow::Error> = None;
     while !shutdown.load(Ordering::Relaxed) {
         let now = Instant::now();
         // ROS 2 -> fleet state
@@ -213,7 +226,7 @@ fn main() -> Result<()> {
                 }
             }
             if let Some(nav) = navs[r].as_mut()
-                && let Some(e) = nav.poll(&ros.robots[r].navigate)
+                && let Some(e) = nav.poll(&ros.robots[r].navigate, now)
             {
                 match e {
                     NavEvent::Reached => tracing::debug!(robot = r, "waypoint reached"),
@@ -221,7 +234,13 @@ fn main() -> Result<()> {
                         r,
                         &namespaces[r],
                         "navigate_to_pose",
-                        "goal refused: robot held still",
+                        "goal refused (the point is asked again in 1 s)",
+                    ),
+                    NavEvent::Unanswered => warned.warn(
+                        r,
+                        &namespaces[r],
+                        "navigate_to_pose",
+                        "no server accepted the goal in 2 s: is Nav2 running under this namespace?",
                     ),
                     NavEvent::Failed(code, why) => warned.warn(
                         r,
@@ -240,11 +259,14 @@ fn main() -> Result<()> {
         }
         // agents -> ROS 2: new commands go out at once
         let mut fresh = [false; MAX_ROBOTS];
-        kit.poll_commands(|r, c| {
+        if let Err(e) = kit.poll_commands(|r, c| {
             latest[r] = Some(*c);
             fresh[r] = true;
             heard_at[r] = Some(now);
-        })?;
+        }) {
+            failed = Some(e.into());
+            break;
+        }
         for r in 0..n {
             if driving[r] && stale(heard_at[r], now) {
                 halt(&mut ros, &mut navs, r);
@@ -284,7 +306,14 @@ fn main() -> Result<()> {
                 next = now + period; // fell behind (paused): do not burst
             }
             tick += 1;
-            if let Some(on) = kit.maintain()? {
+            let maintained = match kit.maintain() {
+                Ok(m) => m,
+                Err(e) => {
+                    failed = Some(e.into());
+                    break;
+                }
+            };
+            if let Some(on) = maintained {
                 tracing::warn!(
                     engaged = on,
                     "operator stop {}",
@@ -415,7 +444,16 @@ fn main() -> Result<()> {
         // the listener's timed wait is a socket timeout, which the kernel
         // rounds up to its tick (4 ms here: frames left 5-6 ms after their
         // sample); commands that came meanwhile are taken on the next pass.
-        if due[..n].iter().any(Option::is_some) {
+        // (only for robots heard from lately: one whose odometry never
+        // comes keeps a frame due, and gets it at the next tick anyway)
+        let recent = period * 2;
+        let waiting = (0..n).any(|r| {
+            due[r].is_some()
+                && fleet
+                    .pose_at(r)
+                    .is_some_and(|t| now.saturating_duration_since(t) < recent)
+        });
+        if waiting {
             if let Err(e) = kit.kit().wait_commands(Duration::ZERO) {
                 tracing::debug!("wait: {e}");
             }
@@ -432,6 +470,27 @@ fn main() -> Result<()> {
     }
     for r in 0..n {
         halt(&mut ros, &mut navs, r);
+    }
+    // a cancel is one datagram queued for DDS: wait (up to 1 s) for the
+    // robots to confirm it before the node goes, or a goal could run on
+    let until = Instant::now() + Duration::from_secs(1);
+    while navs.iter().flatten().any(Navigator::cancelling) && Instant::now() < until {
+        let now = Instant::now();
+        for (r, nav) in navs.iter_mut().enumerate() {
+            if let Some(nav) = nav.as_mut() {
+                let _ = nav.poll(&ros.robots[r].navigate, now);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for (r, nav) in navs.iter().enumerate() {
+        if nav.as_ref().is_some_and(Navigator::cancelling) {
+            tracing::warn!(
+                robot = r,
+                "{}: the robot did not confirm the cancel of its navigation goal",
+                namespaces[r]
+            );
+        }
     }
     let c = fleet.counters;
     let nav_count = |f: fn(&Navigator) -> u64| navs.iter().flatten().map(f).sum::<u64>();
@@ -452,7 +511,10 @@ fn main() -> Result<()> {
         nav_count(|v| v.cancelled),
         nav_count(|v| v.failed),
     );
-    Ok(())
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
 /// A skill came back: the fleet learns the hands, the log why it failed.
@@ -471,12 +533,16 @@ fn finish(fleet: &mut Fleet, r: usize, ns: &str, f: &Finished, warned: &mut Warn
     fleet.skill_done(r, f.seq, f.kind, f.target, f.code, hands);
 }
 
+/// Fastest turn (rad/s) towards a waypoint in direct mode, as the agents'
+/// own path follower turns.
+const WAYPOINT_YAW_RATE: f32 = 2.0;
+
 /// Stops robot `r`: a zero twist on `cmd_vel` and, in nav2 mode, its
 /// navigation goal cancelled.
 fn halt(ros: &mut RosNode, navs: &mut [Option<Navigator>], r: usize) {
     ros.drive(r, 0.0, 0.0, 0.0);
     if let Some(nav) = navs[r].as_mut() {
-        nav.cancel(&ros.robots[r].navigate);
+        nav.halt(&ros.robots[r].navigate);
     }
 }
 
@@ -503,9 +569,15 @@ fn drive(
     let mode = MotionMode::from_tag(c.mode);
     if let Some(nav) = navs[r].as_mut() {
         if mode == Some(MotionMode::Waypoint) {
-            // the robot's navigation drives; cmd_vel is Nav2's own
-            let yaw = (c.vy - pose.y).atan2(c.vx - pose.x);
-            return match nav.go(&ros.robots[r].navigate, c.vx, c.vy, yaw) {
+            // the robot's navigation drives; cmd_vel is Nav2's own. It
+            // faces where it goes (as it stands, for a point under 10 cm)
+            let (dx, dy) = (c.vx - pose.x, c.vy - pose.y);
+            let yaw = if dx.hypot(dy) < 0.1 {
+                pose.yaw
+            } else {
+                dy.atan2(dx)
+            };
+            return match nav.go(&ros.robots[r].navigate, c.vx, c.vy, yaw, Instant::now()) {
                 Ok(()) => true,
                 Err(e) => {
                     warned.warn(r, ns, "navigate_to_pose", &e);
@@ -514,7 +586,7 @@ fn drive(
                 }
             };
         }
-        nav.cancel(&ros.robots[r].navigate);
+        nav.halt(&ros.robots[r].navigate);
     }
     let (vx, vy) = match MotionMode::from_tag(c.mode) {
         Some(MotionMode::Velocity) => (c.vx, c.vy),
@@ -531,10 +603,16 @@ fn drive(
         _ => (0.0, 0.0),
     };
     let (fwd, left) = body_velocity(vx, vy, pose.yaw);
-    let turn = if MotionMode::from_tag(c.mode) == Some(MotionMode::Stop) {
-        0.0
-    } else {
-        c.wz
+    let turn = match mode {
+        Some(MotionMode::Stop) => 0.0,
+        // a waypoint carries no yaw rate: turn towards it, so a
+        // differential-drive base gets there too
+        Some(MotionMode::Waypoint) if vx.hypot(vy) > 1e-3 => {
+            use std::f32::consts::{PI, TAU};
+            let err = (vy.atan2(vx) - pose.yaw + PI).rem_euclid(TAU) - PI;
+            (err / shared_types::physical::FRAME_DT_S).clamp(-WAYPOINT_YAW_RATE, WAYPOINT_YAW_RATE)
+        }
+        _ => c.wz,
     };
     ros.drive(r, fwd, left, turn);
     fwd != 0.0 || left != 0.0 || turn != 0.0
