@@ -99,12 +99,11 @@ impl OccupancyMap {
         if h == 0 { 1 } else { h }
     }
 
-    /// Each row's runs of occupied cells as `[min_x, min_y, max_x, max_y]`
-    /// boxes, metres: the map's obstacles in the form the simulator's walls
-    /// and the agents' grid overlay both take, so they agree on what is solid.
-    pub fn occupied_runs(&self) -> Vec<[f64; 4]> {
-        let res = self.resolution;
-        let [ox, oy] = self.origin;
+    /// Each row's runs of occupied cells, `(row, first column, end
+    /// column)` with the end exclusive: the map's obstacles as the
+    /// simulator's walls and the agents' grid overlay both take them (each
+    /// in its own float width), so they agree on what is solid.
+    pub fn occupied_cell_runs(&self) -> Vec<(usize, usize, usize)> {
         let mut runs = Vec::new();
         for cy in 0..self.height {
             let mut cx = 0;
@@ -117,15 +116,28 @@ impl OccupancyMap {
                 while cx < self.width && self.get(cx, cy) == Cell::Occupied {
                     cx += 1;
                 }
-                runs.push([
-                    ox + start as f64 * res,
-                    oy + cy as f64 * res,
-                    ox + cx as f64 * res,
-                    oy + (cy + 1) as f64 * res,
-                ]);
+                runs.push((cy, start, cx));
             }
         }
         runs
+    }
+
+    /// [`OccupancyMap::occupied_cell_runs`] as `[min_x, min_y, max_x,
+    /// max_y]` boxes in metres (`map` frame).
+    pub fn occupied_runs(&self) -> Vec<[f64; 4]> {
+        let res = self.resolution;
+        let [ox, oy] = self.origin;
+        self.occupied_cell_runs()
+            .into_iter()
+            .map(|(cy, start, end)| {
+                [
+                    ox + start as f64 * res,
+                    oy + cy as f64 * res,
+                    ox + end as f64 * res,
+                    oy + (cy + 1) as f64 * res,
+                ]
+            })
+            .collect()
     }
 
     /// Sets one cell (the digest tests edit a loaded map).

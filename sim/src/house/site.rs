@@ -9,7 +9,6 @@ use super::{Door, Goal, House, ObjKind, ObjectSpec, Room, Start};
 use crate::error::TaskError;
 use crate::grid::{OccGrid, Rect};
 use elhplan_site::Site;
-use elhplan_site::map::Cell;
 use glam::{Vec2, Vec3};
 use shared_types::catalog::{self, RoomKind, role};
 use shared_types::physical::ROBOT_RADIUS_M;
@@ -17,30 +16,19 @@ use shared_types::task::{Suite, TaskSpec};
 use shared_types::{ClassId, ClockMode, Relation};
 
 /// The map's occupied cells as wall boxes: per row, each run of occupied
-/// cells is one box.
+/// cells is one box (`OccupancyMap::occupied_cell_runs`, the runs the
+/// agents' overlay is made of).
 fn walls_of(site: &Site) -> Vec<Rect> {
     let m = &site.map;
     let res = m.resolution as f32;
     let (ox, oy) = (m.origin[0] as f32, m.origin[1] as f32);
-    let mut walls = Vec::new();
-    for cy in 0..m.height {
-        let mut cx = 0;
-        while cx < m.width {
-            if m.get(cx, cy) != Cell::Occupied {
-                cx += 1;
-                continue;
-            }
-            let start = cx;
-            while cx < m.width && m.get(cx, cy) == Cell::Occupied {
-                cx += 1;
-            }
-            walls.push(Rect {
-                min: Vec2::new(ox + start as f32 * res, oy + cy as f32 * res),
-                max: Vec2::new(ox + cx as f32 * res, oy + (cy + 1) as f32 * res),
-            });
-        }
-    }
-    walls
+    m.occupied_cell_runs()
+        .into_iter()
+        .map(|(cy, start, end)| Rect {
+            min: Vec2::new(ox + start as f32 * res, oy + cy as f32 * res),
+            max: Vec2::new(ox + end as f32 * res, oy + (cy + 1) as f32 * res),
+        })
+        .collect()
 }
 
 fn class_of(name: &str) -> Result<ClassId, TaskError> {
