@@ -108,20 +108,16 @@ class Fleet:
             rb["odom"] = DataWriter(dp, topic(f"rt/{ns}/odom", m.Odometry), qos=SENSOR)
             rb["det"] = DataWriter(dp, topic(f"rt/{ns}/detections", m.Detection3DArray), qos=SENSOR)
             rb["cmd_vel"] = DataReader(dp, topic(f"rt/{ns}/cmd_vel", m.Twist), qos=RELIABLE)
-            base = f"{ns}/skill/_action"
-            rb["goal_rq"] = DataReader(dp, topic(f"rq/{base}/send_goalRequest", m.SendGoalRequest), qos=RELIABLE)
-            rb["goal_rr"] = DataWriter(dp, topic(f"rr/{base}/send_goalReply", m.SendGoalResponse), qos=RELIABLE)
-            rb["res_rq"] = DataReader(dp, topic(f"rq/{base}/get_resultRequest", m.GetResultRequest), qos=RELIABLE)
-            rb["res_rr"] = DataWriter(dp, topic(f"rr/{base}/get_resultReply", m.GetResultResponse), qos=RELIABLE)
-            rb["cancel_rq"] = DataReader(dp, topic(f"rq/{base}/cancel_goalRequest", m.CancelGoalRequest), qos=RELIABLE)
-            rb["cancel_rr"] = DataWriter(dp, topic(f"rr/{base}/cancel_goalReply", m.CancelGoalResponse), qos=RELIABLE)
-            nav = f"{ns}/navigate_to_pose/_action"
-            rb["nav_goal_rq"] = DataReader(dp, topic(f"rq/{nav}/send_goalRequest", m.NavSendGoalRequest), qos=RELIABLE)
-            rb["nav_goal_rr"] = DataWriter(dp, topic(f"rr/{nav}/send_goalReply", m.NavSendGoalResponse), qos=RELIABLE)
-            rb["nav_res_rq"] = DataReader(dp, topic(f"rq/{nav}/get_resultRequest", m.NavGetResultRequest), qos=RELIABLE)
-            rb["nav_res_rr"] = DataWriter(dp, topic(f"rr/{nav}/get_resultReply", m.NavGetResultResponse), qos=RELIABLE)
-            rb["nav_cancel_rq"] = DataReader(dp, topic(f"rq/{nav}/cancel_goalRequest", m.CancelGoalRequest), qos=RELIABLE)
-            rb["nav_cancel_rr"] = DataWriter(dp, topic(f"rr/{nav}/cancel_goalReply", m.CancelGoalResponse), qos=RELIABLE)
+            # each action's services over rmw_cyclonedds' request/reply mapping
+            actions = [("", "skill", m.SendGoalRequest, m.SendGoalResponse, m.GetResultRequest, m.GetResultResponse),
+                       ("nav_", "navigate_to_pose", m.NavSendGoalRequest, m.NavSendGoalResponse,
+                        m.NavGetResultRequest, m.NavGetResultResponse)]
+            for key, action, goal_rq, goal_rr, res_rq, res_rr in actions:
+                base = f"{ns}/{action}/_action"
+                for name, svc, rq, rr in [("goal", "send_goal", goal_rq, goal_rr), ("res", "get_result", res_rq, res_rr),
+                                          ("cancel", "cancel_goal", m.CancelGoalRequest, m.CancelGoalResponse)]:
+                    rb[f"{key}{name}_rq"] = DataReader(dp, topic(f"rq/{base}/{svc}Request", rq), qos=RELIABLE)
+                    rb[f"{key}{name}_rr"] = DataWriter(dp, topic(f"rr/{base}/{svc}Reply", rr), qos=RELIABLE)
             self.robots.append(rb)
         self.tf = DataWriter(dp, Topic(dp, "rt/tf", m.TFMessage), qos=RELIABLE)
         self.truth = DataWriter(dp, Topic(dp, "rt/elhplan/truth", m.EpisodeTruth), qos=RELIABLE)

@@ -138,6 +138,20 @@ where
     .map_err(dds)
 }
 
+/// The first namespace whose probe has a publisher, with how many: the
+/// one-driver check's look at the graph.
+fn first_written<M: 'static>(
+    node: &Node,
+    namespaces: &[String],
+    probes: &[Subscription<M>],
+) -> Option<(String, usize)> {
+    namespaces
+        .iter()
+        .zip(probes)
+        .map(|(ns, p)| (ns.clone(), p.get_publisher_count(node)))
+        .find(|(_, writers)| *writers > 0)
+}
+
 /// One robot's ROS 2 endpoints.
 pub struct RobotPorts {
     /// `<ns>/odom`, in.
@@ -244,23 +258,11 @@ impl RosNode {
         // discovery first, then one look (the node knows a probe only once
         // the spinner has seen its matches; asking earlier logs an error)
         std::thread::sleep(exclusive);
-        for (ns, p) in namespaces.iter().zip(&probes) {
-            let writers = p.get_publisher_count(&node);
-            if writers > 0 {
-                return Err(NodeError::Driven {
-                    ns: ns.clone(),
-                    writers,
-                });
-            }
+        if let Some((ns, writers)) = first_written(&node, namespaces, &probes) {
+            return Err(NodeError::Driven { ns, writers });
         }
-        for (ns, p) in namespaces.iter().zip(&claims) {
-            let writers = p.get_publisher_count(&node);
-            if writers > 0 {
-                return Err(NodeError::Claimed {
-                    ns: ns.clone(),
-                    writers,
-                });
-            }
+        if let Some((ns, writers)) = first_written(&node, namespaces, &claims) {
+            return Err(NodeError::Claimed { ns, writers });
         }
         drop(probes);
         drop(claims);
