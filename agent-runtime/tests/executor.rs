@@ -119,9 +119,10 @@ fn a_full_state_names_the_rooms_explored() {
     assert_eq!(rig.reports.last().unwrap().explored, 0);
 }
 
-#[test]
-fn grab_seen_object_then_put_on_table() {
-    let mut rig = Rig::new(&two_room_brief(), 1.0, 1.0);
+/// Grabs an apple seen in the other room and puts it on the table, with
+/// `config`: both succeed, the apple was reported, and it ends on the table.
+fn apple_errand(config: AgentConfig) -> Rig {
+    let mut rig = Rig::with(&two_room_brief(), 1.0, 1.0, config);
     rig.hal.objects.push(FakeObject::new(10, "apple", 7.5, 1.0));
     let grab = cmd(
         1,
@@ -156,6 +157,12 @@ fn grab_seen_object_then_put_on_table() {
     assert_eq!(rig.hal.held, [u16::MAX; 2]);
     let apple = rig.hal.objects.iter().find(|o| o.id == 10).unwrap();
     assert_eq!(apple.on, TABLE);
+    rig
+}
+
+#[test]
+fn grab_seen_object_then_put_on_table() {
+    apple_errand(AgentConfig::default());
 }
 
 /// Waypoint mode (a robot whose own navigation drives, Nav2): the base is
@@ -165,21 +172,7 @@ fn grab_seen_object_then_put_on_table() {
 fn waypoint_mode_sends_waypoints_and_the_errand_succeeds() {
     let mut config = AgentConfig::default();
     config.exec.motion = Motion::Waypoint;
-    let mut rig = Rig::with(&two_room_brief(), 1.0, 1.0, config);
-    rig.hal.objects.push(FakeObject::new(10, "apple", 7.5, 1.0));
-    let grab = cmd(
-        1,
-        Action::Grab {
-            object: ObjectId(10),
-            class: cls("apple"),
-        },
-    )
-    .with_hint(1, 7.5, 1.0);
-    assert_eq!(
-        rig.run(grab, 600),
-        (ActionStatus::Succeeded, FailReason::None)
-    );
-    assert!(rig.hal.held.contains(&10));
+    let rig = apple_errand(config);
     let modes: std::collections::BTreeSet<u8> = rig.motors.iter().map(|m| m.mode).collect();
     assert!(modes.contains(&MotionMode::Waypoint.tag()), "{modes:?}");
     assert!(!modes.contains(&MotionMode::Velocity.tag()), "{modes:?}");
@@ -193,17 +186,6 @@ fn waypoint_mode_sends_waypoints_and_the_errand_succeeds() {
         assert!(free, "waypoint ({}, {}) is not on free floor", m.vx, m.vy);
     }
     assert!(rig.hal.distance > 5.0, "{}", rig.hal.distance);
-    let put = cmd(
-        2,
-        Action::Put {
-            object: ObjectId(TABLE),
-            class: cls("dinnertable"),
-        },
-    );
-    assert_eq!(
-        rig.run(put, 600),
-        (ActionStatus::Succeeded, FailReason::None)
-    );
 }
 
 /// Regression (household-02): a plate is a household target *and* a

@@ -411,23 +411,40 @@ fn timeouts_urls_and_latencies_are_refused_before_anything_runs() {
     }
 }
 
+/// The committed example site.
+const EXAMPLE_SITE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../sites/example/site.json");
+
+/// `elhplan run --site` of the example site on `runner` with `extra`
+/// flags, which must exit 0: its folder and its metrics.
+fn rehearse_site(runner: &str, extra: &[&str]) -> (std::path::PathBuf, serde_json::Value) {
+    let out = scratch(&format!("site-{runner}{}", extra.join("")));
+    let o = out.display().to_string();
+    let mut args = vec![
+        "run",
+        "--site",
+        EXAMPLE_SITE,
+        "--out",
+        &o,
+        "--quiet",
+        "--runner",
+        runner,
+    ];
+    args.extend_from_slice(extra);
+    let (code, text) = elhplan(&args);
+    assert_eq!(code, 0, "{runner} {extra:?}: {text}");
+    let m =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    (out, m)
+}
+
 /// `elhplan run --site`: a real building rehearsed in the simulator before
 /// its robots are switched on, the site's own goal met, by both runners
 /// (the process runner hands the sim `--site`); a team larger than the
 /// site's starts is refused naming the flag.
 #[test]
 fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
-    let site = concat!(env!("CARGO_MANIFEST_DIR"), "/../sites/example/site.json");
     for runner in ["in-process", "process"] {
-        let out = scratch(&format!("site-{runner}"));
-        let o = out.display().to_string();
-        let (code, text) = elhplan(&[
-            "run", "--site", site, "--out", &o, "--quiet", "--runner", runner,
-        ]);
-        assert_eq!(code, 0, "{runner}: {text}");
-        let m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap())
-                .unwrap();
+        let (out, m) = rehearse_site(runner, &[]);
         assert_eq!(m["task"], "site-example", "{m}");
         assert_eq!(
             (m["robots"].as_u64(), m["tr"].as_f64()),
@@ -441,7 +458,7 @@ fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
     let (code, text) = elhplan(&[
         "run",
         "--site",
-        site,
+        EXAMPLE_SITE,
         "--robots",
         "3",
         "--out",
@@ -461,26 +478,8 @@ fn a_site_is_rehearsed_in_the_simulator_to_its_goal() {
 /// by both runners, and the process runner's agents say how they drive.
 #[test]
 fn a_site_is_rehearsed_with_waypoint_driven_agents() {
-    let site = concat!(env!("CARGO_MANIFEST_DIR"), "/../sites/example/site.json");
     for runner in ["in-process", "process"] {
-        let out = scratch(&format!("site-waypoint-{runner}"));
-        let o = out.display().to_string();
-        let (code, text) = elhplan(&[
-            "run",
-            "--site",
-            site,
-            "--agent-motion",
-            "waypoint",
-            "--out",
-            &o,
-            "--quiet",
-            "--runner",
-            runner,
-        ]);
-        assert_eq!(code, 0, "{runner}: {text}");
-        let m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap())
-                .unwrap();
+        let (out, m) = rehearse_site(runner, &["--agent-motion", "waypoint"]);
         assert_eq!(m["tr"].as_f64(), Some(1.0), "{runner}: {m}");
         if runner == "process" {
             let log = std::fs::read_to_string(out.join("agent0.log")).unwrap();

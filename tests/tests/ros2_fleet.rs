@@ -195,18 +195,40 @@ fn cmd_changes(out: &str, ns: &str) -> Vec<(f64, bool)> {
         .collect()
 }
 
-/// Whether `ns` was being driven at `t`, and the seconds from `t` until its
-/// cmd_vel was zero (0 if it already was).
-fn zero_after(out: &str, ns: &str, t: f64) -> (bool, Option<f64>) {
-    let changes = cmd_changes(out, ns);
-    let moving_at_t = changes.iter().rev().find(|c| c.0 <= t).is_some_and(|c| c.1);
-    if !moving_at_t {
+/// The fleet's log of navigation goals for `ns`: (epoch seconds, under
+/// way), a goal accepted (`FLEET nav`) or cancelled (`FLEET navcancel`).
+fn nav_changes(out: &str, ns: &str) -> Vec<(f64, bool)> {
+    out.lines()
+        .filter_map(|l| {
+            let mut w = l.strip_prefix("FLEET ")?.split_whitespace();
+            let on = match w.next()? {
+                "nav" => true,
+                "navcancel" => false,
+                _ => return None,
+            };
+            (w.next()? == ns).then_some(())?;
+            Some((w.next()?.parse().ok()?, on))
+        })
+        .collect()
+}
+
+/// Whether a logged state was on at `t`, and the seconds from `t` until it
+/// went off (0 if it already was).
+fn off_after(changes: &[(f64, bool)], t: f64) -> (bool, Option<f64>) {
+    let on_at_t = changes.iter().rev().find(|c| c.0 <= t).is_some_and(|c| c.1);
+    if !on_at_t {
         return (false, Some(0.0));
     }
     (
         true,
         changes.iter().find(|c| c.0 > t && !c.1).map(|c| c.0 - t),
     )
+}
+
+/// Whether `ns` was being driven at `t`, and the seconds from `t` until its
+/// cmd_vel was zero (0 if it already was).
+fn zero_after(out: &str, ns: &str, t: f64) -> (bool, Option<f64>) {
+    off_after(&cmd_changes(out, ns), t)
 }
 
 fn stamp(out: &str, key: &str) -> f64 {
@@ -343,23 +365,7 @@ fn nav2_robots_are_driven_by_goals_and_a_stalled_agent_cancels_its_goal() {
     // robot 0 had a goal under way when its agent stalled; its cancel came
     // within 3 frames of wall time after the last command, plus slack
     let stall = stamp(&d.out, "STALL_AT ");
-    let mut under_way = false;
-    let mut cancel = None;
-    for l in d.out.lines() {
-        let mut w = l.split_whitespace();
-        let (Some("FLEET"), Some(what), Some("robot0"), Some(t)) =
-            (w.next(), w.next(), w.next(), w.next())
-        else {
-            continue;
-        };
-        let Ok(t) = t.parse::<f64>() else { continue };
-        match what {
-            "nav" if t <= stall => under_way = true,
-            "navcancel" if t <= stall => under_way = false,
-            "navcancel" if cancel.is_none() => cancel = Some(t - stall),
-            _ => {}
-        }
-    }
+    let (under_way, cancel) = off_after(&nav_changes(&d.out, "robot0"), stall);
     assert!(
         under_way,
         "robot 0 had no goal under way at the stall:\n{}",
