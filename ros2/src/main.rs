@@ -172,10 +172,8 @@ fn main() -> Result<()> {
     let (mut tick, mut next) = (0u64, Instant::now());
     let mut done_at = None::<Instant>;
     let mut skills_cancelled = 0u64;
-    // per robot: the tick whose frame is due and when it fell due; the
-    // tick whose frame goes out in this pass
+    // per robot: the tick whose frame is due and when it fell due
     let mut due: [Option<(u64, Instant)>; MAX_ROBOTS] = [None; MAX_ROBOTS];
-    let mut ready: [Option<u64>; MAX_ROBOTS] = [None; MAX_ROBOTS];
     // `Some` per robot in nav2 mode: its navigate_to_pose goal
     let mut navs: Vec<Option<Navigator>> = (0..n)
         .map(|_| (args.waypoints == Waypoints::Nav2).then(Navigator::default))
@@ -195,6 +193,8 @@ fn main() -> Result<()> {
     let mut failed: Option<anyhow::Error> = None;
     while !shutdown.load(Ordering::Relaxed) {
         let now = Instant::now();
+        // per robot: the tick whose frame goes out in this pass
+        let mut ready: [Option<u64>; MAX_ROBOTS] = [None; MAX_ROBOTS];
         // ROS 2 -> fleet state
         for sub in [&ros.tf_static, &ros.tf] {
             while let Ok(Some((tf, _))) = sub.take() {
@@ -390,7 +390,7 @@ fn main() -> Result<()> {
             }
         }
         for r in 0..n {
-            let Some(t) = ready[r].take() else {
+            let Some(t) = ready[r] else {
                 continue;
             };
             let hold = fleet.hold(r, now);
