@@ -163,6 +163,13 @@ impl Planner {
             })
             .map(|(i, _)| i)
             .collect();
+        // A repair that keeps the chain's intention (a choice, a model that
+        // restates it) leaves it naming what the validator just refused:
+        // that mismatch is the repair's doing, not the answer's.
+        let restated = keep_prefix
+            && self.chains[r.index()]
+                .as_ref()
+                .is_some_and(|c| intention.is_empty() || c.intention == intention);
         let chain = match (self.chains[r.index()].take(), keep_prefix) {
             (Some(mut c), true) => {
                 c.replace_remaining(actions, iteration);
@@ -179,6 +186,10 @@ impl Planner {
                 iteration,
             ),
         };
+        if restated {
+            self.slots[r.index()].intention_advised =
+                super::intention::first_unserved(&self.state, &chain);
+        }
         self.chains[r.index()] = Some(chain);
         self.slots[r.index()].version += 1;
         self.slots[r.index()].known = Some(known);

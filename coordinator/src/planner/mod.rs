@@ -24,6 +24,7 @@ mod early;
 mod effects;
 mod faults;
 mod free_work;
+mod intention;
 pub mod mode;
 mod proactive;
 mod stall;
@@ -184,6 +185,9 @@ struct Slot {
     /// The step last advised against as [`validate::Advice::Cheaper`]: an
     /// answer that keeps it after hearing why is not asked again.
     cost_advised: Option<Action>,
+    /// What [`validate::Advice::OffIntention`] last said the chain lacked:
+    /// an answer that still lacks it after hearing why is followed.
+    intention_advised: Option<intention::Named>,
     /// The teammate whose plan this robot waits for, once said (a
     /// [`Verdict::AwaitsTeammate`] is said once per wait, not every poll).
     awaits: Option<RobotId>,
@@ -257,6 +261,7 @@ impl Planner {
                     on_default: None,
                     advised: [None; validate::Advice::ALL.len()],
                     cost_advised: None,
+                    intention_advised: None,
                     awaits: None,
                 };
                 n

@@ -75,6 +75,24 @@ pub(crate) fn brief(suite: SuiteKind, robots: u8, apples: u16, pens: u16) -> Tas
     }
 }
 
+/// `brief` with doors between neighbouring rooms at their top ends
+/// (x = 5 and 10, y = 4.5, 1 m wide): without them no room reaches another.
+pub(crate) fn with_doors(mut brief: TaskBrief) -> TaskBrief {
+    use shared_types::vec::Vector as _;
+    for (rooms, x) in [([0, 1], 5.0), ([1, 2], 10.0)] {
+        let door = shared_types::DoorInfo {
+            rooms,
+            axis: 1,
+            _pad: 0,
+            x,
+            y: 4.5,
+            width: 1.0,
+        };
+        brief.doors.push(door).expect("two doors fit");
+    }
+    brief
+}
+
 /// A sighting of `id` (class `class`) lying in `room` at `(x, y)`.
 pub(crate) fn seen(id: u16, class: &str, room: u8, x: f32, y: f32) -> SeenObject {
     SeenObject {

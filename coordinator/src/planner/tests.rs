@@ -1228,3 +1228,152 @@ fn a_pickup_with_a_clearly_nearer_target_known_is_refined_and_a_small_gain_is_no
     assert_eq!(run((10.5, 0.5)), (true, false, Some(1)));
     assert_eq!(run((12.6, 2.6)), (false, true, None));
 }
+
+/// A chain's first search step that a teammate's plan reaches first, from a
+/// step it only foresees, is sent back with why (the walk would be
+/// wasted), even with nothing 2 m nearer: robot 1 grabs apple 10 beside it
+/// and then, behind its `replan`, explores the livingroom 1.5 m from where
+/// it stands; robot 0, by the kitchen's door, would walk 3.7 m there, and
+/// the kitchen (2.8 m) is on nobody's route. An answer that keeps the step
+/// after hearing why is followed.
+#[test]
+fn a_search_step_a_teammates_plan_reaches_first_is_refined_once() {
+    let brief = testkit::with_doors(testkit::brief(SuiteKind::Transport, 2, 2, 0));
+    let mut p = Planner::new(&brief, PlannerMode::Elhplan.config()).expect("planner");
+    p.on_report(&Rep::new(0, 0, 1, 5.5, 4.5).0);
+    let apple = [seen(10, "apple", 0, 2.5, 3.0)];
+    p.on_report(&Rep::new(1, 0, 0, 2.5, 4.0).sees(&apple).0);
+    let outs = p.poll(0);
+    let chains = answer(&[
+        (0, &["[goexplore] <livingroom> (0)", "replan"]),
+        (
+            1,
+            &[
+                "[gograb] <apple> (10)",
+                "replan",
+                "[goexplore] <livingroom> (0)",
+                "replan",
+            ],
+        ),
+    ]);
+    let outs = answer_one(&mut p, &outs, chains);
+    let refine = asks(&outs).into_iter().find_map(|q| match &q.kind {
+        RequestKind::Refine { robot, reason, .. } if *robot == RobotId(0) => Some(reason.clone()),
+        _ => None,
+    });
+    let reason = refine.unwrap_or_else(|| panic!("robot 0's walk was not questioned: {outs:?}"));
+    assert!(
+        reason.contains("gets there first") && reason.contains("kitchen"),
+        "{reason}"
+    );
+    assert_eq!(
+        p.metrics()
+            .rejected_actions
+            .get("refined:followed")
+            .copied(),
+        Some(1)
+    );
+    let robot1 = dispatches(&p, &outs);
+    assert!(
+        robot1.iter().any(|d| d.0 == RobotId(1)),
+        "robot 1's grab goes out: {outs:?}"
+    );
+    // Kept after hearing why: dispatched, not asked again.
+    let kept = answer(&[(0, &["[goexplore] <livingroom> (0)", "replan"])]);
+    let outs = answer_one(&mut p, &outs, kept);
+    let sent = dispatches(&p, &outs);
+    assert!(
+        sent.iter().any(|d| d.0 == RobotId(0)
+            && matches!(d.1, Action::Explore { room, .. } if room == RoomId(0))),
+        "{outs:?}"
+    );
+}
+
+/// A chain whose intention names a pickup that no action of it does (here
+/// a model put robot 1's explore where its own grab of apple 11 was) is
+/// sent back once, the pickup named; an answer that still lacks it is
+/// followed. Without intentions nothing says what the chain was for, and
+/// the same answer is dispatched.
+#[test]
+fn a_chain_that_lacks_what_its_intention_names_is_refined_once() {
+    let run = |mode: PlannerMode| {
+        let mut p = planner(mode);
+        start(&mut p);
+        let outs = p.poll(0);
+        let mut ans = answer(&[
+            (0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"]),
+            (1, &["[gograb] <apple> (10)", "[goput] <bed> (0)"]),
+        ]);
+        ans.proposals[0].intention = "fetch apple (11), then deliver to bed (0)".into();
+        let outs = answer_one(&mut p, &outs, ans);
+        let reason = asks(&outs).into_iter().find_map(|q| match &q.kind {
+            RequestKind::Refine { robot, reason, .. } if *robot == RobotId(0) => {
+                Some(reason.clone())
+            }
+            _ => None,
+        });
+        let sent = dispatches(&p, &outs).iter().any(|d| d.0 == RobotId(0));
+        (p, outs, reason, sent)
+    };
+    let (mut p, outs, reason, sent) = run(PlannerMode::Elhplan);
+    let reason = reason.unwrap_or_else(|| panic!("robot 0's chain went out: {outs:?}"));
+    assert!(
+        reason.contains("apple (11)") && reason.contains("intention"),
+        "{reason}"
+    );
+    assert!(!sent);
+    assert_eq!(
+        p.metrics()
+            .rejected_actions
+            .get("refined:off-intention")
+            .copied(),
+        Some(1)
+    );
+    let mut again = answer(&[(0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"])]);
+    again.proposals[0].intention = "fetch apple (11), then deliver to bed (0)".into();
+    let outs = answer_one(&mut p, &outs, again);
+    assert!(
+        dispatches(&p, &outs)
+            .iter()
+            .any(|d| d.0 == RobotId(0) && matches!(d.1, Action::Explore { .. })),
+        "kept after hearing why: {outs:?}"
+    );
+    let (p, _, reason, sent) = run(PlannerMode::NoIntention);
+    assert_eq!((reason, sent), (None, true));
+    assert_eq!(
+        p.metrics().rejected_actions.get("refined:off-intention"),
+        None
+    );
+}
+
+/// A repair that keeps the chain's intention (a choice: the rest of the
+/// chain and its intention stay) is not asked about again for naming what
+/// the validator itself refused: the cost check swaps apple 11 for the
+/// nearer apple 10, and the grab of 10 goes out.
+#[test]
+fn a_repair_that_keeps_the_intention_is_not_sent_back_for_it() {
+    let mut p = planner(PlannerMode::Elhplan);
+    let apples = [
+        seen(10, "apple", 2, 11.0, 1.0),
+        seen(11, "apple", 2, 14.5, 4.5),
+    ];
+    p.on_report(&Rep::new(0, 0, 2, 10.5, 0.5).sees(&apples).0);
+    p.on_report(&Rep::new(1, 0, 0, 1.0, 2.0).0);
+    let outs = p.poll(0);
+    let said = "fetch apple (11), then deliver to bed (0)";
+    let mut ans = answer(&[
+        (0, &["[gograb] <apple> (11)", "[transport] <bed> (0)"]),
+        (1, &["[wait]"]),
+    ]);
+    ans.proposals[0].intention = said.into();
+    let outs = answer_one(&mut p, &outs, ans);
+    assert!(refines_grab(&outs, 0, 11, &["nearer now"]), "{outs:?}");
+    let mut choice = answer(&[(0, &["[gograb] <apple> (10)", "[transport] <bed> (0)"])]);
+    choice.proposals[0].intention = said.into();
+    let outs = answer_one(&mut p, &outs, choice);
+    assert!(dispatches_grab(&p, &outs, 0, 10), "{outs:?}");
+    assert_eq!(
+        p.metrics().rejected_actions.get("refined:off-intention"),
+        None
+    );
+}

@@ -7,6 +7,7 @@
 //! next action instead of each of these.
 
 use super::free_work::{FreeWork, claimed_by_others, target};
+use super::intention;
 use super::{Phase, Planner, PlannerOutput, Verdict};
 use crate::reasoner::{RequestKind, rules};
 use crate::space::{Infeasible, feasible};
@@ -187,7 +188,7 @@ impl Planner {
         // Advice on a feasible action, asked once per chain version.
         let version = self.slots[r.index()].version;
         if !stepwise
-            && let Some((adv, reason)) = Advice::ALL.into_iter().find_map(|adv| {
+            && let Some((adv, (reason, metric))) = Advice::ALL.into_iter().find_map(|adv| {
                 if self.slots[r.index()].advised[adv as usize] == Some(version) {
                     return None;
                 }
@@ -195,10 +196,16 @@ impl Planner {
             })
         {
             self.slots[r.index()].advised[adv as usize] = Some(version);
-            if let Advice::Cheaper = adv {
-                self.slots[r.index()].cost_advised = Some(a);
+            match adv {
+                Advice::Cheaper => self.slots[r.index()].cost_advised = Some(a),
+                Advice::OffIntention => {
+                    self.slots[r.index()].intention_advised = self.chains[r.index()]
+                        .as_ref()
+                        .and_then(|c| intention::first_unserved(&self.state, c));
+                }
+                _ => {}
             }
-            self.metrics.reject(adv.metric());
+            self.metrics.reject(metric);
             let fix = Some(c.cursor);
             let kind = RequestKind::Refine {
                 robot: r,
@@ -293,6 +300,10 @@ impl Planner {
 /// chain did not foresee, because what it rests on became known later.
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Advice {
+    /// The chain's intention names a pickup, container or room still to do
+    /// that no action of the chain does ([`super::intention`]): the actions
+    /// left what they were written for. Chains with intentions only.
+    OffIntention,
     /// A target grab with empty hands while the trip model says a known
     /// carry-container would save travel (known or freed since planning).
     ContainerPays,
@@ -300,7 +311,8 @@ pub(super) enum Advice {
     /// only past the horizon: what is held counts once delivered.
     DeliverFirst,
     /// A pickup or search step for which what is known now offers one of
-    /// the same purpose at least [`rules::MIN_GAIN_M`] nearer: the
+    /// the same purpose at least [`rules::MIN_GAIN_M`] nearer, or whose
+    /// place a teammate's plan reaches first ([`rules::Worse`]): the
     /// commitment is revised when the world made it worse, once per step
     /// (an answer that keeps the step after hearing why is followed).
     Cheaper,
@@ -308,44 +320,75 @@ pub(super) enum Advice {
 
 impl Advice {
     /// In the order they are checked.
-    pub(super) const ALL: [Advice; 3] =
-        [Advice::ContainerPays, Advice::DeliverFirst, Advice::Cheaper];
+    pub(super) const ALL: [Advice; 4] = [
+        Advice::OffIntention,
+        Advice::ContainerPays,
+        Advice::DeliverFirst,
+        Advice::Cheaper,
+    ];
 
-    /// Why it applies to `a`, as the refinement request says it; `None`
-    /// when it does not.
-    fn applies(self, p: &Planner, r: RobotId, a: &Action) -> Option<String> {
+    /// Why it applies to `a`, as the refinement request says it, and the
+    /// rejected-actions key it counts under; `None` when it does not.
+    fn applies(self, p: &Planner, r: RobotId, a: &Action) -> Option<(String, &'static str)> {
         match self {
+            Advice::OffIntention => {
+                let c = p.chains[r.index()].as_ref()?;
+                if !p.config.mode.with_intention() {
+                    return None;
+                }
+                let first = intention::first_unserved(&p.state, c)?;
+                if p.slots[r.index()].intention_advised == Some(first) {
+                    return None;
+                }
+                Some((
+                    format!(
+                        "its intention \"{}\" names {} but no action of the chain does it: give \
+                         actions that serve the intention, or an intention for what they do",
+                        c.intention,
+                        intention::unserved_names(&p.state, c)
+                    ),
+                    "refined:off-intention",
+                ))
+            }
             Advice::ContainerPays => {
                 rules::container_missed(&p.state, &p.chains, r, a).then(|| {
-                    "a carry-container known now would save trips: fetch it before the targets"
-                        .into()
+                    (
+                        "a carry-container known now would save trips: fetch it before the targets"
+                            .into(),
+                        "refined:container-pays",
+                    )
                 })
             }
             Advice::DeliverFirst => rules::deliver_first(&p.state, r, a).then(|| {
-                "fetching it now reaches the goal location only after the episode ends: \
-                 deliver what is held first"
-                    .into()
+                (
+                    "fetching it now reaches the goal location only after the episode ends: \
+                     deliver what is held first"
+                        .into(),
+                    "refined:deliver-first",
+                )
             }),
             Advice::Cheaper => {
                 if p.slots[r.index()].cost_advised == Some(*a) {
                     return None;
                 }
-                let (b, mine, theirs) =
-                    rules::cheaper_step(&p.state, &p.chains, r, a, p.config.max_chain_len)?;
-                Some(format!(
-                    "{b} serves the same purpose and is nearer now: {theirs:.1} m of walking \
-                     instead of {mine:.1} m"
-                ))
+                match rules::cheaper_step(&p.state, &p.chains, r, a, p.config.max_chain_len)? {
+                    rules::Worse::Nearer { step, mine, theirs } => Some((
+                        format!(
+                            "{step} serves the same purpose and is nearer now: {theirs:.1} m of \
+                             walking instead of {mine:.1} m"
+                        ),
+                        "refined:cheaper",
+                    )),
+                    rules::Worse::Followed { step, mine, first } => Some((
+                        format!(
+                            "a teammate's plan gets there first ({first:.1} m from now, yours \
+                             {mine:.1} m), so the walk would be wasted: {step} serves the same \
+                             purpose and no teammate's plan goes there"
+                        ),
+                        "refined:followed",
+                    )),
+                }
             }
-        }
-    }
-
-    /// The rejected-actions key it counts under.
-    fn metric(self) -> &'static str {
-        match self {
-            Advice::ContainerPays => "refined:container-pays",
-            Advice::DeliverFirst => "refined:deliver-first",
-            Advice::Cheaper => "refined:cheaper",
         }
     }
 }

@@ -32,7 +32,7 @@ mod team;
 use claims::{Claims, need, plan_of};
 pub use containers::container_missed;
 use containers::container_worth;
-pub use cost::{MIN_GAIN_M, cheaper_step};
+pub use cost::{MIN_GAIN_M, Worse, cheaper_step};
 pub use deadline::deliver_first;
 use deadline::{fetch_too_late, leg_m, look_on_the_way};
 use search::{first_pickup_m, place_of, search_options, walk};
@@ -791,6 +791,50 @@ mod tests {
         ));
     }
 
+    /// A search step whose place a teammate's plan reaches first is worse
+    /// even when nothing is 2 m nearer (the walk would be wasted): robot 1's
+    /// chain explores the livingroom 1.5 m from where it stands; robot 0,
+    /// in the kitchen by the door (y = 4.5), would walk 3.7 m there, and the
+    /// kitchen's centre (2.8 m, on robot 1's route only after 7.9 m) is
+    /// offered instead. Without robot 1's chain the step stands.
+    #[test]
+    fn a_search_step_a_teammate_reaches_first_is_worse_and_names_another() {
+        use crate::planner::testkit::Rep;
+        use shared_types::catalog::RoomKind;
+        let living = Action::Explore {
+            room: RoomId(0),
+            kind: RoomKind::Livingroom,
+        };
+        let kitchen = Action::Explore {
+            room: RoomId(1),
+            kind: RoomKind::Kitchen,
+        };
+        let brief = testkit::with_doors(testkit::brief(SuiteKind::Transport, 2, 1, 0));
+        let mut s = StateEstimate::from_brief(&brief).unwrap();
+        s.apply_report(&Rep::new(0, 0, 1, 5.5, 4.5).0).unwrap();
+        s.apply_report(&Rep::new(1, 0, 0, 1.0, 2.5).0).unwrap();
+        let theirs = ActionChain::new(
+            "search",
+            shared_types::SubGoal::default(),
+            vec![living, Action::Replan, kitchen, Action::Replan],
+            1,
+        );
+        let chains = vec![None, Some(theirs)];
+        let got = cheaper_step(&s, &chains, RobotId(0), &living, 10);
+        let Some(Worse::Followed { step, mine, first }) = got else {
+            panic!("robot 1 explores the livingroom first: {got:?}");
+        };
+        assert_eq!(step, kitchen);
+        assert!(
+            (mine - 3.7).abs() < 0.2 && (first - 1.5).abs() < 0.1,
+            "{mine} {first}"
+        );
+        assert_eq!(
+            cheaper_step(&s, &[None, None], RobotId(0), &living, 10),
+            None
+        );
+    }
+
     /// What the rules would do first is offered as a cheaper step only for
     /// the same purpose and a gain of at least `MIN_GAIN_M`.
     #[test]
@@ -808,7 +852,14 @@ mod tests {
             s
         };
         let far = cheaper_step(&at((10.5, 0.5)), &[None], RobotId(0), &apple(11), 10);
-        let (b, mine, theirs) = far.expect("apple 10 is 4.6 m nearer");
+        let Some(Worse::Nearer {
+            step: b,
+            mine,
+            theirs,
+        }) = far
+        else {
+            panic!("apple 10 is 4.6 m nearer: {far:?}");
+        };
         assert_eq!(b, apple(10));
         assert!(mine - theirs >= MIN_GAIN_M, "{mine} {theirs}");
         assert_eq!(
@@ -869,21 +920,8 @@ mod tests {
     #[test]
     fn a_robot_with_a_hand_free_explores_a_room_on_its_way_to_the_goal() {
         use crate::planner::testkit::{Rep, seen};
-        use shared_types::DoorInfo;
-        use shared_types::vec::Vector as _;
         let first = |at: (f32, f32), room: u8, tick: u64| {
-            let mut brief = testkit::brief(SuiteKind::Transport, 1, 2, 0);
-            for (rooms, x) in [([0, 1], 5.0), ([1, 2], 10.0)] {
-                let door = DoorInfo {
-                    rooms,
-                    axis: 1,
-                    _pad: 0,
-                    x,
-                    y: 4.5,
-                    width: 1.0,
-                };
-                brief.doors.push(door).unwrap();
-            }
+            let brief = testkit::with_doors(testkit::brief(SuiteKind::Transport, 1, 2, 0));
             let mut s = StateEstimate::from_brief(&brief).unwrap();
             s.rooms[0].explored = true;
             s.rooms[2].explored = true;

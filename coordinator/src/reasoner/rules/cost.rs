@@ -3,6 +3,7 @@
 //! would do first (`planner::validate`'s `Advice::Cheaper` asks it).
 
 use super::search::place_of;
+use super::team::{LEAVE_MARGIN_M, Team};
 use super::{Claims, is_target, plan_robot};
 use crate::memory::StateEstimate;
 use shared_types::{Action, ActionChain, RobotId};
@@ -13,19 +14,54 @@ use shared_types::{Action, ActionChain, RobotId};
 /// robot could walk 1-2 m at [`shared_types::physical::ROBOT_SPEED_MPS`].
 pub const MIN_GAIN_M: f32 = 2.0;
 
+/// Why a chain's next pickup or search step is clearly worse than what the
+/// rules would do first now, and that step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Worse {
+    /// Another step of the same purpose walks at least [`MIN_GAIN_M`] less.
+    Nearer {
+        /// The step the rules would take instead.
+        step: Action,
+        /// Metres to the chain's step.
+        mine: f32,
+        /// Metres to `step`.
+        theirs: f32,
+    },
+    /// A teammate's plan (its current action, then its whole chain,
+    /// tentative steps included) reaches the chain step's place first: the
+    /// walk would be wasted.
+    Followed {
+        /// The step the rules would take instead, on nobody's route.
+        step: Action,
+        /// Metres to the chain's step.
+        mine: f32,
+        /// Metres from now at which the first teammate gets there.
+        first: f32,
+    },
+}
+
+impl Worse {
+    /// The step the rules would take instead.
+    pub fn step(&self) -> Action {
+        match *self {
+            Worse::Nearer { step, .. } | Worse::Followed { step, .. } => step,
+        }
+    }
+}
+
 /// What the rules would do first for `robot` now, when it serves the same
 /// purpose as the chain's next action `a` (a target pickup, or a place to
-/// search) and walks at least [`MIN_GAIN_M`] less: that action, with the
-/// walks to `a` and to it. What a report made the chain's step worse than:
-/// a nearer target seen, a search a teammate now covers, a step a mistaken
-/// answer took from a teammate's plan.
+/// search) and `a` is clearly worse ([`Worse`]); `None` for a walk shorter
+/// than [`MIN_GAIN_M`], which no call is worth. What a report made the
+/// chain's step worse than: a nearer target seen, a search a teammate now
+/// covers, a step a mistaken answer took from a teammate's plan.
 pub fn cheaper_step(
     s: &StateEstimate,
     chains: &[Option<ActionChain>],
     robot: RobotId,
     a: &Action,
     max_len: usize,
-) -> Option<(Action, f32, f32)> {
+) -> Option<Worse> {
     let purpose = |x: &Action| match *x {
         Action::Grab { object, .. } if is_target(s, object) => Some(0u8),
         Action::Explore { .. } | Action::Check { .. } => Some(1),
@@ -38,17 +74,31 @@ pub fn cheaper_step(
     if !mine.is_finite() || mine < MIN_GAIN_M {
         return None;
     }
-    if !within(s, pa, here, mine - MIN_GAIN_M) {
+    // A goal location binds nobody (both robots may need it open).
+    let team = Team::of_others(s, chains, robot);
+    let first = team
+        .first_at(a)
+        .filter(|t| t + LEAVE_MARGIN_M < mine)
+        .filter(|_| !a.object().is_some_and(|o| s.is_goal_location(o)));
+    if first.is_none() && !within(s, pa, here, mine - MIN_GAIN_M) {
         return None;
     }
     let claims = Claims::of_chains(s, chains, &[robot]);
     let (_, plan) = plan_robot(s, robot, &claims, max_len);
-    let b = *plan.first()?;
-    if b == *a || purpose(&b) != Some(pa) {
+    let step = *plan.first()?;
+    if step == *a || purpose(&step) != Some(pa) {
         return None;
     }
-    let theirs = s.travel_m(here, place_of(s, &b)?);
-    (theirs.is_finite() && mine - theirs >= MIN_GAIN_M).then_some((b, mine, theirs))
+    let theirs = s.travel_m(here, place_of(s, &step)?);
+    if !theirs.is_finite() {
+        return None;
+    }
+    if mine - theirs >= MIN_GAIN_M {
+        return Some(Worse::Nearer { step, mine, theirs });
+    }
+    first
+        .filter(|_| !team.reached_sooner(&step, theirs))
+        .map(|first| Worse::Followed { step, mine, first })
 }
 
 /// Whether any place the rules could go to first for purpose `pa` (0: a

@@ -113,9 +113,14 @@ impl Team {
     /// Whether a teammate's route reaches `a`'s spot sooner than `robot`
     /// would, `mine` metres from now.
     pub(super) fn reached_sooner(&self, a: &Action, mine: f32) -> bool {
-        Spot::of(a)
-            .and_then(|spot| self.first_at.get(&spot))
+        self.first_at(a)
             .is_some_and(|theirs| theirs + LEAVE_MARGIN_M < mine)
+    }
+
+    /// Metres from now at which the first teammate's route reaches `a`'s
+    /// spot; `None` when no route goes there.
+    pub(super) fn first_at(&self, a: &Action) -> Option<f32> {
+        Spot::of(a).and_then(|spot| self.first_at.get(&spot).copied())
     }
 
     /// A free teammate other than `robot` that stands nearer to `p` than
