@@ -101,6 +101,12 @@ impl Planner {
                 (Some(x), true) => x.intention.clone(),
                 _ => String::new(),
             };
+            // A construction or an insertion is a new intention, checked
+            // afresh; a refinement answers advice and keeps the chain's mark.
+            if !matches!(p.req.kind, RequestKind::Refine { .. }) {
+                self.slots[r.index()].intention_advised = None;
+                self.slots[r.index()].intention_asks = 0;
+            }
             match (&p.req.kind, p.fix_index) {
                 (RequestKind::Refine { .. }, Some(fix))
                     if self.config.mode.refines_single_action() =>
@@ -189,6 +195,9 @@ impl Planner {
         if restated {
             self.slots[r.index()].intention_advised =
                 super::intention::first_unserved(&self.state, &chain);
+        } else if !keep_prefix {
+            self.slots[r.index()].intention_advised = None;
+            self.slots[r.index()].intention_asks = 0;
         }
         self.chains[r.index()] = Some(chain);
         self.slots[r.index()].version += 1;

@@ -185,9 +185,14 @@ struct Slot {
     /// The step last advised against as [`validate::Advice::Cheaper`]: an
     /// answer that keeps it after hearing why is not asked again.
     cost_advised: Option<Action>,
-    /// What [`validate::Advice::OffIntention`] last said the chain lacked:
-    /// an answer that still lacks it after hearing why is followed.
+    /// What [`validate::Advice::OffIntention`] last said the chain lacked
+    /// (or a repair that restated the intention still lacks): an answer that
+    /// still lacks it after hearing why is followed.
     intention_advised: Option<intention::Named>,
+    /// Off-intention refinements asked since the chain's last construction
+    /// or insertion: at most [`validate::MAX_OFF_INTENTION_ASKS`], so repairs
+    /// cannot ping-pong between two things an intention names.
+    intention_asks: u8,
     /// The teammate whose plan this robot waits for, once said (a
     /// [`Verdict::AwaitsTeammate`] is said once per wait, not every poll).
     awaits: Option<RobotId>,
@@ -262,6 +267,7 @@ impl Planner {
                     advised: [None; validate::Advice::ALL.len()],
                     cost_advised: None,
                     intention_advised: None,
+                    intention_asks: 0,
                     awaits: None,
                 };
                 n

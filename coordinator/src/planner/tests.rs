@@ -1346,6 +1346,60 @@ fn a_chain_that_lacks_what_its_intention_names_is_refined_once() {
     );
 }
 
+/// The off-intention advice is heard at most `MAX_OFF_INTENTION_ASKS`
+/// times per construction or insertion: repairs that each serve one named
+/// thing and drop the other (reworded, so no restatement) stop ping-ponging
+/// there, and the last one goes out.
+#[test]
+fn repairs_that_swap_what_the_intention_names_are_sent_back_a_bounded_number_of_times() {
+    let mut p = planner(PlannerMode::Elhplan);
+    start(&mut p);
+    let outs = p.poll(0);
+    let mut ans = answer(&[
+        (0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"]),
+        (1, &["[gograb] <apple> (10)", "[goput] <bed> (0)"]),
+    ]);
+    ans.proposals[0].intention = "fetch apple (11), then explore kitchen (1)".into();
+    let mut outs = answer_one(&mut p, &outs, ans);
+    let off_intention = |outs: &[PlannerOutput]| {
+        asks(outs).into_iter().any(|q| match &q.kind {
+            RequestKind::Refine { robot, reason, .. } => {
+                *robot == RobotId(0) && reason.contains("intention")
+            }
+            _ => false,
+        })
+    };
+    assert!(
+        off_intention(&outs),
+        "the first chain lacks apple (11): {outs:?}"
+    );
+    let repairs: [(&[&str], &str); 2] = [
+        (
+            &["[gograb] <apple> (11)", "[goput] <bed> (0)"],
+            "get apple (11) first, then explore kitchen (1)",
+        ),
+        (
+            &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"],
+            "explore kitchen (1), and later apple (11)",
+        ),
+    ];
+    for (i, (actions, intention)) in repairs.into_iter().enumerate() {
+        let mut again = answer(&[(0, actions)]);
+        again.proposals[0].intention = intention.into();
+        outs = answer_one(&mut p, &outs, again);
+        // the second repair is the last one sent back; the cost check may
+        // still ask about a nearer target, which is its own advice
+        assert_eq!(off_intention(&outs), i == 0, "repair {i}: {outs:?}");
+    }
+    assert_eq!(
+        p.metrics()
+            .rejected_actions
+            .get("refined:off-intention")
+            .copied(),
+        Some(u64::from(super::validate::MAX_OFF_INTENTION_ASKS))
+    );
+}
+
 /// A repair that keeps the chain's intention (a choice: the rest of the
 /// chain and its intention stay) is not asked about again for naming what
 /// the validator itself refused: the cost check swaps apple 11 for the

@@ -199,7 +199,9 @@ impl Planner {
             match adv {
                 Advice::Cheaper => self.slots[r.index()].cost_advised = Some(a),
                 Advice::OffIntention => {
-                    self.slots[r.index()].intention_advised = self.chains[r.index()]
+                    let slot = &mut self.slots[r.index()];
+                    slot.intention_asks = slot.intention_asks.saturating_add(1);
+                    slot.intention_advised = self.chains[r.index()]
                         .as_ref()
                         .and_then(|c| intention::first_unserved(&self.state, c));
                 }
@@ -296,6 +298,11 @@ impl Planner {
     }
 }
 
+/// Off-intention refinements per construction or insertion: the second
+/// serves a repair that fixed one named thing and dropped another; more
+/// would let two things an intention names ping-pong without end.
+pub(super) const MAX_OFF_INTENTION_ASKS: u8 = 2;
+
 /// What validation may advise about a feasible action: a refinement the
 /// chain did not foresee, because what it rests on became known later.
 #[derive(Clone, Copy, Debug)]
@@ -336,8 +343,12 @@ impl Advice {
                 if !p.config.mode.with_intention() {
                     return None;
                 }
+                let slot = &p.slots[r.index()];
+                if slot.intention_asks >= MAX_OFF_INTENTION_ASKS {
+                    return None;
+                }
                 let first = intention::first_unserved(&p.state, c)?;
-                if p.slots[r.index()].intention_advised == Some(first) {
+                if slot.intention_advised == Some(first) {
                     return None;
                 }
                 Some((
@@ -383,7 +394,7 @@ impl Advice {
                         format!(
                             "a teammate's plan gets there first ({first:.1} m from now, yours \
                              {mine:.1} m), so the walk would be wasted: {step} serves the same \
-                             purpose and no teammate's plan goes there"
+                             purpose and no teammate's plan gets there sooner"
                         ),
                         "refined:followed",
                     )),

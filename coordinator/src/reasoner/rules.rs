@@ -833,6 +833,12 @@ mod tests {
             cheaper_step(&s, &[None, None], RobotId(0), &living, 10),
             None
         );
+        // A teammate that gets there less than LEAVE_MARGIN_M sooner leaves
+        // the step alone: the gain would not pay for the call.
+        s.apply_report(&Rep::new(1, 0, 0, 0.4, 0.6).0).unwrap();
+        assert_eq!((s.robots[1].pose.x, s.robots[1].pose.y), (0.4, 0.6));
+        let got = cheaper_step(&s, &chains, RobotId(0), &living, 10);
+        assert_eq!(got, None, "robot 1 is barely nearer: {got:?}");
     }
 
     /// What the rules would do first is offered as a cheaper step only for

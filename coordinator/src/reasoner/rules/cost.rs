@@ -105,8 +105,8 @@ pub fn cheaper_step(
 /// target to grab; 1: an unexplored room, a closed container) lies within
 /// `reach` metres of `here` as the crow flies. Walks through doors are never
 /// shorter, so without one no step of that purpose can save `MIN_GAIN_M`,
-/// and the dispatch needs no planning (most end here: it runs before every
-/// pickup and search step is sent).
+/// and the dispatch needs no planning unless a teammate's route reaches
+/// the step first (it runs before every pickup and search step is sent).
 fn within(s: &StateEstimate, pa: u8, here: (f32, f32), reach: f32) -> bool {
     let near = |(x, y): (f32, f32)| (x - here.0).hypot(y - here.1) <= reach;
     let at = |id| s.locate(id).is_some_and(|(_, x, y)| near((x, y)));
