@@ -104,8 +104,7 @@ impl Planner {
             // A construction or an insertion is a new intention, checked
             // afresh; a refinement answers advice and keeps the chain's mark.
             if !matches!(p.req.kind, RequestKind::Refine { .. }) {
-                self.slots[r.index()].intention_advised = None;
-                self.slots[r.index()].intention_asks = 0;
+                self.slots[r.index()].new_intention();
             }
             match (&p.req.kind, p.fix_index) {
                 (RequestKind::Refine { .. }, Some(fix))
@@ -196,8 +195,7 @@ impl Planner {
             self.slots[r.index()].intention_advised =
                 super::intention::first_unserved(&self.state, &chain);
         } else if !keep_prefix {
-            self.slots[r.index()].intention_advised = None;
-            self.slots[r.index()].intention_asks = 0;
+            self.slots[r.index()].new_intention();
         }
         self.chains[r.index()] = Some(chain);
         self.slots[r.index()].version += 1;

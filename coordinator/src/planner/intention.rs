@@ -12,6 +12,7 @@
 //! an id nobody saw) is not read as a promise, so free text costs nothing.
 
 use crate::memory::StateEstimate;
+use crate::prompt::{obj_name, room_name};
 use shared_types::catalog::class_name;
 use shared_types::{Action, ActionChain, ObjectId, RoomId};
 
@@ -81,35 +82,30 @@ fn touches(actions: &[Action], n: Named) -> bool {
     })
 }
 
-/// The first thing `c`'s intention names that is still to do and that no
-/// action of the chain (done or to come) does; `None` when the chain serves
-/// what it says. Allocates nothing: it runs before every dispatch.
-pub(super) fn first_unserved(s: &StateEstimate, c: &ActionChain) -> Option<Named> {
-    named(s, &c.intention).find(|n| still_to_do(s, *n) && !touches(&c.actions, *n))
+/// What `c`'s intention names that is still to do and that no action of
+/// the chain (done or to come) does, in order (repeats included).
+fn unserved<'a>(s: &'a StateEstimate, c: &'a ActionChain) -> impl Iterator<Item = Named> + 'a {
+    named(s, &c.intention).filter(|n| still_to_do(s, *n) && !touches(&c.actions, *n))
 }
 
-/// Every such thing, written as the prompt names it (`plate (24)`), for the
-/// refinement request.
+/// The first of [`unserved`]; `None` when the chain serves what it says.
+/// Allocates nothing: it runs before every dispatch.
+pub(super) fn first_unserved(s: &StateEstimate, c: &ActionChain) -> Option<Named> {
+    unserved(s, c).next()
+}
+
+/// Every such thing once, written as the prompt names it (`plate (24)`),
+/// for the refinement request.
 pub(super) fn unserved_names(s: &StateEstimate, c: &ActionChain) -> String {
     let mut seen: Vec<Named> = Vec::new();
-    for n in named(s, &c.intention) {
-        if still_to_do(s, n) && !touches(&c.actions, n) && !seen.contains(&n) {
+    for n in unserved(s, c) {
+        if !seen.contains(&n) {
             seen.push(n);
         }
     }
     let name = |n: &Named| match *n {
-        Named::Object(o) => {
-            let class = s
-                .objects
-                .get(&o)
-                .map(|b| b.class)
-                .or_else(|| s.fixtures.get(&o).map(|f| f.class));
-            format!("{} ({})", class.map_or("object", class_name), o.0)
-        }
-        Named::Room(r) => {
-            let kind = s.rooms.iter().find(|x| x.id == r).map(|x| x.kind.name());
-            format!("{} ({})", kind.unwrap_or("room"), r.0)
-        }
+        Named::Object(o) => obj_name(s, o),
+        Named::Room(r) => room_name(s, r),
     };
     seen.iter().map(name).collect::<Vec<_>>().join(", ")
 }

@@ -198,6 +198,15 @@ struct Slot {
     awaits: Option<RobotId>,
 }
 
+impl Slot {
+    /// A construction or insertion states a new intention: what the
+    /// off-intention advice said about the old one no longer holds.
+    fn new_intention(&mut self) {
+        self.intention_advised = None;
+        self.intention_asks = 0;
+    }
+}
+
 /// A request in flight and what its answer must still match.
 #[derive(Clone, Debug)]
 struct Pending {

@@ -30,6 +30,8 @@ pub use templates::{PROMPTS_DIR_ENV, system_text};
 
 use crate::reasoner::{ReasonerRequest, RequestKind, Stage};
 use names::chain_line;
+/// How the prompt writes a room or an object, for text that must match it.
+pub(crate) use names::{obj_name, room_name};
 use serde_json::Value;
 use shared_types::RobotId;
 use std::fmt::Write as _;

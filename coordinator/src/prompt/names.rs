@@ -7,14 +7,14 @@ use shared_types::{Action, ActionChain, ObjectId, RoomId, catalog};
 use std::fmt::Write as _;
 
 /// `kitchen (1)`; a room the plan does not know is `room (id)`.
-pub(super) fn room_name(s: &StateEstimate, r: RoomId) -> String {
+pub(crate) fn room_name(s: &StateEstimate, r: RoomId) -> String {
     s.rooms
         .get(r.index())
         .map_or(format!("room ({r})"), |x| format!("{} ({})", x.kind, r))
 }
 
 /// `apple (10)`: class name and id, fixtures first.
-pub(super) fn obj_name(s: &StateEstimate, id: ObjectId) -> String {
+pub(crate) fn obj_name(s: &StateEstimate, id: ObjectId) -> String {
     let class = s
         .fixtures
         .get(&id)

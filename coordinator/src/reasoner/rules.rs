@@ -733,6 +733,27 @@ mod tests {
         assert_eq!(props[1].actions[0], "[gograb] <apple> (10)", "{props:?}");
     }
 
+    /// The livingroom and kitchen searches, and robot 1's chain that does
+    /// both, the livingroom first, robot 0 without one.
+    fn searching_teammate() -> (Action, Action, Vec<Option<ActionChain>>) {
+        use shared_types::catalog::RoomKind;
+        let living = Action::Explore {
+            room: RoomId(0),
+            kind: RoomKind::Livingroom,
+        };
+        let kitchen = Action::Explore {
+            room: RoomId(1),
+            kind: RoomKind::Kitchen,
+        };
+        let theirs = ActionChain::new(
+            "search",
+            shared_types::SubGoal::default(),
+            vec![living, Action::Replan, kitchen, Action::Replan],
+            1,
+        );
+        (living, kitchen, vec![None, Some(theirs)])
+    }
+
     /// A search step is left to a teammate whose route reaches it at least
     /// `LEAVE_MARGIN_M` sooner: robot 1's chain explores the livingroom
     /// (1.5 m away) and then the kitchen (6.5 m along its route). From the
@@ -741,15 +762,7 @@ mod tests {
     #[test]
     fn a_search_step_a_teammate_reaches_sooner_is_left_to_it() {
         use crate::planner::testkit::Rep;
-        use shared_types::catalog::RoomKind;
-        let explore = |room: u8, kind: RoomKind| Action::Explore {
-            room: RoomId(room),
-            kind,
-        };
-        let (living, kitchen) = (
-            explore(0, RoomKind::Livingroom),
-            explore(1, RoomKind::Kitchen),
-        );
+        let (living, kitchen, chains) = searching_teammate();
         let at = |x: f32| {
             let mut s =
                 StateEstimate::from_brief(&testkit::brief(SuiteKind::Transport, 2, 1, 0)).unwrap();
@@ -757,13 +770,6 @@ mod tests {
             s.apply_report(&Rep::new(1, 0, 0, 1.0, 2.5).0).unwrap();
             s
         };
-        let theirs = ActionChain::new(
-            "search",
-            shared_types::SubGoal::default(),
-            vec![living, Action::Replan, kitchen, Action::Replan],
-            1,
-        );
-        let chains = vec![None, Some(theirs)];
         assert!(teammate_gets_there_first(
             &at(14.0),
             &chains,
@@ -800,26 +806,11 @@ mod tests {
     #[test]
     fn a_search_step_a_teammate_reaches_first_is_worse_and_names_another() {
         use crate::planner::testkit::Rep;
-        use shared_types::catalog::RoomKind;
-        let living = Action::Explore {
-            room: RoomId(0),
-            kind: RoomKind::Livingroom,
-        };
-        let kitchen = Action::Explore {
-            room: RoomId(1),
-            kind: RoomKind::Kitchen,
-        };
+        let (living, kitchen, chains) = searching_teammate();
         let brief = testkit::with_doors(testkit::brief(SuiteKind::Transport, 2, 1, 0));
         let mut s = StateEstimate::from_brief(&brief).unwrap();
         s.apply_report(&Rep::new(0, 0, 1, 5.5, 4.5).0).unwrap();
         s.apply_report(&Rep::new(1, 0, 0, 1.0, 2.5).0).unwrap();
-        let theirs = ActionChain::new(
-            "search",
-            shared_types::SubGoal::default(),
-            vec![living, Action::Replan, kitchen, Action::Replan],
-            1,
-        );
-        let chains = vec![None, Some(theirs)];
         let got = cheaper_step(&s, &chains, RobotId(0), &living, 10);
         let Some(Worse::Followed { step, mine, first }) = got else {
             panic!("robot 1 explores the livingroom first: {got:?}");

@@ -31,22 +31,14 @@ pub enum Worse {
     /// tentative steps included) reaches the chain step's place first: the
     /// walk would be wasted.
     Followed {
-        /// The step the rules would take instead, on nobody's route.
+        /// The step the rules would take instead, which no teammate's
+        /// route reaches sooner.
         step: Action,
         /// Metres to the chain's step.
         mine: f32,
         /// Metres from now at which the first teammate gets there.
         first: f32,
     },
-}
-
-impl Worse {
-    /// The step the rules would take instead.
-    pub fn step(&self) -> Action {
-        match *self {
-            Worse::Nearer { step, .. } | Worse::Followed { step, .. } => step,
-        }
-    }
 }
 
 /// What the rules would do first for `robot` now, when it serves the same
