@@ -10,7 +10,9 @@
 #                        [--nav2]
 #
 # --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
-# after robot 0 first moves; --estop-at S engages the operator stop for 1.5 s,
+# after robot 0 first moves (with --nav2: after robot 0 is given a goal at
+# least 0.6 m away, so a goal is surely under way at the stall; a first
+# waypoint a few cm off is done before S has passed); --estop-at S engages the operator stop for 1.5 s,
 # S seconds after that first move.
 # --estop-on-skill engages it the moment the fleet accepts robot 0's first
 # skill goal, with skills of 6 simulated seconds, so the stop meets a skill
@@ -144,8 +146,18 @@ now() { date +%s.%N; }
 first_move() {
   for _ in $(seq 600); do grep -qE '^FLEET (cmd robot0 move|nav robot0)' "$DIR/fleet.out" 2>/dev/null && return; sleep 0.05; done
 }
+# a navigate_to_pose goal of robot 0's with at least 0.6 m to go (FLEET nav
+# NS T X Y TO_GO): 0.6 s of wall time at the fleet's 0.5 m/s and speed-up 2
+first_long_nav() {
+  for _ in $(seq 600); do
+    awk '$1 == "FLEET" && $2 == "nav" && $3 == "robot0" && $7 + 0 >= 0.6 { found = 1 } END { exit !found }' \
+      "$DIR/fleet.out" 2>/dev/null && return
+    sleep 0.05
+  done
+}
+stall_trigger() { if [[ -n "$NAV2" ]]; then first_long_nav; else first_move; fi; }
 if [[ -n "$STALL_AT" ]]; then
-  ( first_move; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
+  ( stall_trigger; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
   PIDS+=($!)
 fi
 first_goal() {

@@ -296,7 +296,9 @@ class Fleet:
                 if self.first_cmd is None:
                     self.first_cmd = self.sim_t
                 if self.log_cmd:
-                    print(f"FLEET nav {rb['ns']} {wall:.4f} {p.pose.position.x:.2f} {p.pose.position.y:.2f}", flush=True)
+                    to_go = math.hypot(p.pose.position.x - rb["x"], p.pose.position.y - rb["y"])
+                    print(f"FLEET nav {rb['ns']} {wall:.4f} {p.pose.position.x:.2f} {p.pose.position.y:.2f} {to_go:.2f}",
+                          flush=True)
             rb["nav_goal_rr"].write(m.NavSendGoalResponse(header=rq.header, accepted=ok, stamp=stamp(wall)))
         for rq in rb["nav_res_rq"].take(N=10):
             if isinstance(rq, m.NavGetResultRequest):
