@@ -38,15 +38,10 @@ pub fn answer_unpriced(req: &ReasonerRequest, max_len: usize) -> ReasonerAnswer 
     let (mut proposals, reason) = plan_request(req, max_len);
     // A chain that starts with an offered repair is answered by that choice:
     // what the planner gets is then the chain the choice stands for.
-    if let [p] = proposals.as_mut_slice() {
-        let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
-        if let Some((_, chosen)) = errs
-            .is_empty()
-            .then(|| repairs::as_choice(req, &actions))
-            .flatten()
-        {
-            p.actions = chosen.iter().map(ToString::to_string).collect();
-        }
+    if let [p] = proposals.as_mut_slice()
+        && let Some((_, chosen)) = repairs::as_choice(req, &p.actions)
+    {
+        p.actions = chosen;
     }
     ReasonerAnswer {
         proposals,

@@ -35,11 +35,11 @@ async fn valid_chains_first_try() {
     assert_eq!(ans.proposals.len(), 2);
     assert_eq!(ans.proposals[0].robot, RobotId(0));
     assert_eq!(
-        ans.proposals[0].actions,
+        ans.proposals[0].action_texts(),
         vec!["[gograb] <apple> (23)", "[goput] <dinnertable> (7)"]
     );
     assert_eq!(
-        ans.proposals[1].actions,
+        ans.proposals[1].action_texts(),
         vec!["[goexplore] <livingroom> (1)", "replan"]
     );
     assert_eq!(ans.proposals[0].intention, "put the apple on the table");
@@ -123,7 +123,7 @@ async fn malformed_twice_falls_back() {
     assert!(ans.notes.fell_back && ans.notes.repaired && !ans.notes.json_valid);
     assert_eq!(ans.notes.calls, 2);
     assert_eq!(ans.proposals.len(), 2);
-    assert_eq!(ans.proposals[0].actions, vec!["[wait]"]);
+    assert_eq!(ans.proposals[0].action_texts(), vec!["[wait]"]);
     // Only what the LLM reported; the fallback's estimate is not added.
     assert_eq!(ans.usage, m.reported_usage());
     assert!(!ans.usage.estimated);

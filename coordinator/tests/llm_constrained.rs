@@ -66,7 +66,7 @@ async fn an_answer_outside_the_enum_is_still_caught_by_validation() {
     assert!(ans.notes.repaired && !ans.notes.fell_back);
     assert_eq!(ans.notes.calls, 2);
     assert_eq!(
-        ans.proposals[0].actions,
+        ans.proposals[0].action_texts(),
         vec!["[gograb] <apple> (23)", "[goput] <dinnertable> (7)"]
     );
     // The repair call is constrained too; the system prompt is unchanged.

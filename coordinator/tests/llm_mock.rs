@@ -64,17 +64,8 @@ async fn smart_mode_answers_every_stage_like_the_heuristic() {
                 // The stepwise shape has no intention field.
                 assert_eq!(g.intention, w.intention);
             }
-            // Canonical text on both sides once resolved.
-            let canon = |t: &[String]| {
-                coordinator::space::resolve_proposal(&req.state, g.robot, t)
-                    .map(|a| a.iter().map(ToString::to_string).collect::<Vec<_>>())
-            };
-            assert_eq!(
-                canon(&g.actions),
-                canon(&w.actions),
-                "{:?}",
-                req.kind.stage()
-            );
+            // Typed on both sides.
+            assert_eq!(g.actions, w.actions, "{:?}", req.kind.stage());
         }
         assert!(!got.usage.estimated);
     }

@@ -16,6 +16,8 @@ mod replay;
 pub use record::{Mirror, Recorder};
 pub use replay::Replay;
 
+use crate::memory::StateEstimate;
+use crate::prompt::WrittenProposal;
 use crate::reasoner::{
     AnswerNotes, ChainProposal, ReasonerAnswer, ReasonerError, ReasonerRequest, Stage, Usage,
 };
@@ -132,23 +134,15 @@ impl AnswerCheck {
         use shared_types::Action;
         let first_feasible = proposals
             .iter()
-            .map(|p| {
-                let start = req.start_state(p.robot);
-                let state: &crate::memory::StateEstimate = &start;
-                let (ok, errs) =
-                    crate::space::resolve_lenient(state, &p.actions[..p.actions.len().min(1)]);
-                match ok.first() {
-                    Some(Action::Wait | Action::Replan) => errs.is_empty(),
-                    Some(a) => errs.is_empty() && crate::space::feasible(state, p.robot, a).is_ok(),
-                    None => false,
-                }
+            .map(|p| match p.actions.first() {
+                Some(Action::Wait | Action::Replan) => true,
+                Some(a) => crate::space::feasible(&req.start_state(p.robot), p.robot, a).is_ok(),
+                None => false,
             })
             .collect();
-        let wait_only = proposals.iter().all(|p| {
-            p.actions
-                .iter()
-                .all(|a| a.trim() == Action::Wait.to_string())
-        });
+        let wait_only = proposals
+            .iter()
+            .all(|p| p.actions.iter().all(|a| *a == Action::Wait));
         AnswerCheck {
             first_feasible,
             wait_only,
@@ -161,7 +155,7 @@ impl AnswerCheck {
 #[serde(rename_all = "kebab-case")]
 pub struct RecordedAnswer {
     /// Proposed chains (canonical action text).
-    pub proposals: Vec<ChainProposal>,
+    pub proposals: Vec<WrittenProposal>,
     /// The reasoner's free text.
     pub reason: String,
     /// Tokens spent.
@@ -176,7 +170,7 @@ impl RecordedAnswer {
     /// Recorded form of an answer.
     pub fn of(a: &ReasonerAnswer) -> RecordedAnswer {
         RecordedAnswer {
-            proposals: a.proposals.clone(),
+            proposals: a.proposals.iter().map(WrittenProposal::of).collect(),
             reason: a.reason.clone(),
             usage: a.usage,
             latency_ms: a.latency.as_secs_f64() * 1e3,
@@ -184,10 +178,15 @@ impl RecordedAnswer {
         }
     }
 
-    /// The answer again.
-    pub fn answer(&self) -> ReasonerAnswer {
+    /// The answer again, its actions resolved against the request's ŝ_t
+    /// (the one they were written for, when the replay follows the run).
+    pub fn answer(&self, state: &StateEstimate) -> ReasonerAnswer {
         ReasonerAnswer {
-            proposals: self.proposals.clone(),
+            proposals: self
+                .proposals
+                .iter()
+                .map(|p| p.resolve_lenient(state))
+                .collect(),
             reason: self.reason.clone(),
             usage: self.usage,
             latency: Duration::from_secs_f64((self.latency_ms / 1e3).clamp(0.0, 1e7)),

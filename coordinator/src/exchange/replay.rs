@@ -213,7 +213,7 @@ impl Reasoner for Replay {
             match (ex.outcome, ex.answer, ex.error) {
                 // Cancelled in the recording: cancelled here too, by the planner.
                 (Outcome::Cancelled, _, _) => std::future::pending().await,
-                (_, Some(a), _) => Ok(a.answer()),
+                (_, Some(a), _) => Ok(a.answer(&req.state)),
                 (_, None, Some(e)) => Err(e.error()),
                 (_, None, None) => Err(ReasonerError::Config(format!(
                     "replay: exchange {} has neither an answer nor an error",

@@ -9,7 +9,6 @@ use crate::heuristic::HeuristicReasoner;
 use crate::prompt;
 use crate::prompt::CaseLibrary;
 use crate::reasoner::{ChainProposal, ReasonerError, ReasonerRequest, RequestKind, repairs};
-use crate::space;
 use serde_json::Value;
 use shared_types::RobotId;
 use std::sync::Arc;
@@ -57,14 +56,15 @@ impl PromptCodec for CoreCodec {
         if let Some(d) = decode_choice(req, answer)? {
             return Ok(d);
         }
-        let mut proposals = prompt::parse_answer(req.kind.stage(), answer, &robots)
+        let written = prompt::parse_answer(req.kind.stage(), answer, &robots)
             .map_err(|e| DecodeError::Shape(vec![e.to_string()]))?;
+        let mut proposals = Vec::with_capacity(written.len());
         let mut errs = Vec::new();
-        for p in &mut proposals {
-            match space::resolve_proposal(&req.state, p.robot, &p.actions) {
-                // Canonical text: the planner's own parse of it cannot fail.
-                Ok(actions) => p.actions = actions.iter().map(ToString::to_string).collect(),
-                Err(es) => errs.extend(es.iter().map(|e| format!("robot {}, {e}", p.robot.0))),
+        // Text ends here: the planner gets typed actions.
+        for w in &written {
+            match w.resolve(&req.state) {
+                Ok(p) => proposals.push(p),
+                Err(es) => errs.extend(es.iter().map(|e| format!("robot {}, {e}", w.robot.0))),
             }
         }
         if errs.is_empty() {
@@ -97,7 +97,7 @@ fn decode_choice(req: &ReasonerRequest, answer: &Value) -> Result<Option<Decoded
         proposals: vec![ChainProposal {
             robot: *robot,
             intention: chain.intention.clone(),
-            actions: actions.iter().map(ToString::to_string).collect(),
+            actions,
         }],
         reason: prompt::answer_reason(req.kind.stage(), answer),
     }))

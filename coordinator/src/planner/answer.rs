@@ -55,14 +55,7 @@ impl Planner {
             let prop = proposals
                 .as_ref()
                 .and_then(|ps| ps.iter().find(|x| x.robot == r));
-            let mut actions = Vec::new();
-            if let Some(prop) = prop {
-                let (ok, errs) = space::resolve_lenient(&self.state, &prop.actions);
-                for e in &errs {
-                    self.metrics.reject(e.kind());
-                }
-                actions = ok;
-            }
+            let mut actions = prop.map_or_else(Vec::new, |p| p.actions.clone());
             if resolve_busy
                 && let (Some(d), Some(first)) =
                     (self.state.robots[r.index()].doing, actions.first())
@@ -214,9 +207,8 @@ impl Planner {
             with_intention: self.config.mode.with_intention(),
         };
         let props = self.fallback.propose(&req, self.config.max_chain_len);
-        let texts = props.into_iter().next().map(|p| (p.intention, p.actions));
-        let (intention, texts) = texts.unwrap_or_default();
-        let (mut actions, _) = space::resolve_lenient(&self.state, &texts);
+        let planned = props.into_iter().next().map(|p| (p.intention, p.actions));
+        let (intention, mut actions) = planned.unwrap_or_default();
         if self.config.mode.stepwise() {
             // The stepwise baseline keeps no chains: the rules decide one step.
             actions.truncate(1);

@@ -198,10 +198,11 @@ fn check(codec: &CoreCodec, req: &ReasonerRequest, text: &str, tally: &mut Tally
             "accepted a chain for robot {} that was not asked: {text}",
             p.robot
         );
-        let (ok, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
+        let texts = crate::prompt::WrittenProposal::of(p).actions;
+        let (ok, errs) = crate::space::resolve_lenient(&req.state, &texts);
         assert!(
-            errs.is_empty() && ok.len() == p.actions.len(),
-            "accepted an answer the planner cannot resolve ({errs:?}): {text}"
+            errs.is_empty() && ok == p.actions,
+            "accepted an answer that does not resolve against ŝ_t ({errs:?}): {text}"
         );
     }
 }

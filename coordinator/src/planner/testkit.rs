@@ -12,6 +12,31 @@ pub(crate) fn cls(name: &str) -> ClassId {
     catalog::class_id(name).expect("class in catalogue")
 }
 
+/// An action from its canonical text, with no state to resolve names
+/// against: the name and the id written are taken as they are (test data
+/// only; an answer from outside is resolved by the codec).
+pub(crate) fn act(text: &str) -> shared_types::Action {
+    let name = text
+        .split_once('<')
+        .and_then(|(_, r)| r.split_once('>'))
+        .map_or("", |(n, _)| n);
+    let id: u16 = text
+        .rsplit_once('(')
+        .and_then(|(_, r)| r.trim_end_matches(')').parse().ok())
+        .unwrap_or(0);
+    let names = shared_types::NameTable {
+        rooms: RoomKind::from_name(name)
+            .map(|k| (shared_types::RoomId(id as u8), k))
+            .into_iter()
+            .collect(),
+        objects: catalog::class_id(name)
+            .map(|c| (shared_types::ObjectId(id), c))
+            .into_iter()
+            .collect(),
+    };
+    shared_types::parse_action(text, &names).expect("canonical action text")
+}
+
 /// Three rooms in a row (livingroom 0, kitchen 1, bedroom 2, each 5x5 m);
 /// a bed (0) in the bedroom, a fridge (1) in the kitchen, a dinnertable (2)
 /// in the livingroom; goal: `apples` apples and `pens` pens on the bed.

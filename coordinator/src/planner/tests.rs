@@ -13,7 +13,7 @@ fn answer(props: &[(u8, &[&str])]) -> ReasonerAnswer {
             .map(|(r, a)| ChainProposal {
                 robot: RobotId(*r),
                 intention: format!("intention of {r}"),
-                actions: a.iter().map(|s| s.to_string()).collect(),
+                actions: a.iter().map(|s| super::testkit::act(s)).collect(),
             })
             .collect(),
         ..ReasonerAnswer::default()
@@ -138,10 +138,11 @@ fn one_construction_for_all_robots_then_dispatch_with_provenance() {
         &outs,
         answer(&[
             (0, &["[gograb] <apple> (10)", "[transport] <bed> (0)"]),
-            (1, &["Agent1: [gograb] <apple> (11)"]),
+            (1, &[]),
         ]),
     );
-    // Robot 1's only action does not parse: dropped, counted, heuristic fallback.
+    // Robot 1's chain is empty (text that does not parse never gets past
+    // the codec): heuristic fallback.
     let d = dispatches(&p, &outs);
     assert_eq!(d.len(), 2, "{outs:?}");
     assert_eq!(
@@ -156,7 +157,7 @@ fn one_construction_for_all_robots_then_dispatch_with_provenance() {
             1
         )
     );
-    assert_eq!(p.metrics().rejected_total(), 1);
+    assert_eq!(p.metrics().rejected_total(), 0);
     assert_eq!(p.metrics().fallbacks, 1);
     assert_ne!(d[1].1, d[0].1, "fallback must not take robot 0's object");
     assert!(!p.needs_action(RobotId(0)));

@@ -526,7 +526,7 @@ fn stall_detector_fires_on_a_scripted_livelock() {
                 .map(|robot| ChainProposal {
                     robot,
                     intention: "wait".into(),
-                    actions: vec!["[wait]".into()],
+                    actions: vec![Action::Wait],
                 })
                 .collect(),
             ..ReasonerAnswer::default()

@@ -1,11 +1,58 @@
 //! Reading a stage's answer JSON back into proposals: tolerant of how a
 //! model spells ids, keys and chains, strict about which robots it names.
-//! The actions stay text here; `space` turns them into actions.
+//! The actions stay text here ([`WrittenProposal`]); [`WrittenProposal::resolve`]
+//! turns them into the typed [`ChainProposal`] every reasoner returns.
 
+use crate::memory::StateEstimate;
 use crate::reasoner::{ChainProposal, Stage};
+use crate::space::{self, ProposalError};
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use shared_types::RobotId;
 use thiserror::Error;
+
+/// One robot's chain as a model writes it (and as recordings keep it):
+/// action text that only [`WrittenProposal::resolve`] makes actions of.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WrittenProposal {
+    /// Robot the chain is for.
+    pub robot: RobotId,
+    /// Intention text (empty in the `no-intention` ablation).
+    pub intention: String,
+    /// Actions in the grammar's text form.
+    pub actions: Vec<String>,
+}
+
+impl WrittenProposal {
+    /// The text a typed proposal is written as (canonical action text).
+    pub fn of(p: &ChainProposal) -> WrittenProposal {
+        WrittenProposal {
+            robot: p.robot,
+            intention: p.intention.clone(),
+            actions: p.actions.iter().map(ToString::to_string).collect(),
+        }
+    }
+
+    /// The typed proposal, every action resolved against the names `state`
+    /// knows; all errors are returned so a repair prompt can quote them.
+    pub fn resolve(&self, state: &StateEstimate) -> Result<ChainProposal, Vec<ProposalError>> {
+        space::resolve_proposal(state, self.robot, &self.actions).map(|actions| ChainProposal {
+            robot: self.robot,
+            intention: self.intention.clone(),
+            actions,
+        })
+    }
+
+    /// The typed proposal with the actions that do not resolve left out
+    /// (a recording replayed against the state it was made on loses none).
+    pub fn resolve_lenient(&self, state: &StateEstimate) -> ChainProposal {
+        ChainProposal {
+            robot: self.robot,
+            intention: self.intention.clone(),
+            actions: space::resolve_lenient(state, &self.actions).0,
+        }
+    }
+}
 
 /// Why an answer's JSON could not be mapped to proposals.
 #[derive(Clone, Debug, PartialEq, Eq, Error)]
@@ -101,7 +148,7 @@ pub fn parse_answer(
     stage: Stage,
     json: &Value,
     robots: &[RobotId],
-) -> Result<Vec<ChainProposal>, AnswerError> {
+) -> Result<Vec<WrittenProposal>, AnswerError> {
     let first = *robots.first().ok_or(AnswerError::NoRobots)?;
     match stage {
         Stage::Construction => {
@@ -135,7 +182,7 @@ pub fn parse_answer(
                 }
                 let acts = actions(get(o, &["action_chain", "actions", "chain", "plan"]))
                     .ok_or(AnswerError::Missing("action_chain"))?;
-                out.push(ChainProposal {
+                out.push(WrittenProposal {
                     robot,
                     intention: text(get(o, &["intention", "intent"])),
                     actions: acts,
@@ -152,7 +199,7 @@ pub fn parse_answer(
             };
             let acts = actions(get(o, &["action_chain", "actions", "chain", "plan"]))
                 .ok_or(AnswerError::Missing("action_chain"))?;
-            Ok(vec![ChainProposal {
+            Ok(vec![WrittenProposal {
                 robot: first,
                 intention: text(get(o, &["intention", "intent"])),
                 actions: acts,
@@ -178,7 +225,7 @@ pub fn parse_answer(
                 let ck: Vec<&str> = ck.iter().map(String::as_str).collect();
                 let ik: Vec<&str> = ik.iter().map(String::as_str).collect();
                 let acts = actions(get(o, &ck)).ok_or(AnswerError::Missing("action_chain0/1"))?;
-                out.push(ChainProposal {
+                out.push(WrittenProposal {
                     robot,
                     intention: text(get(o, &ik)),
                     actions: acts,
@@ -193,7 +240,7 @@ pub fn parse_answer(
                     .ok_or(AnswerError::Missing("action"))?,
                 _ => return Err(AnswerError::NotAnObject),
             };
-            Ok(vec![ChainProposal {
+            Ok(vec![WrittenProposal {
                 robot: first,
                 intention: String::new(),
                 actions: acts.into_iter().take(1).collect(),

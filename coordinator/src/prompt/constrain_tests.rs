@@ -279,7 +279,7 @@ fn a_busy_robot_is_offered_what_is_feasible_when_its_refined_part_starts() {
     let answer = |a: &Action| ChainProposal {
         robot: RobotId(0),
         intention: String::new(),
-        actions: vec![a.to_string()],
+        actions: vec![*a],
     };
     let check = AnswerCheck::of(&req, &[answer(&grab(11))]);
     assert_eq!(check.first_feasible, vec![false]);

@@ -21,7 +21,7 @@ mod schema;
 mod team;
 mod templates;
 
-pub use answer::{AnswerError, answer_reason, parse_answer, parse_robot_id};
+pub use answer::{AnswerError, WrittenProposal, answer_reason, parse_answer, parse_robot_id};
 pub use budget::fit_to_budget;
 pub use cases::{Case, CaseLibrary, MAX_CASES};
 pub use constrain::constrained_schema;

@@ -2,6 +2,7 @@
 //! (strict-mode structured output) and the answer a reasoner would write for
 //! given proposals (the heuristic's completion-token estimate, test doubles).
 
+use super::WrittenProposal;
 use crate::reasoner::{ChainProposal, ReasonerRequest, Stage, repairs};
 use serde_json::{Value, json};
 
@@ -61,14 +62,20 @@ pub fn schema(stage: Stage) -> Value {
 /// template shape (the heuristic's completion-token estimate; test doubles).
 pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> Value {
     let first = proposals.first();
-    let chain = |p: Option<&ChainProposal>| json!(p.map(|p| p.actions.clone()).unwrap_or_default());
+    let texts = |p: &ChainProposal| {
+        p.actions
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+    };
+    let chain = |p: Option<&ChainProposal>| json!(p.map(texts).unwrap_or_default());
     let intention =
         |p: Option<&ChainProposal>| json!(p.map(|p| p.intention.clone()).unwrap_or_default());
     match stage {
         Stage::Construction => json!({
             "reason": reason,
             "robot_id_task_pairs": proposals.iter().map(|p| json!({
-                "robot_id": p.robot.0, "intention": p.intention, "action_chain": p.actions
+                "robot_id": p.robot.0, "intention": p.intention, "action_chain": texts(p)
             })).collect::<Vec<_>>()
         }),
         Stage::Refinement | Stage::Insertion => json!({
@@ -80,7 +87,7 @@ pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> V
         }),
         Stage::Stepwise => json!({
             "reason": reason,
-            "action": first.and_then(|p| p.actions.first().cloned()).unwrap_or_default()
+            "action": first.and_then(|p| p.actions.first()).map(ToString::to_string).unwrap_or_default()
         }),
     }
 }
@@ -92,9 +99,10 @@ pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> V
 pub fn answer_for(req: &ReasonerRequest, proposals: &[ChainProposal], reason: &str) -> Value {
     let stage = req.kind.stage();
     if let (Stage::Refinement, [p]) = (stage, proposals) {
-        let (actions, errs) = crate::space::resolve_lenient(&req.state, &p.actions);
-        if errs.is_empty()
-            && let Some((a, _)) = repairs::as_choice(req, &actions)
+        // Only a chain whose every action names what ŝ_t knows is a choice
+        // (a made-up id stays in the text, for the codec to refuse).
+        if let Ok(known) = WrittenProposal::of(p).resolve(&req.state)
+            && let Some((a, _)) = repairs::as_choice(req, &known.actions)
         {
             return json!({ "choice": a.to_string() });
         }

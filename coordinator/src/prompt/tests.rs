@@ -298,19 +298,22 @@ fn answer_json_round_trips_through_parse_answer() {
         ChainProposal {
             robot: RobotId(0),
             intention: "a".into(),
-            actions: vec!["[wait]".into()],
+            actions: vec![shared_types::Action::Wait],
         },
         ChainProposal {
             robot: RobotId(1),
             intention: "b".into(),
-            actions: vec!["replan".into()],
+            actions: vec![shared_types::Action::Replan],
         },
     ];
     let rs = [RobotId(0), RobotId(1)];
     for st in [Stage::Construction, Stage::Conflict] {
         assert_eq!(
             parse_answer(st, &answer_json(st, &props, "why"), &rs).unwrap(),
-            props,
+            props
+                .iter()
+                .map(crate::prompt::WrittenProposal::of)
+                .collect::<Vec<_>>(),
             "{st:?}"
         );
     }

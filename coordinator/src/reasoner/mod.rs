@@ -158,15 +158,25 @@ impl ReasonerRequest {
     }
 }
 
-/// One robot's proposed chain, actions still as text.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// One robot's proposed chain, typed: what every reasoner returns. Text
+/// exists only inside the LLM path ([`crate::prompt::WrittenProposal`]) and
+/// in recordings, so the planner never parses an answer again.
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ChainProposal {
     /// Robot the chain is for.
     pub robot: RobotId,
     /// Intention text (empty in the `no-intention` ablation).
     pub intention: String,
-    /// Actions in the grammar's text form.
-    pub actions: Vec<String>,
+    /// The actions, resolved against the request's ŝ_t (an id the reasoner
+    /// invented never gets here: its text does not resolve).
+    pub actions: Vec<Action>,
+}
+
+impl ChainProposal {
+    /// The actions in the grammar's canonical text (logs, tests).
+    pub fn action_texts(&self) -> Vec<String> {
+        self.actions.iter().map(ToString::to_string).collect()
+    }
 }
 
 /// Token usage of one call. Real numbers from the server's `usage` when it

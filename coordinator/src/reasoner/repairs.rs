@@ -193,7 +193,7 @@ mod tests {
             .decode(&req, &json!({"choice": "[gograb] <apple> (10)"}))
             .expect("a feasible choice");
         assert_eq!(
-            d.proposals[0].actions,
+            d.proposals[0].action_texts(),
             ["[gograb] <apple> (10)", "[transport] <bed> (0)"]
         );
         assert_eq!(d.proposals[0].intention, "fetch an apple");
@@ -223,7 +223,7 @@ mod tests {
         let req = refine(true);
         let a = HeuristicReasoner::new().answer_now(&req);
         assert_eq!(
-            a.proposals[0].actions,
+            a.proposals[0].action_texts(),
             ["[gograb] <apple> (10)", "[transport] <bed> (0)"]
         );
         // `{"choice":"[gograb] <apple> (10)"}` against a whole chain.

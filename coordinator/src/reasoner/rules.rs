@@ -386,7 +386,7 @@ fn proposal(
         } else {
             String::new()
         },
-        actions: actions.iter().map(|a| a.to_string()).collect(),
+        actions: actions.to_vec(),
     }
 }
 
@@ -603,7 +603,7 @@ mod tests {
             props
                 .iter()
                 .find(|p| p.robot == RobotId(r))
-                .and_then(|p| p.actions.first().cloned())
+                .and_then(|p| p.action_texts().first().cloned())
         };
         assert_eq!(
             first(1).as_deref(),
@@ -611,7 +611,7 @@ mod tests {
             "{props:?}"
         );
         assert!(
-            props[0].actions.iter().all(|a| !a.contains("(10)")),
+            props[0].action_texts().iter().all(|a| !a.contains("(10)")),
             "{props:?}"
         );
     }
@@ -667,7 +667,7 @@ mod tests {
                 with_intention: true,
             };
             let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
-            props[0].actions.clone()
+            props[0].action_texts()
         };
         let near = first((14.5, 4.0));
         assert_eq!(near[0], "[gograb] <apple> (11)", "{near:?}");
@@ -699,11 +699,11 @@ mod tests {
         };
         let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
         let of = |r: u8| {
-            &props
+            props
                 .iter()
                 .find(|p| p.robot == RobotId(r))
                 .unwrap()
-                .actions
+                .action_texts()
         };
         assert_eq!(of(1)[0], "[gograb] <apple> (10)", "{props:?}");
         assert!(of(0).iter().all(|a| !a.contains("(10)")), "{props:?}");
@@ -725,12 +725,20 @@ mod tests {
             with_intention: true,
         };
         let (props, _) = plan_request(&req, DEFAULT_CHAIN_LEN);
-        assert_eq!(props[0].actions[0], "[gograb] <apple> (11)", "{props:?}");
-        assert!(
-            props[0].actions.iter().all(|a| !a.contains("(10)")),
+        assert_eq!(
+            props[0].action_texts()[0],
+            "[gograb] <apple> (11)",
             "{props:?}"
         );
-        assert_eq!(props[1].actions[0], "[gograb] <apple> (10)", "{props:?}");
+        assert!(
+            props[0].action_texts().iter().all(|a| !a.contains("(10)")),
+            "{props:?}"
+        );
+        assert_eq!(
+            props[1].action_texts()[0],
+            "[gograb] <apple> (10)",
+            "{props:?}"
+        );
     }
 
     /// The livingroom and kitchen searches, and robot 1's chain that does

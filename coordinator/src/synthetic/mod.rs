@@ -22,7 +22,6 @@ use crate::prompt::{self, CaseLibrary};
 use crate::reasoner::{
     BoxFuture, ChainProposal, Reasoner, ReasonerAnswer, ReasonerError, ReasonerRequest, Usage,
 };
-use crate::space;
 use crate::tokens;
 pub use mistakes::{MistakeKind, MistakeRates, MistakeSpecError};
 use shared_types::Action;
@@ -157,7 +156,7 @@ impl SyntheticReasoner {
         c: &mut MistakeCounts,
     ) -> ChainProposal {
         let s = &req.state;
-        let (mut acts, _) = space::resolve_lenient(s, &p.actions);
+        let mut acts = p.actions.clone();
         let mut changed = false;
         let mut invented: Vec<(Action, Action)> = Vec::new();
         for kind in MistakeKind::ALL.into_iter().filter(|k| k.per_proposal()) {
@@ -185,7 +184,7 @@ impl SyntheticReasoner {
         }
         let mut fixed = p.clone();
         if changed {
-            p.actions = acts.iter().map(ToString::to_string).collect();
+            p.actions = acts.clone();
             // Later mistakes may have shifted or replaced the invented
             // action: put it back wherever it still is.
             for (was, bad) in invented {
@@ -193,7 +192,7 @@ impl SyntheticReasoner {
                     acts[j] = was;
                 }
             }
-            fixed.actions = acts.iter().map(ToString::to_string).collect();
+            fixed.actions = acts;
         }
         fixed
     }

@@ -155,9 +155,9 @@ fn invented_ids_and_cut_json_go_through_repair() {
     let req = request(5);
     let a = only(MistakeKind::Infeasible).answer_now(&req);
     assert!(!a.notes.repaired);
-    let (acts, _) = space::resolve_lenient(&req.state, &a.proposals[0].actions);
+    let acts = &a.proposals[0].actions;
     assert!(
-        space::feasible(&req.state, RobotId(0), &acts[0]).is_err(),
+        crate::space::feasible(&req.state, RobotId(0), &acts[0]).is_err(),
         "{:?}",
         a.proposals[0]
     );

@@ -164,7 +164,7 @@ impl Reasoner for WaitReasoner {
                     .map(|robot| ChainProposal {
                         robot,
                         intention: "wait for news".into(),
-                        actions: vec!["[wait]".into()],
+                        actions: vec![shared_types::Action::Wait],
                     })
                     .collect(),
                 reason: "fallback".into(),
