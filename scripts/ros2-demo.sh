@@ -11,8 +11,9 @@
 #
 # --stall-agent-at S stops robot 0's agent (SIGSTOP) for 1 s, S wall seconds
 # after robot 0 first moves (with --nav2: after robot 0 is given a goal at
-# least 0.6 m away, so a goal is surely under way at the stall; a first
-# waypoint a few cm off is done before S has passed); --estop-at S engages the operator stop for 1.5 s,
+# least 0.6 m away; a first waypoint a few cm off is done before S has
+# passed), and only while robot 0 is driven, else at its next move;
+# --estop-at S engages the operator stop for 1.5 s,
 # S seconds after that first move.
 # --estop-on-skill engages it the moment the fleet accepts robot 0's first
 # skill goal, with skills of 6 simulated seconds, so the stop meets a skill
@@ -156,8 +157,20 @@ first_long_nav() {
   done
 }
 stall_trigger() { if [[ -n "$NAV2" ]]; then first_long_nav; else first_move; fi; }
+# whether robot 0 is being driven by the fleet's last word on it: a moving
+# cmd_vel or a navigate_to_pose goal under way
+robot0_driven() {
+  awk '$1 == "FLEET" && $3 == "robot0" {
+         if ($2 == "nav" || ($2 == "cmd" && $4 == "move")) m = 1
+         else if ($2 == "navcancel" || ($2 == "cmd" && $4 == "zero")) m = 0
+       } END { exit !m }' "$DIR/fleet.out" 2>/dev/null
+}
 if [[ -n "$STALL_AT" ]]; then
-  ( stall_trigger; sleep "$STALL_AT"; echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
+  # the stall meets robot 0 driven (what the tests measure from): if the
+  # move the trigger saw has ended by then, it waits for the next one
+  ( stall_trigger; sleep "$STALL_AT"
+    for _ in $(seq 1000); do robot0_driven && break; sleep 0.01; done
+    echo "STALL_AT $(now)"; kill -STOP "${AGENTS[0]}"; sleep 1; kill -CONT "${AGENTS[0]}" ) &
   PIDS+=($!)
 fi
 first_goal() {
