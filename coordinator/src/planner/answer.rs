@@ -187,8 +187,6 @@ impl Planner {
         if restated {
             self.slots[r.index()].intention_advised =
                 super::intention::first_unserved(&self.state, &chain);
-        } else if !keep_prefix {
-            self.slots[r.index()].new_intention();
         }
         self.chains[r.index()] = Some(chain);
         self.slots[r.index()].version += 1;
@@ -221,6 +219,10 @@ impl Planner {
         let keep = self.chains[r.index()]
             .as_ref()
             .is_some_and(|c| !c.is_exhausted());
+        if !keep {
+            // A fresh chain of the rules' is a new intention.
+            self.slots[r.index()].new_intention();
+        }
         let known = FreeWork::of(&self.state, &self.chains, r);
         self.install(r, actions, intention, self.iteration, keep, known);
     }

@@ -198,8 +198,7 @@ fn check(codec: &CoreCodec, req: &ReasonerRequest, text: &str, tally: &mut Tally
             "accepted a chain for robot {} that was not asked: {text}",
             p.robot
         );
-        let texts = crate::prompt::WrittenProposal::of(p).actions;
-        let (ok, errs) = crate::space::resolve_lenient(&req.state, &texts);
+        let (ok, errs) = crate::space::resolve_lenient(&req.state, &p.action_texts());
         assert!(
             errs.is_empty() && ok == p.actions,
             "accepted an answer that does not resolve against ŝ_t ({errs:?}): {text}"

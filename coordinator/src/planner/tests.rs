@@ -1290,6 +1290,22 @@ fn a_search_step_a_teammates_plan_reaches_first_is_refined_once() {
     );
 }
 
+/// Robot 0's first chain explores the kitchen where its intention
+/// (`intention`) asks for apple 11; robot 1 takes apple 10. The outputs
+/// after the answer.
+fn answered_off_its_intention(mode: PlannerMode, intention: &str) -> (Planner, Vec<PlannerOutput>) {
+    let mut p = planner(mode);
+    start(&mut p);
+    let outs = p.poll(0);
+    let mut ans = answer(&[
+        (0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"]),
+        (1, &["[gograb] <apple> (10)", "[goput] <bed> (0)"]),
+    ]);
+    ans.proposals[0].intention = intention.into();
+    let outs = answer_one(&mut p, &outs, ans);
+    (p, outs)
+}
+
 /// A chain whose intention names a pickup that no action of it does (here
 /// a model put robot 1's explore where its own grab of apple 11 was) is
 /// sent back once, the pickup named; an answer that still lacks it is
@@ -1298,15 +1314,8 @@ fn a_search_step_a_teammates_plan_reaches_first_is_refined_once() {
 #[test]
 fn a_chain_that_lacks_what_its_intention_names_is_refined_once() {
     let run = |mode: PlannerMode| {
-        let mut p = planner(mode);
-        start(&mut p);
-        let outs = p.poll(0);
-        let mut ans = answer(&[
-            (0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"]),
-            (1, &["[gograb] <apple> (10)", "[goput] <bed> (0)"]),
-        ]);
-        ans.proposals[0].intention = "fetch apple (11), then deliver to bed (0)".into();
-        let outs = answer_one(&mut p, &outs, ans);
+        let (p, outs) =
+            answered_off_its_intention(mode, "fetch apple (11), then deliver to bed (0)");
         let reason = asks(&outs).into_iter().find_map(|q| match &q.kind {
             RequestKind::Refine { robot, reason, .. } if *robot == RobotId(0) => {
                 Some(reason.clone())
@@ -1353,15 +1362,10 @@ fn a_chain_that_lacks_what_its_intention_names_is_refined_once() {
 /// there, and the last one goes out.
 #[test]
 fn repairs_that_swap_what_the_intention_names_are_sent_back_a_bounded_number_of_times() {
-    let mut p = planner(PlannerMode::Elhplan);
-    start(&mut p);
-    let outs = p.poll(0);
-    let mut ans = answer(&[
-        (0, &["[goexplore] <kitchen> (1)", "[goput] <bed> (0)"]),
-        (1, &["[gograb] <apple> (10)", "[goput] <bed> (0)"]),
-    ]);
-    ans.proposals[0].intention = "fetch apple (11), then explore kitchen (1)".into();
-    let mut outs = answer_one(&mut p, &outs, ans);
+    let (mut p, mut outs) = answered_off_its_intention(
+        PlannerMode::Elhplan,
+        "fetch apple (11), then explore kitchen (1)",
+    );
     let off_intention = |outs: &[PlannerOutput]| {
         asks(outs).into_iter().any(|q| match &q.kind {
             RequestKind::Refine { robot, reason, .. } => {

@@ -62,20 +62,15 @@ pub fn schema(stage: Stage) -> Value {
 /// template shape (the heuristic's completion-token estimate; test doubles).
 pub fn answer_json(stage: Stage, proposals: &[ChainProposal], reason: &str) -> Value {
     let first = proposals.first();
-    let texts = |p: &ChainProposal| {
-        p.actions
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>()
-    };
-    let chain = |p: Option<&ChainProposal>| json!(p.map(texts).unwrap_or_default());
+    let chain =
+        |p: Option<&ChainProposal>| json!(p.map(ChainProposal::action_texts).unwrap_or_default());
     let intention =
         |p: Option<&ChainProposal>| json!(p.map(|p| p.intention.clone()).unwrap_or_default());
     match stage {
         Stage::Construction => json!({
             "reason": reason,
             "robot_id_task_pairs": proposals.iter().map(|p| json!({
-                "robot_id": p.robot.0, "intention": p.intention, "action_chain": texts(p)
+                "robot_id": p.robot.0, "intention": p.intention, "action_chain": p.action_texts()
             })).collect::<Vec<_>>()
         }),
         Stage::Refinement | Stage::Insertion => json!({
